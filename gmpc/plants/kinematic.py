@@ -1,0 +1,84 @@
+"""Exact kinematic plant: ``X <- X Exp(C u dt)`` with saturation, noise and delay."""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from gmpc.errors import ValidationError, check_finite, check_positive, check_shape
+from gmpc.lie import se2
+from gmpc.references import as_pose
+from gmpc.robots import Robot, get_robot
+
+__all__ = ["KinematicPlant"]
+
+
+class KinematicPlant:
+    """Exact integration of the unicycle on SE(2) under a zero-order-held input.
+
+    Each step saturates the requested input to the robot's limits, optionally delays it
+    by ``delay`` steps (the queue starts at zero input), adds seeded Gaussian noise to the
+    body twist and integrates exactly: ``X <- X Exp((C u + n) dt)``.
+
+    Args:
+        robot: A :class:`~gmpc.robots.Robot` or its registry name.
+        dt: Control period (s); default the robot's ``1 / rate_hz``.
+        start: Initial pose ``(x, y, θ)`` or 3x3.
+        twist_noise_std: Standard deviations ``(σ_vx, σ_vy, σ_ω)`` (m/s, m/s, rad/s) of
+            additive body-twist noise; ``None`` = noiseless.
+        delay: Input delay in control steps (>= 0).
+        seed: Seed of the noise generator.
+    """
+
+    def __init__(
+        self,
+        robot: Robot | str,
+        dt: float | None = None,
+        start: Any = (0.0, 0.0, 0.0),
+        twist_noise_std: Any = None,
+        delay: int = 0,
+        seed: int | None = 0,
+    ) -> None:
+        self.robot = get_robot(robot)
+        self.dt = check_positive("dt", self.robot.dt if dt is None else dt)
+        if twist_noise_std is None:
+            self.noise_std = None
+        else:
+            std = check_shape("twist_noise_std", np.broadcast_to(twist_noise_std, (3,)), (3,))
+            if np.any(std < 0):
+                raise ValidationError("twist_noise_std", f"must be >= 0, got {std}")
+            self.noise_std = std
+        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+            raise ValidationError("delay", f"must be an integer >= 0, got {delay!r}")
+        self.delay = int(delay)
+        self.seed = seed
+        self.reset(start)
+
+    def reset(self, start: Any) -> np.ndarray:
+        """Place the robot at ``start``, clear the delay queue, reseed the noise."""
+        self.pose = as_pose(start, "start")
+        self.applied = np.zeros(2)
+        self.saturated = False
+        self._queue: deque[np.ndarray] = deque([np.zeros(2)] * self.delay)
+        self._rng = np.random.default_rng(self.seed)
+        return self.pose
+
+    def step(self, u: Any) -> np.ndarray:
+        """Apply ``u = (μ, ω)`` (m/s, rad/s) for ``dt`` and return the new pose (3x3)."""
+        u = check_finite("u", u)
+        if u.shape != (2,):
+            raise ValidationError("u", f"expected shape (2,), got {u.shape}")
+        lo, hi = self.robot.u_min, self.robot.u_max
+        clipped = np.minimum(np.maximum(u, lo), hi)
+        self.saturated = bool(np.any(clipped != u))
+        if self.delay:
+            self._queue.append(clipped)
+            clipped = self._queue.popleft()
+        self.applied = clipped
+        zeta = np.array([clipped[0], 0.0, clipped[1]])
+        if self.noise_std is not None:
+            zeta = zeta + self._rng.normal(0.0, 1.0, 3) * self.noise_std
+        self.pose = self.pose @ se2.exp(zeta * self.dt)
+        return self.pose

@@ -1,0 +1,230 @@
+"""Reference trajectories on SE(2), integrated from their inputs on the group.
+
+A :class:`Reference` of ``K`` steps holds ``K + 1`` poses ``X_d[k]`` and ``K`` inputs
+``u_d[k] = (μ_d, ω_d)``, related by ``X_d[k+1] = X_d[k] Exp(C u_d[k] dt)`` with
+``C = [[1, 0], [0, 0], [0, 1]]`` (DESIGN.md). Generators: :func:`circle`,
+:func:`butterfly`, :func:`pose_regulation`, :func:`from_inputs`.
+
+Padding: a horizon window that runs past the end (:meth:`Reference.window`) repeats the
+last input and the last pose. Note the padded poses are then not consistent with the
+padded inputs; only the final ``N`` steps of a run that uses the whole reference see it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gmpc.errors import ValidationError, check_finite, check_positive, check_shape
+from gmpc.lie import se2
+
+__all__ = [
+    "Reference",
+    "C",
+    "from_inputs",
+    "circle",
+    "butterfly",
+    "pose_regulation",
+    "as_pose",
+]
+
+#: Input-to-twist map ``ζ = C u`` of a nonholonomic wheeled robot.
+C = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+
+
+def as_pose(value: Any, field_name: str = "pose") -> np.ndarray:
+    """A pose as a 3x3 matrix, from ``(x, y, θ)`` or a 3x3 homogeneous matrix.
+
+    Raises:
+        ValidationError: NaN/inf, a wrong shape, or a matrix that is not in SE(2).
+    """
+    arr = check_finite(field_name, value)
+    if arr.shape == (3,):
+        return se2.from_xytheta(arr)
+    if arr.shape == (3, 3):
+        R = arr[:2, :2]
+        if not (
+            np.allclose(R.T @ R, np.eye(2), atol=1e-8)
+            and np.isclose(np.linalg.det(R), 1.0, atol=1e-8)
+            and np.allclose(arr[2], [0.0, 0.0, 1.0])
+        ):
+            raise ValidationError(field_name, "3x3 matrix is not a homogeneous SE(2) pose")
+        return arr.copy()
+    raise ValidationError(field_name, f"expected (x, y, theta) or a 3x3 matrix, got {arr.shape}")
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """A reference trajectory: poses, inputs and twists sampled every ``dt``.
+
+    Attributes:
+        poses: Reference poses ``X_d``, ``(K + 1, 3, 3)``.
+        u_d: Reference inputs ``(μ_d, ω_d)`` (m/s, rad/s), ``(K, 2)``.
+        dt: Sample period (s).
+        name: Generator name (``circle``, ``butterfly``, ...).
+        params: Generator parameters, for provenance.
+    """
+
+    poses: np.ndarray
+    u_d: np.ndarray
+    dt: float
+    name: str = "custom"
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_positive("Reference.dt", self.dt)
+        u = check_shape("Reference.u_d", self.u_d, (None, 2))
+        if u.shape[0] < 1:
+            raise ValidationError("Reference.u_d", "needs at least one step")
+        X = check_shape("Reference.poses", self.poses, (u.shape[0] + 1, 3, 3))
+        object.__setattr__(self, "u_d", _frozen(u))
+        object.__setattr__(self, "poses", _frozen(X))
+        object.__setattr__(self, "dt", float(self.dt))
+        object.__setattr__(self, "_xyt", _frozen(se2.to_xytheta(X)))
+
+    @property
+    def steps(self) -> int:
+        """Number of steps ``K`` (inputs)."""
+        return self.u_d.shape[0]
+
+    @property
+    def t(self) -> np.ndarray:
+        """Times of the poses (s), ``(K + 1,)``."""
+        return np.arange(self.steps + 1) * self.dt
+
+    @property
+    def duration(self) -> float:
+        """``K dt`` (s)."""
+        return self.steps * self.dt
+
+    @property
+    def xytheta(self) -> np.ndarray:
+        """Pose coordinates ``(x, y, θ)``, θ in (-π, π], ``(K + 1, 3)``."""
+        return self._xyt  # type: ignore[attr-defined]
+
+    @property
+    def twists(self) -> np.ndarray:
+        """Reference body twists ``ζ_d = C u_d``, ``(K, 3)``."""
+        return self.u_d @ C.T
+
+    def window(self, k: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """Poses ``X_d[k .. k+N]`` ``(N+1, 3, 3)`` and inputs ``u_d[k .. k+N-1]`` ``(N, 2)``.
+
+        Indices past the end repeat the last pose / last input.
+        """
+        ip = np.minimum(np.arange(k, k + horizon + 1), self.steps)
+        iu = np.minimum(np.arange(k, k + horizon), self.steps - 1)
+        return self.poses[ip], self.u_d[iu]
+
+    def __len__(self) -> int:
+        return self.steps
+
+
+def from_inputs(
+    u_d: np.ndarray,
+    dt: float,
+    start: Any = (0.0, 0.0, 0.0),
+    name: str = "custom",
+    params: dict[str, Any] | None = None,
+) -> Reference:
+    """Integrate inputs on the group: ``X[k+1] = X[k] Exp(C u_d[k] dt)``.
+
+    Args:
+        u_d: Inputs ``(K, 2)`` (m/s, rad/s).
+        dt: Sample period (s), > 0.
+        start: Start pose, ``(x, y, θ)`` or 3x3.
+        name: Generator name stored on the reference.
+        params: Generator parameters stored on the reference.
+
+    Returns:
+        The :class:`Reference` of ``K`` steps.
+    """
+    dt = check_positive("dt", dt)
+    u = check_shape("u_d", u_d, (None, 2))
+    if u.shape[0] < 1:
+        raise ValidationError("u_d", "needs at least one step")
+    X0 = as_pose(start, "start")
+    steps = se2.exp(u @ C.T * dt)
+    poses = np.empty((u.shape[0] + 1, 3, 3))
+    poses[0] = X0
+    for k in range(u.shape[0]):
+        poses[k + 1] = poses[k] @ steps[k]
+    return Reference(poses, u, dt, name=name, params=dict(params or {}))
+
+
+def circle(
+    mu: float = 0.15,
+    omega: float = 0.2,
+    dt: float = 0.02,
+    steps: int = 1000,
+    start: Any = (0.0, 0.0, 0.0),
+) -> Reference:
+    """Circle of constant input ``(μ, ω)``; radius ``μ/ω`` (m), period ``2π/|ω|`` (s)."""
+    steps = check_positive("steps", steps, integer=True)
+    check_finite("mu", mu)
+    check_finite("omega", omega)
+    u = np.tile([float(mu), float(omega)], (steps, 1))
+    return from_inputs(
+        u, dt, start, name="circle", params={"mu": mu, "omega": omega, "dt": dt, "steps": steps}
+    )
+
+
+def _butterfly_curve(scale: float, period: float, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    a, b = 4.0 * np.pi / period, 2.0 * np.pi / period
+    dx, dy = scale * a * np.cos(a * t), scale * b * np.cos(b * t)
+    ddx, ddy = -scale * a * a * np.sin(a * t), -scale * b * b * np.sin(b * t)
+    return scale * np.sin(a * t), scale * np.sin(b * t), dx, dy, ddx, ddy
+
+
+def butterfly(
+    scale: float = 0.2,
+    dt: float = 0.02,
+    steps: int = 2500,
+    period: float = 50.0,
+    start: Any = None,
+) -> Reference:
+    """Figure-eight ("butterfly") ``x = s sin(4πt/T)``, ``y = s sin(2πt/T)`` (paper Fig. 3b).
+
+    Inputs from the curve's derivatives at ``t_k``: ``μ = |ṗ|``,
+    ``ω = (ẋ ÿ - ẏ ẍ) / |ṗ|²``; poses integrated from them on the group. (The official
+    code zeroes the first input and lags the feed-forward by one sample; we do not.)
+
+    Args:
+        scale: ``s`` (m): 0.2 for Turtlebot 3, 1.8 for Scout mini in the paper.
+        dt: Sample period (s).
+        steps: Number of steps; 2500 = one period at dt = 0.02.
+        period: ``T`` (s).
+        start: Start pose; default the curve's own start ``(0, 0, atan2(1, 2))`` so the
+            integrated poses follow the analytic curve. ``(0, 0, 0)`` gives the official
+            code's orientation (the same shape rotated about the origin).
+    """
+    scale = check_positive("scale", scale)
+    period = check_positive("period", period)
+    steps = check_positive("steps", steps, integer=True)
+    t = np.arange(steps) * check_positive("dt", dt)
+    _, _, dx, dy, ddx, ddy = _butterfly_curve(scale, period, t)
+    speed2 = dx * dx + dy * dy
+    u = np.stack([np.sqrt(speed2), (dx * ddy - dy * ddx) / speed2], -1)
+    if start is None:
+        start = (0.0, 0.0, float(np.arctan2(dy[0], dx[0])))
+    params = {"scale": scale, "dt": dt, "steps": steps, "period": period}
+    return from_inputs(u, dt, start, name="butterfly", params=params)
+
+
+def pose_regulation(goal: Any = (0.0, 0.0, 0.0), dt: float = 0.02, steps: int = 500) -> Reference:
+    """Stand still at ``goal``: every pose is the goal, every input zero."""
+    steps = check_positive("steps", steps, integer=True)
+    G = as_pose(goal, "goal")
+    poses = np.broadcast_to(G, (steps + 1, 3, 3))
+    return Reference(
+        poses, np.zeros((steps, 2)), check_positive("dt", dt), name="pose_regulation",
+        params={"goal": se2.to_xytheta(G).tolist(), "dt": dt, "steps": steps},
+    )

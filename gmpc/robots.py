@@ -1,0 +1,234 @@
+"""Wheeled robots: input limits (paper Table I), control rate, geometry, wheel mixing.
+
+A robot is a frozen :class:`Robot`. Its input is ``u = [μ, ω]`` (m/s, rad/s), its body
+twist ``ζ = C u = [μ, 0, ω]``. Wheel mixing maps ``u`` to wheel angular speeds (rad/s,
+positive = forward) and back:
+
+* differential drive (Turtlebot 3): wheels ``[left, right]``,
+  ``ω_{l,r} = (μ ∓ ω b/2) / r`` with track ``b`` and wheel radius ``r``;
+* skid steer (Scout mini): wheels ``[front_left, front_right, rear_left, rear_right]``,
+  each side turning at its side's speed with the effective track ``χ b`` (``χ =
+  track_scale`` >= 1 accounts for lateral slip of a skid-steered base; 1 = ideal).
+
+Dimensions:
+
+* Turtlebot 3 Burger (ROBOTIS e-manual): 138 x 178 x 192 mm, about 1 kg, wheel radius
+  0.033 m, track 0.160 m.
+* Scout mini (AgileX, published size 612 x 580 x 245 mm, about 20 kg): our choice for
+  the models is wheel radius 0.0875 m (175 mm tyres), wheel width 0.09 m, track 0.490 m
+  (outer width 0.580 m minus one wheel width), wheelbase 0.463 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from gmpc.errors import ValidationError, check_finite, check_positive, unknown_name
+
+__all__ = ["Robot", "TURTLEBOT3", "SCOUT_MINI", "ROBOTS", "get_robot", "unicycle"]
+
+Drive = Literal["differential", "skid_steer", "unicycle"]
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A wheeled mobile robot.
+
+    Attributes:
+        name: Registry name.
+        mu_min: Minimum linear velocity μ (m/s).
+        mu_max: Maximum linear velocity μ (m/s).
+        omega_min: Minimum angular velocity ω (rad/s).
+        omega_max: Maximum angular velocity ω (rad/s).
+        rate_hz: Control rate (Hz); ``dt = 1 / rate_hz``.
+        drive: ``"differential"``, ``"skid_steer"`` or ``"unicycle"`` (no wheels).
+        wheel_radius: Wheel radius r (m).
+        track: Lateral distance b between left and right wheel centres (m).
+        wheelbase: Distance between front and rear axles (m); 0 for two-wheel robots.
+        wheel_width: Tyre width (m).
+        mass: Total mass (kg).
+        size: Body bounding box (length, width, height) (m).
+        track_scale: Effective-track factor χ >= 1 of skid steering (1 = ideal).
+    """
+
+    name: str
+    mu_min: float
+    mu_max: float
+    omega_min: float
+    omega_max: float
+    rate_hz: float = 50.0
+    drive: Drive = "unicycle"
+    wheel_radius: float = 0.0
+    track: float = 0.0
+    wheelbase: float = 0.0
+    wheel_width: float = 0.0
+    mass: float = 0.0
+    size: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0))
+    track_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in ("mu_min", "mu_max", "omega_min", "omega_max"):
+            check_finite(f"Robot.{f}", getattr(self, f))
+        if self.mu_min > self.mu_max:
+            raise ValidationError("Robot.mu_min", f"{self.mu_min} > mu_max {self.mu_max}")
+        if self.omega_min > self.omega_max:
+            raise ValidationError(
+                "Robot.omega_min", f"{self.omega_min} > omega_max {self.omega_max}"
+            )
+        check_positive("Robot.rate_hz", self.rate_hz)
+        if self.drive not in ("differential", "skid_steer", "unicycle"):
+            raise unknown_name("Robot.drive", self.drive, ["differential", "skid_steer", "unicycle"])
+        if self.drive != "unicycle":
+            check_positive("Robot.wheel_radius", self.wheel_radius)
+            check_positive("Robot.track", self.track)
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input bound ``[μ_min, ω_min]``, shape ``(2,)``."""
+        return np.array([self.mu_min, self.omega_min])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input bound ``[μ_max, ω_max]``, shape ``(2,)``."""
+        return np.array([self.mu_max, self.omega_max])
+
+    def clip(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Saturate inputs to the limits.
+
+        Args:
+            u: Inputs ``(..., 2)`` (m/s, rad/s).
+
+        Returns:
+            ``(clipped (..., 2), saturated (...) bool)``.
+        """
+        u = np.asarray(u, dtype=float)
+        c = np.clip(u, self.u_min, self.u_max)
+        return c, np.any(c != u, axis=-1)
+
+    # ------------------------------------------------------------------ wheels
+    @property
+    def n_wheels(self) -> int:
+        """Number of driven wheels (0 for a bare unicycle)."""
+        return {"differential": 2, "skid_steer": 4, "unicycle": 0}[self.drive]
+
+    @property
+    def wheel_names(self) -> tuple[str, ...]:
+        """Wheel names in the order of :meth:`wheel_speeds`."""
+        if self.drive == "differential":
+            return ("left", "right")
+        if self.drive == "skid_steer":
+            return ("front_left", "front_right", "rear_left", "rear_right")
+        return ()
+
+    @property
+    def effective_track(self) -> float:
+        """Track used by the mixing (m): ``track`` times ``track_scale`` for skid steer."""
+        return self.track * (self.track_scale if self.drive == "skid_steer" else 1.0)
+
+    def _need_wheels(self) -> None:
+        if self.drive == "unicycle":
+            raise ValidationError("Robot.drive", f"{self.name!r} is a unicycle without wheels")
+
+    def wheel_speeds(self, u: np.ndarray) -> np.ndarray:
+        """Wheel angular speeds (rad/s) for inputs ``u`` ``(..., 2)``; ``(..., n_wheels)``."""
+        self._need_wheels()
+        u = np.asarray(u, dtype=float)
+        half = 0.5 * self.effective_track
+        left = (u[..., 0] - half * u[..., 1]) / self.wheel_radius
+        right = (u[..., 0] + half * u[..., 1]) / self.wheel_radius
+        if self.drive == "differential":
+            return np.stack([left, right], -1)
+        return np.stack([left, right, left, right], -1)
+
+    def twist_from_wheels(self, w: np.ndarray) -> np.ndarray:
+        """Inverse mixing: wheel speeds ``(..., n_wheels)`` (rad/s) to ``(μ, ω)``."""
+        self._need_wheels()
+        w = np.asarray(w, dtype=float)
+        if w.shape[-1] != self.n_wheels:
+            raise ValidationError("wheel speeds", f"expected (..., {self.n_wheels}), got {w.shape}")
+        if self.drive == "differential":
+            left, right = w[..., 0], w[..., 1]
+        else:
+            left, right = 0.5 * (w[..., 0] + w[..., 2]), 0.5 * (w[..., 1] + w[..., 3])
+        r = self.wheel_radius
+        return np.stack([0.5 * r * (left + right), r * (right - left) / self.effective_track], -1)
+
+    @property
+    def max_wheel_speed(self) -> float:
+        """Largest wheel speed (rad/s) any input within the limits can ask for."""
+        self._need_wheels()
+        corners = np.array(
+            [[m, o] for m in (self.mu_min, self.mu_max) for o in (self.omega_min, self.omega_max)]
+        )
+        return float(np.abs(self.wheel_speeds(corners)).max())
+
+
+TURTLEBOT3 = Robot(
+    name="turtlebot3",
+    mu_min=-0.22,
+    mu_max=0.22,
+    omega_min=-2.84,
+    omega_max=2.84,
+    rate_hz=50.0,
+    drive="differential",
+    wheel_radius=0.033,
+    track=0.160,
+    wheel_width=0.018,
+    mass=1.0,
+    size=(0.138, 0.178, 0.192),
+)
+
+SCOUT_MINI = Robot(
+    name="scout_mini",
+    mu_min=-3.0,
+    mu_max=3.0,
+    omega_min=-2.523,
+    omega_max=2.523,
+    rate_hz=50.0,
+    drive="skid_steer",
+    wheel_radius=0.0875,
+    track=0.490,
+    wheelbase=0.463,
+    wheel_width=0.09,
+    mass=20.0,
+    size=(0.612, 0.580, 0.245),
+)
+
+ROBOTS: dict[str, Robot] = {r.name: r for r in (TURTLEBOT3, SCOUT_MINI)}
+
+
+def get_robot(name: str | Robot) -> Robot:
+    """Look up a robot by name (``turtlebot3``, ``scout_mini``); a Robot passes through."""
+    if isinstance(name, Robot):
+        return name
+    if name not in ROBOTS:
+        raise unknown_name("robot", name, ROBOTS)
+    return ROBOTS[name]
+
+
+def unicycle(
+    mu_max: float,
+    omega_max: float,
+    mu_min: float | None = None,
+    omega_min: float | None = None,
+    rate_hz: float = 50.0,
+    name: str = "unicycle",
+) -> Robot:
+    """A generic wheel-less unicycle with the given limits (symmetric by default)."""
+    return Robot(
+        name=name,
+        mu_min=-mu_max if mu_min is None else mu_min,
+        mu_max=mu_max,
+        omega_min=-omega_max if omega_min is None else omega_min,
+        omega_max=omega_max,
+        rate_hz=rate_hz,
+    )
