@@ -3,18 +3,26 @@
 Data flow::
 
     reference (circle | butterfly | ...) -> Reference(poses X_d[k], twists ζ_d[k], dt)
-    spec (frozen dataclass)  -> problems.<formulation>.build(spec) -> symbolic OCP (CasADi SX)
-    symbolic OCP             -> backend.compile(ocp)  (built once, parameters per step)
-    controller = MPC(spec, reference)
+    Spec (frozen dataclass) -> problems.<formulation>.model(spec) -> symbolic StageModel (SX)
+    StageModel -> backends.compile_problem(spec)   (built once, parameters per step)
+    controller = MPC(spec, reference) | ErrorFeedback | DynamicFeedbackLinearization
     plant = KinematicPlant | MujocoPlant
     closed_loop(controller, plant, reference) -> RunRecord -> analysis tables and plots
 
 Subpackages: :mod:`gmpc.lie` (SO(2), SE(2)), :mod:`gmpc.robots`, :mod:`gmpc.references`,
-:mod:`gmpc.plants`.
+:mod:`gmpc.plants`, :mod:`gmpc.backends`, :mod:`gmpc.controllers`.
 """
 
 from gmpc import lie as lie
+from gmpc.controllers import MPC as MPC
+from gmpc.controllers import make_controller as make_controller
+from gmpc.loop import closed_loop as closed_loop
+from gmpc.plants import KinematicPlant as KinematicPlant
+from gmpc.record import RunRecord as RunRecord
+from gmpc.spec import Spec as Spec
+from gmpc.status import Status as Status
 
 __version__ = "0.1.0"
 
-__all__ = ["lie", "__version__"]
+__all__ = ["lie", "MPC", "Spec", "Status", "RunRecord", "KinematicPlant", "closed_loop",
+           "make_controller", "__version__"]

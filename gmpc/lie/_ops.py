@@ -15,6 +15,7 @@ Conventions for the two faces:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -105,13 +106,68 @@ class _CasadiOps:
         return ca.mtimes(a, b)
 
 
+class _ScalarOps:
+    """Unbatched numpy face: one tangent ``(3,)`` / one matrix ``(3, 3)``.
+
+    The same formulas evaluated on Python floats (``math``) and assembled into small
+    numpy arrays: about 10x faster than the batched face for a single pose, which is what
+    a controller step needs. Results are identical to the batched face.
+    """
+
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    atan2 = staticmethod(math.atan2)
+    fabs = staticmethod(abs)
+
+    @staticmethod
+    def where(cond: Any, a: Any, b: Any) -> Any:
+        return a if cond else b
+
+    @staticmethod
+    def vec(comps: Sequence[Any]) -> np.ndarray:
+        return np.array(comps, dtype=float)
+
+    @staticmethod
+    def mat(rows: Sequence[Sequence[Any]]) -> np.ndarray:
+        return np.array(rows, dtype=float)
+
+    @staticmethod
+    def tangent(xi: Any) -> tuple[Any, Any, Any]:
+        a, b, c = xi.tolist()
+        return a, b, c
+
+    @staticmethod
+    def entry(M: Any, i: int, j: int) -> Any:
+        return float(M[i, j])
+
+    @staticmethod
+    def matmul(a: Any, b: Any) -> Any:
+        return a @ b
+
+
 NUMPY = _NumpyOps()
 CASADI = _CasadiOps()
+SCALAR = _ScalarOps()
 
 
-def ops_for(*xs: Any) -> _NumpyOps | _CasadiOps:
-    """The namespace for these arguments: CasADi if any is symbolic/DM, else numpy."""
-    return CASADI if is_casadi(*xs) else NUMPY
+SE2_SINGLE = ((3,), (3, 3))
+SO2_SINGLE = ((), (2, 2), (3, 3))
+
+
+def ops_for(*xs: Any, single: tuple[tuple[int, ...], ...] = SE2_SINGLE
+            ) -> _NumpyOps | _CasadiOps | _ScalarOps:
+    """The namespace for these arguments.
+
+    CasADi if any is symbolic/DM; the scalar face if every argument has one of the
+    unbatched shapes ``single`` (SE(2): a tangent ``(3,)`` or a matrix ``(3, 3)``;
+    SO(2): an angle ``()`` or a matrix); else batched numpy.
+    """
+    if is_casadi(*xs):
+        return CASADI
+    for x in xs:
+        if np.shape(x) not in single:
+            return NUMPY
+    return SCALAR
 
 
 # --------------------------------------------------------------------------------------

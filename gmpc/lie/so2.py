@@ -11,26 +11,26 @@ from typing import Any
 
 import numpy as np
 
-from gmpc.lie._ops import ops_for
+from gmpc.lie._ops import SO2_SINGLE, ops_for
 
 __all__ = ["exp", "log", "hat", "vee", "wrap", "distance"]
 
 
 def hat(theta: Any) -> Any:
     """so(2) matrix ``[[0, -θ], [θ, 0]]``; shape ``(...) -> (..., 2, 2)``."""
-    o = ops_for(theta)
+    o = ops_for(theta, single=SO2_SINGLE)
     return o.mat([[0.0, -theta], [theta, 0.0]])
 
 
 def vee(W: Any) -> Any:
     """Inverse of :func:`hat`: ``W[1, 0]``; shape ``(..., 2, 2) -> (...)``."""
-    o = ops_for(W)
+    o = ops_for(W, single=SO2_SINGLE)
     return o.entry(W, 1, 0)
 
 
 def exp(theta: Any) -> Any:
     """Rotation matrix of angle ``theta`` (rad); ``(...) -> (..., 2, 2)``."""
-    o = ops_for(theta)
+    o = ops_for(theta, single=SO2_SINGLE)
     c, s = o.cos(theta), o.sin(theta)
     return o.mat([[c, -s], [s, c]])
 
@@ -40,7 +40,7 @@ def log(R: Any) -> Any:
 
     Only the first column is read, so a 3x3 homogeneous SE(2) matrix also works.
     """
-    o = ops_for(R)
+    o = ops_for(R, single=SO2_SINGLE)
     return o.atan2(o.entry(R, 1, 0), o.entry(R, 0, 0))
 
 
@@ -53,6 +53,6 @@ def wrap(theta: Any) -> Any:
 
 def distance(theta_a: Any, theta_b: Any) -> Any:
     """Riemannian distance ``|Log(R_a^T R_b)|`` on SO(2) between two angles (rad)."""
-    o = ops_for(theta_a, theta_b)
+    o = ops_for(theta_a, theta_b, single=SO2_SINGLE)
     d = theta_b - theta_a
     return o.fabs(o.atan2(o.sin(d), o.cos(d)))

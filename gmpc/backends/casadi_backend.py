@@ -1,0 +1,271 @@
+"""CasADi backend: multiple-shooting transcription of a StageModel, built once.
+
+Decision vector ``w = [x_0, u_0, x_1, u_1, ..., u_{N-1}, x_N]`` (stage-interleaved, as
+structure-exploiting solvers expect), constraints ``g = [x_0 - x_init,
+x_{k+1} - f(x_k, u_k, p_k)] = 0``, input bounds on ``u_k``, parameter vector
+``P = [x_init, p_0, ..., p_N]``. A convex model goes to ``casadi.qpsol`` (qpOASES, OSQP,
+DAQP, PIQP, ProxQP, HPIPM, QRQP, HiGHS) or any NLP solver; a nonconvex one to
+``casadi.nlpsol`` (IPOPT, SQP method with a QP subsolver, FATROP).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
+from gmpc.errors import NotConvexError, unknown_name
+from gmpc.status import Status, from_casadi
+from problems.base import StageModel
+
+__all__ = ["CasadiProblem", "default_options"]
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout (qpOASES prints a licence banner when it is created)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real fd (captured): nothing to do
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), fd)
+        try:
+            yield
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def default_options(solver: str, horizon: int, nx: int, nu: int) -> dict[str, Any]:
+    """Quiet, tight-tolerance defaults per plugin (user options are merged on top)."""
+    common: dict[str, Any] = {"print_time": False, "record_time": True}
+    qp_common = dict(common, error_on_fail=False)
+    table: dict[str, dict[str, Any]] = {
+        "qpoases": dict(qp_common, printLevel="none", sparse=False),
+        "osqp": dict(qp_common, warm_start_primal=True,
+                     osqp={"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                           "max_iter": 20000, "polishing": False}),
+        "daqp": dict(qp_common),
+        "piqp": dict(qp_common, piqp={"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}),
+        "proxqp": dict(qp_common, proxqp={"eps_abs": 1e-10, "max_iter": 10000,
+                                          "verbose": False}),
+        "hpipm": dict(qp_common, N=horizon, nx=[nx] * (horizon + 1), nu=[nu] * horizon + [0],
+                      ng=[nx] + [0] * horizon),
+        "highs": dict(qp_common, highs={"output_flag": False}),
+        "ipopt": dict(common, error_on_fail=False,
+                      ipopt={"print_level": 0, "sb": "yes", "tol": 1e-10,
+                             "acceptable_tol": 1e-8, "max_iter": 500}),
+        "sqpmethod": dict(common, error_on_fail=False, qpsol="qpoases",
+                          qpsol_options={"printLevel": "none", "print_time": False,
+                                         "error_on_fail": False, "sparse": False},
+                          print_header=False, print_iteration=False, print_status=False,
+                          tol_pr=1e-10, tol_du=1e-10, max_iter=100),
+        "fatrop": dict(common, error_on_fail=False, structure_detection="auto",
+                       equality=[True] * ((horizon + 1) * nx),
+                       expand=True, fatrop={"print_level": 0, "tol": 1e-10}),
+    }
+    if solver not in table:
+        raise unknown_name("solver", solver, table)
+    return table[solver]
+
+
+class CasadiProblem(CompiledProblem):
+    """A StageModel transcribed once into a CasADi qpsol/nlpsol with parameters.
+
+    Transcriptions:
+
+    * ``multiple`` shooting (default for NLP solvers and HPIPM): states and inputs are
+      decision variables, stage-interleaved, with the dynamics as equality constraints;
+    * ``condensed`` (default for the other QP solvers): states are eliminated by
+      rolling the dynamics forward from ``x_init``; the decision vector is the inputs
+      only and the constraints are their bounds. For affine dynamics this is the same QP,
+      smaller and dense.
+    """
+
+    backend = "casadi"
+
+    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
+                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
+                 options: dict[str, Any], *, convex: bool, name: str = "mpc",
+                 transcription: str | None = None) -> None:
+        t0 = time.perf_counter()
+        super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
+        if solver not in CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS:
+            raise unknown_name("solver", solver, CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS)
+        if not convex and solver in CASADI_QP_SOLVERS:
+            raise NotConvexError("solver", f"{solver!r} is a QP solver but {name!r} is an NLP; "
+                                           f"use one of {', '.join(CASADI_NLP_SOLVERS)}")
+        self.qp = solver in CASADI_QP_SOLVERS
+        if transcription is None:
+            transcription = "condensed" if self.qp and solver != "hpipm" else "multiple"
+        if transcription not in ("multiple", "condensed"):
+            raise unknown_name("transcription", transcription, ["multiple", "condensed"])
+        if transcription == "condensed" and solver in ("hpipm", "fatrop"):
+            raise NotConvexError("transcription", f"{solver!r} needs the multiple-shooting "
+                                                  "structure; use transcription 'multiple'")
+        self.transcription = transcription
+        N, nx, nu, npar = horizon, self.nx, self.nu, self.np
+        fns = model.functions()
+        F, RX, RU = fns["f"], fns["r_x"], fns["r_u"]
+        x_init = ca.SX.sym("x_init", nx)
+        ps = ca.SX.sym("p", npar, N + 1)
+        us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+        condensed = transcription == "condensed"
+        if condensed:
+            xs = [x_init]
+            for k in range(N):
+                xs.append(F(xs[k], us[k], ps[:, k]))
+        else:
+            xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
+        Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
+        J = 0
+        for k in range(N):
+            rx, ru = RX(xs[k], ps[:, k]), RU(us[k], ps[:, k])
+            J += ca.bilin(Qd, rx, rx) + ca.bilin(Rd, ru, ru)
+        rN = RX(xs[N], ps[:, N])
+        J += ca.bilin(Qfd, rN, rN)
+        P = ca.vertcat(x_init, ca.vec(ps))
+        if condensed:
+            w, g = ca.vertcat(*us), ca.SX(0, 1)
+            self._rollout = ca.Function("rollout", [x_init, w, ca.vec(ps)], [ca.horzcat(*xs)])
+            lbx, ubx = np.tile(self.u_min, N), np.tile(self.u_max, N)
+        else:
+            g_list = [xs[0] - x_init] + [xs[k + 1] - F(xs[k], us[k], ps[:, k]) for k in range(N)]
+            if solver == "hpipm":  # stage rows: [dynamics_0, x_0 constraint (ng_0), dynamics_1..]
+                g_list = [g_list[1], g_list[0]] + g_list[2:]
+            w = ca.vertcat(*[v for k in range(N) for v in (xs[k], us[k])], xs[N])
+            g = ca.vertcat(*g_list)
+            lb = np.full((N + 1, nx + nu), -np.inf)
+            ub = np.full((N + 1, nx + nu), np.inf)
+            lb[:N, nx:], ub[:N, nx:] = self.u_min, self.u_max
+            nw = N * (nx + nu) + nx
+            lbx, ubx = lb.ravel()[:nw], ub.ravel()[:nw]
+        prob = {"x": w, "p": P, "f": J, "g": g}
+        opts = _merge(default_options(solver, N, nx, nu), self.options)
+        with quiet_stdout():
+            self.S = (ca.qpsol if self.qp else ca.nlpsol)(name, solver, prob, opts)
+        self.nw, self.ng = w.numel(), g.numel()
+        # Zero-copy call path: numpy arrays bound once to the solver's buffers; per step
+        # only the parameter and initial-guess arrays are overwritten in place.
+        self._in = {"x0": np.zeros(self.nw), "p": np.zeros(P.numel()), "lbx": lbx.astype(float),
+                    "ubx": ubx.astype(float), "lbg": np.zeros(self.ng), "ubg": np.zeros(self.ng),
+                    "lam_x0": np.zeros(self.nw), "lam_g0": np.zeros(self.ng)}
+        self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
+        self._buf, self._eval = self.S.buffer()
+        for i, n in enumerate(self.S.name_in()):
+            self._buf.set_arg(i, memoryview(self._in[n]))
+        for i, n in enumerate(self.S.name_out()):
+            self._buf.set_res(i, memoryview(self._res[n]))
+        if condensed:
+            self._xs = np.zeros((N + 1) * nx)
+            self._rbuf, self._reval = self._rollout.buffer()
+            for i, arr in enumerate((self._in["p"][:nx], self._res["x"], self._in["p"][nx:])):
+                self._rbuf.set_arg(i, memoryview(arr))
+            self._rbuf.set_res(0, memoryview(self._xs))
+        self._mem = -1
+        self.build_time_s = time.perf_counter() - t0
+
+    def _find_memory(self) -> int:
+        """The memory slot the buffer evaluates in (where its stats live)."""
+        for mem in range(8):
+            try:
+                self.S.stats(mem)
+                return mem
+            except RuntimeError:
+                continue
+        raise RuntimeError("cannot find the solver statistics of the buffered call")
+
+    # ------------------------------------------------------------------ layout
+    def _pack(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self.transcription == "condensed":
+            return u.ravel()
+        N, nx, nu = self.horizon, self.nx, self.nu
+        w = np.empty((N + 1, nx + nu))
+        w[:, :nx] = x
+        w[:N, nx:] = u
+        return w.ravel()[: self.nw]
+
+    def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        N, nx, nu = self.horizon, self.nx, self.nu
+        if self.transcription == "condensed":
+            self._reval()
+            return self._xs.reshape(N + 1, nx).copy(), w.reshape(N, nu).copy()
+        full = np.concatenate([w, np.zeros(nu)]).reshape(N + 1, nx + nu)
+        return full[:, :nx].copy(), full[:N, nx:].copy()
+
+    def solve(self, x_init: np.ndarray, params: np.ndarray,
+              guess: SolveResult | None = None) -> SolveResult:
+        """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`."""
+        t0 = time.perf_counter()
+        inp, res = self._in, self._res
+        nx = self.nx
+        inp["p"][:nx] = x_init
+        inp["p"][nx:] = params.ravel()
+        if guess is not None:
+            inp["x0"][:] = self._pack(guess.x, guess.u)
+            if not self.qp and "lam_g" in guess.warm:
+                inp["lam_x0"][:] = guess.warm["lam_x"]
+                inp["lam_g0"][:] = guess.warm["lam_g"]
+        else:
+            inp["x0"][:] = 0.0
+            inp["lam_x0"][:] = 0.0
+            inp["lam_g0"][:] = 0.0
+        try:
+            if self._mem < 0:
+                with quiet_stdout():
+                    self._eval()
+                self._mem = self._find_memory()
+            else:
+                self._eval()
+            stats = self.S.stats(self._mem)
+            status = from_casadi(stats)
+        except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
+            n = self.horizon
+            return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
+                               np.full((n + 1, self.nx), np.nan), float("nan"),
+                               time.perf_counter() - t0, native_status=str(exc)[:200])
+        w = res["x"]
+        x, u = self._unpack(w)
+        if status.ok and not np.all(np.isfinite(w)):
+            status = Status.NUMERICAL_ERROR
+        warm = {}
+        if not self.qp:
+            block = self.nx + self.nu if self.transcription == "multiple" else self.nu
+            warm = {"lam_x": _shift_blocks(res["lam_x"], block),
+                    "lam_g": _shift_blocks(res["lam_g"], self.nx) if self.ng else np.zeros(0)}
+        return SolveResult(
+            status=status, u=u, x=x, cost=float(res["f"][0]),
+            wall_time_s=time.perf_counter() - t0,
+            solver_time_s=float(stats.get("t_wall_total", stats.get("t_wall_solver", np.nan))),
+            iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
+            native_status=str(stats.get("return_status", "")), warm=warm,
+        )
+
+
+def _shift_blocks(v: np.ndarray, block: int) -> np.ndarray:
+    """Shift a stage-blocked vector by one block, repeating the tail."""
+    out = np.empty_like(v)
+    if v.size <= block:
+        return v.copy()
+    out[:-block] = v[block:]
+    out[-block:] = v[-block:]
+    return out

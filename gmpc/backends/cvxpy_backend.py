@@ -1,0 +1,151 @@
+"""CVXPY backend: a DPP-parametrized QP derived from the symbolic StageModel, built once.
+
+The affine dynamics ``x⁺ = A(p) x + B(p) u + c(p)`` and affine residuals
+``r_x = E_x(p) x + e_x(p)``, ``r_u = E_u(p) u + e_u(p)`` are extracted from the CasADi
+expressions by Jacobians (one mapped CasADi function evaluates all stages at once). A
+piece that does not depend on the stage parameters becomes a constant; one that does
+becomes a ``cvxpy.Parameter`` refreshed every step. The cost is
+``Σ ||L_Q r_x||² + ||L_R r_u||² + ||L_Qf r_x,N||²`` with ``Lᵀ L`` the weights, which
+keeps the problem DPP, so CVXPY canonicalizes it once.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import casadi as ca
+import cvxpy as cp
+import numpy as np
+
+from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.registry import CVXPY_SOLVERS
+from gmpc.errors import NotConvexError, unknown_name
+from gmpc.status import Status, from_cvxpy
+from problems.base import StageModel
+
+__all__ = ["CvxpyProblem"]
+
+_SOLVER_NAMES = {"clarabel": "CLARABEL", "osqp": "OSQP", "scs": "SCS"}
+_DEFAULT_OPTS: dict[str, dict[str, Any]] = {
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000, "polish": True},
+    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
+}
+
+
+def _factor(W: np.ndarray) -> np.ndarray:
+    """``L`` with ``Lᵀ L = W`` for a PSD ``W`` (eigen-factor; zero rows dropped)."""
+    vals, vecs = np.linalg.eigh(W)
+    keep = vals > 1e-14 * max(1.0, vals.max())
+    return (np.sqrt(vals[keep])[:, None] * vecs[:, keep].T)
+
+
+class CvxpyProblem(CompiledProblem):
+    """A convex StageModel as a DPP CVXPY problem."""
+
+    backend = "cvxpy"
+
+    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
+                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
+                 options: dict[str, Any], *, convex: bool, name: str = "mpc") -> None:
+        t0 = time.perf_counter()
+        super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
+        if solver not in CVXPY_SOLVERS:
+            raise unknown_name("solver (backend 'cvxpy')", solver, CVXPY_SOLVERS)
+        why = None if convex else "it is registered as an NLP"
+        why = why or model.nonlinearity()
+        if why:
+            raise NotConvexError("backend", f"cvxpy accepts convex QPs only; formulation "
+                                            f"{name!r} is not one: {why}")
+        N, nx, nu = horizon, self.nx, self.nu
+        x, u, p = model.x, model.u, model.p
+        zx, zu = ca.DM.zeros(nx), ca.DM.zeros(nu)
+        pieces = {
+            "A": ca.jacobian(model.f, x),
+            "B": ca.jacobian(model.f, u),
+            "c": ca.substitute(ca.substitute(model.f, x, zx), u, zu),
+            "Ex": ca.jacobian(model.r_x, x),
+            "ex": ca.substitute(model.r_x, x, zx),
+            "Eu": ca.jacobian(model.r_u, u),
+            "eu": ca.substitute(model.r_u, u, zu),
+        }
+        names = list(pieces)
+        fn = ca.Function("affine", [p], [ca.densify(pieces[k]) for k in names])
+        self._varying = [k for k in names if ca.depends_on(pieces[k], p)]
+        self._eval = fn.map(N + 1)
+        const = {k: np.array(v) for k, v in zip(names, fn(np.zeros(self.np)))}
+        self._names = names
+
+        def stage_piece(key: str, k: int) -> Any:
+            shape = const[key].shape
+            if key not in self._varying:
+                return const[key] if shape[1] > 1 else const[key].ravel()
+            return cp.Parameter(shape if shape[1] > 1 else (shape[0],), name=f"{key}{k}")
+
+        self._params = {k: [stage_piece(k, i) for i in range(N + 1)] for k in names}
+        X = cp.Variable((N + 1, nx), name="x")
+        U = cp.Variable((N, nu), name="u")
+        self._x_init = cp.Parameter(nx, name="x_init")
+        LQ, LR, LQf = _factor(Q), _factor(R), _factor(Qf)
+        P = self._params
+        cons = [X[0] == self._x_init, U >= self.u_min[None, :], U <= self.u_max[None, :]]
+        cost = 0
+        for k in range(N):
+            cons.append(X[k + 1] == P["A"][k] @ X[k] + P["B"][k] @ U[k] + P["c"][k])
+            cost += cp.sum_squares(LQ @ (P["Ex"][k] @ X[k] + P["ex"][k]))
+            cost += cp.sum_squares(LR @ (P["Eu"][k] @ U[k] + P["eu"][k]))
+        cost += cp.sum_squares(LQf @ (P["Ex"][N] @ X[N] + P["ex"][N]))
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        if not self.prob.is_dpp():
+            raise NotConvexError("backend", f"formulation {name!r} is not DPP in CVXPY")
+        self.X, self.U = X, U
+        self._solver = _SOLVER_NAMES[solver]
+        self._opts = dict(_DEFAULT_OPTS[solver], **self.options)
+        # first compile now so per-step solves only refresh parameters
+        self._set(np.zeros(nx), np.zeros((N + 1, self.np)))
+        try:
+            self.prob.get_problem_data(self._solver)
+        except cp.error.SolverError:  # pragma: no cover - solver missing
+            pass
+        self.build_time_s = time.perf_counter() - t0
+
+    def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
+        self._x_init.value = np.asarray(x_init, float)
+        if not self._varying:
+            return
+        vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T))))
+        for key in self._varying:
+            arr = np.array(vals[key])  # (rows, cols * (N+1))
+            rows, cols = self._params[key][0].shape[0], arr.shape[1] // (self.horizon + 1)
+            for k, par in enumerate(self._params[key]):
+                block = arr[:, k * cols:(k + 1) * cols]
+                par.value = block if len(par.shape) == 2 else block.reshape(rows)
+
+    def solve(self, x_init: np.ndarray, params: np.ndarray,
+              guess: SolveResult | None = None) -> SolveResult:
+        """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`."""
+        t0 = time.perf_counter()
+        self._set(x_init, params)
+        if guess is not None:
+            self.X.value, self.U.value = guess.x, guess.u
+        try:
+            self.prob.solve(solver=self._solver, warm_start=guess is not None, **self._opts)
+            status = from_cvxpy(self.prob.status)
+        except cp.error.SolverError as exc:
+            n = self.horizon
+            return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
+                               np.full((n + 1, self.nx), np.nan), float("nan"),
+                               time.perf_counter() - t0, native_status=str(exc)[:200])
+        ok = self.U.value is not None
+        u = np.array(self.U.value) if ok else np.full((self.horizon, self.nu), np.nan)
+        x = np.array(self.X.value) if ok else np.full((self.horizon + 1, self.nx), np.nan)
+        stats = self.prob.solver_stats
+        return SolveResult(
+            status=status, u=u, x=x,
+            cost=float(self.prob.value) if ok else float("nan"),
+            wall_time_s=time.perf_counter() - t0,
+            solver_time_s=float(stats.solve_time) if stats and stats.solve_time else np.nan,
+            iterations=int(stats.num_iters) if stats and stats.num_iters is not None else -1,
+            native_status=str(self.prob.status),
+        )

@@ -1,0 +1,56 @@
+"""Which backends and solvers exist, which problem classes they accept, their defaults.
+
+Kept free of heavy imports so :mod:`gmpc.spec` can validate names cheaply.
+"""
+
+from __future__ import annotations
+
+from gmpc.errors import NotConvexError, unknown_name
+
+__all__ = [
+    "BACKENDS",
+    "CASADI_QP_SOLVERS",
+    "CASADI_NLP_SOLVERS",
+    "CVXPY_SOLVERS",
+    "solvers_for",
+    "default_solver",
+]
+
+#: CasADi conic (QP) plugins usable for a convex formulation.
+CASADI_QP_SOLVERS = ("qpoases", "osqp", "daqp", "piqp", "proxqp", "hpipm", "highs")
+#: CasADi NLP plugins (also usable on a QP).
+CASADI_NLP_SOLVERS = ("ipopt", "sqpmethod", "fatrop")
+#: CVXPY solvers (convex formulations only).
+CVXPY_SOLVERS = ("clarabel", "osqp", "scs")
+
+BACKENDS = ("casadi", "cvxpy")
+
+
+def solvers_for(backend: str, convex: bool, formulation: str = "") -> tuple[str, ...]:
+    """Solver names valid for ``backend`` on a convex (QP) or nonconvex (NLP) problem.
+
+    Raises:
+        UnknownNameError: Unknown backend.
+        NotConvexError: ``cvxpy`` with a nonconvex formulation.
+    """
+    if backend == "casadi":
+        return (CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS) if convex else CASADI_NLP_SOLVERS
+    if backend == "cvxpy":
+        if not convex:
+            raise NotConvexError(
+                "backend",
+                f"cvxpy accepts convex formulations only; {formulation or 'this formulation'!r} "
+                "has nonlinear dynamics (an NLP). Use backend 'casadi' with ipopt, sqpmethod "
+                "or fatrop.",
+            )
+        return CVXPY_SOLVERS
+    raise unknown_name("backend", backend, BACKENDS)
+
+
+def default_solver(backend: str, convex: bool) -> str:
+    """Default solver: daqp (CasADi QP, the fastest here), ipopt (CasADi NLP), clarabel (CVXPY)."""
+    if backend == "casadi":
+        return "daqp" if convex else "ipopt"
+    if backend == "cvxpy":
+        return "clarabel"
+    raise unknown_name("backend", backend, BACKENDS)

@@ -1,0 +1,185 @@
+"""Command line: ``gmpc run``, ``gmpc list``, ``gmpc demo``.
+
+User errors print one line (``gmpc: error: <field>: <what to fix>``) and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from gmpc.errors import GMPCError, ValidationError
+
+__all__ = ["main", "build_run", "available_solvers"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, status 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _floats(text: str, n: int, field: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise ValidationError(field, f"expected {n} comma-separated numbers, got {text!r}") from exc
+    if len(vals) != n:
+        raise ValidationError(field, f"expected {n} comma-separated numbers, got {text!r}")
+    return vals
+
+
+def available_solvers() -> dict[str, list[str]]:
+    """Solvers whose plugins load on this machine, per backend and problem class."""
+    import casadi as ca
+    import cvxpy as cp
+
+    from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, CVXPY_SOLVERS
+
+    installed = {s.lower() for s in cp.installed_solvers()}
+    return {
+        "casadi (QP)": [s for s in CASADI_QP_SOLVERS if ca.has_conic(s)],
+        "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS if ca.has_nlpsol(s)],
+        "cvxpy": [s for s in CVXPY_SOLVERS if s in installed],
+    }
+
+
+def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
+    """Controller, plant, reference and start pose from parsed ``gmpc run`` arguments."""
+    from gmpc import references
+    from gmpc.controllers import FEEDBACK, make_controller
+    from gmpc.robots import get_robot
+    from gmpc.spec import Spec
+
+    robot = get_robot(args.robot)
+    dt = args.dt if args.dt is not None else robot.dt
+    x0 = _floats(args.x0, 3, "--x0")
+    if args.reference == "circle":
+        steps = args.steps if args.steps is not None else 1000
+        ref = references.circle(args.mu, args.omega, dt, steps)
+    elif args.reference == "butterfly":
+        scale = args.scale if args.scale is not None else (1.8 if robot.name == "scout_mini" else 0.2)
+        steps = args.steps if args.steps is not None else int(round(50.0 / dt))
+        ref = references.butterfly(scale, dt, steps)
+    else:  # argparse restricts choices
+        raise ValidationError("--reference", f"unknown {args.reference!r}")
+    if args.formulation in FEEDBACK:
+        controller = make_controller(args.formulation, ref)
+        spec = None
+    else:
+        fields: dict[str, Any] = {"robot": robot.name, "dt": dt}
+        for name in ("scheme", "integrator", "horizon", "backend", "solver"):
+            if getattr(args, name) is not None:
+                fields[name] = getattr(args, name)
+        if args.preset:
+            spec = Spec.preset(args.preset, formulation=args.formulation, **fields)
+        else:
+            spec = Spec(formulation=args.formulation, **fields)
+        controller = make_controller(args.formulation, ref, spec, strict=args.strict)
+    if args.plant == "kinematic":
+        from gmpc.plants import KinematicPlant
+
+        plant = KinematicPlant(robot, dt=dt, start=x0)
+    else:
+        try:
+            from gmpc.plants.mujoco import MujocoPlant
+        except ImportError as exc:
+            raise ValidationError("--plant", f"mujoco plant unavailable: {exc}") from exc
+        plant = MujocoPlant(robot, ref)
+        plant.reset(x0)
+    return controller, plant, ref, {"spec": spec, "start": x0}
+
+
+def _run(args: argparse.Namespace) -> int:
+    from gmpc.loop import closed_loop
+
+    controller, plant, ref, info = build_run(args)
+    rec = closed_loop(controller, plant, ref, start=info["start"], progress=args.progress)
+    out = rec.save(args.out)
+    s = rec.summary()
+    print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
+          f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
+          f"e_R RMSE {s['e_R_rmse']:.3e} rad, solve median "
+          f"{s['solve_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
+    return 0
+
+
+def _list(_: argparse.Namespace) -> int:
+    import problems
+    from gmpc.controllers import FEEDBACK
+    from gmpc.references import __all__ as refs
+    from gmpc.robots import ROBOTS
+
+    print("formulations:")
+    for name in problems.names():
+        f = problems.get(name)
+        print(f"  {name:12s} schemes: {', '.join(f.schemes):28s} integrators: "
+              f"{', '.join(f.integrators):16s} {'QP' if f.convex else 'NLP'}")
+    print(f"feedback baselines: {', '.join(sorted(FEEDBACK))}")
+    print("backends and solvers that load here:")
+    for k, v in available_solvers().items():
+        print(f"  {k:13s} {', '.join(v)}")
+    print("robots:")
+    for r in ROBOTS.values():
+        print(f"  {r.name:12s} mu [{r.mu_min}, {r.mu_max}] m/s, omega [{r.omega_min}, "
+              f"{r.omega_max}] rad/s, {r.rate_hz:g} Hz, {r.drive}")
+    names = [n for n in refs if n in ("circle", "butterfly", "pose_regulation", "from_inputs")]
+    print(f"references: {', '.join(names)}")
+    return 0
+
+
+def _demo(_: argparse.Namespace) -> int:
+    from gmpc.demo import main as demo_main
+
+    demo_main()
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from gmpc.controllers import controller_names
+    from gmpc.robots import ROBOTS
+
+    p = _Parser(prog="gmpc", description="Geometric MPC for wheeled robots on SE(2).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="one closed loop; writes steps.csv and summary.json")
+    r.add_argument("--formulation", required=True, choices=controller_names())
+    r.add_argument("--scheme")
+    r.add_argument("--preset", choices=["official", "paper"])
+    r.add_argument("--integrator")
+    r.add_argument("--horizon", type=int)
+    r.add_argument("--robot", default="turtlebot3", choices=sorted(ROBOTS))
+    r.add_argument("--reference", default="circle", choices=["circle", "butterfly"])
+    r.add_argument("--mu", type=float, default=0.15, help="circle linear velocity (m/s)")
+    r.add_argument("--omega", type=float, default=0.2, help="circle angular velocity (rad/s)")
+    r.add_argument("--scale", type=float, help="butterfly scale (m)")
+    r.add_argument("--x0", default="0,0,0", help="start pose X,Y,THETA (m, m, rad)")
+    r.add_argument("--steps", type=int)
+    r.add_argument("--dt", type=float)
+    r.add_argument("--backend")
+    r.add_argument("--solver")
+    r.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"])
+    r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
+    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.add_argument("--out", required=True, help="output folder")
+    r.set_defaults(func=_run)
+    sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
+        func=_list)
+    sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``gmpc`` command; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except GMPCError as exc:
+        print(f"gmpc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+

@@ -1,0 +1,96 @@
+"""The closed loop: controller + plant + reference -> RunRecord."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gmpc.controllers.base import Controller
+from gmpc.errors import ValidationError, check_positive
+from gmpc.lie import se2
+from gmpc.plants import Plant
+from gmpc.record import RunRecord
+from gmpc.references import Reference
+
+__all__ = ["closed_loop"]
+
+
+def closed_loop(
+    controller: Controller,
+    plant: Plant,
+    reference: Reference,
+    steps: int | None = None,
+    start: Any = None,
+    progress: bool = False,
+    meta: dict[str, Any] | None = None,
+) -> RunRecord:
+    """Run ``controller`` on ``plant`` along ``reference``.
+
+    At each step ``k``: measure the pose, ask the controller for ``u``, apply it (the
+    plant saturates), record. The controller is reset first; the plant is reset to
+    ``start`` if given, else it starts where it is.
+
+    Args:
+        controller: Any :class:`~gmpc.controllers.Controller`.
+        plant: A :class:`~gmpc.plants.Plant`.
+        reference: The reference; its ``dt`` must equal the plant's.
+        steps: Steps to run (default the reference length; at most that).
+        start: Start pose ``(x, y, θ)`` or 3x3, or ``None`` to keep the plant's pose.
+        progress: Show a tqdm progress bar.
+        meta: Extra metadata stored on the record.
+
+    Returns:
+        The :class:`~gmpc.record.RunRecord`.
+    """
+    T = reference.steps if steps is None else check_positive("steps", steps, integer=True)
+    if T > reference.steps:
+        raise ValidationError("steps", f"{T} exceeds the reference length {reference.steps}; "
+                                       "use a longer reference or fewer steps")
+    if not np.isclose(plant.dt, reference.dt, rtol=1e-9, atol=0):
+        raise ValidationError("dt", f"plant dt {plant.dt} s != reference dt {reference.dt} s")
+    if start is not None:
+        plant.reset(start)
+    controller.reset()
+    pose = np.empty((T, 3))
+    u, u_cmd = np.empty((T, 2)), np.empty((T, 2))
+    status = np.empty(T, dtype=object)
+    fallback = np.empty(T, dtype=object)
+    saturated = np.zeros(T, dtype=bool)
+    solve_t, solver_t = np.empty(T), np.empty(T)
+    iters = np.empty(T, dtype=int)
+    start_pose = plant.pose.copy()
+    it = range(T)
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc=getattr(controller, "name", "run"), leave=False)
+    for k in it:
+        X = plant.pose
+        pose[k] = se2.to_xytheta(X)
+        cmd = controller(k, X)
+        info = controller.info
+        plant.step(cmd)
+        u_cmd[k], u[k], saturated[k] = cmd, plant.applied, plant.saturated
+        status[k], fallback[k] = info.status.value, info.fallback
+        solve_t[k], solver_t[k], iters[k] = info.wall_time_s, info.solver_time_s, info.iterations
+    describe = getattr(controller, "describe", None)
+    info_meta = describe() if callable(describe) else {"controller": controller.name}
+    record_meta = {
+        **info_meta,
+        "plant": type(plant).__name__,
+        "robot": plant.robot.name,
+        "reference": reference.name,
+        "reference_params": reference.params,
+        "dt": reference.dt,
+        "start": se2.to_xytheta(start_pose).tolist(),
+        "final_pose": se2.to_xytheta(plant.pose).tolist(),
+        "build_time_s": float(getattr(controller, "build_time_s", 0.0)),
+        **(meta or {}),
+    }
+    return RunRecord(
+        t=np.arange(T) * reference.dt, pose=pose, pose_ref=reference.xytheta[:T].copy(),
+        u=u, u_cmd=u_cmd, u_ref=reference.u_d[:T].copy(), status=status.astype(str),
+        fallback=fallback.astype(str), saturated=saturated, solve_time_s=solve_t,
+        solver_time_s=solver_t, iterations=iters, meta=record_meta,
+    )

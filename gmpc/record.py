@@ -1,0 +1,166 @@
+"""RunRecord: the tidy result of one closed loop, with save/reload and a summary."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis import metrics
+
+__all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
+
+#: Per-step columns of :meth:`RunRecord.to_frame` / ``steps.csv``.
+STEP_COLUMNS = (
+    "k", "t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega",
+    "mu_cmd", "omega_cmd", "mu_ref", "omega_ref", "e_p", "e_R", "status", "fallback",
+    "saturated", "solve_time_s", "solver_time_s", "iterations",
+)
+#: Keys of :meth:`RunRecord.summary`.
+SUMMARY_KEYS = (
+    "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
+    "solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "failures",
+    "fallbacks", "saturation_fraction", "build_time_s", "steps",
+)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+@dataclass
+class RunRecord:
+    """One closed-loop run, one entry per control step ``k = 0 .. T-1``.
+
+    Arrays (length T unless noted): ``t`` (s), ``pose`` ``(T, 3)`` measured ``(x, y, θ)``
+    before the control at ``t``, ``pose_ref`` ``(T, 3)``, ``u`` ``(T, 2)`` applied input
+    (after saturation), ``u_cmd`` ``(T, 2)`` controller output, ``u_ref`` ``(T, 2)``,
+    ``e_p`` (m), ``e_R`` (rad), ``status`` (str), ``fallback`` (str, ``""`` if none),
+    ``saturated`` (bool), ``solve_time_s`` controller wall time, ``solver_time_s``,
+    ``iterations``. ``meta`` holds controller, spec, plant, robot, reference, start, seed,
+    build time and the final pose.
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    pose_ref: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    u_ref: np.ndarray
+    status: np.ndarray
+    fallback: np.ndarray
+    saturated: np.ndarray
+    solve_time_s: np.ndarray
+    solver_time_s: np.ndarray
+    iterations: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps T."""
+        return len(self.t)
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return float(self.meta.get("dt", self.t[1] - self.t[0] if len(self.t) > 1 else 0.02))
+
+    @property
+    def e_p(self) -> np.ndarray:
+        """Position error (m) per step."""
+        return metrics.position_error(self.pose, self.pose_ref)
+
+    @property
+    def e_R(self) -> np.ndarray:
+        """Heading error ``|Log(R_dᵀ R)|`` (rad) per step."""
+        return metrics.heading_error(self.pose, self.pose_ref)
+
+    @property
+    def failures(self) -> int:
+        """Steps whose solve did not return a usable solution."""
+        return int(np.sum(self.fallback != ""))
+
+    def summary(self, ss_last: float = 2.0) -> dict[str, Any]:
+        """Run metrics (``ss`` = mean over the last ``ss_last`` seconds)."""
+        e_p, e_R, dt = self.e_p, self.e_R, self.dt
+        st = self.solve_time_s
+        return {
+            "e_p_rmse": float(metrics.rmse(e_p)),
+            "e_p_ss": float(metrics.steady_state(e_p, dt, ss_last)),
+            "e_p_max": float(metrics.max_error(e_p)),
+            "e_R_rmse": float(metrics.rmse(e_R)),
+            "e_R_ss": float(metrics.steady_state(e_R, dt, ss_last)),
+            "e_R_max": float(metrics.max_error(e_R)),
+            "solve_time_median_s": float(np.median(st)),
+            "solve_time_p95_s": float(np.percentile(st, 95)),
+            "solve_time_max_s": float(np.max(st)),
+            "failures": self.failures,
+            "fallbacks": {str(k): int(v) for k, v in
+                          zip(*np.unique(self.fallback[self.fallback != ""], return_counts=True))},
+            "saturation_fraction": float(np.mean(self.saturated)),
+            "build_time_s": float(self.meta.get("build_time_s", 0.0)),
+            "steps": self.steps,
+        }
+
+    def to_frame(self) -> pd.DataFrame:
+        """Tidy per-step DataFrame with :data:`STEP_COLUMNS`."""
+        return pd.DataFrame({
+            "k": np.arange(self.steps), "t": self.t,
+            "x": self.pose[:, 0], "y": self.pose[:, 1], "theta": self.pose[:, 2],
+            "x_ref": self.pose_ref[:, 0], "y_ref": self.pose_ref[:, 1],
+            "theta_ref": self.pose_ref[:, 2],
+            "mu": self.u[:, 0], "omega": self.u[:, 1],
+            "mu_cmd": self.u_cmd[:, 0], "omega_cmd": self.u_cmd[:, 1],
+            "mu_ref": self.u_ref[:, 0], "omega_ref": self.u_ref[:, 1],
+            "e_p": self.e_p, "e_R": self.e_R, "status": self.status,
+            "fallback": self.fallback, "saturated": self.saturated,
+            "solve_time_s": self.solve_time_s, "solver_time_s": self.solver_time_s,
+            "iterations": self.iterations,
+        })
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, out: str | Path) -> Path:
+        """Write ``steps.csv`` (17 significant digits), ``summary.json``, ``meta.json``.
+
+        Files are written atomically (temporary file, then rename).
+        """
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        _atomic_write(out / "steps.csv", self.to_frame().to_csv(index=False, float_format="%.17g"))
+        summary = dict(self.summary(), spec=self.meta.get("spec"),
+                       controller=self.meta.get("controller"))
+        _atomic_write(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
+        _atomic_write(out / "meta.json", json.dumps(self.meta, indent=2, default=str) + "\n")
+        return out
+
+    @classmethod
+    def load(cls, path: str | Path) -> RunRecord:
+        """Reload a run saved by :meth:`save` (arrays bit-identical)."""
+        path = Path(path)
+        df = pd.read_csv(path / "steps.csv", keep_default_na=False,
+                         dtype={"status": str, "fallback": str})
+        meta = json.loads((path / "meta.json").read_text())
+
+        def cols(*names: str) -> np.ndarray:
+            return df[list(names)].to_numpy(dtype=float)
+
+        return cls(
+            t=df["t"].to_numpy(float), pose=cols("x", "y", "theta"),
+            pose_ref=cols("x_ref", "y_ref", "theta_ref"), u=cols("mu", "omega"),
+            u_cmd=cols("mu_cmd", "omega_cmd"), u_ref=cols("mu_ref", "omega_ref"),
+            status=df["status"].to_numpy(object).astype(str),
+            fallback=df["fallback"].to_numpy(object).astype(str),
+            saturated=df["saturated"].to_numpy(bool),
+            solve_time_s=df["solve_time_s"].to_numpy(float),
+            solver_time_s=df["solver_time_s"].to_numpy(float),
+            iterations=df["iterations"].to_numpy(int), meta=meta,
+        )

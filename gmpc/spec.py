@@ -1,0 +1,268 @@
+"""The controller spec: a frozen, self-validating, TOML/dict round-trippable dataclass.
+
+A :class:`Spec` names everything that defines an MPC controller: formulation and scheme,
+integrator, horizon, weights, bounds, backend and solver. It is data: an ablation is
+``dataclasses.replace(spec, scheme="naive")``. Fields left ``None`` take the formulation's
+or robot's default; :meth:`Spec.resolved` returns the concrete spec a controller uses.
+
+Example:
+    >>> spec = Spec(formulation="gmpc", scheme="improved")
+    >>> spec.resolved().solver
+    'daqp'
+    >>> Spec.from_toml(spec.to_toml()) == spec
+    True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import problems
+from gmpc.backends.registry import default_solver, solvers_for
+from gmpc.errors import ValidationError, check_finite, check_positive, unknown_name
+from gmpc.robots import get_robot
+
+__all__ = ["Spec", "PRESETS"]
+
+Weight = tuple[float, ...] | tuple[tuple[float, ...], ...]
+
+
+def _as_weight(name: str, value: Any, n: int) -> np.ndarray:
+    """A weight given as a length-n diagonal or an n x n matrix, checked PSD."""
+    W = check_finite(name, value)
+    if W.shape == (n,):
+        W = np.diag(W)
+    if W.shape != (n, n):
+        raise ValidationError(name, f"expected {n} diagonal entries or a {n}x{n} matrix, "
+                                    f"got shape {W.shape}")
+    if not np.allclose(W, W.T, atol=1e-12):
+        raise ValidationError(name, "must be symmetric")
+    if np.linalg.eigvalsh(W).min() < -1e-9 * max(1.0, np.abs(W).max()):
+        raise ValidationError(name, "must be positive semidefinite")
+    return W
+
+
+def _tuple(value: Any) -> Any:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        return tuple(float(v) for v in arr)
+    return tuple(tuple(float(v) for v in row) for row in arr)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Everything that defines an MPC controller.
+
+    Attributes:
+        formulation: Registered formulation (``gmpc``, ``nmpc_euler``, ``nmpc_lie``).
+        scheme: Formulation variant: GMPC linearization ``improved`` | ``naive`` |
+            ``naive-code``; Euler NMPC angle error ``raw`` | ``wrapped`` | ``1-cos``;
+            ``exact`` for ``nmpc_lie``. ``None`` = the formulation's first.
+        integrator: ``euler`` (paper), ``zoh`` (exact), ``rk4``; ``None`` = default.
+        horizon: Prediction horizon N (steps), >= 1; paper T = 10.
+        dt: Step (s), > 0.
+        Q: State weight, 3 diagonal entries or 3x3 PSD; ``None`` = formulation default.
+        R: Input weight, 2 diagonal entries or 2x2 PSD; ``None`` = formulation default.
+        Qf: Terminal weight; ``None`` = ``100 Q`` (official code).
+        scale_by_dt: Use ``Q dt``, ``R dt`` as stage weights (paper Remark 1); the
+            official code does not.
+        robot: Robot whose limits are the default bounds.
+        u_min: Lower input bound ``(μ, ω)`` (m/s, rad/s); ``None`` = the robot's.
+        u_max: Upper input bound; ``None`` = the robot's.
+        backend: ``casadi`` or ``cvxpy``.
+        solver: Solver name for the backend; ``None`` = the default for the backend and
+            the problem class (daqp for a CasADi QP, ipopt for an NLP, clarabel for CVXPY).
+        solver_options: Options passed to the solver plugin.
+        warm_start: Warm-start each solve from the shifted previous solution.
+        transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
+            eliminated); ``None`` = condensed for QP solvers except HPIPM, else multiple.
+    """
+
+    formulation: str = "gmpc"
+    scheme: str | None = None
+    integrator: str | None = None
+    horizon: int = 10
+    dt: float = 0.02
+    Q: Weight | None = None
+    R: Weight | None = None
+    Qf: Weight | None = None
+    scale_by_dt: bool = False
+    robot: str = "turtlebot3"
+    u_min: tuple[float, float] | None = None
+    u_max: tuple[float, float] | None = None
+    backend: str = "casadi"
+    solver: str | None = None
+    solver_options: dict[str, Any] = field(default_factory=dict)
+    warm_start: bool = True
+    transcription: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("Q", "R", "Qf", "u_min", "u_max"):
+            object.__setattr__(self, name, _tuple(getattr(self, name)))
+        object.__setattr__(self, "solver_options", dict(self.solver_options))
+        form = problems.get(self.formulation)
+        if self.scheme is not None and self.scheme not in form.schemes:
+            raise unknown_name(f"scheme (formulation {self.formulation!r})", self.scheme,
+                               form.schemes)
+        if self.integrator is not None and self.integrator not in form.integrators:
+            raise unknown_name(f"integrator (formulation {self.formulation!r})",
+                               self.integrator, form.integrators)
+        check_positive("horizon", self.horizon, integer=True)
+        check_positive("dt", self.dt)
+        robot = get_robot(self.robot)
+        _as_weight("Q", self.Q if self.Q is not None else form.default_Q, 3)
+        _as_weight("R", self.R if self.R is not None else form.default_R, 2)
+        if self.Qf is not None:
+            _as_weight("Qf", self.Qf, 3)
+        lo = check_finite("u_min", self.u_min if self.u_min is not None else robot.u_min)
+        hi = check_finite("u_max", self.u_max if self.u_max is not None else robot.u_max)
+        if lo.shape != (2,) or hi.shape != (2,):
+            raise ValidationError("u_min/u_max", "expected 2 entries (mu, omega)")
+        if np.any(lo > hi):
+            raise ValidationError("u_min", f"u_min {lo.tolist()} exceeds u_max {hi.tolist()}")
+        valid = solvers_for(self.backend, form.convex, form.name)
+        if self.solver is not None and self.solver not in valid:
+            raise unknown_name(f"solver (backend {self.backend!r}, formulation "
+                               f"{self.formulation!r})", self.solver, valid)
+        if self.transcription not in (None, "multiple", "condensed"):
+            raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
+        for flag in ("scale_by_dt", "warm_start"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
+
+    # ------------------------------------------------------------------ resolution
+    def resolved(self) -> Spec:
+        """A copy with every ``None`` field replaced by its default."""
+        form = problems.get(self.formulation)
+        robot = get_robot(self.robot)
+        Q = self.Q if self.Q is not None else form.default_Q
+        return dataclasses.replace(
+            self,
+            scheme=self.scheme or form.schemes[0],
+            integrator=self.integrator or form.integrators[0],
+            Q=Q,
+            R=self.R if self.R is not None else form.default_R,
+            Qf=self.Qf if self.Qf is not None else _tuple(100.0 * _as_weight("Q", Q, 3)),
+            u_min=self.u_min if self.u_min is not None else _tuple(robot.u_min),
+            u_max=self.u_max if self.u_max is not None else _tuple(robot.u_max),
+            solver=self.solver or default_solver(self.backend, form.convex),
+        )
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stage ``Q_k``, ``R_k`` (scaled by dt if ``scale_by_dt``) and terminal ``Q_f``."""
+        r = self.resolved()
+        s = r.dt if r.scale_by_dt else 1.0
+        return (s * _as_weight("Q", r.Q, 3), s * _as_weight("R", r.R, 2),
+                _as_weight("Qf", r.Qf, 3))
+
+    @property
+    def is_convex(self) -> bool:
+        """Whether the formulation is a convex QP."""
+        return problems.get(self.formulation).convex
+
+    # ------------------------------------------------------------------ presets
+    @classmethod
+    def preset(cls, name: str, formulation: str = "gmpc", **overrides: Any) -> Spec:
+        """A named preset for a formulation, with overrides.
+
+        Presets: ``official`` (the official code: official weights, terminal ``100 Q``, no
+        dt scaling, Euler, N = 10, qpOASES for GMPC / IPOPT for NMPC), ``paper`` (as
+        official but stage weights scaled by dt, paper Remark 1).
+        """
+        if name not in PRESETS:
+            raise unknown_name("preset", name, PRESETS)
+        base = dict(PRESETS[name].get(formulation, PRESETS[name]["*"]))
+        base.update(formulation=formulation)
+        base.update(overrides)
+        return cls.from_dict(base)
+
+    # ------------------------------------------------------------------ dict / TOML
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data dict (lists for tuples); ``None`` fields are omitted."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            if isinstance(v, tuple):
+                v = [list(r) if isinstance(r, tuple) else r for r in v]
+            out[f.name] = v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Spec:
+        """Build from a dict; an unknown key is an error naming the nearest valid key."""
+        valid = [f.name for f in dataclasses.fields(cls)]
+        for key in data:
+            if key not in valid:
+                close = difflib.get_close_matches(key, valid, n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise ValidationError(key, f"unknown spec key; valid: {', '.join(valid)}.{hint}")
+        return cls(**data)
+
+    def to_toml(self) -> str:
+        """TOML text of :meth:`to_dict` (solver options as a ``[solver_options]`` table)."""
+        d = self.to_dict()
+        opts = d.pop("solver_options", {})
+        lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
+        if opts:
+            lines += ["", "[solver_options]"] + [f'"{k}" = {_toml_value(v)}'
+                                                 for k, v in opts.items()]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml(cls, text_or_path: str | Path) -> Spec:
+        """Parse TOML text or a ``.toml`` file path."""
+        text = str(text_or_path)
+        if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
+            text = Path(text_or_path).read_text()
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValidationError("toml", f"cannot parse: {exc}") from exc
+        return cls.from_dict(data)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f'"{k}" = {_toml_value(x)}' for k, x in v.items()) + "}"
+    raise ValidationError("toml", f"cannot write value {v!r}")
+
+
+#: Named presets: preset -> formulation (or "*") -> spec fields.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "official": {
+        "gmpc": dict(scheme="improved", integrator="euler", horizon=10, dt=0.02,
+                     Q=(20000.0, 20000.0, 2000.0), R=(0.3, 0.3), scale_by_dt=False,
+                     solver="qpoases"),
+        "nmpc_euler": dict(scheme="raw", integrator="euler", horizon=10, dt=0.02,
+                           Q=(200.0, 200.0, 0.0), R=(0.8, 0.8), scale_by_dt=False,
+                           solver="ipopt"),
+        "*": dict(horizon=10, dt=0.02, Q=(20000.0, 20000.0, 2000.0), R=(0.3, 0.3),
+                  scale_by_dt=False),
+    },
+    "paper": {
+        "gmpc": dict(scheme="improved", integrator="euler", horizon=10, dt=0.02,
+                     Q=(20000.0, 20000.0, 2000.0), R=(0.3, 0.3), scale_by_dt=True),
+        "nmpc_euler": dict(scheme="raw", integrator="euler", horizon=10, dt=0.02,
+                           Q=(200.0, 200.0, 0.0), R=(0.8, 0.8), scale_by_dt=True),
+        "*": dict(horizon=10, dt=0.02, scale_by_dt=True),
+    },
+}

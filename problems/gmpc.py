@@ -1,0 +1,85 @@
+"""GMPC: the convex error-state MPC of the paper (section III-B), three linearizations.
+
+State ``ψ = Log(X_d⁻¹ X)``, stage parameters ``p = [ζ_d (3), u_d (2)]``, continuous
+linearized error dynamics ``ψ̇ = A ψ + B u + c`` with ``B = C``, ``c = -ζ_d`` and, by scheme:
+
+* ``improved`` (paper eqs. 17-18): ``A = adm(ζ_d) = -ad(ζ_d)``
+  ``= [[0, ω_d, -v_yd], [-ω_d, 0, v_xd], [0, 0, 0]]``;
+* ``naive`` (paper eq. 16): drops ``ψ^ζ^`` and keeps ``-ζ_d^ψ^``, which is not in se(2).
+  Its orthogonal (Frobenius) projection onto se(2) keeps the translation column
+  ``ω_d J ρ`` and the skew part of the rotation block ``-ω_d φ I`` (which is zero), so
+  ``A = [[0, ω_d, 0], [-ω_d, 0, 0], [0, 0, 0]]``: the heading error no longer drives
+  the position error;
+* ``naive-code`` (the official code): ``A = -hat(ζ_d) = [[0, ω_d, -v_xd], [-ω_d, 0, -v_yd],
+  [0, 0, 0]]``.
+
+Residuals ``r_x = ψ`` and ``r_u = u - u_d``: cost ``ψᵀQψ + (u - u_d)ᵀR(u - u_d)``, terminal
+``ψᵀQ_fψ``. Discretized by :func:`problems.base.integrate` (``euler`` as in the paper,
+``rk4``, or exact ``zoh``, which equals ``Ad(Exp(-ζ_d dt)) ψ + dt Jr(ζ_d dt)(C u - ζ_d)``
+for the improved scheme).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from gmpc.lie import _ops, se2
+from gmpc.references import C
+from problems.base import Formulation, StageModel, integrate, register
+
+if TYPE_CHECKING:
+    from gmpc.references import Reference
+    from gmpc.spec import Spec
+
+__all__ = ["GMPC", "a_matrix"]
+
+
+def a_matrix(zeta_d: ca.SX, scheme: str) -> ca.SX:
+    """Continuous-time ``A(ζ_d)`` of a linearization scheme (CasADi or numpy 3-vector)."""
+    if scheme == "improved":
+        return se2.adm(zeta_d)
+    if scheme == "naive":
+        w = zeta_d[2] if isinstance(zeta_d, (ca.SX, ca.MX, ca.DM)) else zeta_d[..., 2]
+        return se2.adm(_ops.ops_for(zeta_d).vec([0.0 * w, 0.0 * w, w]))
+    if scheme == "naive-code":
+        return -se2.hat(zeta_d)
+    raise ValueError(scheme)
+
+
+@register
+class GMPC(Formulation):
+    """Geometric MPC: linearized error dynamics in se(2), a convex QP."""
+
+    name = "gmpc"
+    schemes = ("improved", "naive", "naive-code")
+    integrators = ("euler", "zoh", "rk4")
+    convex = True
+    default_Q = (20000.0, 20000.0, 2000.0)
+    default_R = (0.3, 0.3)
+    summary = "convex error-state MPC on se(2) (paper eqs. 16-18)"
+
+    def model(self, spec: Spec) -> StageModel:  # noqa: D102
+        psi, u, p = ca.SX.sym("psi", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
+        zeta_d, u_d = p[:3], p[3:]
+        A = a_matrix(zeta_d, spec.scheme)
+        Cm = ca.DM(C)
+
+        def rhs(x, uu, _p):
+            return ca.mtimes(A, x) + ca.mtimes(Cm, uu) - zeta_d
+
+        f = integrate(rhs, psi, u, p, spec.dt, spec.integrator)
+        return StageModel(
+            x=psi, u=u, p=p, f=f, r_x=psi, r_u=u - u_d,
+            state_names=("psi_x", "psi_y", "psi_theta"),
+            param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
+        )
+
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:  # noqa: D102
+        return se2.log(se2.inverse(ref_pose) @ pose)
+
+    def reference_params(self, reference: Reference) -> np.ndarray:  # noqa: D102
+        u = np.vstack([reference.u_d, reference.u_d[-1:]])
+        return np.hstack([u @ C.T, u])

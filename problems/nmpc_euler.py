@@ -1,0 +1,88 @@
+"""Euler-angle NMPC baseline (the paper's NMPC, after its ref. [10160857]), an NLP.
+
+State ``q = (x, y, θ)`` with ``θ`` the measured heading wrapped to (-π, π]; unicycle
+``q̇ = [μ cos θ, μ sin θ, ω]`` discretized by ``euler`` (default, as the baseline),
+``rk4`` or exact ``zoh`` (circular arcs). Stage parameters ``p = [x_d, y_d, θ_d, μ_d, ω_d]``
+with ``θ_d`` wrapped. Residual ``r_x = [x - x_d, y - y_d, e_θ]`` with the angle error by
+scheme:
+
+* ``raw`` (default, the official baseline): ``θ - θ_d``, a difference of wrapped angles —
+  it jumps by 2π when either crosses ±π, the singularity the paper criticises;
+* ``wrapped``: ``atan2(sin(θ - θ_d), cos(θ - θ_d))``, continuous except at ±π error;
+* ``1-cos``: ``2 sin((θ - θ_d)/2)``, so the cost term is ``2(1 - cos(θ - θ_d))``, smooth.
+
+``r_u = u - u_d``. The official weights put zero weight on heading (``Q = diag(200, 200, 0)``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from gmpc.lie import se2
+from problems.base import Formulation, StageModel, integrate, register
+
+if TYPE_CHECKING:
+    from gmpc.references import Reference
+    from gmpc.spec import Spec
+
+__all__ = ["EulerNMPC"]
+
+
+def _unicycle(q, u, _p):
+    return ca.vertcat(u[0] * ca.cos(q[2]), u[0] * ca.sin(q[2]), u[1])
+
+
+def _exact_arc(q, u, dt):
+    local = se2.exp(ca.vertcat(u[0] * dt, 0.0, u[1] * dt))[:2, 2]
+    c, s = ca.cos(q[2]), ca.sin(q[2])
+    return ca.vertcat(
+        q[0] + c * local[0] - s * local[1], q[1] + s * local[0] + c * local[1], q[2] + u[1] * dt
+    )
+
+
+@register
+class EulerNMPC(Formulation):
+    """Nonlinear MPC in Euler-angle coordinates."""
+
+    name = "nmpc_euler"
+    schemes = ("raw", "wrapped", "1-cos")
+    integrators = ("euler", "rk4", "zoh")
+    convex = False
+    default_Q = (200.0, 200.0, 0.0)
+    default_R = (0.8, 0.8)
+    summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
+
+    def model(self, spec: Spec) -> StageModel:  # noqa: D102
+        q, u, p = ca.SX.sym("q", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
+        if spec.integrator == "zoh":
+            f = _exact_arc(q, u, spec.dt)
+        else:
+            f = integrate(_unicycle, q, u, p, spec.dt, spec.integrator)
+        d = q[2] - p[2]
+        e_th = {
+            "raw": d,
+            "wrapped": ca.atan2(ca.sin(d), ca.cos(d)),
+            "1-cos": 2.0 * ca.sin(0.5 * d),
+        }[spec.scheme]
+        r_x = ca.vertcat(q[0] - p[0], q[1] - p[1], e_th)
+        return StageModel(
+            x=q, u=u, p=p, f=f, r_x=r_x, r_u=u - p[3:],
+            state_names=("x", "y", "theta"),
+            param_names=("x_d", "y_d", "theta_d", "mu_d", "omega_d"),
+        )
+
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:  # noqa: D102
+        return se2.to_xytheta(pose)
+
+    def reference_params(self, reference: Reference) -> np.ndarray:  # noqa: D102
+        u = np.vstack([reference.u_d, reference.u_d[-1:]])
+        return np.hstack([reference.xytheta, u])
+
+    def initial_guess(self, x_init: np.ndarray, params: np.ndarray) -> np.ndarray:  # noqa: D102
+        guess = params[:, :3].copy()
+        th = np.unwrap(guess[:, 2])
+        guess[:, 2] = th + 2 * np.pi * np.round((x_init[2] - th[0]) / (2 * np.pi))
+        return guess

@@ -1,0 +1,42 @@
+"""Lie-group NMPC: the exact discrete error dynamics on SE(2), an NLP.
+
+``Ψ_{k+1} = Exp(-ζ_d,k dt) Ψ_k Exp(C u_k dt)`` written on ``ψ_k = Log(Ψ_k)``:
+``ψ_{k+1} = Log(Exp(-ζ_d dt) Exp(ψ_k) Exp(C u_k dt))``; same cost and parameters as
+:mod:`problems.gmpc`. At ``(ψ = 0, u = u_d)`` its Jacobians are ``Ad(Exp(-ζ_d dt)) =
+I + adm(ζ_d) dt + O(dt²)`` and ``C dt + O(dt²)``: the improved GMPC linearization.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from gmpc.lie import se2
+from gmpc.references import C
+from problems.base import StageModel, register
+from problems.gmpc import GMPC
+
+__all__ = ["LieNMPC"]
+
+
+@register
+class LieNMPC(GMPC):
+    """Nonlinear MPC on the exact SE(2) error dynamics."""
+
+    name = "nmpc_lie"
+    schemes = ("exact",)
+    integrators = ("zoh",)
+    convex = False
+    summary = "NLP on the exact SE(2) error dynamics Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))"
+
+    def model(self, spec):  # noqa: D102
+        psi, u, p = ca.SX.sym("psi", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
+        zeta_d, u_d = p[:3], p[3:]
+        step = ca.mtimes(
+            ca.mtimes(se2.exp(-zeta_d * spec.dt), se2.exp(psi)),
+            se2.exp(ca.mtimes(ca.DM(C), u) * spec.dt),
+        )
+        return StageModel(
+            x=psi, u=u, p=p, f=se2.log(step), r_x=psi, r_u=u - u_d,
+            state_names=("psi_x", "psi_y", "psi_theta"),
+            param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
+        )
