@@ -25,28 +25,39 @@ Scout mini (``drive="skid_steer"``):
     independent suspension; chassis box 0.612 x 0.38 x 0.13 m, 0.115 m above the floor.
     Masses: wheels 0.8 kg and struts 0.05 kg each, chassis 16.6 kg (total 20 kg).
 
-Actuators (one per wheel, a velocity servo with a command lag). The command ``w_cmd``
-(rad/s, ``ctrlrange = ±robot.max_wheel_speed``, the largest wheel speed an input inside
-Table I's limits asks for) passes a first-order lag of ``command_lag`` (MuJoCo
-``dyntype="filterexact"``; 20 ms Turtlebot, 50 ms Scout) that stands in for the motor
-drivers' speed loop and bounds the start-up acceleration, so that a step in ``(μ, ω)``
-neither flips the light Turtlebot nor tips the Scout. The filtered command ``a`` drives
-the torque ``τ = kv (a - w)``. ``kv = I_eff / servo_time_constant`` with ``I_eff`` the wheel
-inertia plus the robot's mass reflected through the wheel (``m r² / n_wheels``): 2 ms for
-the Turtlebot (kv = 0.28 N m s/rad) and 0.5 ms for the Scout (kv = 82.7 N m s/rad), whose
-tyres slide while turning and load the servo with about ``μ N r`` = 4 N m, which a soft
-servo would turn into a large speed error. No torque limit: the traction limit ``μ N r``
-binds long before the motors' (Dynamixel XL430 1.5 N m vs 0.1 N m for the Turtlebot), and
-a clamped MuJoCo actuator force loses its implicit damping and chatters.
-The integrator is ``implicitfast``, which treats the servo damping ``kv`` implicitly, so
-such stiff servos are stable at a 2 ms step.
+Actuators: one MuJoCo ``<intvelocity>`` (integrated-velocity servo) per wheel, named like
+the wheel. Its control is the wheel speed ``w_cmd`` (rad/s) with ``ctrlrange =
+±robot.max_wheel_speed``, the largest wheel speed an input inside Table I's limits asks
+for. MuJoCo integrates the command into a target angle ``q*`` and applies
+``τ = kp (q* - q) - kv q̇``:
+
+* zero steady-state speed error however hard the tyres scrub, as a motor driver's PI
+  speed loop gives;
+* ``kp = I_eff ω_n²``, ``kv = 2 ζ I_eff ω_n`` (:func:`servo_gains`), ``ζ = 1``, with
+  ``I_eff`` the wheel's inertia plus the robot's mass reflected through it
+  (``m r² / n_wheels``), ``ω_n`` = 20 rad/s (Turtlebot) and 60 rad/s (Scout): a speed step
+  is followed smoothly with a lag of about ``2 ζ / ω_n`` (0.1 s / 0.033 s);
+* the Turtlebot's bandwidth is limited by its pitch mode: the light, top-heavy robot with
+  one rear caster rocks forward when it brakes, and at ``ω_n`` >= 25 rad/s the servo
+  excites the rocking (speed overshoot, closed loops that chatter);
+* the Scout's hub motors must be stiffer: the paper's GMPC weights tolerate little delay
+  with the Scout's large input limits (a 2-step input delay on the kinematic plant
+  already makes that loop oscillate);
+* not a plain ``<velocity>`` servo: without integral action scrubbing tyres (about
+  4 N m per Scout wheel) become a large speed error unless ``kv`` is huge, and a ``kv``
+  whose time constant nears the timestep breaks the contact solver (it computes contact
+  forces with the undamped mass matrix while ``implicitfast`` damps the wheel, and a
+  stiff velocity servo launched the robot at three times the commanded speed);
+* no torque limit: the traction limit ``μ N r`` binds first (0.1 N m per Turtlebot wheel
+  vs the Dynamixel XL430's 1.5 N m stall torque), and a clamped actuator force loses its
+  implicit damping and chatters.
 
 Contacts and friction, chosen so that skid steering behaves:
 
 * Tyres are ellipsoids with semi-axes ``(r, width/2, r)``: a round wheel in the rolling
   plane that touches the floor in one point. (MuJoCo's cylinder-plane collider gives a
   contact at each tyre edge; their scrubbing resists yaw and makes even the differential
-  Turtlebot lose 20 % of its yaw rate.)
+  Turtlebot lose 10-20 % of its yaw rate.)
 * Isotropic Coulomb friction ``μ = 1.0`` (rubber on a hard floor), ``condim = 3``, on
   tyres and floor; only the tyres and the caster collide, only with the floor.
 * The Turtlebot's caster is a sphere with ``condim = 1`` (frictionless) and
@@ -57,18 +68,18 @@ Contacts and friction, chosen so that skid steering behaves:
   sliding contact also produces a separating normal velocity; with the default stiff
   impedance a skid-steered wheel then hops, loses contact and the yaw rate becomes
   erratic. Soft first touch (the usual fix for MuJoCo cars) keeps all four contacts
-  closed; the robots sink 0.7 mm (Turtlebot) to 1 mm (Scout) into the floor at rest.
+  closed; at rest the tyres sink less than 1 mm into the floor.
 * ``cone="elliptic"``, ``impratio = 10``: elliptic cones do not give the pyramid's
   extra grip on the diagonal (a skid-steered wheel slips obliquely), and the large
   impratio makes friction stiff relative to the normal force, so a rolling wheel barely
-  creeps. Newton solver, 50 iterations, tolerance 1e-10.
+  creeps. Newton solver, 50 iterations, tolerance 1e-10; integrator ``implicitfast``.
 
 Result. With isotropic Coulomb friction and equal wheel loads a skid-steered base yaws
 slower than ideal mixing predicts, as if its track were ``χ b`` with ``χ = 1 + (l/b)² =
-1.89`` (``l`` the wheelbase); the model reproduces this (``χ`` from 1.9 to 2.0 for speeds
-up to 2 m/s and yaw rates up to 1 rad/s, 2.4 at the 2.5 rad/s limit) — set
-:attr:`Robot.track_scale` accordingly. The differential Turtlebot follows ideal mixing to
-about 1 %.
+1.89`` (``l`` the wheelbase). The model reproduces this: with ideal mixing the Scout yaws
+at ``ω / 1.90`` for inputs from (0.15 m/s, 0.2 rad/s) to (2 m/s, 1.5 rad/s); with
+:attr:`Robot.track_scale` = 1.9 its open-loop circles have radii within 5 % of ``μ/ω``.
+The differential Turtlebot follows ideal mixing to 0.1 %.
 
 Timing: physics timestep 2 ms (:data:`TIMESTEP`); a 50 Hz control period is 10 substeps.
 """
@@ -87,7 +98,8 @@ __all__ = [
     "TIMESTEP",
     "model_xml",
     "params_for",
-    "servo_gain",
+    "effective_inertia",
+    "servo_gains",
     "wheel_positions",
 ]
 
@@ -110,14 +122,14 @@ class ModelParams:
         chassis_x: Chassis box centre along the body x axis (m).
         chassis_size: Chassis box (length, width, height) (m).
         clearance: Height of the chassis bottom above the floor (m).
-        servo_time_constant: Wheel speed time constant ``I_eff / kv`` (s) that sets kv.
-        command_lag: Time constant (s) of the first-order lag on the wheel command; 0 = a
-            plain ``<velocity>`` servo.
+        servo_bandwidth: Natural frequency ω_n (rad/s) of the wheel speed servo.
+        servo_damping: Damping ratio ζ of the wheel speed servo.
         suspension_travel: Static deflection (m) of a sprung, critically damped vertical
             slide per wheel; 0 = wheels rigidly on the chassis.
         strut_mass: Mass of each suspension strut body (kg), when there is a suspension.
         friction: Tyre and floor sliding friction coefficient μ (-).
         contact_solimp: MuJoCo ``solimp`` of tyre and floor contacts.
+
     """
 
     wheel_mass: float
@@ -127,8 +139,8 @@ class ModelParams:
     chassis_x: float
     chassis_size: tuple[float, float, float]
     clearance: float
-    servo_time_constant: float
-    command_lag: float
+    servo_bandwidth: float
+    servo_damping: float = 1.0
     suspension_travel: float = 0.0
     strut_mass: float = 0.05
     friction: float = 1.0
@@ -145,8 +157,7 @@ PARAMS: dict[str, ModelParams] = {
         chassis_x=-0.032,
         chassis_size=(0.138, 0.132, 0.172),
         clearance=0.010,
-        servo_time_constant=0.002,
-        command_lag=0.02,
+        servo_bandwidth=20.0,
     ),
     "scout_mini": ModelParams(
         wheel_mass=0.8,
@@ -156,8 +167,7 @@ PARAMS: dict[str, ModelParams] = {
         chassis_x=0.0,
         chassis_size=(0.612, 0.380, 0.130),
         clearance=0.115,
-        servo_time_constant=0.0005,
-        command_lag=0.05,
+        servo_bandwidth=60.0,
         suspension_travel=0.01,
     ),
 }
@@ -168,6 +178,7 @@ def params_for(robot: Robot) -> ModelParams:
 
     Raises:
         UnknownNameError: No parameters for this robot's name.
+
     """
     if robot.name not in PARAMS:
         raise unknown_name("robot.name (MuJoCo model)", robot.name, PARAMS)
@@ -175,7 +186,7 @@ def params_for(robot: Robot) -> ModelParams:
 
 
 def _f(*values: float) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
+    return " ".join(repr(round(float(v), 15)) for v in values)
 
 
 def wheel_positions(robot: Robot) -> dict[str, tuple[float, float]]:
@@ -191,14 +202,20 @@ def wheel_positions(robot: Robot) -> dict[str, tuple[float, float]]:
     }
 
 
-def servo_gain(robot: Robot, params: ModelParams) -> float:
-    """Velocity-servo gain kv (N m s/rad) for the time constant ``params.servo_time_constant``.
-
-    ``kv = I_eff / τ`` with ``I_eff = m_w r² / 2 + m r² / n_wheels`` (kg m²).
-    """
+def effective_inertia(robot: Robot, params: ModelParams) -> float:
+    """Inertia (kg m²) one wheel's motor sees: ``m_w r² / 2 + m r² / n_wheels``."""
     r = robot.wheel_radius
-    inertia = 0.5 * params.wheel_mass * r * r + robot.mass * r * r / robot.n_wheels
-    return inertia / params.servo_time_constant
+    return 0.5 * params.wheel_mass * r * r + robot.mass * r * r / robot.n_wheels
+
+
+def servo_gains(robot: Robot, params: ModelParams) -> tuple[float, float]:
+    """Gains ``(kp, kv)`` (N m/rad, N m s/rad) of the wheel speed servo.
+
+    ``kp = I_eff ω_n²``, ``kv = 2 ζ I_eff ω_n`` with :func:`effective_inertia` ``I_eff``.
+    """
+    inertia = effective_inertia(robot, params)
+    w = params.servo_bandwidth
+    return inertia * w * w, 2.0 * params.servo_damping * inertia * w
 
 
 def _wheel(robot: Robot, p: ModelParams, name: str, x: float, y: float) -> str:
@@ -226,15 +243,11 @@ def _wheel(robot: Robot, p: ModelParams, name: str, x: float, y: float) -> str:
     return f'<body name="strut_{name}" pos="{_f(x, y, 0.0)}">\n{_indent(strut, 2)}\n</body>'
 
 
-
-def _actuator(p: ModelParams, name: str, kv: float, wmax: float) -> str:
-    if p.command_lag > 0:
-        return (
-            f'<general name="{name}" joint="{name}" dyntype="filterexact" '
-            f'dynprm="{_f(p.command_lag)}" gaintype="fixed" gainprm="{_f(kv)}" '
-            f'biastype="affine" biasprm="0 0 {_f(-kv)}" ctrlrange="{_f(-wmax, wmax)}"/>'
-        )
-    return f'<velocity name="{name}" joint="{name}" kv="{_f(kv)}" ctrlrange="{_f(-wmax, wmax)}"/>'
+def _actuator(name: str, kp: float, kv: float, wmax: float) -> str:
+    return (
+        f'<intvelocity name="{name}" joint="{name}" kp="{_f(kp)}" kv="{_f(kv)}" '
+        f'ctrlrange="{_f(-wmax, wmax)}"/>'
+    )
 
 
 def _indent(text: str, n: int) -> str:
@@ -242,7 +255,7 @@ def _indent(text: str, n: int) -> str:
 
 
 def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
-    """The MJCF model of a wheeled robot on a ground plane.
+    """Write the MJCF model of a wheeled robot on a ground plane.
 
     Args:
         robot: A robot with wheels (``drive`` differential or skid_steer), mass > 0.
@@ -254,21 +267,24 @@ def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
     Raises:
         ValidationError: A unicycle without wheels, a non-positive mass, or wheels,
             struts and caster heavier than the robot.
+
     """
     if robot.drive == "unicycle":
         raise ValidationError("robot.drive", "a MuJoCo model needs 'differential' or 'skid_steer'")
     if not robot.mass > 0:
         raise ValidationError("robot.mass", f"must be > 0 for a MuJoCo model, got {robot.mass}")
     p = params_for(robot) if params is None else params
-    if not p.servo_time_constant > 0:
-        raise ValidationError("ModelParams.servo_time_constant", "must be > 0")
+    if not p.servo_bandwidth > 0:
+        raise ValidationError("ModelParams.servo_bandwidth", "must be > 0")
     r = robot.wheel_radius
     struts = robot.n_wheels * p.strut_mass if p.suspension_travel > 0 else 0.0
     chassis_mass = robot.mass - robot.n_wheels * p.wheel_mass - p.caster_mass - struts
     if chassis_mass <= 0:
-        raise ValidationError("ModelParams.wheel_mass", "wheels, struts and caster outweigh the robot")
+        raise ValidationError(
+            "ModelParams.wheel_mass", "wheels, struts and caster outweigh the robot"
+        )
     wmax = robot.max_wheel_speed
-    kv = servo_gain(robot, p)
+    kp, kv = servo_gains(robot, p)
     cl, cw, ch = p.chassis_size
     cz = p.clearance + 0.5 * ch - r  # the base frame sits at the wheel-centre height r
     extent = max(robot.size[0], robot.size[1], 2 * r)
@@ -288,7 +304,7 @@ def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
             f'size="{_f(p.caster_radius)}" mass="{_f(p.caster_mass)}"/>'
         )
     body += [_wheel(robot, p, n, x, y) for n, (x, y) in wheel_positions(robot).items()]
-    actuators = [_actuator(p, n, kv, wmax) for n in robot.wheel_names]
+    actuators = [_actuator(n, kp, kv, wmax) for n in robot.wheel_names]
 
     return f"""<mujoco model="{robot.name}">
   <compiler angle="radian" autolimits="true"/>
@@ -296,12 +312,13 @@ def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
           solver="Newton" iterations="50" tolerance="1e-10"/>
   <visual>
     <global offwidth="1280" offheight="1280"/>
+    <headlight ambient=".35 .35 .35" diffuse=".35 .35 .35" specular="0 0 0"/>
     <quality shadowsize="2048"/>
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1=".93 .93 .93" rgb2=".83 .83 .83"
+    <texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .82" rgb2=".72 .72 .72"
              width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="4 4" texuniform="true"/>
+    <material name="grid" texture="grid" texrepeat="4 4" texuniform="true" specular="0"/>
     <material name="body" rgba=".25 .30 .38 1"/>
     <material name="tyre" rgba=".08 .08 .08 1"/>
     <material name="hub" rgba=".85 .55 .10 1"/>
@@ -322,7 +339,8 @@ def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
     </default>
   </default>
   <worldbody>
-    <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true" diffuse=".6 .6 .6"/>
+    <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true" diffuse=".45 .45 .45"
+           specular=".05 .05 .05"/>
     <geom name="floor" type="plane" size="50 50 0.1" material="grid" condim="3"
           friction="{fric}" solimp="{solimp}" contype="0" conaffinity="1"/>
     <camera name="top" pos="0 0 {_f(8 * extent + 1)}" mode="fixed"/>

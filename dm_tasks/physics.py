@@ -40,6 +40,7 @@ class Physics(mujoco.Physics):
 
     Attributes:
         robot: The :class:`~gmpc.robots.Robot` the model was generated from.
+
     """
 
     robot: Robot
@@ -65,13 +66,13 @@ class Physics(mujoco.Physics):
 
     # ------------------------------------------------------------------ accessors
     def planar_pose(self) -> np.ndarray:
-        """Base pose ``(x, y, θ)`` (m, m, rad), θ in (-π, π], shape ``(3,)``."""
+        """Return the base pose ``(x, y, θ)`` (m, m, rad), θ in (-π, π], shape ``(3,)``."""
         pos = self.data.xpos[self._base]
         R = self.data.xmat[self._base]  # row-major 3x3
         return np.array([pos[0], pos[1], np.arctan2(R[3], R[0])])
 
     def pose_matrix(self) -> np.ndarray:
-        """Base pose as an SE(2) matrix, shape ``(3, 3)``."""
+        """Return the base pose as an SE(2) matrix, shape ``(3, 3)``."""
         return se2.from_xytheta(self.planar_pose())
 
     def body_twist(self) -> np.ndarray:
@@ -107,6 +108,7 @@ class Physics(mujoco.Physics):
         Returns:
             ``(z, quat, qpos)``: base height, base ``(w, x, y, z)`` quaternion with its yaw
             removed ``(4,)``, and the settled ``qpos`` ``(nq,)`` (suspension deflections).
+
         """
         if self._rest is None:
             m = self.model.ptr
@@ -129,6 +131,7 @@ class Physics(mujoco.Physics):
 
         Args:
             pose: ``(x, y, θ)`` (m, m, rad) or a 3x3 SE(2) matrix.
+
         """
         x, y, theta = se2.to_xytheta(as_pose(pose, "pose"))
         z, tilt, qpos = self.rest_state()
@@ -144,7 +147,7 @@ class Physics(mujoco.Physics):
         self.forward()
 
     def copy(self, share_model: bool = False) -> Physics:
-        """A copy of this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`."""
+        """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`."""
         new = super().copy(share_model=share_model)
         new.robot = self.robot
         new._rest = self._rest

@@ -1,7 +1,7 @@
 """Top-view pictures of runs: MuJoCo offscreen render with the path and reference drawn in.
 
 :func:`top_view` renders the scene from straight above, framed on the run, and adds the
-robot's path (blue) and the reference (dashed grey-green) as flat capsules on the floor,
+robot's path (blue) and the reference (green) as flat capsules on the floor,
 with the start (green disc) and the final reference pose (red disc); :func:`save_png`
 writes the image. The robot is drawn where the physics has it (e.g. at the end of a run
 of :class:`gmpc.plants.mujoco.MujocoPlant`), or at ``robot_pose``.
@@ -36,7 +36,7 @@ __all__ = ["RenderError", "gl_available", "top_view", "save_png", "GL_PACKAGES"]
 GL_PACKAGES = {"egl": "libegl1 libgl1-mesa-dri", "osmesa": "libosmesa6"}
 
 _PATH_RGBA = np.array([0.10, 0.35, 0.85, 1.0], dtype=np.float32)
-_REF_RGBA = np.array([0.20, 0.55, 0.30, 0.9], dtype=np.float32)
+_REF_RGBA = np.array([0.15, 0.60, 0.25, 1.0], dtype=np.float32)
 _START_RGBA = np.array([0.10, 0.70, 0.20, 1.0], dtype=np.float32)
 _GOAL_RGBA = np.array([0.85, 0.15, 0.15, 1.0], dtype=np.float32)
 _MAX_SEGMENTS = 600
@@ -47,11 +47,16 @@ class RenderError(GMPCError, RuntimeError):
 
 
 def _backend_message(exc: BaseException) -> str:
+    import dm_tasks
+
     gl = os.environ.get("MUJOCO_GL")
+    cause = f"MUJOCO_GL={gl!r} ({type(exc).__name__}: {exc})"
+    if dm_tasks.GL_IMPORT_ERROR:
+        cause = f"{dm_tasks.GL_IMPORT_ERROR}; fell back to {cause}"
     return (
-        f"MuJoCo offscreen rendering failed with MUJOCO_GL={gl!r} ({type(exc).__name__}: "
-        f"{exc}). Set MUJOCO_GL=egl and install the Debian packages {GL_PACKAGES['egl']}, "
-        f"or MUJOCO_GL=osmesa with {GL_PACKAGES['osmesa']}, before dm_control is imported."
+        f"MuJoCo offscreen rendering failed with {cause}. Set MUJOCO_GL=egl and install "
+        f"the Debian packages {GL_PACKAGES['egl']}, or MUJOCO_GL=osmesa with "
+        f"{GL_PACKAGES['osmesa']}, before dm_control is imported."
     )
 
 
@@ -77,12 +82,17 @@ def _xy(value: Any, field: str) -> np.ndarray:
         return se2.to_xytheta(arr)[:, :2]
     if arr.ndim == 2 and arr.shape[1] in (2, 3):
         return arr[:, :2]
-    raise ValidationError(field, f"expected (N, 3) poses, (N, 3, 3) matrices or a Reference, "
-                                 f"got shape {arr.shape}")
+    raise ValidationError(
+        field, f"expected (N, 3) poses, (N, 3, 3) matrices or a Reference, got shape {arr.shape}"
+    )
 
 
-def _polyline(scene: mj.MjvScene, xy: np.ndarray, width: float, rgba: np.ndarray,
-              z: float, dashed: bool = False) -> None:
+def _free_geom(scene: mj.MjvScene) -> Any:
+    # dm_control's MjvScene subclass slices ``geoms`` to the used ones; read the full buffer.
+    return mj.MjvScene.geoms.__get__(scene)[scene.ngeom]
+
+
+def _polyline(scene: mj.MjvScene, xy: np.ndarray, width: float, rgba: np.ndarray, z: float) -> None:
     if len(xy) < 2:
         return
     step = max(1, int(np.ceil((len(xy) - 1) / _MAX_SEGMENTS)))
@@ -90,26 +100,35 @@ def _polyline(scene: mj.MjvScene, xy: np.ndarray, width: float, rgba: np.ndarray
     if not np.array_equal(pts[-1], xy[-1]):
         pts = np.vstack([pts, xy[-1:]])
     for i in range(len(pts) - 1):
-        if dashed and i % 2:
-            continue
         if scene.ngeom >= scene.maxgeom:
             return
         a, b = pts[i], pts[i + 1]
         if np.allclose(a, b):
             continue
-        g = scene.geoms[scene.ngeom]
+        g = _free_geom(scene)
         mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.zeros(9), rgba)
-        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, width, np.array([a[0], a[1], z]),
-                         np.array([b[0], b[1], z]))
+        mj.mjv_connector(
+            g,
+            mj.mjtGeom.mjGEOM_CAPSULE,
+            width,
+            np.array([a[0], a[1], z]),
+            np.array([b[0], b[1], z]),
+        )
         scene.ngeom += 1
 
 
 def _disc(scene: mj.MjvScene, xy: np.ndarray, radius: float, rgba: np.ndarray, z: float) -> None:
     if scene.ngeom >= scene.maxgeom:
         return
-    g = scene.geoms[scene.ngeom]
-    mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CYLINDER, np.array([radius, radius, 0.001]),
-                    np.array([xy[0], xy[1], z]), np.eye(3).ravel(), rgba)
+    g = _free_geom(scene)
+    mj.mjv_initGeom(
+        g,
+        mj.mjtGeom.mjGEOM_CYLINDER,
+        np.array([radius, radius, 0.001]),
+        np.array([xy[0], xy[1], z]),
+        np.eye(3).ravel(),
+        rgba,
+    )
     scene.ngeom += 1
 
 
@@ -144,6 +163,7 @@ def top_view(
         RenderError: No working OpenGL backend (the message names ``MUJOCO_GL`` and the
             Debian packages to install).
         ValidationError: Bad image size or path shapes.
+
     """
     physics = getattr(env_or_physics, "physics", env_or_physics)
     if not isinstance(physics, Physics):
@@ -156,9 +176,14 @@ def top_view(
     if robot_pose is not None:
         physics = physics.copy()
         physics.set_planar_pose(robot_pose)
-    paths = [p for p in (_xy(poses, "poses") if poses is not None else None,
-                         _xy(reference, "reference") if reference is not None else None)
-             if p is not None and len(p)]
+    paths = [
+        p
+        for p in (
+            _xy(poses, "poses") if poses is not None else None,
+            _xy(reference, "reference") if reference is not None else None,
+        )
+        if p is not None and len(p)
+    ]
     robot_xy = physics.planar_pose()[:2]
     pts = np.vstack(paths + [robot_xy[None]])
     lo, hi = pts.min(0), pts.max(0)
@@ -167,15 +192,15 @@ def top_view(
     half = 0.5 * extent * (1 + 2 * margin) + size
     fovy = np.radians(float(physics.model.vis.global_.fovy))
     aspect = width / height
-    distance = half / np.tan(0.5 * fovy) / min(1.0, aspect) + 1.0
-    line = 0.004 * extent
+    distance = max(half / np.tan(0.5 * fovy) / min(1.0, aspect), 0.5)
+    pixel = 2.0 * half / min(width, height)  # world size of a pixel at the floor (m)
+    line = max(0.006 * extent, 1.5 * pixel)  # capsule radius (m)
     z = 0.003
 
-    def draw(_: Any, wrapped: Any) -> None:
-        scene = getattr(wrapped, "ptr", wrapped)  # dm_control passes its MjvScene wrapper
+    def draw(_: Any, scene: mj.MjvScene) -> None:
         if reference is not None:
             ref = _xy(reference, "reference")
-            _polyline(scene, ref, line, _REF_RGBA, z, dashed=True)
+            _polyline(scene, ref, line, _REF_RGBA, z)
             _disc(scene, ref[-1], 4 * line, _GOAL_RGBA, z)
         if poses is not None:
             path = _xy(poses, "poses")

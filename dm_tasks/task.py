@@ -65,6 +65,7 @@ class TrackTrajectory(base.Task):
         last_applied: The action applied at the last step after clipping, ``(2,)``.
         last_saturated: Whether the last action was clipped.
         start_pose: The start pose of the current episode, 3x3.
+
     """
 
     def __init__(
@@ -110,7 +111,19 @@ class TrackTrajectory(base.Task):
         )
 
     def initialize_episode(self, physics: Physics) -> None:
-        """Place the robot at rest at ``X_d[0]`` composed with the start offset."""
+        """Place the robot at rest at ``X_d[0]`` composed with the start offset.
+
+        Raises:
+            ValidationError: The physics has another number of wheel actuators than the
+                task's robot has wheels.
+
+        """
+        if physics.model.nu != self.robot.n_wheels:
+            raise ValidationError(
+                "robot",
+                f"{self.robot.name!r} has {self.robot.n_wheels} wheels but the physics "
+                f"has {physics.model.nu} actuators",
+            )
         if self.start_offset is None:
             lim = np.asarray(START_OFFSET_RANGE)
             offset = self.random.uniform(-lim, lim)
@@ -126,6 +139,7 @@ class TrackTrajectory(base.Task):
 
         Raises:
             ValidationError: NaN/inf or a shape other than ``(2,)``.
+
         """
         action = getattr(action, "continuous_actions", action)
         u = check_finite("action", action)
@@ -142,10 +156,11 @@ class TrackTrajectory(base.Task):
         k = min(self.step_index(physics), self.reference.steps)
         qd = self.reference.xytheta[k]
         d = q[2] - qd[2]
-        return np.array([np.hypot(q[0] - qd[0], q[1] - qd[1]), abs(np.arctan2(np.sin(d), np.cos(d)))])
+        e_p = np.hypot(q[0] - qd[0], q[1] - qd[1])
+        return np.array([e_p, abs(np.arctan2(np.sin(d), np.cos(d)))])
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict[str, np.ndarray]:
-        """The observations listed in the module docstring."""
+        """Return the observations listed in the module docstring."""
         ref = self.reference
         k = self.step_index(physics)
         K = ref.steps

@@ -50,7 +50,7 @@ ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
 
 
 def make_reference(robot: Robot | str, name: str, **kwargs: Any) -> Reference:
-    """A named reference with the paper's defaults for ``robot``.
+    """Build a named reference with the paper's defaults for ``robot``.
 
     Args:
         robot: Robot or name; picks the butterfly scale and the default ``dt``.
@@ -60,6 +60,7 @@ def make_reference(robot: Robot | str, name: str, **kwargs: Any) -> Reference:
 
     Raises:
         UnknownNameError: ``name`` is not a named reference.
+
     """
     if name not in REFERENCES:
         raise unknown_name("reference", name, REFERENCES)
@@ -97,6 +98,7 @@ def load(
         UnknownNameError: Unknown robot or reference name.
         ValidationError: ``reference_kwargs`` with a Reference object, or a reference
             ``dt`` that is not a multiple of the physics timestep.
+
     """
     robot = get_robot(robot)
     if isinstance(reference, str):

@@ -80,7 +80,8 @@ class Spec:
         u_max: Upper input bound; ``None`` = the robot's.
         backend: ``casadi`` or ``cvxpy``.
         solver: Solver name for the backend; ``None`` = the default for the backend and
-            the problem class (daqp for a CasADi QP, ipopt for an NLP, clarabel for CVXPY).
+            the problem class (daqp for a CasADi QP, ipopt for an NLP, clarabel for CVXPY;
+            a formulation may prefer another, e.g. sqpmethod for ``nmpc_lie``).
         solver_options: Options passed to the solver plugin.
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
@@ -154,7 +155,8 @@ class Spec:
             Qf=self.Qf if self.Qf is not None else _tuple(100.0 * _as_weight("Q", Q, 3)),
             u_min=self.u_min if self.u_min is not None else _tuple(robot.u_min),
             u_max=self.u_max if self.u_max is not None else _tuple(robot.u_max),
-            solver=self.solver or default_solver(self.backend, form.convex),
+            solver=self.solver or (form.default_solver if self.backend == "casadi" else None)
+            or default_solver(self.backend, form.convex),
         )
 
     def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -172,6 +172,8 @@ class Formulation(ABC):
     default_Q: ClassVar[tuple[float, ...]]
     default_R: ClassVar[tuple[float, ...]]
     summary: ClassVar[str] = ""
+    #: Preferred CasADi solver when the spec names none (``None`` = the backend default).
+    default_solver: ClassVar[str | None] = None
 
     @abstractmethod
     def model(self, spec: Spec) -> StageModel:

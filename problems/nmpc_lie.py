@@ -26,6 +26,7 @@ class LieNMPC(GMPC):
     schemes = ("exact",)
     integrators = ("zoh",)
     convex = False
+    default_solver = "sqpmethod"
     summary = "NLP on the exact SE(2) error dynamics Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))"
 
     def model(self, spec):  # noqa: D102

@@ -11,6 +11,7 @@ DAQP, PIQP, ProxQP, HPIPM, QRQP, HiGHS) or any NLP solver; a nonconvex one to
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
 import time
@@ -38,14 +39,24 @@ def quiet_stdout() -> Iterator[None]:
         yield
         return
     sys.stdout.flush()
+    _libc_flush()
     saved = os.dup(fd)
     with open(os.devnull, "w") as null:
         os.dup2(null.fileno(), fd)
         try:
             yield
         finally:
+            _libc_flush()
             os.dup2(saved, fd)
             os.close(saved)
+
+
+def _libc_flush() -> None:
+    """Flush C stdio buffers so silenced output does not surface later."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # pragma: no cover - no libc
+        pass
 
 
 def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
@@ -160,7 +171,12 @@ class CasadiProblem(CompiledProblem):
             nw = N * (nx + nu) + nx
             lbx, ubx = lb.ravel()[:nw], ub.ravel()[:nw]
         prob = {"x": w, "p": P, "f": J, "g": g}
-        opts = _merge(default_options(solver, N, nx, nu), self.options)
+        defaults = default_options(solver, N, nx, nu)
+        sub = self.options.get("qpsol")
+        if solver == "sqpmethod" and sub and sub != defaults["qpsol"]:
+            defaults["qpsol_options"] = {k: v for k, v in default_options(sub, N, nx, nu).items()
+                                         if k not in ("print_time", "record_time")}
+        opts = _merge(defaults, self.options)
         with quiet_stdout():
             self.S = (ca.qpsol if self.qp else ca.nlpsol)(name, solver, prob, opts)
         self.nw, self.ng = w.numel(), g.numel()
@@ -170,7 +186,8 @@ class CasadiProblem(CompiledProblem):
                     "ubx": ubx.astype(float), "lbg": np.zeros(self.ng), "ubg": np.zeros(self.ng),
                     "lam_x0": np.zeros(self.nw), "lam_g0": np.zeros(self.ng)}
         self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
-        self._buf, self._eval = self.S.buffer()
+        with quiet_stdout():  # a new memory: qpOASES prints its banner here
+            self._buf, self._eval = self.S.buffer()
         for i, n in enumerate(self.S.name_in()):
             self._buf.set_arg(i, memoryview(self._in[n]))
         for i, n in enumerate(self.S.name_out()):

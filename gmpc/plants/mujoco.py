@@ -48,6 +48,7 @@ class MujocoPlant:
         applied: Input applied at the last step after clipping, ``(2,)`` (m/s, rad/s).
         saturated: Whether the last requested input was clipped.
         env: The environment; ``physics`` and ``task`` are its physics and task.
+
     """
 
     def __init__(
@@ -105,6 +106,7 @@ class MujocoPlant:
 
         Raises:
             ValidationError: ``u`` is not a finite ``(2,)`` vector.
+
         """
         u = check_finite("u", u)
         if u.shape != (2,):
