@@ -46,7 +46,8 @@ def rmse(e: Any, axis: int = -1) -> np.ndarray:
 def steady_state(e: Any, dt: float, last: float = 2.0, axis: int = -1) -> np.ndarray:
     """Mean of ``e`` over the last ``last`` seconds (samples every ``dt`` s) along ``axis``."""
     e = np.asarray(e, dtype=float)
-    n = max(1, min(e.shape[axis], int(round(check_positive("last", last) / check_positive("dt", dt)))))
+    window = check_positive("last", last) / check_positive("dt", dt)
+    n = max(1, min(e.shape[axis], int(round(window))))
     return np.mean(np.take(e, np.arange(e.shape[axis] - n, e.shape[axis]), axis=axis), axis=axis)
 
 

@@ -75,7 +75,9 @@ def check_finite(field: str, value: Any) -> np.ndarray:
 def check_shape(field: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     """Return ``value`` as a finite float64 array of ``shape`` (``None`` = any length)."""
     arr = check_finite(field, value)
-    ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape))
+    ok = arr.ndim == len(shape) and all(
+        s is None or s == n for s, n in zip(shape, arr.shape, strict=True)
+    )
     if not ok:
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise ValidationError(field, f"expected shape {want}, got {arr.shape}")

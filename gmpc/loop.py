@@ -42,6 +42,7 @@ def closed_loop(
 
     Returns:
         The :class:`~gmpc.record.RunRecord`.
+
     """
     T = reference.steps if steps is None else check_positive("steps", steps, integer=True)
     if T > reference.steps:

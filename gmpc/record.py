@@ -105,7 +105,8 @@ class RunRecord:
             "solve_time_max_s": float(np.max(st)),
             "failures": self.failures,
             "fallbacks": {str(k): int(v) for k, v in
-                          zip(*np.unique(self.fallback[self.fallback != ""], return_counts=True))},
+                          zip(*np.unique(self.fallback[self.fallback != ""], return_counts=True),
+                                              strict=True)},
             "saturation_fraction": float(np.mean(self.saturated)),
             "build_time_s": float(self.meta.get("build_time_s", 0.0)),
             "steps": self.steps,

@@ -39,6 +39,7 @@ def as_pose(value: Any, field_name: str = "pose") -> np.ndarray:
 
     Raises:
         ValidationError: NaN/inf, a wrong shape, or a matrix that is not in SE(2).
+
     """
     arr = check_finite(field_name, value)
     if arr.shape == (3,):
@@ -71,6 +72,7 @@ class Reference:
         dt: Sample period (s).
         name: Generator name (``circle``, ``butterfly``, ...).
         params: Generator parameters, for provenance.
+
     """
 
     poses: np.ndarray
@@ -146,6 +148,7 @@ def from_inputs(
 
     Returns:
         The :class:`Reference` of ``K`` steps.
+
     """
     dt = check_positive("dt", dt)
     u = check_shape("u_d", u_d, (None, 2))
@@ -205,6 +208,7 @@ def butterfly(
         start: Start pose; default the curve's own start ``(0, 0, atan2(1, 2))`` so the
             integrated poses follow the analytic curve. ``(0, 0, 0)`` gives the official
             code's orientation (the same shape rotated about the origin).
+
     """
     scale = check_positive("scale", scale)
     period = check_positive("period", period)

@@ -16,7 +16,8 @@ Dimensions:
   0.033 m, track 0.160 m.
 * Scout mini (AgileX, published size 612 x 580 x 245 mm, about 20 kg): our choice for
   the models is wheel radius 0.0875 m (175 mm tyres), wheel width 0.09 m, track 0.490 m
-  (outer width 0.580 m minus one wheel width), wheelbase 0.463 m.
+  (outer width 0.580 m minus one wheel width), wheelbase 0.463 m, effective-track factor
+  χ = 1.9 (measured on the MuJoCo model; ``1 + (wheelbase/track)²`` for Coulomb friction).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class Robot:
         mass: Total mass (kg).
         size: Body bounding box (length, width, height) (m).
         track_scale: Effective-track factor χ >= 1 of skid steering (1 = ideal).
+
     """
 
     name: str
@@ -80,7 +82,8 @@ class Robot:
             )
         check_positive("Robot.rate_hz", self.rate_hz)
         if self.drive not in ("differential", "skid_steer", "unicycle"):
-            raise unknown_name("Robot.drive", self.drive, ["differential", "skid_steer", "unicycle"])
+            drives = ["differential", "skid_steer", "unicycle"]
+            raise unknown_name("Robot.drive", self.drive, drives)
         if self.drive != "unicycle":
             check_positive("Robot.wheel_radius", self.wheel_radius)
             check_positive("Robot.track", self.track)
@@ -109,6 +112,7 @@ class Robot:
 
         Returns:
             ``(clipped (..., 2), saturated (...) bool)``.
+
         """
         u = np.asarray(u, dtype=float)
         c = np.clip(u, self.u_min, self.u_max)
@@ -201,6 +205,9 @@ SCOUT_MINI = Robot(
     wheel_width=0.09,
     mass=20.0,
     size=(0.612, 0.580, 0.245),
+    # Measured in the MuJoCo model (dm_tasks): with ideal mixing the base yaws at ω/1.90,
+    # matching the Coulomb-friction estimate χ = 1 + (wheelbase/track)² = 1.89.
+    track_scale=1.9,
 )
 
 ROBOTS: dict[str, Robot] = {r.name: r for r in (TURTLEBOT3, SCOUT_MINI)}

@@ -11,6 +11,7 @@ Example:
     'daqp'
     >>> Spec.from_toml(spec.to_toml()) == spec
     True
+
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ class Spec:
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
             eliminated); ``None`` = condensed for QP solvers except HPIPM, else multiple.
+
     """
 
     formulation: str = "gmpc"

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 __all__ = ["Status", "from_casadi", "from_cvxpy"]
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """Outcome of one solve.
 
     ``OPTIMAL`` and ``OPTIMAL_INACCURATE`` are usable solutions; everything else makes

@@ -1,4 +1,4 @@
-"""The small base every formulation module builds on, and the formulation registry.
+r"""The small base every formulation module builds on, and the formulation registry.
 
 A formulation writes its stage model ONCE as CasADi SX expressions
 (:class:`StageModel`): the discrete dynamics ``x⁺ = f(x, u, p)`` (integrator already
@@ -52,6 +52,7 @@ class StageModel:
         r_u: Input residual ``r_u(u, p)``, ``(nu, 1)``.
         state_names: Names of the state components.
         param_names: Names of the stage parameters.
+
     """
 
     x: ca.SX
@@ -128,6 +129,7 @@ def integrate(
 
     Returns:
         The SX expression of ``x⁺``.
+
     """
     if method == "euler":
         return x + dt * rhs(x, u, p)

@@ -127,7 +127,7 @@ def test_scout_constant_input_drives_the_commanded_circle_with_calibrated_track(
 def test_scout_skid_steering_loses_yaw_rate_like_coulomb_friction() -> None:
     # Ideal mixing (track_scale 1): the base yaws at ω / χ with χ ≈ 1 + (l/b)² = 1.89.
     u = (0.5, 0.5)
-    _, twists, _ = run_open_loop(SCOUT_MINI, u, 4.0)
+    _, twists, _ = run_open_loop(dataclasses.replace(SCOUT_MINI, track_scale=1.0), u, 4.0)
     chi = u[1] / twists[-100:, 2].mean()
     coulomb = 1 + (SCOUT_MINI.wheelbase / SCOUT_MINI.track) ** 2
     assert chi == pytest.approx(coulomb, rel=0.10)

@@ -30,12 +30,12 @@ def compile_problem(spec: Spec) -> CompiledProblem:
     r = spec.resolved()
     form = problems.get(r.formulation)
     if r.backend == "casadi":
-        from gmpc.backends.casadi_backend import CasadiProblem as cls
+        from gmpc.backends.casadi_backend import CasadiProblem as Cls
     elif r.backend == "cvxpy":
-        from gmpc.backends.cvxpy_backend import CvxpyProblem as cls  # type: ignore[assignment]
+        from gmpc.backends.cvxpy_backend import CvxpyProblem as Cls  # type: ignore[assignment]
     else:
         raise unknown_name("backend", r.backend, BACKENDS)
     Q, R, Qf = r.weights()
     extra = {"transcription": r.transcription} if r.backend == "casadi" else {}
-    return cls(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),
+    return Cls(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),
                r.solver, r.solver_options, convex=form.convex, name=r.formulation, **extra)

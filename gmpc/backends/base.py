@@ -28,6 +28,7 @@ class SolveResult:
         iterations: Solver iterations (-1 where unknown).
         native_status: The solver's own status string.
         warm: Backend data for warm-starting the next solve (duals, ...).
+
     """
 
     status: Status
@@ -51,6 +52,7 @@ class CompiledProblem(ABC):
         solver: Solver name.
         horizon: N.
         build_time_s: Wall time spent building (s).
+
     """
 
     backend: str

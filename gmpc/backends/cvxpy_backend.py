@@ -74,7 +74,7 @@ class CvxpyProblem(CompiledProblem):
         fn = ca.Function("affine", [p], [ca.densify(pieces[k]) for k in names])
         self._varying = [k for k in names if ca.depends_on(pieces[k], p)]
         self._eval = fn.map(N + 1)
-        const = {k: np.array(v) for k, v in zip(names, fn(np.zeros(self.np)))}
+        const = {k: np.array(v) for k, v in zip(names, fn(np.zeros(self.np)), strict=True)}
         self._names = names
 
         def stage_piece(key: str, k: int) -> Any:
@@ -114,7 +114,7 @@ class CvxpyProblem(CompiledProblem):
         self._x_init.value = np.asarray(x_init, float)
         if not self._varying:
             return
-        vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T))))
+        vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T)), strict=True))
         for key in self._varying:
             arr = np.array(vals[key])  # (rows, cols * (N+1))
             rows, cols = self._params[key][0].shape[0], arr.shape[1] // (self.horizon + 1)

@@ -32,6 +32,7 @@ def solvers_for(backend: str, convex: bool, formulation: str = "") -> tuple[str,
     Raises:
         UnknownNameError: Unknown backend.
         NotConvexError: ``cvxpy`` with a nonconvex formulation.
+
     """
     if backend == "casadi":
         return (CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS) if convex else CASADI_NLP_SOLVERS

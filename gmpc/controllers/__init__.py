@@ -40,6 +40,7 @@ def make_controller(name: str, reference: Reference, spec: Spec | None = None,
         reference: Reference to track.
         spec: MPC spec (formulations only).
         **kwargs: Passed to the controller (``strict`` for MPC; gains for feedback).
+
     """
     if name in FEEDBACK:
         return FEEDBACK[name](reference, **kwargs)

@@ -23,6 +23,7 @@ class StepInfo:
         solver_time_s: Solver-reported time (s); NaN if unknown.
         wall_time_s: Wall time of the whole controller call (s).
         iterations: Solver iterations (-1 if unknown).
+
     """
 
     status: Status = Status.OPTIMAL
@@ -41,6 +42,7 @@ class Controller(Protocol):
         reference: The reference it tracks.
         info: :class:`StepInfo` of the last call.
         build_time_s: Time spent building solver problems (s); 0 for feedback laws.
+
     """
 
     name: str

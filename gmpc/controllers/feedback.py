@@ -40,7 +40,8 @@ class _Feedback:
 
     def _check(self, k: int, pose: np.ndarray) -> np.ndarray:
         if not 0 <= k < self.reference.steps:
-            raise ValidationError("k", f"step {k} outside the reference (0..{self.reference.steps - 1})")
+            last = self.reference.steps - 1
+            raise ValidationError("k", f"step {k} outside the reference (0..{last})")
         return se2.to_xytheta(check_shape("pose", pose, (3, 3)))
 
 
@@ -51,6 +52,7 @@ class ErrorFeedback(_Feedback):
         reference: Reference to track.
         gains: ``(k_1, k_2, k_3)``; default (2, 2, 2) as the official code.
         heading: ``raw`` (official) or ``wrapped`` heading error.
+
     """
 
     def __init__(self, reference: Reference, gains: tuple[float, float, float] = (2.0, 2.0, 2.0),
@@ -87,6 +89,7 @@ class DynamicFeedbackLinearization(_Feedback):
         kp: Position gain (1/s²).
         kd: Velocity gain (1/s); poles of ``s² + kd s + kp``; default (2, 3): poles -1, -2.
         xi_min: Smallest ``|ξ|`` (m/s) allowed, to stay off the singularity.
+
     """
 
     name = "dfl"

@@ -35,6 +35,7 @@ class MPC:
         strict: Raise :class:`~gmpc.errors.SolverError` on the first failure instead of
             falling back.
         problem: A prebuilt compiled problem for ``spec`` (to share one across runs).
+
     """
 
     def __init__(self, spec: Spec, reference: Reference, *, strict: bool = False,
@@ -67,7 +68,8 @@ class MPC:
         """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3)."""
         t0 = time.perf_counter()
         if not 0 <= k < self.reference.steps:
-            raise ValidationError("k", f"step {k} outside the reference (0..{self.reference.steps - 1})")
+            last = self.reference.steps - 1
+            raise ValidationError("k", f"step {k} outside the reference (0..{last})")
         pose = check_shape("pose", pose, (3, 3))
         N = self.spec.horizon
         params = self._params[k:k + N + 1]

@@ -20,6 +20,7 @@ class SE2:
         >>> X = SE2.from_xytheta(1.0, 2.0, 0.5)
         >>> np.allclose((X @ X.inverse()).matrix, np.eye(3))
         True
+
     """
 
     matrix: np.ndarray

@@ -7,5 +7,6 @@ applied after saturation, ``(2,)``) and ``saturated`` (bool).
 
 from gmpc.plants._base import Plant as Plant
 from gmpc.plants.kinematic import KinematicPlant as KinematicPlant
+from gmpc.plants.mujoco import MujocoPlant as MujocoPlant
 
-__all__ = ["Plant", "KinematicPlant"]
+__all__ = ["Plant", "KinematicPlant", "MujocoPlant"]

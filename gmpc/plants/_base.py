@@ -19,6 +19,7 @@ class Plant(Protocol):
         pose: Current pose, 3x3.
         applied: Input applied at the last step after saturation (and delay), ``(2,)``.
         saturated: Whether the last requested input was clipped.
+
     """
 
     robot: Robot

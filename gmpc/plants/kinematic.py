@@ -30,6 +30,7 @@ class KinematicPlant:
             additive body-twist noise; ``None`` = noiseless.
         delay: Input delay in control steps (>= 0).
         seed: Seed of the noise generator.
+
     """
 
     def __init__(
