@@ -167,11 +167,22 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
         func=_list)
     sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
+    try:  # experiment / sweep / bench subcommands live beside what they drive
+        from analysis.cli import register as register_analysis
+    except ImportError:
+        pass
+    else:
+        register_analysis(sub)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gmpc`` command; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    for i in range(len(argv) - 1):  # "--x0 -0.06,-0.06,0": a negative value, not an option
+        if argv[i] == "--x0" and argv[i + 1].startswith("-"):
+            argv[i:i + 2] = [f"--x0={argv[i + 1]}", ""]
+    argv = [a for a in argv if a != ""]
     parser = _parser()
     args = parser.parse_args(argv)
     try:

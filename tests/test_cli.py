@@ -1,0 +1,71 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gmpc.cli import main
+
+REQUIRED = ["t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega", "mu_ref",
+            "omega_ref", "e_p", "e_R", "status", "solve_time_s"]
+SUMMARY = ["e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
+           "solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "failures",
+           "build_time_s", "spec"]
+
+
+def test_run_writes_steps_and_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["run", "--formulation", "gmpc", "--scheme", "naive", "--robot", "turtlebot3",
+                 "--reference", "circle", "--mu", "0.15", "--omega", "0.2",
+                 "--x0", "-0.06,-0.06,0", "--steps", "200", "--out", str(out)])
+    assert code == 0
+    line = capsys.readouterr().out.strip().splitlines()
+    assert len(line) == 1 and "gmpc/naive" in line[0]
+    df = pd.read_csv(out / "steps.csv")
+    assert set(REQUIRED) <= set(df.columns) and len(df) == 200
+    assert np.all(np.abs(df["mu"]) <= 0.22 + 1e-12)
+    s = json.loads((out / "summary.json").read_text())
+    assert set(SUMMARY) <= set(s)
+    assert s["spec"]["scheme"] == "naive" and s["failures"] == 0
+    assert s["e_p_max"] == pytest.approx(df["e_p"].max())
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "--formulation", "fbc", "--reference", "butterfly", "--steps", "100"],
+    ["run", "--formulation", "gmpc", "--preset", "official", "--backend", "cvxpy",
+     "--solver", "osqp", "--steps", "20"],
+    ["run", "--formulation", "nmpc_euler", "--robot", "scout_mini", "--reference", "butterfly",
+     "--steps", "20"],
+])
+def test_run_variants(tmp_path, argv):
+    assert main(argv + ["--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "steps.csv").exists()
+
+
+def test_list(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for word in ("gmpc", "nmpc_lie", "naive-code", "daqp", "ipopt", "clarabel", "scout_mini",
+                 "butterfly"):
+        assert word in out
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--formulation", "gmcp"], "invalid choice"),
+    (["--formulation", "gmpc", "--solver", "qpoasis"], "qpoases"),
+    (["--formulation", "gmpc", "--horizon", "0"], "horizon"),
+    (["--formulation", "gmpc", "--dt", "0"], "dt"),
+    (["--formulation", "gmpc", "--x0", "nan,0,0"], "start"),
+    (["--formulation", "gmpc", "--x0", "1,2"], "--x0"),
+    (["--formulation", "nmpc_lie", "--backend", "cvxpy"], "convex"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, args, text):
+    proc = subprocess.run([sys.executable, "-m", "gmpc.cli", "run", *args, "--steps", "5",
+                           "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "Traceback" not in proc.stderr

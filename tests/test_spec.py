@@ -1,0 +1,107 @@
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gmpc.errors import NotConvexError, UnknownNameError, ValidationError
+from gmpc.spec import Spec
+
+
+def test_defaults_resolve_to_formulation_and_robot_defaults():
+    r = Spec().resolved()
+    assert (r.scheme, r.integrator, r.horizon, r.dt) == ("improved", "euler", 10, 0.02)
+    assert r.Q == (20000.0, 20000.0, 2000.0) and r.R == (0.3, 0.3)
+    np.testing.assert_array_equal(np.diag(r.Qf), np.array([2e6, 2e6, 2e5]))
+    assert r.u_min == (-0.22, -2.84) and r.u_max == (0.22, 2.84)
+    assert r.solver == "daqp"
+    e = Spec(formulation="nmpc_euler").resolved()
+    assert e.Q == (200.0, 200.0, 0.0) and e.R == (0.8, 0.8) and e.scheme == "raw"
+    assert e.solver == "ipopt"
+    assert Spec(formulation="nmpc_lie").resolved().solver == "sqpmethod"
+    assert Spec(backend="cvxpy").resolved().solver == "clarabel"
+    assert Spec(robot="scout_mini").resolved().u_max == (3.0, 2.523)
+
+
+def test_weights_scale_by_dt():
+    Q, R, Qf = Spec(scale_by_dt=True).weights()
+    np.testing.assert_allclose(np.diag(Q), [400.0, 400.0, 40.0])
+    np.testing.assert_allclose(np.diag(R), [0.006, 0.006])
+    np.testing.assert_allclose(np.diag(Qf), [2e6, 2e6, 2e5])  # terminal not scaled
+    Q1, _, _ = Spec().weights()
+    np.testing.assert_allclose(np.diag(Q1), [20000.0, 20000.0, 2000.0])
+
+
+def test_dict_and_toml_round_trip():
+    spec = Spec(formulation="gmpc", scheme="naive", horizon=20, Q=[[1, 0, 0], [0, 2, 0], [0, 0, 3]],
+                solver_options={"osqp": {"eps_abs": 1e-7}}, u_max=(0.1, 1.0), u_min=(-0.1, -1.0))
+    assert Spec.from_dict(spec.to_dict()) == spec
+    text = spec.to_toml()
+    assert "horizon = 20" in text
+    assert Spec.from_toml(text) == spec
+    r = spec.resolved()
+    assert Spec.from_toml(r.to_toml()) == r
+
+
+def test_replace_is_the_ablation_tool():
+    base = Spec()
+    naive = dataclasses.replace(base, scheme="naive")
+    assert naive.scheme == "naive" and base.scheme is None
+    other = dataclasses.replace(base, formulation="nmpc_euler")
+    assert other.resolved().scheme == "raw"
+    with pytest.raises(UnknownNameError, match="improved"):
+        dataclasses.replace(other, scheme="improved")
+
+
+def test_presets():
+    off = Spec.preset("official")
+    assert off.solver == "qpoases" and off.scale_by_dt is False and off.Q == (20000.0, 20000.0,
+                                                                                 2000.0)
+    nm = Spec.preset("official", formulation="nmpc_euler")
+    assert nm.Q == (200.0, 200.0, 0.0) and nm.R == (0.8, 0.8) and nm.solver == "ipopt"
+    assert Spec.preset("paper").scale_by_dt is True
+    assert Spec.preset("official", horizon=5).horizon == 5
+    with pytest.raises(UnknownNameError, match="official"):
+        Spec.preset("oficial")
+
+
+@pytest.mark.parametrize(
+    "kwargs, field, text",
+    [
+        ({"formulation": "gmcp"}, "formulation", "gmpc"),
+        ({"solver": "qpoasis"}, "solver", "qpoases"),
+        ({"backend": "jax"}, "backend", "casadi"),
+        ({"horizon": 0}, "horizon", ">= 1"),
+        ({"horizon": 2.5}, "horizon", ">= 1"),
+        ({"dt": 0.0}, "dt", "> 0"),
+        ({"dt": -0.1}, "dt", "> 0"),
+        ({"u_min": (0.5, 0.0), "u_max": (0.1, 1.0)}, "u_min", "exceeds"),
+        ({"Q": (1.0, -1.0, 1.0)}, "Q", "positive semidefinite"),
+        ({"R": (1.0, 2.0, 3.0)}, "R", "diagonal"),
+        ({"Q": (np.nan, 1.0, 1.0)}, "Q", "NaN"),
+        ({"scheme": "fancy"}, "scheme", "naive-code"),
+        ({"integrator": "rk45"}, "integrator", "rk4"),
+        ({"robot": "turtlebot"}, "robot", "turtlebot3"),
+        ({"transcription": "single"}, "transcription", "condensed"),
+    ],
+)
+def test_bad_spec_raises_one_clear_error(kwargs, field, text):
+    with pytest.raises(ValidationError) as info:
+        Spec(**kwargs)
+    assert info.value.field.startswith(field)
+    assert text in str(info.value)
+
+
+def test_unknown_key_names_nearest():
+    with pytest.raises(ValidationError, match="Did you mean 'horizon'"):
+        Spec.from_dict({"horizn": 3})
+    with pytest.raises(ValidationError, match="toml"):
+        Spec.from_toml("horizon = ")
+
+
+def test_cvxpy_refuses_nlp_with_reason():
+    with pytest.raises(NotConvexError, match="nmpc_lie.*NLP"):
+        Spec(formulation="nmpc_lie", backend="cvxpy")
+    with pytest.raises(ValidationError, match="ipopt"):
+        Spec(formulation="nmpc_euler", solver="daqp")
