@@ -23,6 +23,7 @@ class FailingProblem(CompiledProblem):
         inner: The real compiled problem.
         fail_on: 0-based indices of the solve calls that fail.
         status: The failure status to report.
+
     """
 
     def __init__(self, inner: CompiledProblem, fail_on: Iterable[int],

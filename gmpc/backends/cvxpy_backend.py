@@ -77,11 +77,17 @@ class CvxpyProblem(CompiledProblem):
         const = {k: np.array(v) for k, v in zip(names, fn(np.zeros(self.np)), strict=True)}
         self._names = names
 
+        # One parameter per varying piece holding all N + 1 stages side by side (the mapped
+        # function's output layout), so a step sets each piece with a single assignment.
+        self._stacked = {k: cp.Parameter((const[k].shape[0], const[k].shape[1] * (N + 1)),
+                                         name=k) for k in self._varying}
+
         def stage_piece(key: str, k: int) -> Any:
-            shape = const[key].shape
+            rows, cols = const[key].shape
             if key not in self._varying:
-                return const[key] if shape[1] > 1 else const[key].ravel()
-            return cp.Parameter(shape if shape[1] > 1 else (shape[0],), name=f"{key}{k}")
+                return const[key] if cols > 1 else const[key].ravel()
+            par = self._stacked[key]
+            return par[:, k * cols:(k + 1) * cols] if cols > 1 else par[:, k]
 
         self._params = {k: [stage_piece(k, i) for i in range(N + 1)] for k in names}
         X = cp.Variable((N + 1, nx), name="x")
@@ -93,8 +99,11 @@ class CvxpyProblem(CompiledProblem):
         cost = 0
         for k in range(N):
             cons.append(X[k + 1] == P["A"][k] @ X[k] + P["B"][k] @ U[k] + P["c"][k])
-            cost += cp.sum_squares(LQ @ (P["Ex"][k] @ X[k] + P["ex"][k]))
-            cost += cp.sum_squares(LR @ (P["Eu"][k] @ U[k] + P["eu"][k]))
+        # Residual terms: one vectorized term when the Jacobian is stage-invariant (the
+        # usual case), else one term per stage. Fewer terms keep CVXPY's per-solve
+        # bookkeeping (objective evaluation, parameter application) small.
+        cost += self._residual_cost(LQ, "Ex", "ex", X[:N], N, const)
+        cost += self._residual_cost(LR, "Eu", "eu", U, N, const)
         cost += cp.sum_squares(LQf @ (P["Ex"][N] @ X[N] + P["ex"][N]))
         self.prob = cp.Problem(cp.Minimize(cost), cons)
         if not self.prob.is_dpp():
@@ -110,42 +119,61 @@ class CvxpyProblem(CompiledProblem):
             pass
         self.build_time_s = time.perf_counter() - t0
 
+    def _residual_cost(self, L: np.ndarray, jac: str, off: str, Z: Any, N: int,
+                       const: dict[str, np.ndarray]) -> Any:
+        """``Σ_k ||L (E_k z_k + e_k)||²`` over stages ``0..N-1`` (rows of ``Z``)."""
+        if jac in self._varying:
+            P = self._params
+            return sum(cp.sum_squares(L @ (P[jac][k] @ Z[k] + P[off][k])) for k in range(N))
+        E = const[jac]
+        if off in self._varying:
+            offset = self._stacked[off][:, :N]
+        else:
+            offset = np.repeat(const[off], N, axis=1)
+        return cp.sum_squares(L @ (E @ Z.T + offset))
+
     def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
         self._x_init.value = np.asarray(x_init, float)
         if not self._varying:
             return
         vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T)), strict=True))
         for key in self._varying:
-            arr = np.array(vals[key])  # (rows, cols * (N+1))
-            rows, cols = self._params[key][0].shape[0], arr.shape[1] // (self.horizon + 1)
-            for k, par in enumerate(self._params[key]):
-                block = arr[:, k * cols:(k + 1) * cols]
-                par.value = block if len(par.shape) == 2 else block.reshape(rows)
+            self._stacked[key].value = np.array(vals[key])
 
     def solve(self, x_init: np.ndarray, params: np.ndarray,
               guess: SolveResult | None = None) -> SolveResult:
-        """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`."""
+        """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`.
+
+        Uses CVXPY's compiled pipeline directly: ``get_problem_data`` (applies the new
+        parameter values to the cached DPP program), ``solve_via_data``, and
+        ``invert`` for the primal values — skipping ``Problem.unpack_results``, whose
+        expression-tree evaluation of the objective dominated the per-step cost.
+        """
         t0 = time.perf_counter()
         self._set(x_init, params)
-        if guess is not None:
-            self.X.value, self.U.value = guess.x, guess.u
+        n = self.horizon
         try:
-            self.prob.solve(solver=self._solver, warm_start=guess is not None, **self._opts)
-            status = from_cvxpy(self.prob.status)
+            data, chain, inverse = self.prob.get_problem_data(self._solver,
+                                                              solver_opts=self._opts)
+            raw = chain.solve_via_data(self.prob, data, guess is not None, False, self._opts)
+            sol = chain.invert(raw, inverse)
+            status = from_cvxpy(sol.status)
         except cp.error.SolverError as exc:
-            n = self.horizon
             return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
                                np.full((n + 1, self.nx), np.nan), float("nan"),
                                time.perf_counter() - t0, native_status=str(exc)[:200])
-        ok = self.U.value is not None
-        u = np.array(self.U.value) if ok else np.full((self.horizon, self.nu), np.nan)
-        x = np.array(self.X.value) if ok else np.full((self.horizon + 1, self.nx), np.nan)
-        stats = self.prob.solver_stats
+        pv = sol.primal_vars
+        ok = self.U.id in pv and pv[self.U.id] is not None
+        u = np.reshape(pv[self.U.id], (n, self.nu), order="F") if ok else np.full((n, self.nu),
+                                                                                 np.nan)
+        x = (np.reshape(pv[self.X.id], (n + 1, self.nx), order="F") if ok
+             else np.full((n + 1, self.nx), np.nan))
+        attr = sol.attr or {}
         return SolveResult(
-            status=status, u=u, x=x,
-            cost=float(self.prob.value) if ok else float("nan"),
+            status=status, u=np.array(u), x=np.array(x),
+            cost=float(sol.opt_val) if ok else float("nan"),
             wall_time_s=time.perf_counter() - t0,
-            solver_time_s=float(stats.solve_time) if stats and stats.solve_time else np.nan,
-            iterations=int(stats.num_iters) if stats and stats.num_iters is not None else -1,
-            native_status=str(self.prob.status),
+            solver_time_s=float(attr.get(cp.settings.SOLVE_TIME) or np.nan),
+            iterations=int(attr.get(cp.settings.NUM_ITERS) or -1),
+            native_status=str(sol.status),
         )

@@ -224,7 +224,8 @@ def jr_inv(xi: Any) -> Any:
     """Inverse right Jacobian ``Jr(ξ)^{-1}`` in closed form; ``(..., 3) -> (..., 3, 3)``.
 
     ``Jr = [[A, c], [0, 1]]`` so ``Jr^{-1} = [[A^{-1}, -A^{-1} c], [0, 1]]`` with
-    ``A^{-1} = [[a, -b], [b, a]] / (a² + b²)`` and ``a² + b² = sinc(θ/2)²`` > 0 for |θ| < 2π.
+    ``A^{-1} = [[a, -b], [b, a]] / (a² + b²)`` and ``a² + b² = sinc(θ/2)² > 0`` for
+    ``|θ| < 2π``.
     """
     xi = _tangent(xi)
     o = ops_for(xi)
