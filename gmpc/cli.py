@@ -167,7 +167,10 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
         func=_list)
     sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
-    try:  # experiment / sweep / bench subcommands live beside what they drive
+    from gmpc.bench import register as register_bench
+
+    register_bench(sub)
+    try:  # experiment / sweep subcommands live beside what they drive
         from analysis.cli import register as register_analysis
     except ImportError:
         pass

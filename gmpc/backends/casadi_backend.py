@@ -274,10 +274,17 @@ class CasadiProblem(CompiledProblem):
         return SolveResult(
             status=status, u=u, x=x, cost=float(res["f"][0]),
             wall_time_s=time.perf_counter() - t0,
-            solver_time_s=float(stats.get("t_wall_total", stats.get("t_wall_solver", np.nan))),
+            solver_time_s=_solver_time(stats),
             iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
             native_status=str(stats.get("return_status", "")), warm=warm,
         )
+
+
+def _solver_time(stats: dict[str, Any]) -> float:
+    """Solver-reported wall time (s); NaN where the plugin reports none (NLPs called through
+    a buffer record only their sub-timers)."""
+    t = float(stats.get("t_wall_total", 0.0) or stats.get("t_wall_solver", 0.0) or 0.0)
+    return t if t > 0 else float("nan")
 
 
 def _shift_blocks(v: np.ndarray, block: int) -> np.ndarray:

@@ -1,0 +1,210 @@
+"""Timing harness: every formulation x backend x solver side by side, in one process.
+
+All controllers see the same reference (the paper's Fig. 5 circle) and the same sequence
+of measured poses (recorded once from a GMPC closed loop started off the reference), so
+the per-step numbers are comparable. For each combination and horizon N it records the
+build time, the first-call time, the per-step wall time of the whole controller call
+(parameters, warm start, solve, unpacking) — median, p95, max — and the solver-reported
+time. ``mode="official"`` rebuilds a CasADi Opti problem every step as the paper's
+official code does (:class:`~gmpc.backends.opti_rebuild.OptiRebuildProblem`).
+
+Run it with ``gmpc bench [--quick] --out FILE.json`` (also writes ``FILE.md``) or
+``python benchmarks/run.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gmpc.backends.opti_rebuild import OptiRebuildProblem
+from gmpc.controllers import MPC
+from gmpc.loop import closed_loop
+from gmpc.plants import KinematicPlant
+from gmpc.references import Reference, circle
+from gmpc.spec import Spec
+
+__all__ = ["machine_info", "bench_one", "run", "to_markdown", "register", "closed_loop_wall"]
+
+RESULT_KEYS = ("formulation", "scheme", "backend", "solver", "mode", "horizon", "build_s",
+               "first_call_s", "median_s", "p95_s", "max_s", "solver_median_s", "steps")
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU, core count, Python and package versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    pkgs = {}
+    for name in ("numpy", "casadi", "cvxpy", "clarabel", "osqp", "scs", "mujoco", "dm-control"):
+        try:
+            pkgs[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pkgs[name] = None
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "packages": pkgs}
+
+
+def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
+    """The Fig. 5 circle and the poses of one GMPC closed loop on it (the shared states)."""
+    ref = circle(0.15, 0.15, 0.02, steps + 60)
+    rec = closed_loop(MPC(Spec(), ref), KinematicPlant("turtlebot3"), ref, steps=steps,
+                      start=(-0.06, -0.06, 0.0))
+    from gmpc.lie import se2
+
+    return ref, se2.from_xytheta(rec.pose)
+
+
+def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_once"
+              ) -> dict[str, Any]:
+    """Time one controller on the shared poses; returns one result record."""
+    r = spec.resolved()
+    t0 = time.perf_counter()
+    if mode == "official":
+        import problems
+
+        form = problems.get(r.formulation)
+        Q, R, Qf = r.weights()
+        problem = OptiRebuildProblem(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min),
+                                     np.array(r.u_max), r.solver, {}, convex=form.convex)
+        ctrl = MPC(r, ref, problem=problem)
+    else:
+        ctrl = MPC(r, ref)
+    build = time.perf_counter() - t0
+    walls, solver = [], []
+    t1 = time.perf_counter()
+    ctrl(0, poses[0])
+    first = time.perf_counter() - t1
+    for k in range(1, len(poses)):
+        ctrl(k, poses[k])
+        walls.append(ctrl.info.wall_time_s)
+        solver.append(ctrl.info.solver_time_s)
+    w = np.array(walls)
+    return {
+        "formulation": r.formulation, "scheme": r.scheme,
+        "backend": "casadi" if mode == "official" else r.backend, "solver": r.solver,
+        "mode": mode, "horizon": r.horizon, "build_s": build, "first_call_s": first,
+        "median_s": float(np.median(w)), "p95_s": float(np.percentile(w, 95)),
+        "max_s": float(w.max()), "solver_median_s": float(np.nanmedian(solver))
+        if np.any(np.isfinite(solver)) else float("nan"), "steps": len(w),
+    }
+
+
+def _combos(quick: bool) -> list[tuple[Spec, str]]:
+    from gmpc.cli import available_solvers
+
+    avail = available_solvers()
+    qp = avail["casadi (QP)"] if not quick else ["daqp", "qpoases", "osqp"]
+    nlp = avail["casadi (NLP)"]
+    cvx = avail["cvxpy"] if not quick else ["clarabel"]
+    out: list[tuple[Spec, str]] = []
+    out += [(Spec(solver=s), "built_once") for s in qp]
+    out += [(Spec(backend="cvxpy", solver=s), "built_once") for s in cvx]
+    out += [(Spec(formulation="nmpc_lie", solver=s), "built_once") for s in nlp]
+    out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
+            for s in nlp]
+    out += [(Spec.preset("official", formulation="gmpc"), "official"),
+            (Spec.preset("official", formulation="nmpc_euler"), "official")]
+    return out
+
+
+def closed_loop_wall(steps: int = 1000, repeats: int = 3) -> float:
+    """Best wall time (s) of a GMPC closed loop of ``steps`` on the kinematic plant."""
+    ref = circle(0.15, 0.2, 0.02, steps)
+    ctrl = MPC(Spec(), ref)
+    plant = KinematicPlant("turtlebot3")
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        closed_loop(ctrl, plant, ref, start=(-0.06, -0.06, 0.0))
+        best = min(best, time.perf_counter() - t0)
+    return float(best)
+
+
+def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
+        steps: int | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run the benchmark; returns ``{"machine": ..., "results": [...], "extra": ...}``."""
+    horizons = horizons or ((10,) if quick else (10, 20, 50))
+    steps = steps or (60 if quick else 300)
+    ref, poses = _scenario(steps)
+    jobs = [(s, m, n) for n in horizons for s, m in _combos(quick)
+            if not (m == "official" and n != 10)]
+    it: Any = jobs
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(jobs, desc="bench")
+    results = []
+    for spec, mode, n in it:
+        import dataclasses
+
+        spec_n = dataclasses.replace(spec, horizon=n)
+        nsteps = min(len(poses), 40) if mode == "official" else len(poses)
+        results.append(bench_one(spec_n, ref, poses[:nsteps], mode))
+    extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3)}
+    return {"machine": machine_info(), "results": results, "extra": extra}
+
+
+def to_markdown(data: dict[str, Any]) -> str:
+    """A Markdown table of the results (times in ms) plus the headline ratios."""
+    rows = ["| formulation | scheme | backend | solver | mode | N | build [ms] | first [ms] "
+            "| median [ms] | p95 [ms] | max [ms] | solver median [ms] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in data["results"]:
+        rows.append(
+            f"| {r['formulation']} | {r['scheme']} | {r['backend']} | {r['solver']} | "
+            f"{r['mode']} | {r['horizon']} | {1e3 * r['build_s']:.1f} | "
+            f"{1e3 * r['first_call_s']:.2f} | {1e3 * r['median_s']:.3f} | "
+            f"{1e3 * r['p95_s']:.3f} | {1e3 * r['max_s']:.3f} | "
+            f"{1e3 * r['solver_median_s']:.3f} |")
+    res = data["results"]
+    off = [r for r in res if r["mode"] == "official" and r["formulation"] == "gmpc"]
+    fast = [r for r in res if r["mode"] == "built_once" and r["formulation"] == "gmpc"
+            and r["backend"] == "casadi" and r["horizon"] == 10]
+    m = data["machine"]
+    lines = [f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
+             f"casadi {m['packages'].get('casadi')}, cvxpy {m['packages'].get('cvxpy')}.", ""]
+    lines += rows
+    if off and fast:
+        best = min(fast, key=lambda r: r["median_s"])
+        lines += ["", f"GMPC N=10: best built-once ({best['solver']}) median "
+                      f"{1e3 * best['median_s']:.3f} ms vs official rebuild-per-step "
+                      f"{1e3 * off[0]['median_s']:.2f} ms: "
+                      f"{off[0]['median_s'] / best['median_s']:.0f}x faster."]
+    if "closed_loop_1000_steps_s" in data.get("extra", {}):
+        lines += [f"GMPC closed loop, 1000 steps on the kinematic plant: "
+                  f"{data['extra']['closed_loop_1000_steps_s']:.3f} s wall."]
+    return "\n".join(lines) + "\n"
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    data = run(quick=args.quick)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(data, indent=2) + "\n")
+    md = to_markdown(data)
+    out.with_suffix(".md").write_text(md)
+    print(md)
+    print(f"wrote {out} and {out.with_suffix('.md')}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``gmpc bench`` to the CLI's subparsers."""
+    b = sub.add_parser("bench", help="solve-time benchmark (JSON + Markdown)")
+    b.add_argument("--quick", action="store_true", help="N = 10, fewer solvers and steps")
+    b.add_argument("--out", default="benchmarks/results.json")
+    b.set_defaults(func=_cmd)
