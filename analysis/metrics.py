@@ -1,7 +1,8 @@
 """Tracking metrics, vectorized over runs and steps (time is the last axis of errors).
 
 * ``e_p = ||p - p_d||₂`` (m), position error;
-* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (DESIGN.md).
+* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (DESIGN.md);
+* convergence time, control effort and total variation (smoothness) of the inputs.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import numpy as np
 
 from gmpc.errors import ValidationError, check_positive
 
-__all__ = ["position_error", "heading_error", "rmse", "steady_state", "max_error"]
+__all__ = ["position_error", "heading_error", "rmse", "steady_state", "max_error",
+           "time_to_converge", "control_effort", "total_variation"]
 
 
 def _coords(a: Any, name: str) -> np.ndarray:
@@ -54,3 +56,43 @@ def steady_state(e: Any, dt: float, last: float = 2.0, axis: int = -1) -> np.nda
 def max_error(e: Any, axis: int = -1) -> np.ndarray:
     """Maximum over ``axis``."""
     return np.max(np.asarray(e, dtype=float), axis=axis)
+
+
+def time_to_converge(e: Any, dt: float, threshold: float, axis: int = -1) -> np.ndarray:
+    """First time ``t_k = k dt`` (s) after which ``e`` stays strictly below ``threshold``.
+
+    Sample ``k`` is the first index with ``e[j] < threshold`` for every ``j >= k``; the
+    result is ``k dt`` (0 if ``e`` is below the threshold throughout), NaN if the last
+    sample is not below it (the run never settles).
+
+    Args:
+        e: Errors, time along ``axis``.
+        dt: Sample period (s), > 0.
+        threshold: Error level (units of ``e``), > 0.
+        axis: Time axis.
+
+    Returns:
+        Times (s), the shape of ``e`` without ``axis``.
+
+    """
+    dt = check_positive("dt", dt)
+    threshold = check_positive("threshold", threshold)
+    above = np.moveaxis(np.asarray(e, dtype=float), axis, -1) >= threshold
+    T = above.shape[-1]
+    if T == 0:
+        raise ValidationError("e", "needs at least one sample")
+    any_above = above.any(axis=-1)
+    last_above = T - 1 - np.argmax(above[..., ::-1], axis=-1)
+    k = np.where(any_above, last_above + 1, 0)
+    return np.where(k >= T, np.nan, k * dt)
+
+
+def control_effort(u: Any, dt: float, axis: int = -1) -> np.ndarray:
+    """``Σ_k u_k² dt`` along ``axis`` (the rectangle rule for ``∫ u² dt``; units of u² s)."""
+    u = np.asarray(u, dtype=float)
+    return np.sum(u * u, axis=axis) * check_positive("dt", dt)
+
+
+def total_variation(u: Any, axis: int = -1) -> np.ndarray:
+    """``Σ_k |u_{k+1} - u_k|`` along ``axis`` (units of u); 0 for one sample."""
+    return np.sum(np.abs(np.diff(np.asarray(u, dtype=float), axis=axis)), axis=axis)

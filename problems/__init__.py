@@ -4,13 +4,13 @@ Each module writes its stage dynamics and residuals ONCE as CasADi SX expression
 (state, input, stage parameters) (:class:`problems.base.StageModel`); the backends in
 :mod:`gmpc.backends` generate solver problems from them.
 
-=============  ========================================================  ===========
-name           what                                                      schemes
-=============  ========================================================  ===========
-``gmpc``       convex error-state MPC on se(2) (paper eqs. 16-18)        improved, naive, naive-code
-``nmpc_euler`` NLP on (x, y, θ), Euler-integrated unicycle (baseline)    raw, wrapped, 1-cos
-``nmpc_lie``   NLP on the exact SE(2) error dynamics                     exact
-=============  ========================================================  ===========
+==============  ======================================================  ===========================
+name            what                                                    schemes
+==============  ======================================================  ===========================
+``gmpc``        convex error-state MPC on se(2) (paper eqs. 16-18)      improved, naive, naive-code
+``nmpc_euler``  NLP on (x, y, θ), Euler-integrated unicycle (baseline)  raw, wrapped, 1-cos
+``nmpc_lie``    NLP on the exact SE(2) error dynamics                   exact
+==============  ======================================================  ===========================
 
 A new formulation is one module: subclass :class:`problems.base.Formulation`, decorate
 it with :func:`problems.base.register`, import it here.

@@ -281,8 +281,10 @@ class CasadiProblem(CompiledProblem):
 
 
 def _solver_time(stats: dict[str, Any]) -> float:
-    """Solver-reported wall time (s); NaN where the plugin reports none (NLPs called through
-    a buffer record only their sub-timers)."""
+    """Solver-reported wall time (s); NaN where the plugin reports none.
+
+    NLPs called through a buffer record only their sub-timers.
+    """
     t = float(stats.get("t_wall_total", 0.0) or stats.get("t_wall_solver", 0.0) or 0.0)
     return t if t > 0 else float("nan")
 
