@@ -134,6 +134,18 @@ def closed_loop_wall(steps: int = 1000, repeats: int = 3) -> float:
     return float(best)
 
 
+def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
+    """Wall time (s) of a GMPC closed loop of ``steps`` on a MuJoCo robot (incl. physics)."""
+    from gmpc.plants import MujocoPlant
+
+    ref = circle(0.15, 0.2, 0.02, steps)
+    ctrl = MPC(Spec(robot=robot), ref)
+    plant = MujocoPlant(robot, ref)
+    t0 = time.perf_counter()
+    closed_loop(ctrl, plant, ref, start=(-0.06, -0.06, 0.0))
+    return time.perf_counter() - t0
+
+
 def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         steps: int | None = None, progress: bool = True) -> dict[str, Any]:
     """Run the benchmark; returns ``{"machine": ..., "results": [...], "extra": ...}``."""
@@ -154,7 +166,9 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         spec_n = dataclasses.replace(spec, horizon=n)
         nsteps = min(len(poses), 40) if mode == "official" else len(poses)
         results.append(bench_one(spec_n, ref, poses[:nsteps], mode))
-    extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3)}
+    extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3),
+             "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
+             "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini")}
     return {"machine": machine_info(), "results": results, "extra": extra}
 
 
@@ -187,6 +201,11 @@ def to_markdown(data: dict[str, Any]) -> str:
     if "closed_loop_1000_steps_s" in data.get("extra", {}):
         lines += [f"GMPC closed loop, 1000 steps on the kinematic plant: "
                   f"{data['extra']['closed_loop_1000_steps_s']:.3f} s wall."]
+    for robot in ("turtlebot3", "scout_mini"):
+        key = f"mujoco_{robot}_1000_steps_s"
+        if key in data.get("extra", {}):
+            lines += [f"GMPC closed loop, 1000 steps (20 s) on MuJoCo {robot}: "
+                      f"{data['extra'][key]:.3f} s wall (physics included)."]
     return "\n".join(lines) + "\n"
 
 
