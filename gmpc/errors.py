@@ -7,6 +7,7 @@ allowed, in one line, so the CLI can print it and exit with status 2.
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -67,6 +68,8 @@ def check_finite(field: str, value: Any) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValidationError(field, f"expected numbers, got {value!r}") from exc
+    if arr.size < 64 and math.isfinite(arr.sum()):  # fast path for small inputs
+        return arr
     if not np.all(np.isfinite(arr)):
         raise ValidationError(field, "contains NaN or inf; all entries must be finite")
     return arr

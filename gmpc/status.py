@@ -26,16 +26,27 @@ class Status(StrEnum):
     @property
     def ok(self) -> bool:
         """Whether the solution may be applied."""
-        return self in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
+        return self.value in _OK
 
     def __str__(self) -> str:
         return self.value
 
 
+_OK = frozenset({"optimal", "optimal_inaccurate"})
+_CASADI_CACHE: dict[tuple[str, bool], Status] = {}
+
+
 def from_casadi(stats: dict) -> Status:
     """Map a CasADi ``solver.stats()`` dict (any qpsol/nlpsol plugin) to :class:`Status`."""
-    rs = str(stats.get("return_status", "")).lower()
-    success = bool(stats.get("success", False))
+    key = (str(stats.get("return_status", "")), bool(stats.get("success", False)))
+    hit = _CASADI_CACHE.get(key)
+    if hit is None:
+        hit = _CASADI_CACHE[key] = _map_casadi(*key)
+    return hit
+
+
+def _map_casadi(return_status: str, success: bool) -> Status:
+    rs = return_status.lower()
     if "max" in rs and "iter" in rs or "maxiter" in rs or "iteration limit" in rs:
         return Status.MAX_ITER
     if "time" in rs or "cpu" in rs:

@@ -182,8 +182,13 @@ class Formulation(ABC):
         """The symbolic stage model for a (resolved) spec."""
 
     @abstractmethod
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:
-        """``x_init`` ``(nx,)`` from the measured pose and the reference pose at step k."""
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,
+                      ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
+        """``x_init`` ``(nx,)`` from the measured pose and the reference pose at step k.
+
+        ``ref_pose_inv`` (the inverse of ``ref_pose``, precomputed by the controller) may
+        be used to save work; formulations that do not need it ignore it.
+        """
 
     @abstractmethod
     def reference_params(self, reference: Reference) -> np.ndarray:

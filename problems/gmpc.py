@@ -77,8 +77,10 @@ class GMPC(Formulation):
             param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
         )
 
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:  # noqa: D102
-        return se2.log(se2.inverse(ref_pose) @ pose)
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,  # noqa: D102
+                      ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
+        inv = se2.inverse(ref_pose) if ref_pose_inv is None else ref_pose_inv
+        return se2.log(inv @ pose)
 
     def reference_params(self, reference: Reference) -> np.ndarray:  # noqa: D102
         u = np.vstack([reference.u_d, reference.u_d[-1:]])

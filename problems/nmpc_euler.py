@@ -74,7 +74,8 @@ class EulerNMPC(Formulation):
             param_names=("x_d", "y_d", "theta_d", "mu_d", "omega_d"),
         )
 
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:  # noqa: D102
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,  # noqa: D102
+                      ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
         return se2.to_xytheta(pose)
 
     def reference_params(self, reference: Reference) -> np.ndarray:  # noqa: D102

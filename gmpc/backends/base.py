@@ -79,6 +79,6 @@ class CompiledProblem(ABC):
 
 def shift(result: SolveResult) -> SolveResult:
     """The previous solution shifted by one step (last entries repeated), for warm starts."""
-    u = np.vstack([result.u[1:], result.u[-1:]])
-    x = np.vstack([result.x[1:], result.x[-1:]])
+    u = np.concatenate((result.u[1:], result.u[-1:]))
+    x = np.concatenate((result.x[1:], result.x[-1:]))
     return SolveResult(result.status, u, x, result.cost, 0.0, warm=result.warm)

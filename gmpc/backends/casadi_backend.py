@@ -11,6 +11,7 @@ DAQP, PIQP, ProxQP, HPIPM, QRQP, HiGHS) or any NLP solver; a nonconvex one to
 from __future__ import annotations
 
 import contextlib
+import math
 import ctypes
 import os
 import sys
@@ -264,7 +265,7 @@ class CasadiProblem(CompiledProblem):
                                time.perf_counter() - t0, native_status=str(exc)[:200])
         w = res["x"]
         x, u = self._unpack(w)
-        if status.ok and not np.all(np.isfinite(w)):
+        if status.ok and not math.isfinite(w.sum()):
             status = Status.NUMERICAL_ERROR
         warm = {}
         if not self.qp:

@@ -12,6 +12,7 @@ from gmpc.backends import CompiledProblem, SolveResult, compile_problem
 from gmpc.backends.base import shift
 from gmpc.controllers.base import StepInfo
 from gmpc.errors import SolverError, ValidationError, check_shape
+from gmpc.lie import se2
 from gmpc.references import Reference
 from gmpc.spec import Spec
 from gmpc.status import Status
@@ -54,6 +55,7 @@ class MPC:
         params = self.formulation.reference_params(reference)  # (K + 1, np)
         self._params = np.vstack([params, np.repeat(params[-1:], N, axis=0)])
         self._u_d = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
+        self._ref_inv = se2.inverse(reference.poses)
         self.info = StepInfo()
         self.reset()
 
@@ -73,7 +75,7 @@ class MPC:
         pose = check_shape("pose", pose, (3, 3))
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
-        x_init = self.formulation.initial_state(pose, self.reference.poses[k])
+        x_init = self.formulation.initial_state(pose, self.reference.poses[k], self._ref_inv[k])
         guess = self._guess
         if guess is None:
             guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),

@@ -138,7 +138,7 @@ class _ScalarOps:
 
     @staticmethod
     def entry(M: Any, i: int, j: int) -> Any:
-        return float(M[i, j])
+        return M.item(i, j)
 
     @staticmethod
     def matmul(a: Any, b: Any) -> Any:

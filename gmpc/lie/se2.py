@@ -53,6 +53,8 @@ __all__ = [
 
 
 def _tangent(xi: Any) -> Any:
+    if type(xi) is np.ndarray and xi.dtype == np.float64 and xi.shape[-1:] == (3,):
+        return xi
     if is_casadi(xi):
         return xi
     xi = np.asarray(xi, dtype=float)
@@ -62,6 +64,8 @@ def _tangent(xi: Any) -> Any:
 
 
 def _matrix(X: Any) -> Any:
+    if type(X) is np.ndarray and X.dtype == np.float64 and X.shape[-2:] == (3, 3):
+        return X
     if is_casadi(X):
         if X.shape != (3, 3):
             raise ValueError(f"SE(2) matrix: expected a CasADi 3x3, got shape {X.shape}")
