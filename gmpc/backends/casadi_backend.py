@@ -11,8 +11,8 @@ DAQP, PIQP, ProxQP, HPIPM, QRQP, HiGHS) or any NLP solver; a nonconvex one to
 from __future__ import annotations
 
 import contextlib
-import math
 import ctypes
+import math
 import os
 import sys
 import time
