@@ -77,7 +77,8 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
             spec = Spec.preset(args.preset, formulation=args.formulation, **fields)
         else:
             spec = Spec(formulation=args.formulation, **fields)
-        controller = make_controller(args.formulation, ref, spec, strict=args.strict)
+        controller = make_controller(args.formulation, ref, spec, strict=args.strict,
+                                     time_budget_s=args.time_budget)
     if args.plant == "kinematic":
         from gmpc.plants import KinematicPlant
 
@@ -161,6 +162,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--solver")
     r.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"])
     r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
+    r.add_argument("--time-budget", type=float, help="per-step wall-time budget (s)")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=_run)

@@ -11,7 +11,7 @@ import problems
 from gmpc.backends import CompiledProblem, SolveResult, compile_problem
 from gmpc.backends.base import shift
 from gmpc.controllers.base import StepInfo
-from gmpc.errors import SolverError, ValidationError, check_shape
+from gmpc.errors import SolverError, ValidationError, check_positive, check_shape
 from gmpc.lie import se2
 from gmpc.references import Reference
 from gmpc.spec import Spec
@@ -36,17 +36,37 @@ class MPC:
         strict: Raise :class:`~gmpc.errors.SolverError` on the first failure instead of
             falling back.
         problem: A prebuilt compiled problem for ``spec`` (to share one across runs).
+        time_budget_s: Wall-time budget of one controller call (s). A solve that returns
+            later counts as ``TIME_LIMIT`` (its plan arrived too late for a real-time
+            loop) and the fallback is applied; ``None`` = no budget.
+        allow_reference_outside_bounds: Accept a reference whose inputs ``u_d`` leave the
+            input bounds (it cannot be tracked exactly); by default that is an error.
 
+    Raises:
+        ValidationError: ``dt`` mismatch, or reference inputs outside the bounds.
     """
 
     def __init__(self, spec: Spec, reference: Reference, *, strict: bool = False,
-                 problem: CompiledProblem | None = None) -> None:
+                 problem: CompiledProblem | None = None, time_budget_s: float | None = None,
+                 allow_reference_outside_bounds: bool = False) -> None:
         self.spec = spec.resolved()
         if not np.isclose(self.spec.dt, reference.dt, rtol=1e-9, atol=0):
             raise ValidationError("dt", f"spec.dt = {self.spec.dt} s differs from the "
                                         f"reference's dt = {reference.dt} s")
+        lo, hi = np.array(self.spec.u_min), np.array(self.spec.u_max)
+        bad = np.flatnonzero(np.any((reference.u_d < lo - 1e-12) | (reference.u_d > hi + 1e-12),
+                                    axis=1))
+        if bad.size and not allow_reference_outside_bounds:
+            k = int(bad[0])
+            raise ValidationError(
+                "reference.u_d", f"step {k} needs (mu, omega) = {reference.u_d[k].tolist()}, "
+                f"outside the bounds u_min {lo.tolist()}, u_max {hi.tolist()} "
+                f"({bad.size} steps); widen u_min/u_max, slow the reference, or pass "
+                "allow_reference_outside_bounds=True")
         self.reference = reference
         self.strict = strict
+        self.time_budget_s = (None if time_budget_s is None
+                              else check_positive("time_budget_s", time_budget_s))
         self.formulation = problems.get(self.spec.formulation)
         self.problem = problem if problem is not None else compile_problem(self.spec)
         self.build_time_s = self.problem.build_time_s
@@ -81,6 +101,9 @@ class MPC:
             guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
                                 self.formulation.initial_guess(x_init, params), 0.0, 0.0)
         res = self.problem.solve(x_init, params, guess)
+        if (self.time_budget_s is not None and res.status.ok
+                and time.perf_counter() - t0 > self.time_budget_s):
+            res.status, res.native_status = Status.TIME_LIMIT, "over the per-step time budget"
         self.last_result = res
         if res.status.ok:
             u = res.u[0]
