@@ -93,6 +93,11 @@ def default_options(solver: str, horizon: int, nx: int, nu: int) -> dict[str, An
                                          "error_on_fail": False, "sparse": False},
                           print_header=False, print_iteration=False, print_status=False,
                           tol_pr=1e-10, tol_du=1e-10, max_iter=100),
+        "sqp_rti": dict(common, error_on_fail=False, qpsol="qpoases",
+                        qpsol_options={"printLevel": "none", "print_time": False,
+                                       "error_on_fail": False, "sparse": False},
+                        print_header=False, print_iteration=False, print_status=False,
+                        max_iter=1),
         "fatrop": dict(common, error_on_fail=False, structure_detection="auto",
                        equality=[True] * ((horizon + 1) * nx),
                        expand=True, fatrop={"print_level": 0, "tol": 1e-10}),
@@ -176,12 +181,16 @@ class CasadiProblem(CompiledProblem):
         prob = {"x": w, "p": P, "f": J, "g": g}
         defaults = default_options(solver, N, nx, nu)
         sub = self.options.get("qpsol")
-        if solver == "sqpmethod" and sub and sub != defaults["qpsol"]:
+        if solver in ("sqpmethod", "sqp_rti") and sub and sub != defaults["qpsol"]:
             defaults["qpsol_options"] = {k: v for k, v in default_options(sub, N, nx, nu).items()
                                          if k not in ("print_time", "record_time")}
         opts = _merge(defaults, self.options)
+        plugin = "sqpmethod" if solver == "sqp_rti" else solver
+        self.rti = solver == "sqp_rti"
+        # qpOASES inside an SQP prints working-set errors to stdout on hard QPs; silence it
+        self._noisy = plugin == "sqpmethod" and opts.get("qpsol") == "qpoases"
         with quiet_stdout():
-            self.S = (ca.qpsol if self.qp else ca.nlpsol)(name, solver, prob, opts)
+            self.S = (ca.qpsol if self.qp else ca.nlpsol)(name, plugin, prob, opts)
         self.nw, self.ng = w.numel(), g.numel()
         # Zero-copy call path: numpy arrays bound once to the solver's buffers; per step
         # only the parameter and initial-guess arrays are overwritten in place.
@@ -254,10 +263,15 @@ class CasadiProblem(CompiledProblem):
                 with quiet_stdout():
                     self._eval()
                 self._mem = self._find_memory()
+            elif self._noisy:
+                with quiet_stdout():
+                    self._eval()
             else:
                 self._eval()
             stats = self.S.stats(self._mem)
             status = from_casadi(stats)
+            if self.rti and status is Status.MAX_ITER:  # one iteration is the design
+                status = Status.OPTIMAL_INACCURATE
         except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
             n = self.horizon
             return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),

@@ -18,8 +18,10 @@ __all__ = [
 
 #: CasADi conic (QP) plugins usable for a convex formulation.
 CASADI_QP_SOLVERS = ("qpoases", "osqp", "daqp", "piqp", "proxqp", "hpipm", "highs")
-#: CasADi NLP plugins (also usable on a QP).
-CASADI_NLP_SOLVERS = ("ipopt", "sqpmethod", "fatrop")
+#: CasADi NLP plugins (also usable on a QP). ``sqp_rti`` is the SQP real-time iteration:
+#: ``sqpmethod`` limited to one QP per control step, warm-started from the shifted
+#: previous primal-dual solution.
+CASADI_NLP_SOLVERS = ("ipopt", "sqpmethod", "fatrop", "sqp_rti")
 #: CVXPY solvers (convex formulations only).
 CVXPY_SOLVERS = ("clarabel", "osqp", "scs")
 
