@@ -44,5 +44,8 @@ lint: $(DEVSTAMP)
 	$(VENV)/bin/ruff check gmpc problems dm_tasks analysis tests benchmarks
 	$(VENV)/bin/ruff format --check gmpc problems dm_tasks analysis tests benchmarks
 
+bench: $(STAMP)
+	$(PY) -m gmpc.cli bench --out benchmarks/results.json
+
 clean:
 	rm -rf $(VENV) build *.egg-info
