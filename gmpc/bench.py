@@ -146,6 +146,30 @@ def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
     return time.perf_counter() - t0
 
 
+def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10
+                      ) -> dict[str, float]:
+    """Runs per second of ``runs`` Monte Carlo circle runs, batched vs one by one.
+
+    Fig. 6 setting: circle μ = 0.15, ω = 0.2, starts x, y ~ U[-0.2, 0], θ ~ U[-π/6, 0].
+    The one-by-one rate is measured on ``sequential`` of the runs (same controller reused).
+    """
+    from gmpc.batch import batch_closed_loop
+
+    ref = circle(0.15, 0.2, 0.02, steps)
+    rng = np.random.default_rng(0)
+    starts = np.stack([rng.uniform(-0.2, 0, runs), rng.uniform(-0.2, 0, runs),
+                       rng.uniform(-np.pi / 6, 0, runs)], 1)
+    res = batch_closed_loop(Spec(), ref, starts)
+    ctrl = MPC(Spec(), ref)
+    t0 = time.perf_counter()
+    for s in starts[:sequential]:
+        closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
+    seq_rate = sequential / (time.perf_counter() - t0)
+    batch_rate = runs / res.wall_s
+    return {"runs": runs, "batch_runs_per_s": batch_rate, "sequential_runs_per_s": seq_rate,
+            "speedup": batch_rate / seq_rate}
+
+
 def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         steps: int | None = None, progress: bool = True) -> dict[str, Any]:
     """Run the benchmark; returns ``{"machine": ..., "results": [...], "extra": ...}``."""
@@ -168,7 +192,8 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         results.append(bench_one(spec_n, ref, poses[:nsteps], mode))
     extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3),
              "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
-             "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini")}
+             "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini"),
+             "batch_monte_carlo": batch_monte_carlo(20 if quick else 100)}
     return {"machine": machine_info(), "results": results, "extra": extra}
 
 
@@ -206,6 +231,12 @@ def to_markdown(data: dict[str, Any]) -> str:
         if key in data.get("extra", {}):
             lines += [f"GMPC closed loop, 1000 steps (20 s) on MuJoCo {robot}: "
                       f"{data['extra'][key]:.3f} s wall (physics included)."]
+    mc = data.get("extra", {}).get("batch_monte_carlo")
+    if mc:
+        lines += [f"Batch Monte Carlo, {mc['runs']} circle runs of 20 s: "
+                  f"{mc['batch_runs_per_s']:.1f} runs/s batched vs "
+                  f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
+                  f"({mc['speedup']:.1f}x)."]
     return "\n".join(lines) + "\n"
 
 
