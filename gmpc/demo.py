@@ -1,72 +1,76 @@
-"""The README demo: GMPC (improved, naive) vs NMPCs vs feedback on the paper's Fig. 5 circle.
+"""The README demo (``make demo``): the paper's Fig. 5 and a reduced Fig. 6, kinematic plant.
 
-Circle μ = 0.15 m/s, ω = 0.15 rad/s for 33 s at 50 Hz, Turtlebot 3 limits, start
-(-0.06, -0.06, 0), exact kinematic plant. Prints the comparison table and writes each run
-(``steps.csv``, ``summary.json``) and ``comparison.csv`` under ``out/demo/``.
+1. ``experiments/fig5.toml`` — the linearization comparison: GMPC with the improved
+   linearization (paper eq. 17/18) against the naive one (eq. 16) and the official code's
+   naive variant, on the circle μ = 0.15 m/s, ω = 0.15 rad/s for 33 s from
+   (-0.06, -0.06, 0), official weights, Turtlebot 3 limits.
+2. ``experiments/fig6.toml`` in quick mode — the Monte Carlo circle (μ = 0.15 m/s,
+   ω = 0.2 rad/s, 20 s) from 5 random starts (x, y ~ U[-0.2, 0] m, θ ~ U[-π/6, 0]) for
+   GMPC, the Euler NMPC (official preset) and the official feedback law (FBC).
+
+Both run on the exact kinematic plant, in this process. For each it prints the summary
+table (mean ± std over seeds), the paper's claims checked on the numbers, and where the
+tables, figures and report are (``out/demo/fig5``, ``out/demo/fig6``). The full Monte Carlo
+(50 seeds) is ``gmpc experiment fig6 --out out/fig6``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
-import pandas as pd
+from analysis.experiment import ExperimentResult, run_experiment
 
-from gmpc.controllers import make_controller
-from gmpc.loop import closed_loop
-from gmpc.plants import KinematicPlant
-from gmpc.references import circle
-from gmpc.spec import Spec
+__all__ = ["main", "run", "DEMO_EXPERIMENTS"]
 
-__all__ = ["main", "CONTROLLERS"]
-
-#: (label, controller name, spec) of the demo comparison.
-CONTROLLERS = [
-    ("gmpc/improved", "gmpc", Spec(scheme="improved")),
-    ("gmpc/naive", "gmpc", Spec(scheme="naive")),
-    ("gmpc/naive-code", "gmpc", Spec(scheme="naive-code")),
-    ("nmpc_lie", "nmpc_lie", Spec(formulation="nmpc_lie")),
-    ("nmpc_euler", "nmpc_euler", Spec.preset("official", formulation="nmpc_euler")),
-    ("fbc", "fbc", None),
-    ("dfl", "dfl", None),
-]
+#: (experiment name, quick mode) run by the demo, in order.
+DEMO_EXPERIMENTS = (("fig5", False), ("fig6", True))
 
 
-def run(out: Path = Path("out/demo"), seconds: float = 33.0) -> pd.DataFrame:
-    """Run the comparison; returns one row per controller."""
-    ref = circle(0.15, 0.15, 0.02, int(round(seconds / 0.02)))
-    rows = []
-    for label, name, spec in CONTROLLERS:
-        t0 = time.perf_counter()
-        ctrl = make_controller(name, ref, spec)
-        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=(-0.06, -0.06, 0.0))
-        rec.save(out / label.replace("/", "_"))
-        s = rec.summary()
-        rows.append({
-            "controller": label,
-            "solver": getattr(ctrl, "spec", None) and f"{ctrl.spec.backend}/{ctrl.spec.solver}"
-            or "-",
-            "e_p RMSE [m]": s["e_p_rmse"], "e_p ss [m]": s["e_p_ss"],
-            "e_R RMSE [rad]": s["e_R_rmse"], "e_R ss [rad]": s["e_R_ss"],
-            "solve median [ms]": 1e3 * s["solve_time_median_s"],
-            "solve p95 [ms]": 1e3 * s["solve_time_p95_s"],
-            "failures": s["failures"], "wall [s]": time.perf_counter() - t0,
-        })
-    df = pd.DataFrame(rows)
-    out.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out / "comparison.csv", index=False)
-    return df
+def run(out: str | Path = "out/demo", progress: bool = True) -> list[ExperimentResult]:
+    """Run the demo experiments from scratch into ``out/<name>``.
+
+    Args:
+        out: Output folder.
+        progress: Show a progress bar over runs.
+
+    Returns:
+        One :class:`~analysis.experiment.ExperimentResult` per experiment.
+
+    """
+    return [run_experiment(name, Path(out) / name, quick=quick, resume=False,
+                           progress=progress, executor="local")
+            for name, quick in DEMO_EXPERIMENTS]
 
 
-def main() -> None:
-    """Print the comparison table."""
-    out = Path("out/demo")
-    print("Fig. 5 circle (mu = 0.15 m/s, omega = 0.15 rad/s, 33 s, start (-0.06, -0.06, 0)), "
-          "Turtlebot 3 limits, kinematic plant")
-    df = run(out)
-    with pd.option_context("display.width", 200, "display.float_format", "{:.3g}".format):
-        print(df.to_string(index=False))
-    print(f"runs and comparison.csv written to {out}/")
+def _print(res: ExperimentResult) -> None:
+    exp = res.experiment
+    print(f"\n== {exp.paper}: {exp.title} ==")
+    print(f"{len(res.runs)} runs ({len(exp.seeds)} seed{'s' if len(exp.seeds) > 1 else ''}"
+          f" x {len(exp.labels)} controllers), {res.failed} failed, "
+          f"{res.wall_time_s:.1f} s; reference {exp.reference['kind']}, robot {exp.robot}, "
+          "kinematic plant")
+    print(res.summary_md, end="")
+    for c in res.claims:
+        print(f"  [{'holds' if c['holds'] else 'FAILS'}] {c['text']}: "
+              f"{c['lhs_value']:.3g} {c['op']} {c['rhs_value']:.3g}")
+    print(f"  figures: {res.out / 'figures'}/ ({', '.join(f'{k}.png' for k in res.figures)})")
+    print(f"  report:  {res.report}")
+    print(f"  tables:  {res.out / 'runs.parquet'} (per run), {res.out / 'steps.parquet'} "
+          f"(per step), {res.out / 'summary.csv'}")
+
+
+def main(out: str | Path = "out/demo") -> None:
+    """Run the demo and print the summaries, the claims and where the outputs are."""
+    t0 = time.perf_counter()
+    print("GMPC demo: the paper's Fig. 5 (linearization comparison) and a reduced Fig. 6 "
+          "(Monte Carlo circle, 5 seeds) on the kinematic plant", flush=True)
+    results = run(out, progress=sys.stderr.isatty())
+    for res in results:
+        _print(res)
+    print(f"\ndone in {time.perf_counter() - t0:.0f} s; full experiments: "
+          "gmpc experiment fig6 --out out/fig6 (50 seeds), gmpc experiment --list")
 
 
 if __name__ == "__main__":

@@ -34,6 +34,9 @@ def _atomic_write(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual file mode
     os.replace(tmp, path)
 
 
@@ -147,7 +150,12 @@ class RunRecord:
     def load(cls, path: str | Path) -> RunRecord:
         """Reload a run saved by :meth:`save` (arrays bit-identical)."""
         path = Path(path)
+        floats = ["t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega", "mu_cmd",
+                  "omega_cmd", "mu_ref", "omega_ref", "e_p", "e_R", "solve_time_s",
+                  "solver_time_s"]
+        # strings keep "" (no fallback); float columns read "" / "nan" as NaN
         df = pd.read_csv(path / "steps.csv", keep_default_na=False,
+                         na_values={c: ["", "nan", "NaN"] for c in floats},
                          dtype={"status": str, "fallback": str})
         meta = json.loads((path / "meta.json").read_text())
 

@@ -36,6 +36,10 @@ class FailingProblem(CompiledProblem):
         self.horizon, self.build_time_s = inner.horizon, inner.build_time_s
         self.nx, self.nu, self.np = inner.nx, inner.nu, inner.np
 
+    def reset(self) -> None:
+        """Reset the inner problem (the failure schedule keeps counting)."""
+        self.inner.reset()
+
     def solve(self, x_init: np.ndarray, params: np.ndarray,
               guess: SolveResult | None = None) -> SolveResult:
         """Solve with ``inner``, or fail on the chosen calls."""

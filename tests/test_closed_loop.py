@@ -121,3 +121,33 @@ def test_status_values_are_valid(records):
     valid = {s.value for s in Status}
     for rec in records.values():
         assert set(rec.status) <= valid
+
+
+@pytest.mark.parametrize("name, spec", [
+    ("fbc", None), ("dfl", None), ("nmpc_lie", Spec(formulation="nmpc_lie", solver="sqpmethod")),
+])
+def test_feedback_and_nlp_runs_reload(tmp_path, name, spec):
+    ref = circle(0.15, 0.2, 0.02, 50)
+    rec = run(name, spec, ref=ref)
+    rec.save(tmp_path / name)
+    back = RunRecord.load(tmp_path / name)
+    np.testing.assert_array_equal(back.solver_time_s, rec.solver_time_s)  # NaN-aware
+    np.testing.assert_array_equal(back.u, rec.u)
+    import stat
+    mode = (tmp_path / name / "steps.csv").stat().st_mode
+    assert mode & stat.S_IRGRP  # not the 0600 of mkstemp
+
+
+@pytest.mark.parametrize("backend, solver", [
+    ("casadi", "osqp"), ("casadi", "sqpmethod"), ("casadi", "sqp_rti"), ("casadi", "daqp"),
+    ("casadi", "ipopt"), ("cvxpy", "clarabel"), ("cvxpy", "osqp"),
+])
+def test_reused_controller_equals_a_fresh_one(backend, solver):
+    ref = circle(0.15, 0.2, 0.02, 60)
+    form = "gmpc" if solver in ("osqp", "daqp", "clarabel") else "nmpc_lie"
+    spec = Spec(formulation=form, backend=backend, solver=solver)
+    reused = MPC(spec, ref)
+    closed_loop(reused, KinematicPlant("turtlebot3"), ref, start=(0.05, 0.0, 0.3))
+    a = closed_loop(reused, KinematicPlant("turtlebot3"), ref, start=START)
+    b = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, start=START)
+    np.testing.assert_array_equal(a.u, b.u)

@@ -71,6 +71,9 @@ class CompiledProblem(ABC):
         self.solver = solver
         self.options = dict(options)
 
+    def reset(self) -> None:  # noqa: B027 - optional hook, stateless problems keep it
+        """Forget warm-start state kept between solves (called by ``MPC.reset``)."""
+
     @abstractmethod
     def solve(self, x_init: np.ndarray, params: np.ndarray,
               guess: SolveResult | None = None) -> SolveResult:

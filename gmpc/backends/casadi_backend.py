@@ -189,8 +189,9 @@ class CasadiProblem(CompiledProblem):
         self.rti = solver == "sqp_rti"
         # qpOASES inside an SQP prints working-set errors to stdout on hard QPs; silence it
         self._noisy = plugin == "sqpmethod" and opts.get("qpsol") == "qpoases"
+        self._make = (ca.qpsol if self.qp else ca.nlpsol, name, plugin, prob, opts)
         with quiet_stdout():
-            self.S = (ca.qpsol if self.qp else ca.nlpsol)(name, plugin, prob, opts)
+            self.S = self._make[0](*self._make[1:])
         self.nw, self.ng = w.numel(), g.numel()
         # Zero-copy call path: numpy arrays bound once to the solver's buffers; per step
         # only the parameter and initial-guess arrays are overwritten in place.
@@ -198,12 +199,7 @@ class CasadiProblem(CompiledProblem):
                     "ubx": ubx.astype(float), "lbg": np.zeros(self.ng), "ubg": np.zeros(self.ng),
                     "lam_x0": np.zeros(self.nw), "lam_g0": np.zeros(self.ng)}
         self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
-        with quiet_stdout():  # a new memory: qpOASES prints its banner here
-            self._buf, self._eval = self.S.buffer()
-        for i, n in enumerate(self.S.name_in()):
-            self._buf.set_arg(i, memoryview(self._in[n]))
-        for i, n in enumerate(self.S.name_out()):
-            self._buf.set_res(i, memoryview(self._res[n]))
+        self._bind()
         if condensed:
             self._xs = np.zeros((N + 1) * nx)
             self._rbuf, self._reval = self._rollout.buffer()
@@ -212,6 +208,32 @@ class CasadiProblem(CompiledProblem):
             self._rbuf.set_res(0, memoryview(self._xs))
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
+
+    def _bind(self) -> None:
+        """Bind the numpy arrays to a buffered call of the current solver object."""
+        with quiet_stdout():  # a new memory: qpOASES prints its banner here
+            self._buf, self._eval = self.S.buffer()
+        for i, n in enumerate(self.S.name_in()):
+            self._buf.set_arg(i, memoryview(self._in[n]))
+        for i, n in enumerate(self.S.name_out()):
+            self._buf.set_res(i, memoryview(self._res[n]))
+        self._mem = -1
+
+    #: Plugins that keep warm-start state of their own between calls (not only our x0/lam).
+    STATEFUL = frozenset({"osqp", "proxqp", "sqpmethod", "sqp_rti", "highs"})
+
+    def reset(self) -> None:
+        """Forget every warm start, so the next solve equals one of a fresh problem.
+
+        Zeroes the initial guesses; for plugins that keep state of their own
+        (:attr:`STATEFUL`) the solver object is recreated (a few ms).
+        """
+        for key in ("x0", "lam_x0", "lam_g0"):
+            self._in[key][:] = 0.0
+        if self.solver in self.STATEFUL and self._mem >= 0:  # only once it has been used
+            with quiet_stdout():
+                self.S = self._make[0](*self._make[1:])
+            self._bind()
 
     def _find_memory(self) -> int:
         """The memory slot the buffer evaluates in (where its stats live)."""
@@ -254,6 +276,9 @@ class CasadiProblem(CompiledProblem):
             if not self.qp and "lam_g" in guess.warm:
                 inp["lam_x0"][:] = guess.warm["lam_x"]
                 inp["lam_g0"][:] = guess.warm["lam_g"]
+            else:  # a primal guess only: no stale duals from an earlier solve
+                inp["lam_x0"][:] = 0.0
+                inp["lam_g0"][:] = 0.0
         else:
             inp["x0"][:] = 0.0
             inp["lam_x0"][:] = 0.0

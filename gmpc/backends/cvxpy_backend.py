@@ -132,6 +132,12 @@ class CvxpyProblem(CompiledProblem):
             offset = np.repeat(const[off], N, axis=1)
         return cp.sum_squares(L @ (E @ Z.T + offset))
 
+    def reset(self) -> None:
+        """Drop CVXPY's solver cache (OSQP/SCS warm starts) and the variable values."""
+        self.prob._solver_cache.clear()
+        self.X.value = None
+        self.U.value = None
+
     def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
         self._x_init.value = np.asarray(x_init, float)
         if not self._varying:

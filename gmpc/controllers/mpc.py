@@ -80,7 +80,8 @@ class MPC:
         self.reset()
 
     def reset(self) -> None:
-        """Drop the warm start and the stored plan."""
+        """Drop the warm start, the stored plan and the solver's own warm-start state."""
+        self.problem.reset()
         self._guess: SolveResult | None = None
         self._plan: np.ndarray | None = None
         self._plan_age = 0

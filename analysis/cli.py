@@ -1,0 +1,143 @@
+"""``gmpc experiment`` and ``gmpc sweep``, added to the ``gmpc`` command.
+
+:func:`register` is called from :mod:`gmpc.cli`; heavy imports happen in the handlers.
+
+Examples::
+
+    gmpc experiment fig5 --out out/fig5
+    gmpc experiment fig6 --out out/fig6 --executor process --workers 2 --quick
+    gmpc experiment experiments/fig8.toml --out out/fig8 --plant mujoco
+    gmpc sweep fig5 --out out/h --grid horizon=5:20:5 --grid integrator=euler,rk4 --seeds 2
+    gmpc sweep fig6 --out out/s --grid backend/solver=casadi/daqp,cvxpy/clarabel
+        --controllers GMPC --executor dask --workers 2    (one line)
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+__all__ = ["register"]
+
+
+def _seeds(text: str | None) -> int | list[int] | None:
+    from gmpc.errors import ValidationError
+
+    if text is None:
+        return None
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError as exc:
+        raise ValidationError("--seeds", f"expected a count or a list of integers, got "
+                              f"{text!r}") from exc
+    if not vals:
+        raise ValidationError("--seeds", "no seeds given")
+    return vals[0] if len(vals) == 1 and "," not in text else vals
+
+
+def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
+    p.add_argument("--out", required=out_required, help="output folder (resumable)")
+    p.add_argument("--plant", choices=["kinematic", "mujoco"],
+                   help="plant override (default: the experiment's)")
+    p.add_argument("--workers", type=int, help="parallel workers (process / dask)")
+    p.add_argument("--executor", choices=["local", "process", "dask"],
+                   help="local = in process (default; 'process' if --workers > 1, 'dask' "
+                        "with --scheduler)")
+    p.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
+    p.add_argument("--quick", action="store_true", help="apply the [quick] overrides")
+    p.add_argument("--seeds", help="override the seeds: a count N (0..N-1) or a list 1,5,9")
+    p.add_argument("--no-resume", action="store_true", help="redo finished runs")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _executor(args: argparse.Namespace) -> str:
+    if args.executor:
+        return args.executor
+    if args.scheduler:
+        return "dask"
+    return "process" if args.workers and args.workers > 1 else "local"
+
+
+def _print_result(res: Any) -> None:
+    print(f"{res.experiment.title}: {len(res.runs)} runs ({res.executed} executed, "
+          f"{res.reused} reused, {res.failed} failed) in {res.wall_time_s:.1f} s")
+    print(res.summary_md)
+    for c in res.claims:
+        print(f"claim {'holds' if c['holds'] else 'does NOT hold'}: {c['text']} "
+              f"({c['lhs_value']:.4g} {c['op']} {c['rhs_value']:.4g})")
+    if res.failed:
+        for _, r in res.runs[res.runs["status"] != "ok"].iterrows():
+            print(f"failed run {r['run_id']}: {r['error']}")
+    print(f"tables: {res.out / 'runs.parquet'}, {res.out / 'steps.parquet'}, "
+          f"{res.out / 'summary.csv'}")
+    if res.figures:
+        print(f"figures: {res.out / 'figures'}/ ({', '.join(res.figures)})")
+    print(f"report: {res.report}")
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from analysis.experiment import list_experiments, load_experiment, run_experiment
+    from gmpc.errors import ValidationError
+
+    if args.list or not args.name:
+        for name in list_experiments():
+            exp = load_experiment(name)
+            print(f"{name:13s} {exp.title}")
+        return 0
+    if not args.out:
+        raise ValidationError("--out", "required: the output folder")
+    exp = load_experiment(args.name)
+    seeds = _seeds(args.seeds)
+    res = run_experiment(exp, args.out, plant=args.plant, executor=_executor(args),
+                         workers=args.workers, scheduler=args.scheduler, quick=args.quick,
+                         resume=not args.no_resume, progress=not args.no_progress,
+                         figures=not args.no_figures,
+                         overrides={"seeds": seeds} if seeds is not None else None)
+    _print_result(res)
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from analysis.experiment import run_experiment
+    from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
+
+    grid = parse_grid(args.grid or [])
+    fixed: dict[str, Any] = {}
+    for item in args.set or []:
+        name, text = parse_assignment(item, "--set")
+        vals = parse_values(f"--set {name}", text)
+        fixed[name] = vals[0] if len(vals) == 1 else vals
+    controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
+    exp = sweep_experiment(args.base, grid, fixed=fixed, seeds=_seeds(args.seeds),
+                           controllers=controllers)
+    res = run_experiment(exp, args.out, plant=args.plant, executor=_executor(args),
+                         workers=args.workers, scheduler=args.scheduler, quick=args.quick,
+                         resume=not args.no_resume, progress=not args.no_progress,
+                         figures=not args.no_figures)
+    _print_result(res)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``experiment`` and ``sweep`` subcommands to ``gmpc``'s subparsers."""
+    e = subparsers.add_parser(
+        "experiment", help="run a paper experiment (experiments/*.toml): tables, figures, "
+                           "report")
+    e.add_argument("name", nargs="?", help="experiment name (see --list) or TOML path")
+    e.add_argument("--list", action="store_true", help="list the experiments")
+    _common(e, out_required=False)  # not needed with --list; checked in the handler
+    e.set_defaults(func=_experiment)
+    s = subparsers.add_parser(
+        "sweep", help="sweep spec fields (cartesian product x seeds) on a base experiment")
+    s.add_argument("base", help="base experiment name or TOML path (reference, robot, plant, "
+                                "start, seeds, controllers)")
+    s.add_argument("--grid", action="append", metavar="FIELD=VALUES",
+                   help="a sweep axis: 5,10,20 | 5:20:5 (stop included) | linspace(a,b,n) | "
+                        "joint F1/F2=a1/b1,a2/b2; repeat for more axes")
+    s.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="a spec field fixed on every swept controller")
+    s.add_argument("--controllers", help="comma-separated labels of the base controllers to "
+                                         "sweep (default: every MPC controller)")
+    _common(s)
+    s.set_defaults(func=_sweep)

@@ -1,0 +1,197 @@
+"""Sphinx configuration of the gmpc documentation.
+
+Build with ``make docs`` (``sphinx-build -W --keep-going -q -b html docs docs/_build/html``).
+Generated sources land in ``docs/auto_examples`` (sphinx-gallery) and ``docs/api/_generated``
+(autosummary); both are build artefacts.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering in the tutorials
+
+import gmpc  # noqa: E402  (installed in the venv; no sys.path edits)
+
+# -- project ---------------------------------------------------------------------------
+project = "gmpc"
+author = "gmpc developers"
+copyright = "gmpc developers"  # noqa: A001
+release = gmpc.__version__
+version = ".".join(release.split(".")[:2])
+
+# -- extensions ------------------------------------------------------------------------
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.doctest",
+    "sphinx.ext.viewcode",
+    "sphinx_gallery.gen_gallery",
+    "myst_parser",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+templates_path = ["_templates"]
+exclude_patterns = [
+    "_build",
+    "**/GALLERY_HEADER.rst",
+    "auto_examples/**/*.ipynb",
+    "auto_examples/**/*.py",
+    "auto_examples/**/*.zip",
+    "auto_examples/**/*.json",
+    "auto_examples/**/*.md5",
+]
+nitpicky = False
+
+# -- autodoc / autosummary / napoleon ---------------------------------------------------
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {
+    "members": True,
+    "show-inheritance": True,
+    "member-order": "bysource",
+}
+autodoc_typehints = "description"
+autodoc_typehints_description_target = "documented_params"
+autodoc_class_signature = "separated"
+autodoc_preserve_defaults = False
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+napoleon_use_rtype = False
+napoleon_attr_annotations = True
+
+# A package re-exports its submodules' public objects in ``__all__``; its page documents
+# only what the package itself defines (``:ignore-module-all:`` in
+# ``_templates/autosummary/module.rst``), so each object is described once, on the page of
+# the module that defines it. Objects defined in a private module (``gmpc.lie._se2_type``,
+# ``gmpc.plants._base``) are documented where they are re-exported: their ``__module__``
+# is pointed at the public package for the docs build only.
+API_PACKAGES = ("gmpc", "problems", "dm_tasks", "analysis")
+
+
+def _public_home(package_names: tuple[str, ...]) -> None:
+    import importlib
+    import inspect
+    import pkgutil
+
+    for top in package_names:
+        root = importlib.import_module(top)
+        mods = [root] + [
+            importlib.import_module(m.name)
+            for m in pkgutil.walk_packages(root.__path__, prefix=top + ".")
+            if m.ispkg and not any(part.startswith("_") for part in m.name.split("."))
+        ]
+        for mod in mods:
+            for name in getattr(mod, "__all__", ()):
+                obj = getattr(mod, name, None)
+                home = getattr(obj, "__module__", "") or ""
+                private = any(part.startswith("_") for part in home.split("."))
+                if (inspect.isclass(obj) or inspect.isfunction(obj)) and private and \
+                        home.startswith(mod.__name__ + "."):
+                    obj.__module__ = mod.__name__
+
+
+_public_home(API_PACKAGES)
+
+# -- math --------------------------------------------------------------------------------
+# Equations are numbered per theory page ("(3.2)": page 3 of the numbered theory toctree),
+# so references across pages are unambiguous.
+numfig = True
+numfig_secnum_depth = 1
+math_numfig = True
+math_number_all = False
+math_eqref_format = "({number})"
+mathjax3_config = {
+    "tex": {
+        "macros": {
+            "se": r"\mathfrak{se}(2)",
+            "SE": r"\mathrm{SE}(2)",
+            "Exp": r"\operatorname{Exp}",
+            "Log": r"\operatorname{Log}",
+            "Ad": r"\operatorname{Ad}",
+            "ad": r"\operatorname{ad}",
+            "adm": r"\operatorname{adm}",
+        }
+    }
+}
+
+# -- doctest -----------------------------------------------------------------------------
+# ``sphinx-build -b doctest docs docs/_build/doctest`` runs the theory pages' examples and
+# the ``>>>`` examples of the API docstrings (tests/test_docs_doctest.py runs the same
+# without Sphinx); docstring examples assume their module's namespace.
+doctest_global_setup = """
+import numpy as np
+from gmpc.lie import SE2
+from gmpc.spec import Spec
+"""
+
+# -- sphinx-gallery --------------------------------------------------------------------
+sphinx_gallery_conf = {
+    "examples_dirs": ["examples"],
+    "gallery_dirs": ["auto_examples"],
+    "filename_pattern": r"/plot_",
+    "ignore_pattern": r"__init__\.py|/_",
+    "subsection_order": ["examples/tutorials", "examples/paper", "*"],
+    "within_subsection_order": "FileNameSortKey",
+    "nested_sections": True,
+    "download_all_examples": False,
+    "write_computation_times": False,
+    "show_memory": False,
+    "min_reported_time": 1,
+    "abort_on_example_error": False,
+    "only_warn_on_example_error": False,
+    "remove_config_comments": True,
+    "capture_repr": ("_repr_html_", "__repr__"),
+    "matplotlib_animations": False,
+}
+
+# -- html --------------------------------------------------------------------------------
+html_theme = "furo"
+html_title = f"gmpc {release}"
+html_show_sourcelink = False
+
+# -- the benchmark table (reproducing.rst) ------------------------------------------------
+# ``.. benchmark-results:: ../benchmarks/results.md`` renders that Markdown file (written by
+# ``python benchmarks/run.py``) if it exists, and a note saying how to produce it otherwise,
+# so a fresh clone builds without it.
+from docutils import nodes  # noqa: E402
+from sphinx.util.docutils import SphinxDirective  # noqa: E402
+
+
+class BenchmarkResults(SphinxDirective):
+    """Include a Markdown results file when it exists (myst parser), else a note."""
+
+    required_arguments = 1
+
+    def run(self) -> list[nodes.Node]:  # noqa: D102
+        _, path = self.env.relfn2path(self.arguments[0])
+        self.env.note_dependency(path)
+        if Path(path).is_file():
+            self.state_machine.insert_input(
+                [f".. include:: {self.arguments[0]}", "   :parser: myst_parser.sphinx_", ""],
+                self.state_machine.document.current_source or "",
+            )
+            return []
+        note = nodes.note()
+        note += nodes.paragraph(
+            text="No benchmark results in this build: run `python benchmarks/run.py` "
+            "(or `gmpc bench`), which writes benchmarks/results.md, then rebuild the docs."
+        )
+        return [note]
+
+
+def _drop_object_base(app, name, obj, options, bases):  # noqa: ANN001
+    """``show-inheritance`` without the uninformative ``Bases: object``."""
+    if object in bases:
+        bases.remove(object)
+
+
+def setup(app):  # noqa: D103
+    app.add_directive("benchmark-results", BenchmarkResults)
+    app.connect("autodoc-process-bases", _drop_object_base)
+    return {"parallel_read_safe": True}
+

@@ -1,0 +1,91 @@
+"""
+Figs. 7 and 8: the butterfly on both robots
+===========================================
+
+**Paper claim** (section IV-A, "Butterfly-shaped Trajectory Tracking Comparison",
+Figs. 7–8): on the Turtlebot 3 all three controllers track the figure-eight well. On the
+Scout mini FBC fails (the same gains cannot cope with the four-wheel model's residuals),
+NMPC does not follow the reference velocities closely, which gives large position and
+orientation errors and a rough path, while GMPC tracks the reference velocities closely and
+its path is smooth.
+
+**Experiments** ``experiments/fig7.toml`` and ``experiments/fig8.toml``, one 50 s period of
+:math:`x = s\\sin(4\\pi t/T)`, :math:`y = s\\sin(2\\pi t/T)` (:math:`s = 0.2` m for the
+Turtlebot 3, 1.8 m for the Scout mini), starting on the reference. On the exact kinematic
+plant every controller tracks a reference it starts on perfectly, so the comparison is run
+on the **MuJoCo** models of :mod:`dm_tasks` (wheel servos, tyre contacts, skid steering),
+which play the role of the paper's robots.
+"""
+
+# %%
+# Besides the three controllers of the experiment files we run GMPC with a 100× larger
+# input weight, :math:`R = 30\,I` (see the verdict for why), by adding one controller
+# entry to the experiment's TOML data.
+import tempfile
+import tomllib
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from analysis import plots
+from analysis.experiment import EXPERIMENTS_DIR, Experiment, run_experiment
+
+extra = {"label": "GMPC R=30", "controller": "gmpc", "preset": "official", "R": [30.0, 30.0]}
+results = {}
+for name in ("fig7", "fig8"):
+    data = tomllib.loads((EXPERIMENTS_DIR / f"{name}.toml").read_text())
+    data["controllers"].append(extra)
+    with tempfile.TemporaryDirectory() as out:
+        results[name] = run_experiment(Experiment.from_dict(data), out, plant="mujoco",
+                                       progress=False, figures=False)
+    print(results[name].experiment.title, f"({results[name].wall_time_s:.1f} s)")
+
+# %%
+# Results
+# -------
+
+metrics = ["e_p_rmse", "e_p_max", "e_R_rmse", "e_R_max", "tv_omega", "saturation_fraction"]
+rows = []
+for name, res in results.items():
+    s = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
+    s.columns = metrics
+    rows.append(s.assign(robot=res.experiment.robot).set_index("robot", append=True))
+pd.concat(rows)
+
+# %%
+claims = pd.concat([pd.DataFrame(r.claims).assign(experiment=n) for n, r in results.items()])
+claims[["experiment", "text", "lhs_value", "op", "rhs_value", "holds"]]
+
+# %%
+for name, res in results.items():
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), layout="constrained")
+    plots.plot_paths(axes[0], res.steps)
+    plots.plot_errors(axes[1], res.steps, "e_p", log=True)
+    plots.plot_errors(axes[2], res.steps, "e_R", log=True)
+    plots.plot_inputs(axes[3], res.steps, "mu")
+    axes[3].legend().set_visible(False)
+    fig.suptitle(f"{res.experiment.paper}: {res.experiment.robot} (MuJoCo)")
+    plt.show()
+
+# %%
+# **Verdict.** Partly reproduced, and the MuJoCo models add a lesson of their own.
+#
+# * With the official weights (:math:`Q = \mathrm{diag}(2\cdot10^4, 2\cdot10^4,
+#   2\cdot10^3)`, :math:`R = 0.3\,I`) GMPC makes the angular velocity chatter on both
+#   MuJoCo robots (look at ``tv_omega``): the weights are tuned for a robot that applies
+#   the commanded twist instantly, and the servo lag of the simulated wheels is not in the
+#   model. The claims of the experiment files (GMPC's heading RMSE below the NMPC's) then
+#   do not hold.
+# * With :math:`R = 30\,I` the chatter is gone; in our runs GMPC then has the smallest
+#   errors on the Turtlebot 3 and the smallest heading error on the Scout mini, where the
+#   NMPC keeps the smallest position error (the lines printed below say which controller
+#   is best on each metric in this build).
+# * The paper's Fig. 8 contrast — FBC failing on the Scout mini — is **not** reproduced on
+#   our model: FBC tracks it. Our skid-steer model is an idealization (one
+#   effective-track factor, Coulomb contacts; :mod:`gmpc.robots`, :mod:`dm_tasks.models`)
+#   without the residuals of the real robot.
+
+table = pd.concat(rows)
+for robot, group in table.groupby(level="robot", sort=False):
+    best = {m: group[m].droplevel("robot").idxmin() for m in ("e_p_rmse", "e_R_rmse")}
+    print(f"{robot}: smallest e_p RMSE {best['e_p_rmse']}, smallest e_R RMSE {best['e_R_rmse']}")
