@@ -5,8 +5,9 @@ of measured poses (recorded once from a GMPC closed loop started off the referen
 the per-step numbers are comparable. For each combination and horizon N it records the
 build time, the first-call time, the per-step wall time of the whole controller call
 (parameters, warm start, solve, unpacking) — median, p95, max — and the solver-reported
-time. ``mode="official"`` rebuilds a CasADi Opti problem every step as the paper's
-official code does (:class:`~gmpc.backends.opti_rebuild.OptiRebuildProblem`).
+time. NLP formulations are measured at N = 10 and 20 only. ``mode="official"`` rebuilds
+a CasADi Opti problem every step as the paper's official code does
+(:class:`~gmpc.backends.opti_rebuild.OptiRebuildProblem`).
 
 Run it with ``gmpc bench [--quick] --out FILE.json`` (also writes ``FILE.md``) or
 ``python benchmarks/run.py``.
@@ -68,9 +69,13 @@ def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
     return ref, se2.from_xytheta(rec.pose)
 
 
-def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_once"
-              ) -> dict[str, Any]:
-    """Time one controller on the shared poses; returns one result record."""
+def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_once",
+              max_seconds: float = 8.0) -> dict[str, Any]:
+    """Time one controller on the shared poses; returns one result record.
+
+    Stops after ``max_seconds`` of stepping (slow NLPs at N = 50); ``steps`` in the record
+    says how many steps were measured.
+    """
     r = spec.resolved()
     t0 = time.perf_counter()
     if mode == "official":
@@ -88,10 +93,13 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     t1 = time.perf_counter()
     ctrl(0, poses[0])
     first = time.perf_counter() - t1
+    t_end = time.perf_counter() + max_seconds
     for k in range(1, len(poses)):
         ctrl(k, poses[k])
         walls.append(ctrl.info.wall_time_s)
         solver.append(ctrl.info.solver_time_s)
+        if time.perf_counter() > t_end and len(walls) >= 20:
+            break
     w = np.array(walls)
     return {
         "formulation": r.formulation, "scheme": r.scheme,
@@ -176,8 +184,10 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
     horizons = horizons or ((10,) if quick else (10, 20, 50))
     steps = steps or (60 if quick else 300)
     ref, poses = _scenario(steps)
+    # The official mode runs at N = 10 (the paper's horizon); the NLPs run up to N = 20:
+    # at N = 50 the SQP with dense qpOASES takes seconds per step on hard steps.
     jobs = [(s, m, n) for n in horizons for s, m in _combos(quick)
-            if not (m == "official" and n != 10)]
+            if not (m == "official" and n != 10) and (s.is_convex or n <= 20)]
     it: Any = jobs
     if progress:
         from tqdm.auto import tqdm

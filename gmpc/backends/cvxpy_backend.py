@@ -71,40 +71,66 @@ class CvxpyProblem(CompiledProblem):
             "eu": ca.substitute(model.r_u, u, zu),
         }
         names = list(pieces)
-        fn = ca.Function("affine", [p], [ca.densify(pieces[k]) for k in names])
+        dense = {k: ca.densify(pieces[k]) for k in names}
         self._varying = [k for k in names if ca.depends_on(pieces[k], p)]
+        # A varying matrix is parameterized by its varying ENTRIES only (its constant part
+        # stays a constant): fewer parameters, a smaller DPP tensor to apply per step.
+        self._entries = {k: [(i, j) for i in range(dense[k].shape[0])
+                             for j in range(dense[k].shape[1])
+                             if ca.depends_on(dense[k][i, j], p)]
+                         for k in self._varying if dense[k].shape[1] > 1}
+        outs = []
+        for k in names:
+            if k in self._entries:
+                outs.append(ca.vertcat(*[dense[k][i, j] for i, j in self._entries[k]]))
+            else:
+                outs.append(dense[k])
+        fn = ca.Function("affine", [p], outs)
         self._eval = fn.map(N + 1)
-        const = {k: np.array(v) for k, v in zip(names, fn(np.zeros(self.np)), strict=True)}
+        const = {k: np.array(ca.Function("c", [p], [dense[k]])(np.zeros(self.np)))
+                 for k in names}
+        for k, idx in self._entries.items():  # constant part: varying entries zeroed
+            for i, j in idx:
+                const[k][i, j] = 0.0
         self._names = names
+        self._const = const
 
         # One parameter per varying piece holding all N + 1 stages side by side (the mapped
         # function's output layout), so a step sets each piece with a single assignment.
-        self._stacked = {k: cp.Parameter((const[k].shape[0], const[k].shape[1] * (N + 1)),
-                                         name=k) for k in self._varying}
+        # ...and all of them (plus x_init, in column 0 of its own rows) live in ONE
+        # parameter, so a step makes a single (validated) assignment.
+        sizes = {k: len(self._entries[k]) if k in self._entries else const[k].shape[0]
+                 for k in self._varying}
+        total = nx + sum(sizes.values())
+        self._theta = cp.Parameter((total, N + 1), name="theta")
+        self._theta_val = np.zeros((total, N + 1))
+        self._rows: dict[str, slice] = {}
+        start = nx
+        for k in self._varying:
+            self._rows[k] = slice(start, start + sizes[k])
+            start += sizes[k]
+        self._stacked = {k: self._theta[self._rows[k], :] for k in self._varying}
 
-        def stage_piece(key: str, k: int) -> Any:
-            rows, cols = const[key].shape
-            if key not in self._varying:
-                return const[key] if cols > 1 else const[key].ravel()
-            par = self._stacked[key]
-            return par[:, k * cols:(k + 1) * cols] if cols > 1 else par[:, k]
+        def vec_piece(key: str, k: int) -> Any:
+            return self._stacked[key][:, k] if key in self._varying else const[key].ravel()
 
-        self._params = {k: [stage_piece(k, i) for i in range(N + 1)] for k in names}
+        self._params = {k: [vec_piece(k, i) for i in range(N + 1)] for k in ("c", "ex", "eu")}
         X = cp.Variable((N + 1, nx), name="x")
         U = cp.Variable((N, nu), name="u")
-        self._x_init = cp.Parameter(nx, name="x_init")
+        self._x_init = self._theta[:nx, 0]
         LQ, LR, LQf = _factor(Q), _factor(R), _factor(Qf)
         P = self._params
         cons = [X[0] == self._x_init, U >= self.u_min[None, :], U <= self.u_max[None, :]]
         cost = 0
         for k in range(N):
-            cons.append(X[k + 1] == P["A"][k] @ X[k] + P["B"][k] @ U[k] + P["c"][k])
+            cons.append(X[k + 1] == self._matvec("A", k, X[k]) + self._matvec("B", k, U[k])
+                        + P["c"][k])
         # Residual terms: one vectorized term when the Jacobian is stage-invariant (the
         # usual case), else one term per stage. Fewer terms keep CVXPY's per-solve
         # bookkeeping (objective evaluation, parameter application) small.
         cost += self._residual_cost(LQ, "Ex", "ex", X[:N], N, const)
         cost += self._residual_cost(LR, "Eu", "eu", U, N, const)
-        cost += cp.sum_squares(LQf @ (P["Ex"][N] @ X[N] + P["ex"][N]))
+        cost += cp.sum_squares(LQf @ (self._matvec("Ex", N, X[N]) + P["ex"][N]))
         self.prob = cp.Problem(cp.Minimize(cost), cons)
         if not self.prob.is_dpp():
             raise NotConvexError("backend", f"formulation {name!r} is not DPP in CVXPY")
@@ -124,13 +150,27 @@ class CvxpyProblem(CompiledProblem):
         """``Σ_k ||L (E_k z_k + e_k)||²`` over stages ``0..N-1`` (rows of ``Z``)."""
         if jac in self._varying:
             P = self._params
-            return sum(cp.sum_squares(L @ (P[jac][k] @ Z[k] + P[off][k])) for k in range(N))
+            return sum(cp.sum_squares(L @ (self._matvec(jac, k, Z[k]) + P[off][k]))
+                       for k in range(N))
         E = const[jac]
         if off in self._varying:
             offset = self._stacked[off][:, :N]
         else:
             offset = np.repeat(const[off], N, axis=1)
         return cp.sum_squares(L @ (E @ Z.T + offset))
+
+    def _matvec(self, key: str, k: int, z: Any) -> Any:
+        """``M_k z`` for a Jacobian piece: constant part plus its varying entries at stage k."""
+        M0 = self._const[key]
+        expr = M0 @ z
+        if key in self._entries:
+            idx = self._entries[key]
+            rows = np.zeros((M0.shape[0], len(idx)))
+            cols = np.zeros((len(idx), M0.shape[1]))
+            for n, (i, j) in enumerate(idx):
+                rows[i, n], cols[n, j] = 1.0, 1.0
+            expr = expr + rows @ cp.multiply(self._stacked[key][:, k], cols @ z)
+        return expr
 
     def reset(self) -> None:
         """Drop CVXPY's solver cache (OSQP/SCS warm starts) and the variable values."""
@@ -139,12 +179,14 @@ class CvxpyProblem(CompiledProblem):
         self.U.value = None
 
     def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
-        self._x_init.value = np.asarray(x_init, float)
-        if not self._varying:
-            return
-        vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T)), strict=True))
-        for key in self._varying:
-            self._stacked[key].value = np.array(vals[key])
+        theta = self._theta_val
+        theta[:self.nx, 0] = x_init
+        if self._varying:
+            vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T)),
+                            strict=True))
+            for key in self._varying:
+                theta[self._rows[key]] = np.array(vals[key])
+        self._theta.value = theta
 
     def solve(self, x_init: np.ndarray, params: np.ndarray,
               guess: SolveResult | None = None) -> SolveResult:
