@@ -40,7 +40,8 @@ def available_solvers() -> dict[str, list[str]]:
     installed = {s.lower() for s in cp.installed_solvers()}
     return {
         "casadi (QP)": [s for s in CASADI_QP_SOLVERS if ca.has_conic(s)],
-        "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS if ca.has_nlpsol(s)],
+        "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS
+                         if ca.has_nlpsol("sqpmethod" if s == "sqp_rti" else s)],
         "cvxpy": [s for s in CVXPY_SOLVERS if s in installed],
     }
 
