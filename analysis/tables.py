@@ -158,38 +158,8 @@ RunItem = RunRecord | RunFailure | str | Path
 
 
 def read_record(path: str | Path) -> RunRecord:
-    """:meth:`RunRecord.load`, tolerating empty cells (NaN) in numeric columns.
-
-    ``RunRecord.load`` reads ``steps.csv`` with ``keep_default_na=False``, so the NaN
-    solver times of feedback laws (written as empty cells) fail to parse; this reads
-    those cells as NaN and otherwise builds the same record.
-    """
-    try:
-        return RunRecord.load(path)
-    except ValueError:
-        pass
-    path = Path(path)
-    df = pd.read_csv(path / "steps.csv", keep_default_na=False, na_values={
-        c: [""] for c in ("t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu",
-                          "omega", "mu_cmd", "omega_cmd", "mu_ref", "omega_ref",
-                          "solve_time_s", "solver_time_s")},
-        dtype={"status": str, "fallback": str})
-    meta = json.loads((path / "meta.json").read_text())
-
-    def cols(*names: str) -> np.ndarray:
-        return df[list(names)].to_numpy(dtype=float)
-
-    return RunRecord(
-        t=df["t"].to_numpy(float), pose=cols("x", "y", "theta"),
-        pose_ref=cols("x_ref", "y_ref", "theta_ref"), u=cols("mu", "omega"),
-        u_cmd=cols("mu_cmd", "omega_cmd"), u_ref=cols("mu_ref", "omega_ref"),
-        status=df["status"].to_numpy(object).astype(str),
-        fallback=df["fallback"].to_numpy(object).astype(str),
-        saturated=df["saturated"].to_numpy(bool),
-        solve_time_s=df["solve_time_s"].to_numpy(float),
-        solver_time_s=df["solver_time_s"].to_numpy(float),
-        iterations=df["iterations"].to_numpy(int), meta=meta,
-    )
+    """Reload a saved run folder (:meth:`gmpc.record.RunRecord.load`, NaN-safe)."""
+    return RunRecord.load(path)
 
 
 def _is_run_folder(p: Path) -> bool:
