@@ -243,3 +243,28 @@ def test_bundled_experiments_parse():
     for name in names:
         exp = ex.load_experiment(name)
         assert exp.tasks(plant="mujoco")[0].plant["kind"] == "mujoco"
+
+
+def test_interrupted_experiment_resumes_without_duplicates_or_losses(tmp_path):
+    """Simulate a kill mid-experiment: one run folder never written, one half-written
+    temporary folder left behind, the tables not yet written. Resuming redoes exactly the
+    missing run and gives the same tables as an uninterrupted experiment."""
+    import shutil
+
+    exp = ex.Experiment.from_dict(small())
+    full = ex.run_experiment(exp, tmp_path / "full", progress=False, figures=False)
+    out = tmp_path / "interrupted"
+    ex.run_experiment(exp, out, progress=False, figures=False)
+    runs = sorted(p for p in (out / "runs").iterdir() if not p.name.startswith("."))
+    victim = runs[-1]
+    half = victim.parent / f".{victim.name}.deadbeef.tmp"  # what a kill during a write leaves
+    shutil.copytree(victim, half)
+    (half / "steps.csv").write_text("t,x\n0.0,")
+    shutil.rmtree(victim)
+    for f in ("runs.parquet", "summary.csv", "summary.md"):
+        (out / f).unlink(missing_ok=True)
+    again = ex.run_experiment(exp, out, progress=False, figures=False)
+    assert (again.executed, again.reused, again.failed) == (1, len(runs) - 1, 0)
+    ids = list(again.runs["run_id"])
+    assert len(ids) == len(set(ids)) == len(runs)
+    pd.testing.assert_frame_equal(deterministic(again.runs), deterministic(full.runs))
