@@ -302,28 +302,24 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
 
     """
     dt, e_p, e_R, u = record.dt, record.e_p, record.e_R, record.u
-    st = record.solve_time_s
+    base = record.summary(ss_last)  # the record's own metrics, computed in one place
     return {
         "steps": record.steps,
         "duration_s": record.steps * dt,
-        "e_p_rmse": float(mt.rmse(e_p)),
-        "e_p_ss": float(mt.steady_state(e_p, dt, ss_last)),
-        "e_p_max": float(mt.max_error(e_p)),
-        "e_R_rmse": float(mt.rmse(e_R)),
-        "e_R_ss": float(mt.steady_state(e_R, dt, ss_last)),
-        "e_R_max": float(mt.max_error(e_R)),
+        **{k: base[k] for k in ("e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss",
+                                "e_R_max")},
         "t_conv_e_p_s": float(mt.time_to_converge(e_p, dt, converge_e_p)),
         "t_conv_e_R_s": float(mt.time_to_converge(e_R, dt, converge_e_R)),
         "effort_mu": float(mt.control_effort(u[:, 0], dt)),
         "effort_omega": float(mt.control_effort(u[:, 1], dt)),
         "tv_mu": float(mt.total_variation(u[:, 0])),
         "tv_omega": float(mt.total_variation(u[:, 1])),
-        "saturation_fraction": float(np.mean(record.saturated)),
-        "failures": record.failures,
-        "controller_time_median_s": float(np.median(st)),
-        "controller_time_p95_s": float(np.percentile(st, 95)),
-        "controller_time_max_s": float(np.max(st)),
-        "build_time_s": float(record.meta.get("build_time_s", 0.0)),
+        "saturation_fraction": base["saturation_fraction"],
+        "failures": base["failures"],
+        "controller_time_median_s": base["solve_time_median_s"],
+        "controller_time_p95_s": base["solve_time_p95_s"],
+        "controller_time_max_s": base["solve_time_max_s"],
+        "build_time_s": base["build_time_s"],
     }
 
 
