@@ -184,11 +184,15 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gmpc`` command; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    for i in range(len(argv) - 1):  # "--x0 -0.06,-0.06,0": a negative value, not an option
-        if argv[i] == "--x0" and argv[i + 1].startswith("-"):
-            argv[i:i + 2] = [f"--x0={argv[i + 1]}", ""]
-    argv = [a for a in argv if a != ""]
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    argv, i = [], 0
+    while i < len(args_in):  # "--x0 -0.06,-0.06,0": a negative value, not an option
+        if args_in[i] == "--x0" and i + 1 < len(args_in) and args_in[i + 1].startswith("-"):
+            argv.append(f"--x0={args_in[i + 1]}")
+            i += 2
+        else:
+            argv.append(args_in[i])
+            i += 1
     parser = _parser()
     args = parser.parse_args(argv)
     try:

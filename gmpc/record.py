@@ -150,9 +150,8 @@ class RunRecord:
     def load(cls, path: str | Path) -> RunRecord:
         """Reload a run saved by :meth:`save` (arrays bit-identical)."""
         path = Path(path)
-        floats = ["t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega", "mu_cmd",
-                  "omega_cmd", "mu_ref", "omega_ref", "e_p", "e_R", "solve_time_s",
-                  "solver_time_s"]
+        floats = [c for c in STEP_COLUMNS
+                  if c not in ("k", "status", "fallback", "saturated", "iterations")]
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
         df = pd.read_csv(path / "steps.csv", keep_default_na=False,
                          na_values={c: ["", "nan", "NaN"] for c in floats},

@@ -41,9 +41,10 @@ def a_matrix(zeta_d: ca.SX, scheme: str) -> ca.SX:
     """Continuous-time ``A(ζ_d)`` of a linearization scheme (CasADi or numpy 3-vector)."""
     if scheme == "improved":
         return se2.adm(zeta_d)
-    if scheme == "naive":
-        w = zeta_d[2] if isinstance(zeta_d, (ca.SX, ca.MX, ca.DM)) else zeta_d[..., 2]
-        return se2.adm(_ops.ops_for(zeta_d).vec([0.0 * w, 0.0 * w, w]))
+    if scheme == "naive":  # adm of the rotational part only: (0, 0, ω_d)
+        o = _ops.ops_for(zeta_d)
+        _, _, w = o.tangent(zeta_d)
+        return se2.adm(o.vec([0.0 * w, 0.0 * w, w]))
     if scheme == "naive-code":
         return -se2.hat(zeta_d)
     raise ValueError(scheme)

@@ -71,9 +71,8 @@ class KinematicPlant:
         u = check_finite("u", u)
         if u.shape != (2,):
             raise ValidationError("u", f"expected shape (2,), got {u.shape}")
-        lo, hi = self.robot.u_min, self.robot.u_max
-        clipped = np.minimum(np.maximum(u, lo), hi)
-        self.saturated = bool(np.any(clipped != u))
+        clipped, saturated = self.robot.clip(u)
+        self.saturated = bool(saturated)
         if self.delay:
             self._queue.append(clipped)
             clipped = self._queue.popleft()
