@@ -16,7 +16,7 @@ key                         shape      content
 ``reference_input``         (2,)       ``u_d[k]`` (last input repeated past the end)
 ``reference_lookahead``     (N, 3)     ``X_d[k+1 .. k+N]`` (last pose repeated past the end)
 ``tracking_error``          (2,)       ``(e_p, e_R)`` (m, rad) between pose and ``X_d[k]``
-``saturated``               (1,)       1.0 if the last action was clipped, else 0.0
+``saturated``               (1,)       1.0 if the last action reached a limit, else 0.0
 ==========================  =========  =================================================
 
 Reward in [0, 1]: ``tolerance(e_p, margin=position_margin) * tolerance(e_R,
@@ -63,7 +63,7 @@ class TrackTrajectory(base.Task):
 
     Attributes:
         last_applied: The action applied at the last step after clipping, ``(2,)``.
-        last_saturated: Whether the last action was clipped.
+        last_saturated: Whether the last action reached or exceeded a limit.
         start_pose: The start pose of the current episode, 3x3.
 
     """
@@ -145,8 +145,8 @@ class TrackTrajectory(base.Task):
         u = check_finite("action", action)
         if u.shape != (2,):
             raise ValidationError("action", f"expected (mu, omega) of shape (2,), got {u.shape}")
-        clipped = np.minimum(np.maximum(u, self.robot.u_min), self.robot.u_max)
-        self.last_saturated = bool(np.any(clipped != u))
+        clipped, saturated = self.robot.clip(u)
+        self.last_saturated = bool(saturated)
         self.last_applied = clipped
         physics.set_control(self.robot.wheel_speeds(clipped))
 

@@ -104,11 +104,37 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     return {
         "formulation": r.formulation, "scheme": r.scheme,
         "backend": "casadi" if mode == "official" else r.backend, "solver": r.solver,
+        "transcription": _transcription(ctrl), "fused": ctrl.fused,
         "mode": mode, "horizon": r.horizon, "build_s": build, "first_call_s": first,
         "median_s": float(np.median(w)), "p95_s": float(np.percentile(w, 95)),
         "max_s": float(w.max()), "solver_median_s": float(np.nanmedian(solver))
         if np.any(np.isfinite(solver)) else float("nan"), "steps": len(w),
     }
+
+
+def _transcription(ctrl: MPC) -> str:
+    """``condensed`` / ``multiple`` for CasADi problems, ``-`` otherwise."""
+    return str(getattr(ctrl.problem, "transcription", "-"))
+
+
+def horizon_scaling(results: list[dict[str, Any]], lo: int = 10,
+                    hi: int = 50) -> list[dict[str, Any]]:
+    """Median-time growth ``t(hi) / t(lo)`` per GMPC built-once configuration.
+
+    Linear growth (or better) is a ratio ``<= hi / lo``.
+    """
+    by: dict[tuple[str, str, str], dict[int, float]] = {}
+    for r in results:
+        if r["formulation"] == "gmpc" and r["mode"] == "built_once":
+            key = (r["backend"], r["solver"], r.get("transcription", "-"))
+            by.setdefault(key, {})[r["horizon"]] = r["median_s"]
+    out = []
+    for (backend, solver, tr), t in by.items():
+        if lo in t and hi in t:
+            out.append({"backend": backend, "solver": solver, "transcription": tr,
+                        f"median_{lo}_s": t[lo], f"median_{hi}_s": t[hi],
+                        "ratio": t[hi] / t[lo], "linear": t[hi] / t[lo] <= hi / lo})
+    return sorted(out, key=lambda d: d[f"median_{hi}_s"])
 
 
 def _combos(quick: bool) -> list[tuple[Spec, str]]:
@@ -120,6 +146,9 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     cvx = avail["cvxpy"] if not quick else ["clarabel"]
     out: list[tuple[Spec, str]] = []
     out += [(Spec(solver=s), "built_once") for s in qp]
+    # sparse (multiple-shooting) QPs for the structure-exploiting solvers: linear in N
+    out += [(Spec(solver=s, transcription="multiple"), "built_once")
+            for s in ("piqp", "osqp") if s in qp]
     out += [(Spec(backend="cvxpy", solver=s), "built_once") for s in cvx]
     out += [(Spec(formulation="nmpc_lie", solver=s), "built_once") for s in nlp]
     out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
@@ -209,12 +238,13 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
 
 def to_markdown(data: dict[str, Any]) -> str:
     """A Markdown table of the results (times in ms) plus the headline ratios."""
-    rows = ["| formulation | scheme | backend | solver | mode | N | build [ms] | first [ms] "
-            "| median [ms] | p95 [ms] | max [ms] | solver median [ms] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| formulation | scheme | backend | solver | transcription | mode | N | build [ms] "
+            "| first [ms] | median [ms] | p95 [ms] | max [ms] | solver median [ms] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["results"]:
         rows.append(
             f"| {r['formulation']} | {r['scheme']} | {r['backend']} | {r['solver']} | "
+            f"{r.get('transcription', '-')} | "
             f"{r['mode']} | {r['horizon']} | {1e3 * r['build_s']:.1f} | "
             f"{1e3 * r['first_call_s']:.2f} | {1e3 * r['median_s']:.3f} | "
             f"{1e3 * r['p95_s']:.3f} | {1e3 * r['max_s']:.3f} | "
@@ -233,6 +263,15 @@ def to_markdown(data: dict[str, Any]) -> str:
                       f"{1e3 * best['median_s']:.3f} ms vs official rebuild-per-step "
                       f"{1e3 * off[0]['median_s']:.2f} ms: "
                       f"{off[0]['median_s'] / best['median_s']:.0f}x faster."]
+    scaling = horizon_scaling(res)
+    if scaling:
+        lines += ["", "GMPC horizon scaling, median N=10 -> N=50 (linear = at most 5x):", ""]
+        lines += ["| backend | solver | transcription | N=10 [ms] | N=50 [ms] | ratio | linear |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {d['backend']} | {d['solver']} | {d['transcription']} | "
+                  f"{1e3 * d['median_10_s']:.3f} | {1e3 * d['median_50_s']:.3f} | "
+                  f"{d['ratio']:.2f} | {'yes' if d['linear'] else 'no'} |" for d in scaling]
+        lines += [""]
     if "closed_loop_1000_steps_s" in data.get("extra", {}):
         lines += [f"GMPC closed loop, 1000 steps on the kinematic plant: "
                   f"{data['extra']['closed_loop_1000_steps_s']:.3f} s wall."]

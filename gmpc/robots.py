@@ -31,6 +31,9 @@ from gmpc.errors import ValidationError, check_finite, check_positive, unknown_n
 
 __all__ = ["Robot", "TURTLEBOT3", "SCOUT_MINI", "ROBOTS", "get_robot", "unicycle"]
 
+#: Relative distance to a limit within which an input counts as saturated.
+SATURATION_TOL = 1e-9
+
 Drive = Literal["differential", "skid_steer", "unicycle"]
 
 
@@ -111,12 +114,16 @@ class Robot:
             u: Inputs ``(..., 2)`` (m/s, rad/s).
 
         Returns:
-            ``(clipped (..., 2), saturated (...) bool)``.
+            ``(clipped (..., 2), saturated (...) bool)``; ``saturated`` is true where an
+            input reaches or exceeds a limit (within ``SATURATION_TOL`` relative), so an
+            MPC input sitting exactly on its bound counts, whatever its last-bit rounding.
 
         """
         u = np.asarray(u, dtype=float)
-        c = np.clip(u, self.u_min, self.u_max)
-        return c, np.any(c != u, axis=-1)
+        lo, hi = np.asarray(self.u_min), np.asarray(self.u_max)
+        c = np.clip(u, lo, hi)
+        tol = SATURATION_TOL * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+        return c, np.any((u <= lo + tol) | (u >= hi - tol), axis=-1)
 
     # ------------------------------------------------------------------ wheels
     @property

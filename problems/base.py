@@ -87,6 +87,25 @@ class StageModel:
             "r_u": ca.Function("r_u", [self.u, self.p], [self.r_u], ["u", "p"], ["r"]),
         }
 
+    def affine_pieces(self) -> dict[str, ca.SX]:
+        """Coefficients of an affine model as expressions of ``p`` alone.
+
+        ``f = A x + B u + c``, ``r_x = E_x x + e_x``, ``r_u = E_u u + e_u``; keys ``A, B,
+        c, Ex, ex, Eu, eu``. Exact when :meth:`nonlinearity` is ``None`` (for other
+        models these are the Jacobians at ``x = 0, u = 0``).
+        """
+        zx, zu = ca.DM.zeros(self.nx), ca.DM.zeros(self.nu)
+
+        def at_zero(e: ca.SX) -> ca.SX:
+            return ca.substitute(ca.substitute(e, self.x, zx), self.u, zu)
+
+        return {
+            "A": at_zero(ca.jacobian(self.f, self.x)), "B": at_zero(ca.jacobian(self.f, self.u)),
+            "c": at_zero(self.f),
+            "Ex": at_zero(ca.jacobian(self.r_x, self.x)), "ex": at_zero(self.r_x),
+            "Eu": at_zero(ca.jacobian(self.r_u, self.u)), "eu": at_zero(self.r_u),
+        }
+
     def nonlinearity(self) -> str | None:
         """Why the model is not a convex QP (affine f, affine residuals), or ``None``.
 

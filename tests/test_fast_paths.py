@@ -62,3 +62,91 @@ def test_rti_closed_loop_within_a_millimetre_of_converged_nmpc():
                       KinematicPlant("turtlebot3"), ref, **kw)
     assert abs(full.summary()["e_p_rmse"] - rti.summary()["e_p_rmse"]) < 1e-3
     assert rti.summary()["failures"] == 0
+
+
+# ---------------------------------------------------------------- fused step (issue 6)
+FUSED_SPECS = [Spec(solver="daqp"), Spec(solver="qpoases"), Spec(solver="osqp"),
+               Spec(solver="piqp", transcription="multiple"), Spec(solver="hpipm"),
+               Spec(solver="qpoases", transcription="multiple"),
+               Spec(scheme="naive", integrator="zoh", solver="daqp")]
+
+
+def _loop(spec: Spec, fused: bool, steps: int = 150):
+    ctrl = MPC(spec, REF, fused=fused)
+    rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=steps,
+                      start=(0.03, -0.04, 0.5))
+    return ctrl, rec
+
+
+@pytest.mark.parametrize("spec", FUSED_SPECS,
+                         ids=lambda s: f"{s.solver}-{s.transcription or 'default'}-{s.scheme}")
+def test_fused_step_equals_the_unfused_path(spec):
+    fast_ctrl, fast = _loop(spec, True)
+    slow_ctrl, slow = _loop(spec, False)
+    assert fast_ctrl._fused is not None and slow_ctrl._fused is None
+    np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
+    np.testing.assert_allclose(fast.pose, slow.pose, atol=1e-9)
+    assert list(fast.status) == list(slow.status)
+    a, b = fast_ctrl.last_result, slow_ctrl.last_result
+    np.testing.assert_allclose(a.u, b.u, atol=1e-9)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+    assert a.cost == pytest.approx(b.cost, rel=1e-9, abs=1e-12)
+    assert np.isfinite(fast.solver_time_s).all()  # solver-reported time kept on the fused path
+
+
+def test_fused_step_reports_real_solver_failures_like_the_unfused_path():
+    spec = Spec(solver="osqp", solver_options={"osqp": {"max_iter": 3}})
+    fast_ctrl, fast = _loop(spec, True, steps=30)
+    _, slow = _loop(spec, False, steps=30)
+    assert (fast.status == "max_iter").all()
+    assert list(fast.fallback) == list(slow.fallback)
+    np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
+    assert fast_ctrl.last_result.status.value == "max_iter"
+
+
+def test_fused_reset_equals_a_fresh_controller():
+    spec = Spec(solver="osqp")  # keeps warm-start state of its own
+    ctrl = MPC(spec, REF)
+    pose = REF.poses[40] @ se2.from_xytheta(np.array([0.02, -0.01, 0.1]))
+    for k in range(40):
+        ctrl(k, REF.poses[k])
+    ctrl.reset()
+    again = ctrl(40, pose)
+    fresh = MPC(spec, REF)(40, pose)
+    np.testing.assert_allclose(again, fresh, atol=1e-12)
+
+
+def test_nlp_solvers_are_not_fused():
+    assert MPC(Spec(formulation="nmpc_lie", solver="sqp_rti"), REF)._fused is None
+    assert MPC(Spec(solver="ipopt"), REF)._fused is None
+
+
+def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost():
+    import casadi as ca
+
+    from gmpc.backends.condensing import condensed_qp
+
+    rng = np.random.default_rng(3)
+    for scheme, integrator in [("improved", "euler"), ("naive-code", "zoh"), ("naive", "rk4")]:
+        spec = Spec(scheme=scheme, integrator=integrator, horizon=6).resolved()
+        model = problems.get("gmpc").model(spec)
+        Q, R, Qf = spec.weights()
+        N, fns = spec.horizon, model.functions()
+        x0, ps = ca.SX.sym("x0", 3), ca.SX.sym("p", 5, N + 1)
+        us = ca.SX.sym("u", 2 * N)
+        x, J = x0, 0
+        for k in range(N):
+            u = us[2 * k:2 * k + 2]
+            J += ca.bilin(ca.DM(Q), x, x) + ca.bilin(ca.DM(R), fns["r_u"](u, ps[:, k]),
+                                                       fns["r_u"](u, ps[:, k]))
+            x = fns["f"](x, u, ps[:, k])
+        J += ca.bilin(ca.DM(Qf), x, x)
+        Hr, gr = ca.hessian(J, us)
+        ref = ca.Function("ref", [x0, ps, us], [Hr, gr, J])
+        rec = ca.Function("rec", [x0, ps], list(condensed_qp(model, N, Q, R, Qf, x0, ps)))
+        xv, pv = rng.normal(size=3) * 0.1, rng.normal(size=(5, N + 1)) * 0.3
+        H1, g1, c1 = (np.array(v) for v in ref(xv, pv, np.zeros(2 * N)))
+        H2, g2, c2 = (np.array(v) for v in rec(xv, pv))
+        np.testing.assert_allclose(H2, H1, rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(g2, g1, rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(c2, c1, rtol=1e-10)

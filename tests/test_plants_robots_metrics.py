@@ -96,3 +96,14 @@ def test_metrics_hand_computed():
     np.testing.assert_allclose(metrics.max_error(e), [4.0, 2.0])
     with pytest.raises(ValidationError, match="pose"):
         metrics.position_error(np.zeros(2), np.zeros(2))
+
+
+def test_an_input_exactly_on_its_limit_counts_as_saturated():
+    from gmpc.robots import TURTLEBOT3
+
+    tb = TURTLEBOT3
+    hi = np.array(tb.u_max)
+    _, sat = tb.clip(np.stack([hi, hi * (1 - 1e-12), hi * 0.999, -hi, hi * 1.5]))
+    assert sat.tolist() == [True, True, False, True, True]
+    clipped, _ = tb.clip(hi * 1.5)
+    np.testing.assert_allclose(clipped, hi)

@@ -16,19 +16,20 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.condensing import condensed_qp
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
 from gmpc.errors import NotConvexError, unknown_name
 from gmpc.status import Status, from_casadi
 from problems.base import StageModel
 
-__all__ = ["CasadiProblem", "default_options"]
+__all__ = ["CasadiProblem", "FusedStep", "default_options"]
 
 
 @contextlib.contextmanager
@@ -77,9 +78,11 @@ def default_options(solver: str, horizon: int, nx: int, nu: int) -> dict[str, An
                      osqp={"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
                            "max_iter": 20000, "polishing": False}),
         "daqp": dict(qp_common),
+        # delta_init 1e-6 (PIQP's default is 1e-4): with the default, 10 of 300 Fig. 5 steps
+        # of the multiple-shooting QP came back "primal infeasible" at N = 10.
         "piqp": dict(qp_common, piqp={"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
                                        "eps_duality_gap_abs": 1e-12,
-                                       "eps_duality_gap_rel": 1e-12}),
+                                       "eps_duality_gap_rel": 1e-12, "delta_init": 1e-6}),
         "proxqp": dict(qp_common, proxqp={"eps_abs": 1e-10, "max_iter": 10000,
                                           "verbose": False}),
         "hpipm": dict(qp_common, N=horizon, nx=[nx] * (horizon + 1), nu=[nu] * horizon + [0],
@@ -155,14 +158,20 @@ class CasadiProblem(CompiledProblem):
                 xs.append(F(xs[k], us[k], ps[:, k]))
         else:
             xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
-        Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
-        J = 0
-        for k in range(N):
-            rx, ru = RX(xs[k], ps[:, k]), RU(us[k], ps[:, k])
-            J += ca.bilin(Qd, rx, rx) + ca.bilin(Rd, ru, ru)
-        rN = RX(xs[N], ps[:, N])
-        J += ca.bilin(Qfd, rN, rN)
         P = ca.vertcat(x_init, ca.vec(ps))
+        self._qp_data: ca.Function | None = None
+        if condensed and self.qp:  # dense QP data by the condensing recursion
+            self._qp_data = ca.Function("qp_data", [P],
+                                        list(condensed_qp(model, N, Q, R, Qf, x_init, ps)))
+            J = ca.SX(0)
+        else:
+            Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
+            J = 0
+            for k in range(N):
+                rx, ru = RX(xs[k], ps[:, k]), RU(us[k], ps[:, k])
+                J += ca.bilin(Qd, rx, rx) + ca.bilin(Rd, ru, ru)
+            rN = RX(xs[N], ps[:, N])
+            J += ca.bilin(Qfd, rN, rN)
         if condensed:
             w, g = ca.vertcat(*us), ca.SX(0, 1)
             self._rollout = ca.Function("rollout", [x_init, w, ca.vec(ps)], [ca.horzcat(*xs)])
@@ -189,10 +198,9 @@ class CasadiProblem(CompiledProblem):
         self.rti = solver == "sqp_rti"
         # qpOASES inside an SQP prints working-set errors to stdout on hard QPs; silence it
         self._noisy = plugin == "sqpmethod" and opts.get("qpsol") == "qpoases"
-        self._make = (ca.qpsol if self.qp else ca.nlpsol, name, plugin, prob, opts)
-        with quiet_stdout():
-            self.S = self._make[0](*self._make[1:])
         self.nw, self.ng = w.numel(), g.numel()
+        self._name, self._plugin, self._opts, self._prob = name, plugin, opts, prob
+        self.S, self._stats_of = self._new_solver(name)
         # Zero-copy call path: numpy arrays bound once to the solver's buffers; per step
         # only the parameter and initial-guess arrays are overwritten in place.
         self._in = {"x0": np.zeros(self.nw), "p": np.zeros(P.numel()), "lbx": lbx.astype(float),
@@ -208,6 +216,18 @@ class CasadiProblem(CompiledProblem):
             self._rbuf.set_res(0, memoryview(self._xs))
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
+
+    def _new_solver(self, name: str) -> tuple[ca.Function, ca.Function]:
+        """A fresh solver with the ``qpsol`` signature, and the function with its stats.
+
+        The stats come from the same function, or from the conic inside the dense QP.
+        """
+        with quiet_stdout():
+            if self._qp_data is None:
+                make = ca.qpsol if self.qp else ca.nlpsol
+                S = make(name, self._plugin, self._prob, self._opts)
+                return S, S
+            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, self._opts)
 
     def _bind(self) -> None:
         """Bind the numpy arrays to a buffered call of the current solver object."""
@@ -231,19 +251,29 @@ class CasadiProblem(CompiledProblem):
         for key in ("x0", "lam_x0", "lam_g0"):
             self._in[key][:] = 0.0
         if self.solver in self.STATEFUL and self._mem >= 0:  # only once it has been used
-            with quiet_stdout():
-                self.S = self._make[0](*self._make[1:])
+            self.S, self._stats_of = self._new_solver(self._name)
             self._bind()
 
     def _find_memory(self) -> int:
         """The memory slot the buffer evaluates in (where its stats live)."""
-        for mem in range(8):
-            try:
-                self.S.stats(mem)
-                return mem
-            except RuntimeError:
-                continue
-        raise RuntimeError("cannot find the solver statistics of the buffered call")
+        return _find_memory(self._stats_of)
+
+    def fuse(self, initial_state: Callable[[Any, Any], Any]) -> FusedStep | None:
+        """The whole control step as one CasADi call, or ``None`` where not available.
+
+        Available for QP solvers (an NLP's warm start carries duals and an SQP-RTI's
+        single iteration is not a failure, so NLPs keep :meth:`solve`). See
+        :class:`FusedStep`.
+
+        Args:
+            initial_state: ``x_init = initial_state(pose, ref_pose_inv)`` written with
+                :mod:`gmpc.lie` operations, traced once with CasADi symbols (the same
+                formula the numpy path evaluates).
+
+        """
+        if not self.qp:
+            return None
+        return FusedStep(self, initial_state)
 
     # ------------------------------------------------------------------ layout
     def _pack(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -293,7 +323,7 @@ class CasadiProblem(CompiledProblem):
                     self._eval()
             else:
                 self._eval()
-            stats = self.S.stats(self._mem)
+            stats = self._stats_of.stats(self._mem)
             status = from_casadi(stats)
             if self.rti and status is Status.MAX_ITER:  # one iteration is the design
                 status = Status.OPTIMAL_INACCURATE
@@ -318,6 +348,181 @@ class CasadiProblem(CompiledProblem):
             iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
             native_status=str(stats.get("return_status", "")), warm=warm,
         )
+
+
+def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
+                 opts: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
+    """A ``qpsol``-signature function solving ``min ½ wᵀHw + gᵀw + c`` over box bounds.
+
+    ``(H, g, c) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`); returns the wrapper
+    and the ``casadi.conic`` inside it (whose stats report the solve).
+    """
+    conic = ca.conic(f"{name}_qp", plugin, {"h": qp_data.sparsity_out(0),
+                                             "a": ca.Sparsity(0, nw)}, opts)
+    x0, lam_x0 = ca.MX.sym("x0", nw), ca.MX.sym("lam_x0", nw)
+    p = ca.MX.sym("p", qp_data.nnz_in(0))
+    lbx, ubx = ca.MX.sym("lbx", nw), ca.MX.sym("ubx", nw)
+    lbg, ubg, lam_g0 = ca.MX.sym("lbg", 0), ca.MX.sym("ubg", 0), ca.MX.sym("lam_g0", 0)
+    H, g, c = qp_data(p)
+    sol = conic(h=H, g=g, a=ca.MX(0, nw), lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
+    empty = ca.MX(0, 1)
+    F = ca.Function(name, [x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0],
+                    [sol["x"], sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel())],
+                    ["x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"],
+                    ["x", "f", "g", "lam_x", "lam_g", "lam_p"])
+    return F, conic
+
+
+def _find_memory(S: ca.Function) -> int:
+    """The memory slot a buffered call of ``S`` evaluated in (where its stats live)."""
+    for mem in range(16):
+        try:
+            S.stats(mem)
+            return mem
+        except RuntimeError:
+            continue
+    raise RuntimeError(f"cannot find the statistics of the buffered call of {S.name()!r}")
+
+
+class FusedStep:
+    """One control step of a QP controller as a single buffered CasADi call.
+
+    ``(pose, ref_pose_inv, params, w0) -> (w, states, cost)``: the initial state
+    ``x_init = initial_state(pose, ref_pose_inv)`` (traced from the formulation's own
+    formula), the QP data and the QP solve all run inside one CasADi function, so a step
+    costs one C call plus a few numpy slice copies. The numbers equal
+    :meth:`CasadiProblem.solve` on the same data (same solver, same options, same warm
+    start); tests pin it to 1e-9.
+
+    Per step: write the pose and the parameter window with :meth:`solve`; the previous
+    solution is shifted in place into the initial guess (``warm=True``) or a guess is
+    set with :meth:`set_guess`. Results are views into the output buffers (valid until
+    the next call): :attr:`u` ``(N, nu)``, :attr:`x` ``(N + 1, nx)``, :attr:`cost`.
+
+    The status, solver time and iterations come from the solver's statistics, read
+    after every call (about 15 us of the step).
+
+    Args:
+        problem: The compiled QP.
+        initial_state: ``x_init`` map, see :meth:`CasadiProblem.fuse`.
+
+    Raises:
+        TypeError, RuntimeError: ``initial_state`` cannot be traced with CasADi symbols.
+
+    """
+
+    def __init__(self, problem: CasadiProblem, initial_state: Callable[[Any, Any], Any]) -> None:
+        self.problem = problem
+        P = problem
+        N, nx, nu, nw = P.horizon, P.nx, P.nu, P.nw
+        X, Ri = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
+        x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
+        self._initial_state = x_init_fn
+        pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
+        par, w0 = ca.MX.sym("params", P._in["p"].size - nx), ca.MX.sym("w0", nw)
+        x_init = x_init_fn(ca.reshape(pose, 3, 3).T, ca.reshape(ref_inv, 3, 3).T)
+        self.condensed = P.transcription == "condensed"
+        self.block = nu if self.condensed else nx + nu
+
+        def make() -> ca.Function:
+            S, self.S = P._new_solver(f"{P._name}_fused")
+            sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
+                    lbg=P._in["lbg"], ubg=P._in["ubg"])
+            states = P._rollout(x_init, sol["x"], par) if self.condensed else ca.DM(0, 1)
+            return ca.Function(f"{P._name}_step", [pose, ref_inv, par, w0],
+                               [sol["x"], ca.vec(states), sol["f"]])
+
+        self._make = make
+        self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
+        self.params, self.w0 = np.zeros(par.numel()), np.zeros(nw)
+        full = np.zeros((N + 1) * (nx + nu))  # multiple shooting: w padded to full stages
+        self.w = full[:nw] if not self.condensed else np.zeros(nw)
+        self._states = np.zeros((N + 1) * nx)
+        self._cost = np.zeros(1)
+        if self.condensed:
+            self.u = self.w.reshape(N, nu)
+            self.x = self._states.reshape(N + 1, nx)
+        else:
+            stages = full.reshape(N + 1, nx + nu)
+            self.u, self.x = stages[:N, nx:], stages[:, :nx]
+        self._build()
+        self.solver_time_s, self.iterations, self.native_status = float("nan"), -1, ""
+
+    def _build(self) -> None:
+        with quiet_stdout():
+            self.F = self._make()
+            self._buf, self._eval = self.F.buffer()
+        for i, arr in enumerate((self.pose, self.ref_inv, self.params, self.w0)):
+            self._buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate((self.w, self._states, self._cost)):
+            self._buf.set_res(i, memoryview(arr))
+        self._mem = -1
+
+    @property
+    def cost(self) -> float:
+        """Objective value of the last solve."""
+        return float(self._cost[0])
+
+    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
+        """The traced initial-state map evaluated numerically, ``(nx,)``."""
+        return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()
+
+    def reset(self) -> None:
+        """Forget warm starts; stateful plugins get a fresh solver object."""
+        self.w0[:] = 0.0
+        if self.problem.solver in CasadiProblem.STATEFUL and self._mem >= 0:
+            self._build()
+
+    def set_guess(self, u: np.ndarray, x: np.ndarray) -> None:
+        """Initial guess from inputs ``(N, nu)`` and states ``(N + 1, nx)``."""
+        self.w0[:] = self.problem._pack(x, u)
+
+    def shift_guess(self) -> None:
+        """Initial guess = the last solution shifted by one stage (tail repeated)."""
+        b, w, w0 = self.block, self.w, self.w0
+        w0[:-b] = w[b:]
+        w0[-b:] = w[-b:]
+
+    def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray) -> Status:
+        """Solve the step from the current guess :attr:`w0`.
+
+        Args:
+            pose: Measured pose ``(3, 3)``.
+            ref_pose_inv: Inverse of the reference pose at this step ``(3, 3)``.
+            params: Stage parameters of the window ``(N + 1, np)``.
+
+        Returns:
+            The shared status of the solve.
+
+        """
+        self.pose[:] = pose.ravel()
+        self.ref_inv[:] = ref_pose_inv.ravel()
+        self.params[:] = params.ravel()
+        try:
+            if self._mem < 0:
+                with quiet_stdout():
+                    self._eval()
+                self._mem = _find_memory(self.S)
+            else:
+                self._eval()
+        except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
+            self.w[:] = np.nan
+            self.solver_time_s, self.iterations = float("nan"), -1
+            self.native_status = str(exc)[:200]
+            return Status.ERROR
+        stats = self.S.stats(self._mem)
+        status = from_casadi(stats)
+        self.solver_time_s = _solver_time(stats)
+        self.iterations = int(stats.get("iter_count", stats.get("n_iter", -1)) or -1)
+        self.native_status = str(stats.get("return_status", ""))
+        if status.ok and not math.isfinite(self._cost[0]):  # a NaN anywhere in w reaches it
+            status = Status.NUMERICAL_ERROR
+        return status
+
+    def result(self, status: Status, wall_time_s: float = 0.0) -> SolveResult:
+        """The last solve as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
+        return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
+                           self.solver_time_s, self.iterations, self.native_status)
 
 
 def _solver_time(stats: dict[str, Any]) -> float:

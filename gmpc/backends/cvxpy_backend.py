@@ -7,6 +7,14 @@ piece that does not depend on the stage parameters becomes a constant; one that 
 becomes a ``cvxpy.Parameter`` refreshed every step. The cost is
 ``Σ ||L_Q r_x||² + ||L_R r_u||² + ||L_Qf r_x,N||²`` with ``Lᵀ L`` the weights, which
 keeps the problem DPP, so CVXPY canonicalizes it once.
+
+Per step, by default, the solve bypasses CVXPY's generic per-solve pipeline
+(:mod:`gmpc.backends.cvxpy_fast`): the cached parametrized cone program's tensors, read
+once into a sparse affine map, give the solver data in one buffered CasADi call, and a
+persistent solver object (Clarabel, OSQP, SCS) is updated in place. The solver option
+``fast=False`` (e.g. ``Spec(backend="cvxpy", solver_options={"fast": False})``) selects
+CVXPY's generic path (``get_problem_data`` + ``solve_via_data`` + ``invert``) instead;
+both give the same solutions to solver tolerance.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import cvxpy as cp
 import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.cvxpy_fast import FastPathUnavailableError, FastSolver, build_fast
 from gmpc.backends.registry import CVXPY_SOLVERS
 from gmpc.errors import NotConvexError, unknown_name
 from gmpc.status import Status, from_cvxpy
@@ -42,7 +51,20 @@ def _factor(W: np.ndarray) -> np.ndarray:
 
 
 class CvxpyProblem(CompiledProblem):
-    """A convex StageModel as a DPP CVXPY problem."""
+    """A convex StageModel as a DPP CVXPY problem.
+
+    Options (``options``) go to the solver, except ``fast`` (default ``True``): solve
+    through :mod:`gmpc.backends.cvxpy_fast` (persistent solver fed from CVXPY's compiled
+    cone program) rather than CVXPY's generic per-solve pipeline.
+
+    Attributes:
+        prob: The CVXPY problem (its parameter holds the last solve's values).
+        X: State variable ``(N + 1, nx)``.
+        U: Input variable ``(N, nu)``.
+        fast: Whether the fast path is in use.
+        fast_reason: Why the fast path is not in use ("" when it is).
+
+    """
 
     backend = "cvxpy"
 
@@ -51,6 +73,7 @@ class CvxpyProblem(CompiledProblem):
                  options: dict[str, Any], *, convex: bool, name: str = "mpc") -> None:
         t0 = time.perf_counter()
         super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
+        want_fast = bool(self.options.pop("fast", True))
         if solver not in CVXPY_SOLVERS:
             raise unknown_name("solver (backend 'cvxpy')", solver, CVXPY_SOLVERS)
         why = None if convex else "it is registered as an NLP"
@@ -103,13 +126,19 @@ class CvxpyProblem(CompiledProblem):
                  for k in self._varying}
         total = nx + sum(sizes.values())
         self._theta = cp.Parameter((total, N + 1), name="theta")
-        self._theta_val = np.zeros((total, N + 1))
         self._rows: dict[str, slice] = {}
         start = nx
         for k in self._varying:
             self._rows[k] = slice(start, start + sizes[k])
             start += sizes[k]
         self._stacked = {k: self._theta[self._rows[k], :] for k in self._varying}
+        # θ as one CasADi function of (x_init, params (np, N + 1)): x_init in column 0 of
+        # the first nx rows, then the varying pieces of all stages.
+        xs, ps = ca.MX.sym("x_init", nx), ca.MX.sym("params", self.np, N + 1)
+        stage = dict(zip(names, self._eval(ps), strict=True))
+        self._theta_fn = ca.Function(
+            "theta", [xs, ps],
+            [ca.vertcat(ca.horzcat(xs, ca.MX.zeros(nx, N)), *[stage[k] for k in self._varying])])
 
         def vec_piece(key: str, k: int) -> Any:
             return self._stacked[key][:, k] if key in self._varying else const[key].ravel()
@@ -140,9 +169,19 @@ class CvxpyProblem(CompiledProblem):
         # first compile now so per-step solves only refresh parameters
         self._set(np.zeros(nx), np.zeros((N + 1, self.np)))
         try:
-            self.prob.get_problem_data(self._solver)
+            self.prob.get_problem_data(self._solver, solver_opts=dict(self._opts))
         except cp.error.SolverError:  # pragma: no cover - solver missing
             pass
+        self._fast: FastSolver | None = None
+        self.fast_reason = "disabled by option fast=False"
+        if want_fast:
+            try:
+                self._fast = build_fast(self.prob, self._solver, self._opts, self._theta_fn,
+                                        self._theta, [self.U, self.X])
+                self.fast_reason = ""
+            except (FastPathUnavailableError, cp.error.SolverError) as exc:
+                self.fast_reason = str(exc)
+        self.fast = self._fast is not None
         self.build_time_s = time.perf_counter() - t0
 
     def _residual_cost(self, L: np.ndarray, jac: str, off: str, Z: Any, N: int,
@@ -173,31 +212,36 @@ class CvxpyProblem(CompiledProblem):
         return expr
 
     def reset(self) -> None:
-        """Drop CVXPY's solver cache (OSQP/SCS warm starts) and the variable values."""
+        """Drop every warm start and the variable values.
+
+        Clears the fast path's persistent solver (and its warm start) and CVXPY's solver
+        cache, so the next solve equals a fresh problem's.
+        """
         self.prob._solver_cache.clear()
+        if self._fast is not None:
+            self._fast.reset()
         self.X.value = None
         self.U.value = None
 
     def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
-        theta = self._theta_val
-        theta[:self.nx, 0] = x_init
-        if self._varying:
-            vals = dict(zip(self._names, self._eval(np.ascontiguousarray(params.T)),
-                            strict=True))
-            for key in self._varying:
-                theta[self._rows[key]] = np.array(vals[key])
-        self._theta.value = theta
+        self._theta_val = np.array(self._theta_fn(x_init, params.T))
+        self._theta.value = self._theta_val
 
     def solve(self, x_init: np.ndarray, params: np.ndarray,
               guess: SolveResult | None = None) -> SolveResult:
         """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`.
 
-        Uses CVXPY's compiled pipeline directly: ``get_problem_data`` (applies the new
+        Fast path (default): :class:`~gmpc.backends.cvxpy_fast.FastSolver`
+        (``set_data`` + ``run``). Generic path (``fast=False``):
+        CVXPY's compiled pipeline directly: ``get_problem_data`` (applies the new
         parameter values to the cached DPP program), ``solve_via_data``, and
         ``invert`` for the primal values — skipping ``Problem.unpack_results``, whose
         expression-tree evaluation of the objective dominated the per-step cost.
+        Either way ``guess`` only switches warm starting on (its values are not used).
         """
         t0 = time.perf_counter()
+        if self._fast is not None:
+            return self._solve_fast(x_init, params, guess, t0)
         self._set(x_init, params)
         n = self.horizon
         try:
@@ -224,4 +268,26 @@ class CvxpyProblem(CompiledProblem):
             solver_time_s=float(attr.get(cp.settings.SOLVE_TIME) or np.nan),
             iterations=int(attr.get(cp.settings.NUM_ITERS) or -1),
             native_status=str(sol.status),
+        )
+
+    def _solve_fast(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None,
+                    t0: float) -> SolveResult:
+        """One solve through the fast path (see :mod:`gmpc.backends.cvxpy_fast`)."""
+        n, fast = self.horizon, self._fast
+        assert fast is not None
+        fast.set_data(x_init, params)
+        try:
+            status_cp, values, cost, raw = fast.run(guess is not None)
+        except (ValueError, RuntimeError, ArithmeticError, cp.error.SolverError) as exc:
+            return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
+                               np.full((n + 1, self.nx), np.nan), float("nan"),
+                               time.perf_counter() - t0, native_status=str(exc)[:200])
+        if values is None:
+            u, x = np.full((n, self.nu), np.nan), np.full((n + 1, self.nx), np.nan)
+        else:
+            u, x = values
+        return SolveResult(
+            status=from_cvxpy(status_cp), u=u, x=x, cost=cost,
+            wall_time_s=time.perf_counter() - t0, solver_time_s=raw.solve_time,
+            iterations=raw.iterations, native_status=raw.native,
         )

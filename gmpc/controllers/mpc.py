@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -41,6 +42,10 @@ class MPC:
             loop) and the fallback is applied; ``None`` = no budget.
         allow_reference_outside_bounds: Accept a reference whose inputs ``u_d`` leave the
             input bounds (it cannot be tracked exactly); by default that is an error.
+        fused: Run the whole step (initial state, QP data, solve) as one compiled call
+            where the backend offers it (CasADi QP solvers,
+            :class:`~gmpc.backends.casadi_backend.FusedStep`); same numbers as the
+            unfused path, a fraction of the Python overhead.
 
     Raises:
         ValidationError: ``dt`` mismatch, or reference inputs outside the bounds.
@@ -48,7 +53,7 @@ class MPC:
 
     def __init__(self, spec: Spec, reference: Reference, *, strict: bool = False,
                  problem: CompiledProblem | None = None, time_budget_s: float | None = None,
-                 allow_reference_outside_bounds: bool = False) -> None:
+                 allow_reference_outside_bounds: bool = False, fused: bool = True) -> None:
         self.spec = spec.resolved()
         if not np.isclose(self.spec.dt, reference.dt, rtol=1e-9, atol=0):
             raise ValidationError("dt", f"spec.dt = {self.spec.dt} s differs from the "
@@ -76,16 +81,43 @@ class MPC:
         self._params = np.vstack([params, np.repeat(params[-1:], N, axis=0)])
         self._u_d = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
         self._ref_inv = se2.inverse(reference.poses)
+        self._fused = None
+        if fused and hasattr(self.problem, "fuse"):
+            try:
+                self._fused = self.problem.fuse(self._initial_state)
+            except (TypeError, ValueError, AttributeError, RuntimeError, NotImplementedError):
+                self._fused = None  # initial_state is not traceable with CasADi: unfused
+
         self.info = StepInfo()
         self.reset()
+
+    def _initial_state(self, pose: Any, ref_pose_inv: Any) -> Any:
+        """``x_init`` from the pose and the reference pose's inverse (numpy or CasADi)."""
+        return self.formulation.initial_state(pose, None, ref_pose_inv)
 
     def reset(self) -> None:
         """Drop the warm start, the stored plan and the solver's own warm-start state."""
         self.problem.reset()
+        if self._fused is not None:
+            self._fused.reset()
         self._guess: SolveResult | None = None
+        self._warm = False  # fused path: the buffers hold a solution to shift
         self._plan: np.ndarray | None = None
         self._plan_age = 0
-        self.last_result: SolveResult | None = None
+        self._last: SolveResult | None = None
+        self._last_fused: tuple[Status, float] | None = None
+
+    @property
+    def fused(self) -> bool:
+        """Whether a step is one compiled call (see :meth:`CasadiProblem.fuse`)."""
+        return self._fused is not None
+
+    @property
+    def last_result(self) -> SolveResult | None:
+        """The last solve (predicted inputs and states, status, times), or ``None``."""
+        if self._last_fused is not None and self._fused is not None:
+            return self._fused.result(*self._last_fused)
+        return self._last
 
     def __call__(self, k: int, pose: np.ndarray) -> np.ndarray:
         """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3)."""
@@ -93,37 +125,59 @@ class MPC:
         if not 0 <= k < self.reference.steps:
             last = self.reference.steps - 1
             raise ValidationError("k", f"step {k} outside the reference (0..{last})")
-        pose = check_shape("pose", pose, (3, 3))
+        if not (type(pose) is np.ndarray and pose.shape == (3, 3)  # the common case, cheap
+                and pose.dtype == np.float64 and math.isfinite(pose.sum())):
+            pose = check_shape("pose", pose, (3, 3))
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
-        x_init = self.formulation.initial_state(pose, self.reference.poses[k], self._ref_inv[k])
-        guess = self._guess
-        if guess is None:
-            guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
-                                self.formulation.initial_guess(x_init, params), 0.0, 0.0)
-        res = self.problem.solve(x_init, params, guess)
-        if (self.time_budget_s is not None and res.status.ok
+        fs = self._fused
+        if fs is not None:
+            if self._warm:
+                fs.shift_guess()
+            else:
+                x_init = fs.x_init(pose, self._ref_inv[k])
+                fs.set_guess(self._u_d[k:k + N], self.formulation.initial_guess(x_init, params))
+            status = fs.solve(pose, self._ref_inv[k], params)
+            plan, native = fs.u, fs.native_status
+            solver_time, iterations = fs.solver_time_s, fs.iterations
+        else:
+            x_init = self.formulation.initial_state(pose, self.reference.poses[k],
+                                                    self._ref_inv[k])
+            guess = self._guess
+            if guess is None:
+                guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
+                                    self.formulation.initial_guess(x_init, params), 0.0, 0.0)
+            res = self.problem.solve(x_init, params, guess)
+            status, plan, native = res.status, res.u, res.native_status
+            solver_time, iterations = res.solver_time_s, res.iterations
+        if (self.time_budget_s is not None and status.ok
                 and time.perf_counter() - t0 > self.time_budget_s):
-            res.status, res.native_status = Status.TIME_LIMIT, "over the per-step time budget"
-        self.last_result = res
-        if res.status.ok:
-            u = res.u[0]
-            self._plan, self._plan_age = res.u, 0
-            self._guess = shift(res) if self.spec.warm_start else None
+            status, native = Status.TIME_LIMIT, "over the per-step time budget"
+        if fs is not None:
+            self._last_fused = (status, time.perf_counter() - t0)
+        else:
+            res.status, res.native_status = status, native
+            self._last = res
+        if status.ok:
+            u = plan[0].copy()
+            self._plan, self._plan_age = plan.copy(), 0
+            self._warm = self.spec.warm_start
+            if fs is None:
+                self._guess = shift(res) if self.spec.warm_start else None
             fallback = ""
         else:
             if self.strict:
                 raise SolverError(f"{self.name} ({self.spec.backend}/{self.spec.solver}) failed "
-                                  f"at step {k}: {res.status} ({res.native_status})")
-            self._guess = None
+                                  f"at step {k}: {status} ({native})")
+            self._guess, self._warm = None, False
             if self._plan is not None and self._plan_age + 1 < len(self._plan):
                 self._plan_age += 1
-                u, fallback = self._plan[self._plan_age], "shifted"
+                u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
-                u, fallback = self._u_d[k], "reference"
-        self.info = StepInfo(res.status, fallback, res.solver_time_s,
-                             time.perf_counter() - t0, res.iterations)
-        return np.array(u, dtype=float)
+                u, fallback = self._u_d[k].copy(), "reference"
+        self.info = StepInfo(status, fallback, solver_time, time.perf_counter() - t0,
+                             iterations)
+        return u
 
     def describe(self) -> dict[str, Any]:
         """Metadata for run records."""

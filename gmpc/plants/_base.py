@@ -18,7 +18,7 @@ class Plant(Protocol):
         dt: Control period (s).
         pose: Current pose, 3x3.
         applied: Input applied at the last step after saturation (and delay), ``(2,)``.
-        saturated: Whether the last requested input was clipped.
+        saturated: Whether the last requested input reached or exceeded a limit.
 
     """
 

@@ -46,7 +46,7 @@ class MujocoPlant:
         dt: Control period (s).
         pose: Current pose, 3x3.
         applied: Input applied at the last step after clipping, ``(2,)`` (m/s, rad/s).
-        saturated: Whether the last requested input was clipped.
+        saturated: Whether the last requested input reached or exceeded a limit.
         env: The environment; ``physics`` and ``task`` are its physics and task.
 
     """
