@@ -138,3 +138,20 @@ def test_hundred_thousand_steps_with_flat_memory():
     # Python allocations: the record's arrays (~16 MB) plus a bounded working set
     assert out["python_peak_mb"] < out["record_mb"] * 2.5 + 20
     assert out["rss_growth_mb"] < 150
+
+
+def test_sqp_stalling_at_a_feasible_stationary_point_is_not_a_failure():
+    # From this start CasADi's sqpmethod stops with "Search_Direction_Becomes_Too_Small"
+    # (step below min_step_size before tol 1e-10) at every step; the iterate is feasible
+    # and stationary, so it is a usable (inaccurate) optimum, not a fallback at every step.
+    ref = circle(0.15, 0.2, 0.02, 1300)
+    start = (1.0, -0.5, 2.5)
+    sqp = closed_loop(MPC(Spec(formulation="nmpc_lie", solver="sqpmethod"), ref),
+                      KinematicPlant("turtlebot3"), ref, start=start, steps=1200)
+    ipopt = closed_loop(MPC(Spec(formulation="nmpc_lie", solver="ipopt"), ref),
+                        KinematicPlant("turtlebot3"), ref, start=start, steps=1200)
+    assert sqp.summary()["failures"] == 0
+    assert "optimal_inaccurate" in set(sqp.status)
+    a, b = sqp.summary(), ipopt.summary()
+    assert a["e_p_ss"] < 1e-3 and a["e_R_ss"] < 1e-2  # it converges, as IPOPT does
+    assert a["e_p_rmse"] == pytest.approx(b["e_p_rmse"], rel=0.05)

@@ -96,15 +96,18 @@ def default_options(solver: str, horizon: int, nx: int, nu: int) -> dict[str, An
                                          "error_on_fail": False, "sparse": False},
                           print_header=False, print_iteration=False, print_status=False,
                           tol_pr=1e-10, tol_du=1e-10, max_iter=100),
-        "sqp_rti": dict(common, error_on_fail=False, qpsol="qpoases",
-                        qpsol_options={"printLevel": "none", "print_time": False,
-                                       "error_on_fail": False, "sparse": False},
+        # SQP-RTI's one QP per step goes to PIQP: on the Fig. 5 circle, the butterfly, a
+        # far start and a heading error of pi it had no failures, 1.5x less time than
+        # dense qpOASES and closed-loop RMSE closer to the converged NLP.
+        "sqp_rti": dict(common, error_on_fail=False, qpsol="piqp",
                         print_header=False, print_iteration=False, print_status=False,
                         max_iter=1),
         "fatrop": dict(common, error_on_fail=False, structure_detection="auto",
                        equality=[True] * ((horizon + 1) * nx),
                        expand=True, fatrop={"print_level": 0, "tol": 1e-10}),
     }
+    table["sqp_rti"]["qpsol_options"] = {k: v for k, v in table["piqp"].items()
+                                         if k not in ("print_time", "record_time")}
     if solver not in table:
         raise unknown_name("solver", solver, table)
     return table[solver]
@@ -275,6 +278,15 @@ class CasadiProblem(CompiledProblem):
             return None
         return FusedStep(self, initial_state)
 
+    #: Constraint violation below which a stalled NLP iterate counts as feasible.
+    FEASIBILITY_TOL = 1e-6
+
+    def _feasible(self, res: dict[str, np.ndarray]) -> bool:
+        """Whether the solver's ``g`` meets the bounds to :attr:`FEASIBILITY_TOL`."""
+        g, lo, hi = res["g"], self._in["lbg"], self._in["ubg"]
+        viol = np.maximum(lo - g, g - hi)
+        return bool(viol.size == 0 or float(np.max(viol)) <= self.FEASIBILITY_TOL)
+
     # ------------------------------------------------------------------ layout
     def _pack(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.transcription == "condensed":
@@ -326,6 +338,12 @@ class CasadiProblem(CompiledProblem):
             stats = self._stats_of.stats(self._mem)
             status = from_casadi(stats)
             if self.rti and status is Status.MAX_ITER:  # one iteration is the design
+                status = Status.OPTIMAL_INACCURATE
+            elif (not status.ok and not self.qp
+                  and stats.get("return_status") == "Search_Direction_Becomes_Too_Small"
+                  and self._feasible(res)):
+                # the step fell below min_step_size before tol_pr/tol_du were met: a
+                # stationary point to the precision reachable, usable if it is feasible
                 status = Status.OPTIMAL_INACCURATE
         except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
             n = self.horizon
