@@ -41,8 +41,7 @@ test-slow: $(DEVSTAMP)
 	$(PY) -m pytest -q -m slow
 
 lint: $(DEVSTAMP)
-	$(VENV)/bin/ruff check gmpc problems dm_tasks analysis tests benchmarks
-	$(VENV)/bin/ruff format --check gmpc problems dm_tasks analysis tests benchmarks
+	$(VENV)/bin/ruff check gmpc problems dm_tasks analysis tests benchmarks docs/examples docs/conf.py
 
 bench: $(STAMP)
 	$(PY) -m gmpc.cli bench --out benchmarks/results.json

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 import problems
-from gmpc.backends.registry import default_solver, solvers_for
+from gmpc.backends.registry import default_solver, default_transcription, solvers_for
 from gmpc.errors import ValidationError, check_finite, check_positive, unknown_name
 from gmpc.robots import get_robot
 
@@ -81,8 +81,10 @@ class Spec:
         u_max: Upper input bound; ``None`` = the robot's.
         backend: ``casadi`` or ``cvxpy``.
         solver: Solver name for the backend; ``None`` = the default for the backend and
-            the problem class (daqp for a CasADi QP, ipopt for an NLP, clarabel for CVXPY;
-            a formulation may prefer another, e.g. sqpmethod for ``nmpc_lie``).
+            the problem class (daqp for a CasADi QP, or piqp on the multiple-shooting QP
+            when ``horizon`` exceeds :data:`gmpc.backends.registry.LONG_HORIZON`; ipopt
+            for an NLP; clarabel for CVXPY; a formulation may prefer another, e.g.
+            sqpmethod for ``nmpc_lie``).
         solver_options: Options passed to the solver plugin.
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
@@ -148,6 +150,12 @@ class Spec:
         form = problems.get(self.formulation)
         robot = get_robot(self.robot)
         Q = self.Q if self.Q is not None else form.default_Q
+        solver, transcription = self.solver, self.transcription
+        if solver is None:
+            solver = ((form.default_solver if self.backend == "casadi" else None)
+                      or default_solver(self.backend, form.convex, self.horizon))
+            transcription = transcription or default_transcription(self.backend, solver,
+                                                                   self.horizon)
         return dataclasses.replace(
             self,
             scheme=self.scheme or form.schemes[0],
@@ -157,8 +165,7 @@ class Spec:
             Qf=self.Qf if self.Qf is not None else _tuple(100.0 * _as_weight("Q", Q, 3)),
             u_min=self.u_min if self.u_min is not None else _tuple(robot.u_min),
             u_max=self.u_max if self.u_max is not None else _tuple(robot.u_max),
-            solver=self.solver or (form.default_solver if self.backend == "casadi" else None)
-            or default_solver(self.backend, form.convex),
+            solver=solver, transcription=transcription,
         )
 
     def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

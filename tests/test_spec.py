@@ -105,3 +105,17 @@ def test_cvxpy_refuses_nlp_with_reason():
         Spec(formulation="nmpc_lie", backend="cvxpy")
     with pytest.raises(ValidationError, match="ipopt"):
         Spec(formulation="nmpc_euler", solver="daqp")
+
+
+def test_default_qp_solver_follows_the_horizon():
+    from gmpc.backends.registry import LONG_HORIZON
+
+    short = Spec(horizon=LONG_HORIZON).resolved()
+    long = Spec(horizon=LONG_HORIZON + 1).resolved()
+    assert (short.solver, short.transcription) == ("daqp", None)
+    assert (long.solver, long.transcription) == ("piqp", "multiple")
+    named = Spec(horizon=80, solver="daqp").resolved()  # a named solver is kept as is
+    assert (named.solver, named.transcription) == ("daqp", None)
+    kept = Spec(horizon=80, transcription="condensed").resolved()
+    assert (kept.solver, kept.transcription) == ("piqp", "condensed")
+    assert Spec(horizon=80, backend="cvxpy").resolved().transcription is None

@@ -14,6 +14,8 @@ __all__ = [
     "CVXPY_SOLVERS",
     "solvers_for",
     "default_solver",
+    "default_transcription",
+    "LONG_HORIZON",
 ]
 
 #: CasADi conic (QP) plugins usable for a convex formulation.
@@ -50,10 +52,26 @@ def solvers_for(backend: str, convex: bool, formulation: str = "") -> tuple[str,
     raise unknown_name("backend", backend, BACKENDS)
 
 
-def default_solver(backend: str, convex: bool) -> str:
-    """Default solver: daqp (CasADi QP, the fastest here), ipopt (CasADi NLP), clarabel (CVXPY)."""
+#: Above this horizon the default CasADi QP is PIQP on the multiple-shooting QP (its time
+#: grows linearly with N) instead of DAQP on the dense condensed QP (fastest for short
+#: horizons, superlinear): measured 0.50 vs 0.56 ms at N = 50, 1.08 vs 0.74 at N = 70.
+LONG_HORIZON = 50
+
+
+def default_solver(backend: str, convex: bool, horizon: int = 10) -> str:
+    """Default solver: CasADi QP daqp (piqp beyond :data:`LONG_HORIZON`), CasADi NLP ipopt,
+    CVXPY clarabel."""
     if backend == "casadi":
-        return "daqp" if convex else "ipopt"
+        if not convex:
+            return "ipopt"
+        return "daqp" if horizon <= LONG_HORIZON else "piqp"
     if backend == "cvxpy":
         return "clarabel"
     raise unknown_name("backend", backend, BACKENDS)
+
+
+def default_transcription(backend: str, solver: str, horizon: int) -> str | None:
+    """The transcription that goes with a defaulted solver (``None``: the backend's own)."""
+    if backend == "casadi" and solver == "piqp" and horizon > LONG_HORIZON:
+        return "multiple"
+    return None

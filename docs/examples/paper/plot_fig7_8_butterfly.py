@@ -46,7 +46,7 @@ for name in ("fig7", "fig8"):
 
 metrics = ["e_p_rmse", "e_p_max", "e_R_rmse", "e_R_max", "tv_omega", "saturation_fraction"]
 rows = []
-for name, res in results.items():
+for res in results.values():
     s = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
     s.columns = metrics
     rows.append(s.assign(robot=res.experiment.robot).set_index("robot", append=True))
@@ -57,7 +57,7 @@ claims = pd.concat([pd.DataFrame(r.claims).assign(experiment=n) for n, r in resu
 claims[["experiment", "text", "lhs_value", "op", "rhs_value", "holds"]]
 
 # %%
-for name, res in results.items():
+for res in results.values():
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), layout="constrained")
     plots.plot_paths(axes[0], res.steps)
     plots.plot_errors(axes[1], res.steps, "e_p", log=True)
