@@ -155,3 +155,16 @@ def test_sqp_stalling_at_a_feasible_stationary_point_is_not_a_failure():
     a, b = sqp.summary(), ipopt.summary()
     assert a["e_p_ss"] < 1e-3 and a["e_R_ss"] < 1e-2  # it converges, as IPOPT does
     assert a["e_p_rmse"] == pytest.approx(b["e_p_rmse"], rel=0.05)
+
+
+def test_sqp_with_a_qp_solver_that_needs_convexity_is_refused_on_an_nlp():
+    from gmpc.errors import NotConvexError
+
+    ref = circle(0.15, 0.2, 0.02, 50)
+    with pytest.raises(NotConvexError, match="qpsol"):
+        MPC(Spec(formulation="nmpc_lie", solver="sqp_rti", solver_options={"qpsol": "daqp"}),
+            ref)
+    # allowed with an explicit convexification, and on a convex formulation
+    MPC(Spec(formulation="nmpc_lie", solver="sqp_rti",
+             solver_options={"qpsol": "daqp", "convexify_strategy": "regularize"}), ref)
+    MPC(Spec(solver="sqp_rti", solver_options={"qpsol": "daqp"}), ref)

@@ -197,6 +197,16 @@ class CasadiProblem(CompiledProblem):
             defaults["qpsol_options"] = {k: v for k, v in default_options(sub, N, nx, nu).items()
                                          if k not in ("print_time", "record_time")}
         opts = _merge(defaults, self.options)
+        if (solver in ("sqpmethod", "sqp_rti") and not convex
+                and opts.get("qpsol") in self.NEEDS_CONVEX_QP
+                and "convexify_strategy" not in opts):
+            raise NotConvexError(
+                "solver_options.qpsol",
+                f"{opts['qpsol']!r} needs a positive definite QP Hessian, but the exact "
+                f"Hessian of {name!r}'s Lagrangian can be indefinite (on the Fig. 5 circle "
+                "SQP-RTI with DAQP reported success every step and tracked 0.5 m off); use "
+                "qpsol 'piqp' (the sqp_rti default), 'qpoases' or 'osqp', or set "
+                "convexify_strategy (e.g. 'regularize')")
         plugin = "sqpmethod" if solver == "sqp_rti" else solver
         self.rti = solver == "sqp_rti"
         # qpOASES inside an SQP prints working-set errors to stdout on hard QPs; silence it
@@ -241,6 +251,9 @@ class CasadiProblem(CompiledProblem):
         for i, n in enumerate(self.S.name_out()):
             self._buf.set_res(i, memoryview(self._res[n]))
         self._mem = -1
+
+    #: QP plugins that silently return wrong steps on an indefinite SQP subproblem.
+    NEEDS_CONVEX_QP = frozenset({"daqp"})
 
     #: Plugins that keep warm-start state of their own between calls (not only our x0/lam).
     STATEFUL = frozenset({"osqp", "proxqp", "sqpmethod", "sqp_rti", "highs"})
