@@ -42,6 +42,7 @@ test-slow: $(DEVSTAMP)
 
 lint: $(DEVSTAMP)
 	$(VENV)/bin/ruff check gmpc problems dm_tasks analysis tests benchmarks docs/examples docs/conf.py
+	$(VENV)/bin/mypy gmpc problems dm_tasks analysis
 
 bench: $(STAMP)
 	$(PY) -m gmpc.cli bench --out benchmarks/results.json

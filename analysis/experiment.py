@@ -140,7 +140,7 @@ REUSABLE_SOLVERS = frozenset({"qpoases", "daqp", "piqp", "proxqp", "highs", "hpi
 
 TOP_KEYS = ("name", "title", "paper", "description", "robot", "dt", "reference", "plant",
             "start", "seeds", "controllers", "sweep", "report", "quick")
-REFERENCE_PARAMS = {
+REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "circle": {"mu": 0.15, "omega": 0.2, "start": (0.0, 0.0, 0.0)},
     "butterfly": {"scale": 0.2, "period": 50.0, "start": None},
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},

@@ -201,7 +201,9 @@ def expand_grid(grid: Mapping[str, Any]) -> list[tuple[dict[str, Any], dict[str,
 # ---------------------------------------------------------------------- CLI parsing
 def _split_top(text: str, sep: str = ",") -> list[str]:
     """Split at ``sep`` outside brackets and quotes."""
-    parts, depth, quote, cur = [], 0, "", []
+    parts: list[str] = []
+    cur: list[str] = []
+    depth, quote = 0, ""
     for ch in text:
         if quote:
             quote = "" if ch == quote else quote

@@ -24,6 +24,7 @@ import numpy as np
 import problems
 from analysis import metrics
 from gmpc.backends import compile_problem
+from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import CasadiProblem, quiet_stdout
 from gmpc.errors import ValidationError, check_positive
 from gmpc.lie import se2
@@ -107,11 +108,7 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     outs = {n: np.zeros((B, P.S.size1_out(i))) for i, n in enumerate(Fm.name_out())}
     ins["lbx"][:], ins["ubx"][:] = P._in["lbx"], P._in["ubx"]
     with quiet_stdout():
-        buf, ev = Fm.buffer()
-    for i, n in enumerate(Fm.name_in()):
-        buf.set_arg(i, memoryview(ins[n]))
-    for i, n in enumerate(Fm.name_out()):
-        buf.set_res(i, memoryview(outs[n]))
+        buf, ev = bind(Fm, [ins[n] for n in Fm.name_in()], [outs[n] for n in Fm.name_out()])
     lo, hi = np.array(r.u_min), np.array(r.u_max)
     pose_log = np.empty((B, T, 3))
     u_log = np.empty((B, T, 2))

@@ -49,7 +49,7 @@ def machine_info() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    pkgs = {}
+    pkgs: dict[str, str | None] = {}
     for name in ("numpy", "casadi", "cvxpy", "clarabel", "osqp", "scs", "mujoco", "dm-control"):
         try:
             pkgs[name] = metadata.version(name)
@@ -83,6 +83,7 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
 
         form = problems.get(r.formulation)
         Q, R, Qf = r.weights()
+        assert r.solver is not None  # resolved() names one
         problem = OptiRebuildProblem(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min),
                                      np.array(r.u_max), r.solver, {}, convex=form.convex)
         ctrl = MPC(r, ref, problem=problem)
@@ -150,6 +151,8 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     out += [(Spec(solver=s, transcription="multiple"), "built_once")
             for s in ("piqp", "osqp") if s in qp]
     out += [(Spec(backend="cvxpy", solver=s), "built_once") for s in cvx]
+    if not quick:  # the QP through the NLP solvers (they accept it): what generality costs
+        out += [(Spec(solver=s), "built_once") for s in nlp]
     out += [(Spec(formulation="nmpc_lie", solver=s), "built_once") for s in nlp]
     out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
             for s in nlp]

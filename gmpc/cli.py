@@ -80,6 +80,9 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
             spec = Spec(formulation=args.formulation, **fields)
         controller = make_controller(args.formulation, ref, spec, strict=args.strict,
                                      time_budget_s=args.time_budget)
+    from gmpc.plants import Plant
+
+    plant: Plant
     if args.plant == "kinematic":
         from gmpc.plants import KinematicPlant
 

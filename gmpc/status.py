@@ -76,4 +76,6 @@ def from_cvxpy(status: str | None) -> Status:
         cp.USER_LIMIT: Status.MAX_ITER,
         cp.SOLVER_ERROR: Status.ERROR,
     }
-    return table.get(status, Status.NOT_SOLVED if status is None else Status.ERROR)
+    if status is None:
+        return Status.NOT_SOLVED
+    return table.get(status, Status.ERROR)

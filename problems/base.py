@@ -200,13 +200,27 @@ class Formulation(ABC):
     def model(self, spec: Spec) -> StageModel:
         """The symbolic stage model for a (resolved) spec."""
 
+    @staticmethod
+    def scheme_and_integrator(spec: Spec) -> tuple[str, str]:
+        """``(spec.scheme, spec.integrator)`` of a resolved spec.
+
+        Raises:
+            GMPCError: The spec is not resolved (a name is still ``None``).
+
+        """
+        if spec.scheme is None or spec.integrator is None:
+            raise GMPCError("model() needs a resolved spec (call spec.resolved())")
+        return spec.scheme, spec.integrator
+
     @abstractmethod
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray | None,
                       ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
         """``x_init`` ``(nx,)`` from the measured pose and the reference pose at step k.
 
         ``ref_pose_inv`` (the inverse of ``ref_pose``, precomputed by the controller) may
-        be used to save work; formulations that do not need it ignore it.
+        be used to save work; formulations that do not need it ignore it. ``ref_pose``
+        may be ``None`` when ``ref_pose_inv`` is given (the fused step traces the map
+        with the inverse only).
         """
 
     @abstractmethod

@@ -21,7 +21,7 @@ for the improved scheme).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -55,8 +55,8 @@ class GMPC(Formulation):
     """Geometric MPC: linearized error dynamics in se(2), a convex QP."""
 
     name = "gmpc"
-    schemes = ("improved", "naive", "naive-code")
-    integrators = ("euler", "zoh", "rk4")
+    schemes: ClassVar[tuple[str, ...]] = ("improved", "naive", "naive-code")
+    integrators: ClassVar[tuple[str, ...]] = ("euler", "zoh", "rk4")
     convex = True
     default_Q = (20000.0, 20000.0, 2000.0)
     default_R = (0.3, 0.3)
@@ -65,22 +65,27 @@ class GMPC(Formulation):
     def model(self, spec: Spec) -> StageModel:  # noqa: D102
         psi, u, p = ca.SX.sym("psi", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
         zeta_d, u_d = p[:3], p[3:]
-        A = a_matrix(zeta_d, spec.scheme)
+        scheme, integrator = self.scheme_and_integrator(spec)
+        A = a_matrix(zeta_d, scheme)
         Cm = ca.DM(C)
 
         def rhs(x, uu, _p):
             return ca.mtimes(A, x) + ca.mtimes(Cm, uu) - zeta_d
 
-        f = integrate(rhs, psi, u, p, spec.dt, spec.integrator)
+        f = integrate(rhs, psi, u, p, spec.dt, integrator)
         return StageModel(
             x=psi, u=u, p=p, f=f, r_x=psi, r_u=u - u_d,
             state_names=("psi_x", "psi_y", "psi_theta"),
             param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
         )
 
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,  # noqa: D102
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray | None,  # noqa: D102
                       ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
-        inv = se2.inverse(ref_pose) if ref_pose_inv is None else ref_pose_inv
+        if ref_pose_inv is None:
+            if ref_pose is None:
+                raise ValueError("initial_state needs ref_pose or ref_pose_inv")
+            ref_pose_inv = se2.inverse(ref_pose)
+        inv = ref_pose_inv
         return se2.log(inv @ pose)
 
     def reference_params(self, reference: Reference) -> np.ndarray:  # noqa: D102

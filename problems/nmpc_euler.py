@@ -57,16 +57,17 @@ class EulerNMPC(Formulation):
 
     def model(self, spec: Spec) -> StageModel:  # noqa: D102
         q, u, p = ca.SX.sym("q", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
-        if spec.integrator == "zoh":
+        scheme, integrator = self.scheme_and_integrator(spec)
+        if integrator == "zoh":
             f = _exact_arc(q, u, spec.dt)
         else:
-            f = integrate(_unicycle, q, u, p, spec.dt, spec.integrator)
+            f = integrate(_unicycle, q, u, p, spec.dt, integrator)
         d = q[2] - p[2]
         e_th = {
             "raw": d,
             "wrapped": ca.atan2(ca.sin(d), ca.cos(d)),
             "1-cos": 2.0 * ca.sin(0.5 * d),
-        }[spec.scheme]
+        }[scheme]
         r_x = ca.vertcat(q[0] - p[0], q[1] - p[1], e_th)
         return StageModel(
             x=q, u=u, p=p, f=f, r_x=r_x, r_u=u - p[3:],
@@ -74,7 +75,7 @@ class EulerNMPC(Formulation):
             param_names=("x_d", "y_d", "theta_d", "mu_d", "omega_d"),
         )
 
-    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray,  # noqa: D102
+    def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray | None,  # noqa: D102
                       ref_pose_inv: np.ndarray | None = None) -> np.ndarray:
         return se2.to_xytheta(pose)
 

@@ -35,6 +35,7 @@ def compile_problem(spec: Spec) -> CompiledProblem:
         from gmpc.backends.cvxpy_backend import CvxpyProblem as Cls  # type: ignore[assignment]
     else:
         raise unknown_name("backend", r.backend, BACKENDS)
+    assert r.solver is not None  # resolved() names one
     Q, R, Qf = r.weights()
     extra = {"transcription": r.transcription} if r.backend == "casadi" else {}
     return Cls(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),

@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.buffers import bind
 from gmpc.backends.condensing import condensed_qp
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
 from gmpc.errors import NotConvexError, unknown_name
@@ -163,13 +164,12 @@ class CasadiProblem(CompiledProblem):
             xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
         P = ca.vertcat(x_init, ca.vec(ps))
         self._qp_data: ca.Function | None = None
+        J = ca.SX(0)
         if condensed and self.qp:  # dense QP data by the condensing recursion
             self._qp_data = ca.Function("qp_data", [P],
                                         list(condensed_qp(model, N, Q, R, Qf, x_init, ps)))
-            J = ca.SX(0)
         else:
             Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
-            J = 0
             for k in range(N):
                 rx, ru = RX(xs[k], ps[:, k]), RU(us[k], ps[:, k])
                 J += ca.bilin(Qd, rx, rx) + ca.bilin(Rd, ru, ru)
@@ -223,10 +223,9 @@ class CasadiProblem(CompiledProblem):
         self._bind()
         if condensed:
             self._xs = np.zeros((N + 1) * nx)
-            self._rbuf, self._reval = self._rollout.buffer()
-            for i, arr in enumerate((self._in["p"][:nx], self._res["x"], self._in["p"][nx:])):
-                self._rbuf.set_arg(i, memoryview(arr))
-            self._rbuf.set_res(0, memoryview(self._xs))
+            self._rbuf, self._reval = bind(
+                self._rollout, (self._in["p"][:nx], self._res["x"], self._in["p"][nx:]),
+                (self._xs,))
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
 
@@ -245,11 +244,8 @@ class CasadiProblem(CompiledProblem):
     def _bind(self) -> None:
         """Bind the numpy arrays to a buffered call of the current solver object."""
         with quiet_stdout():  # a new memory: qpOASES prints its banner here
-            self._buf, self._eval = self.S.buffer()
-        for i, n in enumerate(self.S.name_in()):
-            self._buf.set_arg(i, memoryview(self._in[n]))
-        for i, n in enumerate(self.S.name_out()):
-            self._buf.set_res(i, memoryview(self._res[n]))
+            self._buf, self._eval = bind(self.S, [self._in[n] for n in self.S.name_in()],
+                                         [self._res[n] for n in self.S.name_out()])
         self._mem = -1
 
     #: QP plugins that silently return wrong steps on an indefinite SQP subproblem.
@@ -482,11 +478,8 @@ class FusedStep:
     def _build(self) -> None:
         with quiet_stdout():
             self.F = self._make()
-            self._buf, self._eval = self.F.buffer()
-        for i, arr in enumerate((self.pose, self.ref_inv, self.params, self.w0)):
-            self._buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate((self.w, self._states, self._cost)):
-            self._buf.set_res(i, memoryview(arr))
+            self._buf, self._eval = bind(self.F, (self.pose, self.ref_inv, self.params, self.w0),
+                                         (self.w, self._states, self._cost))
         self._mem = -1
 
     @property

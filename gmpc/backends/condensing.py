@@ -26,6 +26,8 @@ response.
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -69,14 +71,14 @@ def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
         xbar.append(ca.mtimes(A[k], xbar[k]) + stage[k]["c"])
     Wk = [state_cost(k, Qd) for k in range(N)] + [state_cost(N, Qfd)]
     # backward sweeps: the cost-to-go Hessians P_k and the adjoints λ_k of the free response
-    P = [None] * (N + 1)
-    lam = [None] * (N + 1)
+    P: list[Any] = [None] * (N + 1)
+    lam: list[Any] = [None] * (N + 1)
     P[N] = Wk[N][0]
     lam[N] = ca.mtimes(Wk[N][0], xbar[N]) + Wk[N][1]
     for k in range(N - 1, 0, -1):
         P[k] = Wk[k][0] + ca.mtimes([A[k].T, P[k + 1], A[k]])
         lam[k] = ca.mtimes(Wk[k][0], xbar[k]) + Wk[k][1] + ca.mtimes(A[k].T, lam[k + 1])
-    blocks: list[list[ca.SX]] = [[None] * N for _ in range(N)]  # type: ignore[list-item]
+    blocks: list[list[Any]] = [[None] * N for _ in range(N)]
     g = []
     for i in range(N):
         Eu, eu = stage[i]["Eu"], stage[i]["eu"]
@@ -89,7 +91,7 @@ def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
             blocks[j][i] = blocks[i][j].T
         g.append(2 * (ca.mtimes(B[i].T, lam[i + 1]) + v))
     H = ca.densify(ca.blockcat(blocks))
-    c = 0
+    c = ca.SX(0)
     for k in range(N + 1):
         rx = ca.mtimes(stage[k]["Ex"], xbar[k]) + stage[k]["ex"]
         c += ca.bilin(Qfd if k == N else Qd, rx, rx)

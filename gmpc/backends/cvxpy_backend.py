@@ -82,17 +82,8 @@ class CvxpyProblem(CompiledProblem):
             raise NotConvexError("backend", f"cvxpy accepts convex QPs only; formulation "
                                             f"{name!r} is not one: {why}")
         N, nx, nu = horizon, self.nx, self.nu
-        x, u, p = model.x, model.u, model.p
-        zx, zu = ca.DM.zeros(nx), ca.DM.zeros(nu)
-        pieces = {
-            "A": ca.jacobian(model.f, x),
-            "B": ca.jacobian(model.f, u),
-            "c": ca.substitute(ca.substitute(model.f, x, zx), u, zu),
-            "Ex": ca.jacobian(model.r_x, x),
-            "ex": ca.substitute(model.r_x, x, zx),
-            "Eu": ca.jacobian(model.r_u, u),
-            "eu": ca.substitute(model.r_u, u, zu),
-        }
+        p = model.p
+        pieces = model.affine_pieces()
         names = list(pieces)
         dense = {k: ca.densify(pieces[k]) for k in names}
         self._varying = [k for k in names if ca.depends_on(pieces[k], p)]
@@ -103,18 +94,18 @@ class CvxpyProblem(CompiledProblem):
                              if ca.depends_on(dense[k][i, j], p)]
                          for k in self._varying if dense[k].shape[1] > 1}
         outs = []
-        for k in names:
-            if k in self._entries:
-                outs.append(ca.vertcat(*[dense[k][i, j] for i, j in self._entries[k]]))
+        for key in names:
+            if key in self._entries:
+                outs.append(ca.vertcat(*[dense[key][i, j] for i, j in self._entries[key]]))
             else:
-                outs.append(dense[k])
+                outs.append(dense[key])
         fn = ca.Function("affine", [p], outs)
         self._eval = fn.map(N + 1)
         const = {k: np.array(ca.Function("c", [p], [dense[k]])(np.zeros(self.np)))
                  for k in names}
-        for k, idx in self._entries.items():  # constant part: varying entries zeroed
+        for key, idx in self._entries.items():  # constant part: varying entries zeroed
             for i, j in idx:
-                const[k][i, j] = 0.0
+                const[key][i, j] = 0.0
         self._names = names
         self._const = const
 
@@ -128,9 +119,9 @@ class CvxpyProblem(CompiledProblem):
         self._theta = cp.Parameter((total, N + 1), name="theta")
         self._rows: dict[str, slice] = {}
         start = nx
-        for k in self._varying:
-            self._rows[k] = slice(start, start + sizes[k])
-            start += sizes[k]
+        for key in self._varying:
+            self._rows[key] = slice(start, start + sizes[key])
+            start += sizes[key]
         self._stacked = {k: self._theta[self._rows[k], :] for k in self._varying}
         # θ as one CasADi function of (x_init, params (np, N + 1)): x_init in column 0 of
         # the first nx rows, then the varying pieces of all stages.
@@ -150,7 +141,7 @@ class CvxpyProblem(CompiledProblem):
         LQ, LR, LQf = _factor(Q), _factor(R), _factor(Qf)
         P = self._params
         cons = [X[0] == self._x_init, U >= self.u_min[None, :], U <= self.u_max[None, :]]
-        cost = 0
+        cost: Any = 0
         for k in range(N):
             cons.append(X[k + 1] == self._matvec("A", k, X[k]) + self._matvec("B", k, U[k])
                         + P["c"][k])
@@ -193,7 +184,7 @@ class CvxpyProblem(CompiledProblem):
                        for k in range(N))
         E = const[jac]
         if off in self._varying:
-            offset = self._stacked[off][:, :N]
+            offset: Any = self._stacked[off][:, :N]
         else:
             offset = np.repeat(const[off], N, axis=1)
         return cp.sum_squares(L @ (E @ Z.T + offset))

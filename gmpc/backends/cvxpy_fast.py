@@ -36,6 +36,8 @@ import scipy.sparse as sp
 from cvxpy.constraints import NonNeg, Zero
 from cvxpy.reductions.solution import Solution
 
+from gmpc.backends.buffers import bind
+
 __all__ = ["FAST_SOLVERS", "FastPathUnavailableError", "ConeDataMap", "FastSolver", "build_fast"]
 
 #: Solvers with a fast path (CVXPY solver names).
@@ -412,11 +414,7 @@ class FastSolver:
         self._prm = np.zeros(theta_fn.numel_in(1))
         self._th = np.zeros(p)
         self._vals = np.zeros(M.shape[0])
-        self._buf, self._eval = self._fn.buffer()
-        self._buf.set_arg(0, memoryview(self._x0))
-        self._buf.set_arg(1, memoryview(self._prm))
-        self._buf.set_res(0, memoryview(self._th))
-        self._buf.set_res(1, memoryview(self._vals))
+        self._buf, self._eval = bind(self._fn, (self._x0, self._prm), (self._th, self._vals))
         status_map = chain.solver.STATUS_MAP
         self.adapter = _ADAPTERS[solver](self.cmap, prog, opts, status_map)
 

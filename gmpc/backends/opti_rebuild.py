@@ -50,7 +50,7 @@ class OptiRebuildProblem(CompiledProblem):
         opti.set_value(x0, x_init)
         opti.set_value(Pp, params.T)
         opti.subject_to(X[:, 0] == x0)
-        J = 0
+        J = ca.MX(0)
         for k in range(N):
             opti.subject_to(X[:, k + 1] == F(X[:, k], U[:, k], Pp[:, k]))
             opti.subject_to(opti.bounded(self.u_min, U[:, k], self.u_max))

@@ -59,8 +59,10 @@ LONG_HORIZON = 50
 
 
 def default_solver(backend: str, convex: bool, horizon: int = 10) -> str:
-    """Default solver: CasADi QP daqp (piqp beyond :data:`LONG_HORIZON`), CasADi NLP ipopt,
-    CVXPY clarabel."""
+    """The default solver name.
+
+    CasADi QP: daqp (piqp beyond :data:`LONG_HORIZON`); CasADi NLP: ipopt; CVXPY: clarabel.
+    """
     if backend == "casadi":
         if not convex:
             return "ipopt"
