@@ -78,19 +78,20 @@ def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
     for k in range(N - 1, 0, -1):
         P[k] = Wk[k][0] + ca.mtimes([A[k].T, P[k + 1], A[k]])
         lam[k] = ca.mtimes(Wk[k][0], xbar[k]) + Wk[k][1] + ca.mtimes(A[k].T, lam[k + 1])
-    blocks: list[list[Any]] = [[None] * N for _ in range(N)]
-    g = []
+    nu = model.nu
+    lower: list[list[Any]] = [[ca.SX(nu, nu)] * N for _ in range(N)]  # strictly lower part
+    diag, g = [], []
     for i in range(N):
         Eu, eu = stage[i]["Eu"], stage[i]["eu"]
         V, v = ca.mtimes([Eu.T, Rd, Eu]), ca.mtimes([Eu.T, Rd, eu])
         Y = 2 * ca.mtimes(B[i].T, P[i + 1])
-        blocks[i][i] = 2 * V + ca.mtimes(Y, B[i])
+        diag.append(2 * V + ca.mtimes(Y, B[i]))
         for j in range(i - 1, -1, -1):
             Y = ca.mtimes(Y, A[j + 1])
-            blocks[i][j] = ca.mtimes(Y, B[j])
-            blocks[j][i] = blocks[i][j].T
+            lower[i] = lower[i][:j] + [ca.mtimes(Y, B[j])] + lower[i][j + 1:]
         g.append(2 * (ca.mtimes(B[i].T, lam[i + 1]) + v))
-    H = ca.densify(ca.blockcat(blocks))
+    L = ca.blockcat(lower)  # the upper triangle is its transpose, taken once
+    H = ca.densify(L + L.T + ca.diagcat(*diag))
     c = ca.SX(0)
     for k in range(N + 1):
         rx = ca.mtimes(stage[k]["Ex"], xbar[k]) + stage[k]["ex"]
