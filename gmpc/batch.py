@@ -86,6 +86,9 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     if r.backend != "casadi" or not spec.is_convex:
         raise ValidationError("spec", "batch_closed_loop needs a convex spec on the casadi "
                                       f"backend, got {r.formulation}/{r.backend}")
+    if r.input_lag > 0:
+        raise ValidationError("input_lag", "batch_closed_loop runs lag-free models only; "
+                                           "use closed_loop for a spec with an input lag")
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     poses = np.stack([as_pose(s, "starts") for s in starts])
     B = len(poses)

@@ -71,7 +71,7 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
         spec = None
     else:
         fields: dict[str, Any] = {"robot": robot.name, "dt": dt}
-        for name in ("scheme", "integrator", "horizon", "backend", "solver"):
+        for name in ("scheme", "integrator", "horizon", "backend", "solver", "input_lag"):
             if getattr(args, name) is not None:
                 fields[name] = getattr(args, name)
         if args.preset:
@@ -164,6 +164,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=float)
     r.add_argument("--backend")
     r.add_argument("--solver")
+    r.add_argument("--input-lag", type=float, dest="input_lag",
+                   help="time constant (s) of an input lag put into the MPC model "
+                        "(MuJoCo wheel servos: 0.057 Turtlebot 3, 0.039 Scout mini)")
     r.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"])
     r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
     r.add_argument("--time-budget", type=float, help="per-step wall-time budget (s)")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +90,11 @@ class Spec:
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
             eliminated); ``None`` = condensed for QP solvers except HPIPM, else multiple.
+        input_lag: Time constant τ (s) of a first-order lag between the commanded and
+            the applied input, put into the prediction model (the applied input becomes
+            two more states, :func:`problems.base.with_input_lag`); 0 = no lag. For the
+            MuJoCo robots' wheel servos :func:`dm_tasks.identify.input_lag` measures it
+            (0.057 s Turtlebot 3, 0.039 s Scout mini).
 
     """
 
@@ -109,6 +115,7 @@ class Spec:
     solver_options: dict[str, Any] = field(default_factory=dict)
     warm_start: bool = True
     transcription: str | None = None
+    input_lag: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("Q", "R", "Qf", "u_min", "u_max"):
@@ -140,6 +147,11 @@ class Spec:
                                f"{self.formulation!r})", self.solver, valid)
         if self.transcription not in (None, "multiple", "condensed"):
             raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
+        lag = self.input_lag
+        if (isinstance(lag, bool) or not isinstance(lag, (int, float))
+                or not math.isfinite(lag) or lag < 0):
+            raise ValidationError("input_lag", f"must be a time constant >= 0 s, got {lag!r}")
+        object.__setattr__(self, "input_lag", float(lag))
         for flag in ("scale_by_dt", "warm_start"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")

@@ -25,6 +25,7 @@ from problems.base import StageModel as StageModel
 from problems.base import get as get
 from problems.base import names as names
 from problems.base import register as register
+from problems.base import with_input_lag as with_input_lag
 
 __all__ = ["FORMULATIONS", "Formulation", "StageModel", "get", "names", "register",
-           "gmpc", "nmpc_euler", "nmpc_lie"]
+           "with_input_lag", "gmpc", "nmpc_euler", "nmpc_lie"]

@@ -22,6 +22,7 @@ the reference, :meth:`Formulation.initial_state`) and the stage parameters ``p_k
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,7 +37,8 @@ if TYPE_CHECKING:
     from gmpc.references import Reference
     from gmpc.spec import Spec
 
-__all__ = ["StageModel", "Formulation", "register", "get", "names", "FORMULATIONS", "integrate"]
+__all__ = ["StageModel", "Formulation", "register", "get", "names", "FORMULATIONS", "integrate",
+           "with_input_lag"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,37 @@ class StageModel:
             if not _is_zero(ca.jacobian(ca.vec(ca.jacobian(expr, var)), var)):
                 return f"{what} is not affine in the decision variables"
         return None
+
+
+def with_input_lag(model: StageModel, tau: float, dt: float) -> StageModel:
+    """``model`` with a first-order lag between the commanded and the applied input.
+
+    The applied input ``ū`` (as many entries as ``u``) joins the state,
+    ``x' = [x; ū]``, and follows the command with time constant ``τ``: under a
+    zero-order-held command ``ū⁺ = a ū + (1 - a) u``, ``a = exp(-dt / τ)`` (exact for the
+    lag). The original dynamics are driven by ``ū``, held over the step:
+    ``x⁺ = f(x, ū, p)``. Residuals are unchanged (``r_x`` on ``x``, ``r_u`` on the
+    command), so an affine model stays affine and a convex QP stays one.
+
+    Args:
+        model: The stage model.
+        tau: Time constant (s), > 0.
+        dt: Step (s).
+
+    Returns:
+        The augmented model, ``nx + nu`` states (names ``<input>_applied`` appended).
+
+    """
+    nx, nu = model.nx, model.nu
+    a = math.exp(-dt / tau)
+    z = ca.SX.sym("x_lag", nx + nu)
+    x, ubar = z[:nx], z[nx:]
+    fns = model.functions()
+    f = ca.vertcat(fns["f"](x, ubar, model.p), a * ubar + (1.0 - a) * model.u)
+    names = tuple(f"u{i}_applied" for i in range(nu))
+    return StageModel(x=z, u=model.u, p=model.p, f=f, r_x=fns["r_x"](x, model.p),
+                      r_u=model.r_u, state_names=model.state_names + names,
+                      param_names=model.param_names)
 
 
 def _is_zero(expr: ca.SX) -> bool:

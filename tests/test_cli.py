@@ -69,3 +69,11 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, text):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and text in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_cli_run_with_an_input_lag_model(tmp_path, capsys):
+    code = main(["run", "--formulation", "gmpc", "--input-lag", "0.1", "--steps", "50",
+                 "--out", str(tmp_path / "lag")])
+    assert code == 0
+    meta = (tmp_path / "lag" / "meta.json").read_text()
+    assert '"input_lag": 0.1' in meta

@@ -151,3 +151,25 @@ def test_reused_controller_equals_a_fresh_one(backend, solver):
     a = closed_loop(reused, KinematicPlant("turtlebot3"), ref, start=START)
     b = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, start=START)
     np.testing.assert_array_equal(a.u, b.u)
+
+
+def test_input_lag_in_the_model_matches_a_lagged_plant():
+    # A 0.1 s first-order lag in the plant: GMPC that ignores it keeps a steady-state
+    # error (the applied twist trails the plan); with the lag in its model it converges
+    # as on the lag-free plant (e_p_ss ~ 1e-6 m over the last 2 s of 20 s).
+    ref = circle(0.15, 0.2, 0.02, 1000)
+    out = {}
+    for lag in (0.0, 0.1):
+        plant = KinematicPlant("turtlebot3", input_lag=0.1)
+        spec = Spec.preset("official", solver="daqp", input_lag=lag)
+        out[lag] = closed_loop(MPC(spec, ref), plant, ref, start=(-0.06, -0.06, 0.0)).summary()
+    plain, lagged = out[0.0], out[0.1]
+    assert lagged["e_p_ss"] < 1e-5 < 5e-5 < plain["e_p_ss"]
+    assert lagged["e_R_ss"] < 1e-5 < plain["e_R_ss"]
+    assert lagged["failures"] == 0
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), "x"])
+def test_kinematic_plant_validates_input_lag(bad):
+    with pytest.raises(ValidationError, match="input_lag"):
+        KinematicPlant("turtlebot3", input_lag=bad)

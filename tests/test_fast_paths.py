@@ -68,18 +68,20 @@ def test_rti_closed_loop_within_a_millimetre_of_converged_nmpc():
 FUSED_SPECS = [Spec(solver="daqp"), Spec(solver="qpoases"), Spec(solver="osqp"),
                Spec(solver="piqp", transcription="multiple"), Spec(solver="hpipm"),
                Spec(solver="qpoases", transcription="multiple"),
-               Spec(scheme="naive", integrator="zoh", solver="daqp")]
+               Spec(scheme="naive", integrator="zoh", solver="daqp"),
+               Spec(input_lag=0.1), Spec(input_lag=0.1, solver="hpipm")]
 
 
 def _loop(spec: Spec, fused: bool, steps: int = 150):
     ctrl = MPC(spec, REF, fused=fused)
-    rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=steps,
-                      start=(0.03, -0.04, 0.5))
+    plant = KinematicPlant("turtlebot3", input_lag=spec.input_lag)
+    rec = closed_loop(ctrl, plant, REF, steps=steps, start=(0.03, -0.04, 0.5))
     return ctrl, rec
 
 
 @pytest.mark.parametrize("spec", FUSED_SPECS,
-                         ids=lambda s: f"{s.solver}-{s.transcription or 'default'}-{s.scheme}")
+                         ids=lambda s: f"{s.solver}-{s.transcription or 'default'}-{s.scheme}"
+                                       f"-lag{s.input_lag}")
 def test_fused_step_equals_the_unfused_path(spec):
     fast_ctrl, fast = _loop(spec, True)
     slow_ctrl, slow = _loop(spec, False)
@@ -150,3 +152,14 @@ def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost():
         np.testing.assert_allclose(H2, H1, rtol=1e-10, atol=1e-8)
         np.testing.assert_allclose(g2, g1, rtol=1e-10, atol=1e-8)
         np.testing.assert_allclose(c2, c1, rtol=1e-10)
+
+
+def test_cvxpy_solves_the_input_lag_model_like_casadi():
+    spec = Spec(input_lag=0.1)
+    form = problems.get("gmpc")
+    params = form.reference_params(REF)[60:71]
+    x_init = np.array([0.02, -0.01, 0.1, 0.12, 0.3])  # psi, then the applied (mu, omega)
+    a = compile_problem(spec).solve(x_init, params)
+    b = compile_problem(Spec(input_lag=0.1, backend="cvxpy")).solve(x_init, params)
+    np.testing.assert_allclose(b.u, a.u, atol=1e-6)
+    assert a.x.shape == (11, 5)

@@ -134,3 +134,25 @@ def test_registry():
         problems.register(type(problems.get("gmpc")))
     with pytest.raises(Exception, match="nmpc_lie"):
         problems.get("nmpc-lie")
+
+
+def test_input_lag_model_is_the_exact_first_order_lag_and_stays_convex():
+    import casadi as ca
+
+    from problems.base import with_input_lag
+
+    spec = Spec().resolved()
+    base = problems.get("gmpc").model(spec)
+    lag = with_input_lag(base, 0.1, spec.dt)
+    assert lag.nonlinearity() is None and lag.nx == 5
+    f, fb = lag.functions()["f"], base.functions()["f"]
+    rng = np.random.default_rng(1)
+    x, u, p = rng.normal(size=5), rng.normal(size=2), rng.normal(size=5)
+    a = np.exp(-spec.dt / 0.1)
+    out = np.array(f(x, u, p)).ravel()
+    np.testing.assert_allclose(out[:3], np.array(fb(x[:3], x[3:], p)).ravel(), atol=1e-15)
+    np.testing.assert_allclose(out[3:], a * x[3:] + (1 - a) * u, atol=1e-15)
+    # residuals act on the original state and on the command
+    rx = np.array(lag.functions()["r_x"](x, p)).ravel()
+    np.testing.assert_allclose(rx, np.array(base.functions()["r_x"](x[:3], p)).ravel())
+    assert ca.depends_on(lag.r_u, lag.u)

@@ -107,3 +107,17 @@ def test_an_input_exactly_on_its_limit_counts_as_saturated():
     assert sat.tolist() == [True, True, False, True, True]
     clipped, _ = tb.clip(hi * 1.5)
     np.testing.assert_allclose(clipped, hi)
+
+
+def test_mean_delay_recovers_the_lag_of_the_discrete_first_order_model():
+    from dm_tasks.identify import mean_delay
+
+    plant = KinematicPlant("turtlebot3", input_lag=0.05)
+    plant.reset((0.0, 0.0, 0.0))
+    mus = []
+    for _ in range(200):
+        plant.step(np.array([0.1, 0.0]))
+        mus.append(plant.applied[0])
+    D = mean_delay(np.array(mus), 0.02)
+    a = 1.0 - 0.02 / D
+    assert -0.02 / np.log(a) == pytest.approx(0.05, rel=1e-6)

@@ -119,3 +119,17 @@ def test_default_qp_solver_follows_the_horizon():
     kept = Spec(horizon=80, transcription="condensed").resolved()
     assert (kept.solver, kept.transcription) == ("piqp", "condensed")
     assert Spec(horizon=80, backend="cvxpy").resolved().transcription is None
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), True, "0.1"])
+def test_input_lag_must_be_a_nonnegative_time_constant(bad):
+    with pytest.raises(ValidationError, match="input_lag"):
+        Spec(input_lag=bad)
+
+
+def test_input_lag_round_trips_and_enlarges_the_state():
+    from gmpc.backends import compile_problem
+
+    spec = Spec(input_lag=0.1)
+    assert Spec.from_dict(spec.to_dict()) == spec
+    assert compile_problem(spec).nx == 5 and compile_problem(Spec()).nx == 3

@@ -37,6 +37,9 @@ def compile_problem(spec: Spec) -> CompiledProblem:
         raise unknown_name("backend", r.backend, BACKENDS)
     assert r.solver is not None  # resolved() names one
     Q, R, Qf = r.weights()
+    model = form.model(r)
+    if r.input_lag > 0:
+        model = problems.with_input_lag(model, r.input_lag, r.dt)
     extra = {"transcription": r.transcription} if r.backend == "casadi" else {}
-    return Cls(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),
+    return Cls(model, r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),
                r.solver, r.solver_options, convex=form.convex, name=r.formulation, **extra)

@@ -448,6 +448,17 @@ class FusedStep:
         pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
         par, w0 = ca.MX.sym("params", P._in["p"].size - nx), ca.MX.sym("w0", nw)
         x_init = x_init_fn(ca.reshape(pose, 3, 3).T, ca.reshape(ref_inv, 3, 3).T)
+        # states the pose does not give (e.g. the applied input of a lag model) come in
+        # through their own input, set per step in :attr:`extra`
+        n_extra = nx - x_init_fn.numel_out(0)
+        if n_extra < 0:
+            raise ValueError(f"initial_state gives {x_init_fn.numel_out(0)} states, the "
+                             f"problem has {nx}")
+        extra = ca.MX.sym("extra", n_extra)
+        self.extra = np.zeros(n_extra)
+        if n_extra:
+            x_init = ca.vertcat(x_init, extra)
+        ins = [pose, ref_inv, par, w0] + ([extra] if n_extra else [])
         self.condensed = P.transcription == "condensed"
         self.block = nu if self.condensed else nx + nu
 
@@ -456,8 +467,7 @@ class FusedStep:
             sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
             states = P._rollout(x_init, sol["x"], par) if self.condensed else ca.DM(0, 1)
-            return ca.Function(f"{P._name}_step", [pose, ref_inv, par, w0],
-                               [sol["x"], ca.vec(states), sol["f"]])
+            return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
 
         self._make = make
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
@@ -478,7 +488,8 @@ class FusedStep:
     def _build(self) -> None:
         with quiet_stdout():
             self.F = self._make()
-            self._buf, self._eval = bind(self.F, (self.pose, self.ref_inv, self.params, self.w0),
+            args = [self.pose, self.ref_inv, self.params, self.w0]
+            self._buf, self._eval = bind(self.F, args + ([self.extra] if self.extra.size else []),
                                          (self.w, self._states, self._cost))
         self._mem = -1
 
@@ -488,7 +499,7 @@ class FusedStep:
         return float(self._cost[0])
 
     def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
-        """The traced initial-state map evaluated numerically, ``(nx,)``."""
+        """The traced initial-state map evaluated numerically (without :attr:`extra`)."""
         return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()
 
     def reset(self) -> None:

@@ -81,6 +81,11 @@ class MPC:
         self._params = np.vstack([params, np.repeat(params[-1:], N, axis=0)])
         self._u_d = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
         self._ref_inv = se2.inverse(reference.poses)
+        self._lo, self._hi = lo, hi
+        # input-lag model: the applied input is a state the pose does not give; it is
+        # estimated by running the same lag on the commands sent
+        self._lag = (math.exp(-self.spec.dt / self.spec.input_lag) if self.spec.input_lag > 0
+                     else None)
         self._fused = None
         if fused and hasattr(self.problem, "fuse"):
             try:
@@ -102,6 +107,7 @@ class MPC:
             self._fused.reset()
         self._guess: SolveResult | None = None
         self._warm = False  # fused path: the buffers hold a solution to shift
+        self._u_applied = np.zeros(2)  # lag model: the robot starts at rest
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self._last: SolveResult | None = None
@@ -136,7 +142,9 @@ class MPC:
                 fs.shift_guess()
             else:
                 x_init = fs.x_init(pose, self._ref_inv[k])
-                fs.set_guess(self._u_d[k:k + N], self.formulation.initial_guess(x_init, params))
+                fs.set_guess(self._u_d[k:k + N], self._cold_states(k, x_init, params))
+            if self._lag is not None:
+                fs.extra[:] = self._u_applied
             status = fs.solve(pose, self._ref_inv[k], params)
             plan, native = fs.u, fs.native_status
             solver_time, iterations = fs.solver_time_s, fs.iterations
@@ -146,7 +154,9 @@ class MPC:
             guess = self._guess
             if guess is None:
                 guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
-                                    self.formulation.initial_guess(x_init, params), 0.0, 0.0)
+                                    self._cold_states(k, x_init, params), 0.0, 0.0)
+            if self._lag is not None:
+                x_init = np.concatenate([x_init, self._u_applied])
             res = self.problem.solve(x_init, params, guess)
             status, plan, native = res.status, res.u, res.native_status
             solver_time, iterations = res.solver_time_s, res.iterations
@@ -175,9 +185,23 @@ class MPC:
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
+        if self._lag is not None:
+            a = self._lag
+            self._u_applied = a * self._u_applied + (1.0 - a) * np.clip(u, self._lo, self._hi)
         self.info = StepInfo(status, fallback, solver_time, time.perf_counter() - t0,
                              iterations)
         return u
+
+    def _cold_states(self, k: int, x_init: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """Cold-start state guess ``(N + 1, nx)``.
+
+        The formulation's guess, plus the reference inputs for the applied-input states
+        of a lag model.
+        """
+        x = self.formulation.initial_guess(x_init, params)
+        if self._lag is None:
+            return x
+        return np.hstack([x, self._u_d[k:k + len(x)]])
 
     def describe(self) -> dict[str, Any]:
         """Metadata for run records."""

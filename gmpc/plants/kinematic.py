@@ -1,4 +1,4 @@
-"""Exact kinematic plant: ``X <- X Exp(C u dt)`` with saturation, noise and delay."""
+"""Exact kinematic plant: ``X <- X Exp(C u dt)`` with saturation, noise, delay and lag."""
 
 from __future__ import annotations
 
@@ -19,8 +19,11 @@ class KinematicPlant:
     """Exact integration of the unicycle on SE(2) under a zero-order-held input.
 
     Each step saturates the requested input to the robot's limits, optionally delays it
-    by ``delay`` steps (the queue starts at zero input), adds seeded Gaussian noise to the
-    body twist and integrates exactly: ``X <- X Exp((C u + n) dt)``.
+    by ``delay`` steps (the queue starts at zero input), optionally passes it through a
+    first-order lag (the applied input ``ū`` drives the step, then follows the command:
+    ``ū <- a ū + (1 - a) u``, ``a = exp(-dt / input_lag)``, the discretization of
+    :func:`problems.base.with_input_lag`), adds seeded Gaussian noise to the body twist
+    and integrates exactly: ``X <- X Exp((C u + n) dt)``.
 
     Args:
         robot: A :class:`~gmpc.robots.Robot` or its registry name.
@@ -30,6 +33,8 @@ class KinematicPlant:
             additive body-twist noise; ``None`` = noiseless.
         delay: Input delay in control steps (>= 0).
         seed: Seed of the noise generator.
+        input_lag: Time constant (s) of a first-order input lag (>= 0; 0 = none); the
+            robot starts at rest.
 
     """
 
@@ -41,6 +46,7 @@ class KinematicPlant:
         twist_noise_std: Any = None,
         delay: int = 0,
         seed: int | None = 0,
+        input_lag: float = 0.0,
     ) -> None:
         self.robot = get_robot(robot)
         self.dt = check_positive("dt", self.robot.dt if dt is None else dt)
@@ -54,6 +60,12 @@ class KinematicPlant:
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
             raise ValidationError("delay", f"must be an integer >= 0, got {delay!r}")
         self.delay = int(delay)
+        if (isinstance(input_lag, bool) or not isinstance(input_lag, (int, float))
+                or not np.isfinite(input_lag) or input_lag < 0):
+            raise ValidationError("input_lag", f"must be a time constant >= 0 s, got "
+                                               f"{input_lag!r}")
+        self.input_lag = float(input_lag)
+        self._a = float(np.exp(-self.dt / input_lag)) if input_lag > 0 else 0.0
         self.seed = seed
         self.reset(start)
 
@@ -61,6 +73,7 @@ class KinematicPlant:
         """Place the robot at ``start``, clear the delay queue, reseed the noise."""
         self.pose = as_pose(start, "start")
         self.applied = np.zeros(2)
+        self._lagged = np.zeros(2)
         self.saturated = False
         self._queue: deque[np.ndarray] = deque([np.zeros(2)] * self.delay)
         self._rng = np.random.default_rng(self.seed)
@@ -76,6 +89,8 @@ class KinematicPlant:
         if self.delay:
             self._queue.append(clipped)
             clipped = self._queue.popleft()
+        if self.input_lag > 0:
+            clipped, self._lagged = self._lagged, self._a * self._lagged + (1 - self._a) * clipped
         self.applied = clipped
         zeta = np.array([clipped[0], 0.0, clipped[1]])
         if self.noise_std is not None:
