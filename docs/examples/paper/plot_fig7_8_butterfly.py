@@ -18,9 +18,11 @@ which play the role of the paper's robots.
 """
 
 # %%
-# Besides the three controllers of the experiment files we run GMPC with a 100× larger
-# input weight, :math:`R = 30\,I` (see the verdict for why), by adding one controller
-# entry to the experiment's TOML data.
+# Besides the three controllers of the experiment files we run GMPC two more ways (see
+# the verdict for why): with the official weights and the wheel servos' lag in its
+# prediction model (``Spec(input_lag=τ)``, τ identified from a simulated step response by
+# :func:`dm_tasks.identify.input_lag`), and with a 100× larger input weight,
+# :math:`R = 30\,I`, by adding controller entries to the experiment's TOML data.
 import tempfile
 import tomllib
 
@@ -29,12 +31,18 @@ import pandas as pd
 
 from analysis import plots
 from analysis.experiment import EXPERIMENTS_DIR, Experiment, run_experiment
+from dm_tasks.identify import input_lag
 
-extra = {"label": "GMPC R=30", "controller": "gmpc", "preset": "official", "R": [30.0, 30.0]}
 results = {}
 for name in ("fig7", "fig8"):
     data = tomllib.loads((EXPERIMENTS_DIR / f"{name}.toml").read_text())
-    data["controllers"].append(extra)
+    tau = input_lag(data["robot"])
+    print(f"{data['robot']}: identified input lag tau = {tau:.4f} s")
+    data["controllers"] += [
+        {"label": "GMPC + servo lag", "controller": "gmpc", "preset": "official",
+         "input_lag": round(tau, 4)},
+        {"label": "GMPC R=30", "controller": "gmpc", "preset": "official", "R": [30.0, 30.0]},
+    ]
     with tempfile.TemporaryDirectory() as out:
         results[name] = run_experiment(Experiment.from_dict(data), out, plant="mujoco",
                                        progress=False, figures=False)
@@ -76,10 +84,17 @@ for res in results.values():
 #   the commanded twist instantly, and the servo lag of the simulated wheels is not in the
 #   model. The claims of the experiment files (GMPC's heading RMSE below the NMPC's) then
 #   do not hold.
-# * With :math:`R = 30\,I` the chatter is gone; in our runs GMPC then has the smallest
-#   errors on the Turtlebot 3 and the smallest heading error on the Scout mini, where the
-#   NMPC keeps the smallest position error (the lines printed below say which controller
-#   is best on each metric in this build).
+# * Putting the lag into the model fixes the cause with the same weights: the applied
+#   input becomes two more states of the (still convex) QP, ``Spec(input_lag=τ)``
+#   (:func:`problems.base.with_input_lag`), with τ from a step response of the simulated
+#   robot. On the Turtlebot 3 the chatter is gone and the lag-aware GMPC has by far the
+#   smallest errors (``experiments/servo_lag.toml`` runs this case with its claims). On
+#   the Scout mini it cuts GMPC's errors and its ``tv_omega`` by more than half, but the
+#   skid-steered base's slip, which none of the kinematic models has, keeps some chatter.
+# * Detuning instead, :math:`R = 30\,I`, removes the chatter on both robots, with larger
+#   errors than the lag-aware GMPC on the Turtlebot 3 and the smoothest GMPC on the Scout
+#   mini, where the NMPC keeps the smallest position error (the lines printed below say
+#   which controller is best on each metric in this build).
 # * The paper's Fig. 8 contrast — FBC failing on the Scout mini — is **not** reproduced on
 #   our model: FBC tracks it. Our skid-steer model is an idealization (one
 #   effective-track factor, Coulomb contacts; :mod:`gmpc.robots`, :mod:`dm_tasks.models`)
