@@ -29,7 +29,10 @@ class MPC:
     (precomputed once for the whole reference), solves the compiled problem warm-started
     from the shifted previous solution and returns the first input. On a solver failure it
     falls back to the shifted previous plan while one is left, else to the reference
-    input ``u_d,k``, and records status and fallback in :attr:`info`.
+    input ``u_d,k``, and records status and fallback in :attr:`info`. With
+    ``spec.input_lag > 0`` the applied input is part of the model's state; the controller
+    estimates it by running the same lag on the (saturated) commands it returns, starting
+    from rest at :meth:`reset`.
 
     Args:
         spec: The controller spec; its ``dt`` must equal the reference's.
@@ -84,8 +87,8 @@ class MPC:
         self._lo, self._hi = lo, hi
         # input-lag model: the applied input is a state the pose does not give; it is
         # estimated by running the same lag on the commands sent
-        self._lag = (math.exp(-self.spec.dt / self.spec.input_lag) if self.spec.input_lag > 0
-                     else None)
+        lag = self.spec.input_lag
+        self._lag_decay = math.exp(-self.spec.dt / lag) if lag > 0 else None
         self._fused = None
         if fused and hasattr(self.problem, "fuse"):
             try:
@@ -143,7 +146,7 @@ class MPC:
             else:
                 x_init = fs.x_init(pose, self._ref_inv[k])
                 fs.set_guess(self._u_d[k:k + N], self._cold_states(k, x_init, params))
-            if self._lag is not None:
+            if self._lag_decay is not None:
                 fs.extra[:] = self._u_applied
             status = fs.solve(pose, self._ref_inv[k], params)
             plan, native = fs.u, fs.native_status
@@ -155,7 +158,7 @@ class MPC:
             if guess is None:
                 guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
                                     self._cold_states(k, x_init, params), 0.0, 0.0)
-            if self._lag is not None:
+            if self._lag_decay is not None:
                 x_init = np.concatenate([x_init, self._u_applied])
             res = self.problem.solve(x_init, params, guess)
             status, plan, native = res.status, res.u, res.native_status
@@ -185,8 +188,8 @@ class MPC:
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
-        if self._lag is not None:
-            a = self._lag
+        if self._lag_decay is not None:
+            a = self._lag_decay
             self._u_applied = a * self._u_applied + (1.0 - a) * np.clip(u, self._lo, self._hi)
         self.info = StepInfo(status, fallback, solver_time, time.perf_counter() - t0,
                              iterations)
@@ -199,7 +202,7 @@ class MPC:
         of a lag model.
         """
         x = self.formulation.initial_guess(x_init, params)
-        if self._lag is None:
+        if self._lag_decay is None:
             return x
         return np.hstack([x, self._u_d[k:k + len(x)]])
 
