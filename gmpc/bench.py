@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import time
@@ -292,11 +293,23 @@ def to_markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _strict_json(value: Any) -> Any:
+    """``value`` with NaN/inf floats replaced by ``None`` (strict JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict_json(v) for v in value]
+    return value
+
+
 def _cmd(args: argparse.Namespace) -> int:
     data = run(quick=args.quick)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=2) + "\n")
+    # NaN (a solver that reports no time) is written as null
+    out.write_text(json.dumps(_strict_json(data), indent=2, allow_nan=False) + "\n")
     md = to_markdown(data)
     out.with_suffix(".md").write_text(md)
     print(md)

@@ -1,0 +1,70 @@
+"""The timing harness (issue 6): record schema, official mode, Markdown, scaling table.
+
+Timings are printed by ``gmpc bench``, never asserted; these tests check the harness.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gmpc.bench import horizon_scaling, run, to_markdown
+from gmpc.cli import main
+
+KEYS = {"formulation", "scheme", "backend", "solver", "mode", "horizon", "build_s",
+        "first_call_s", "median_s", "p95_s", "max_s", "solver_median_s", "steps"}
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return run(quick=True, steps=20, progress=False)
+
+
+def test_records_hold_every_key_and_consistent_statistics(quick):
+    m = quick["machine"]
+    assert {"cpu", "cores", "python", "packages"} <= set(m)
+    assert m["packages"]["casadi"] and m["packages"]["cvxpy"]
+    for r in quick["results"]:
+        assert KEYS <= set(r)
+        assert r["mode"] in ("built_once", "official")
+        assert 0 < r["median_s"] <= r["max_s"] and r["p95_s"] <= r["max_s"]
+        assert r["steps"] >= 19 and r["build_s"] > 0 and r["first_call_s"] > 0
+    modes = {(r["formulation"], r["mode"]) for r in quick["results"]}
+    assert {("gmpc", "official"), ("nmpc_euler", "official"), ("gmpc", "built_once")} <= modes
+    daqp = [r for r in quick["results"] if r["solver"] == "daqp" and r["mode"] == "built_once"]
+    assert daqp and daqp[0]["fused"] is True and daqp[0]["transcription"] == "condensed"
+
+
+def test_markdown_names_the_machine_and_the_speedup(quick):
+    md = to_markdown(quick)
+    assert md.startswith("Machine: ")
+    assert "faster." in md and "official rebuild-per-step" in md
+    assert md.count("\n| gmpc |") + md.count("\n| nmpc_") == len(quick["results"])
+
+
+def test_horizon_scaling_ratio_and_verdict():
+    rec = [{"formulation": "gmpc", "mode": "built_once", "backend": "casadi", "solver": s,
+            "transcription": "condensed", "horizon": n, "median_s": t}
+           for s, n, t in [("a", 10, 1.0), ("a", 50, 4.0), ("b", 10, 1.0), ("b", 50, 6.0),
+                           ("c", 10, 1.0)]]
+    out = {d["solver"]: d for d in horizon_scaling(rec)}
+    assert set(out) == {"a", "b"}  # c has no N = 50 point
+    assert out["a"]["ratio"] == pytest.approx(4.0) and out["a"]["linear"]
+    assert out["b"]["ratio"] == pytest.approx(6.0) and not out["b"]["linear"]
+
+
+def test_cli_bench_writes_json_and_markdown(tmp_path, monkeypatch, capsys, quick):
+    import gmpc.bench as bench
+
+    monkeypatch.setattr(bench, "run", lambda quick=False: quick_data)
+    quick_data = quick
+    out = tmp_path / "b.json"
+    assert main(["bench", "--quick", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())  # strict JSON: a solver time it lacks is null
+    assert len(data["results"]) == len(quick["results"])
+    for got, want in zip(data["results"], quick["results"], strict=True):
+        for key, value in want.items():
+            assert got[key] == (None if value != value else value)
+    assert out.with_suffix(".md").read_text() == to_markdown(quick)
+    assert "wrote" in capsys.readouterr().out
