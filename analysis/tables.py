@@ -46,6 +46,7 @@ __all__ = [
     "METRIC_COLUMNS",
     "TIMING_COLUMNS",
     "SUMMARY_METRICS",
+    "means",
     "METRIC_INFO",
     "load_runs",
     "read_record",
@@ -419,6 +420,23 @@ def summarize(runs: pd.DataFrame, by: Sequence[str] = ("label",),
     rest = [c for c in out.columns if c not in lead]
     out = _fix_dtypes(out[lead + rest].reset_index(drop=True))
     out.attrs["by"] = by
+    return out
+
+
+def means(summary: pd.DataFrame, metrics: Sequence[str], by: str = "label") -> pd.DataFrame:
+    """The ``<metric>_mean`` columns of a :func:`summarize` table, indexed by ``by``.
+
+    Columns are named by the metric alone (``e_p_rmse``, not ``e_p_rmse_mean``).
+
+    Raises:
+        ValidationError: A metric that has no ``_mean`` column.
+
+    """
+    missing = [m for m in metrics if f"{m}_mean" not in summary]
+    if missing:
+        raise ValidationError("metrics", f"no mean in the summary for {missing}")
+    out = summary.set_index(by)[[f"{m}_mean" for m in metrics]]
+    out.columns = list(metrics)
     return out
 
 

@@ -22,6 +22,7 @@ __all__ = [
     "check_finite",
     "check_shape",
     "check_positive",
+    "check_time_constant",
     "unknown_name",
 ]
 
@@ -100,3 +101,11 @@ def check_positive(field: str, value: Any, *, integer: bool = False) -> Any:
     if not np.isfinite(v) or v <= 0:
         raise ValidationError(field, f"must be a finite number > 0, got {value!r}")
     return v
+
+
+def check_time_constant(field: str, value: Any) -> float:
+    """Return ``value`` as a float if it is a finite time constant >= 0 s (0 = none)."""
+    if (isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer))
+            or not np.isfinite(value) or value < 0):
+        raise ValidationError(field, f"must be a time constant >= 0 s, got {value!r}")
+    return float(value)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,13 @@ import numpy as np
 
 import problems
 from gmpc.backends.registry import default_solver, default_transcription, solvers_for
-from gmpc.errors import ValidationError, check_finite, check_positive, unknown_name
+from gmpc.errors import (
+    ValidationError,
+    check_finite,
+    check_positive,
+    check_time_constant,
+    unknown_name,
+)
 from gmpc.robots import get_robot
 
 __all__ = ["Spec", "PRESETS"]
@@ -147,11 +152,7 @@ class Spec:
                                f"{self.formulation!r})", self.solver, valid)
         if self.transcription not in (None, "multiple", "condensed"):
             raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
-        lag = self.input_lag
-        if (isinstance(lag, bool) or not isinstance(lag, (int, float))
-                or not math.isfinite(lag) or lag < 0):
-            raise ValidationError("input_lag", f"must be a time constant >= 0 s, got {lag!r}")
-        object.__setattr__(self, "input_lag", float(lag))
+        object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
         for flag in ("scale_by_dt", "warm_start"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")

@@ -141,3 +141,13 @@ def test_deterministic_drops_timing_columns():
     assert "e_p_rmse" in det and len(det.columns) == len(runs.columns) - 4
     s = tables.deterministic(tables.summarize(runs))
     assert not [c for c in s.columns if c.startswith("controller_time")]
+
+
+def test_means_selects_the_mean_columns_by_label():
+    summary = pd.DataFrame({"label": ["a", "b"], "e_p_rmse_mean": [1.0, 2.0],
+                            "e_p_rmse_std": [0.1, 0.2], "e_R_rmse_mean": [3.0, 4.0]})
+    m = tables.means(summary, ["e_R_rmse", "e_p_rmse"])
+    assert list(m.columns) == ["e_R_rmse", "e_p_rmse"] and list(m.index) == ["a", "b"]
+    assert m.loc["b", "e_p_rmse"] == 2.0
+    with pytest.raises(ValidationError, match="metrics"):
+        tables.means(summary, ["tv_omega"])

@@ -7,7 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from gmpc.errors import ValidationError, check_finite, check_positive, check_shape
+from gmpc.errors import (
+    ValidationError,
+    check_finite,
+    check_positive,
+    check_shape,
+    check_time_constant,
+)
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot, get_robot
@@ -60,11 +66,7 @@ class KinematicPlant:
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
             raise ValidationError("delay", f"must be an integer >= 0, got {delay!r}")
         self.delay = int(delay)
-        if (isinstance(input_lag, bool) or not isinstance(input_lag, (int, float))
-                or not np.isfinite(input_lag) or input_lag < 0):
-            raise ValidationError("input_lag", f"must be a time constant >= 0 s, got "
-                                               f"{input_lag!r}")
-        self.input_lag = float(input_lag)
+        self.input_lag = check_time_constant("input_lag", input_lag)
         self._a = float(np.exp(-self.dt / input_lag)) if input_lag > 0 else 0.0
         self.seed = seed
         self.reset(start)

@@ -20,7 +20,7 @@ import tempfile
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from analysis import plots
+from analysis import plots, tables
 from analysis.experiment import load_experiment, run_experiment
 
 exp = load_experiment("fig5")
@@ -37,8 +37,7 @@ with tempfile.TemporaryDirectory() as out:
 # ``t_conv_e_p_s`` is the time after which :math:`e_p` stays below 1 cm (NaN: never).
 
 metrics = ["e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "t_conv_e_p_s"]
-summary = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
-summary.columns = metrics
+summary = tables.means(res.summary, metrics)
 summary
 
 # %%

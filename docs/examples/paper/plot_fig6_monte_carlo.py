@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from analysis import plots
+from analysis import plots, tables
 from analysis.experiment import load_experiment, run_experiment
 
 SEEDS = 4
@@ -39,8 +39,7 @@ print(f"{len(res.runs)} runs, {res.failed} failed, {res.wall_time_s:.1f} s")
 
 metrics = ["e_p_rmse", "e_R_rmse", "e_R_max", "t_conv_e_p_s", "t_conv_e_R_s", "tv_omega",
            "saturation_fraction", "controller_time_median_s"]
-summary = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
-summary.columns = metrics
+summary = tables.means(res.summary, metrics)
 summary
 
 # %%

@@ -29,7 +29,7 @@ import tomllib
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from analysis import plots
+from analysis import plots, tables
 from analysis.experiment import EXPERIMENTS_DIR, Experiment, run_experiment
 from dm_tasks.identify import input_lag
 
@@ -55,8 +55,7 @@ for name in ("fig7", "fig8"):
 metrics = ["e_p_rmse", "e_p_max", "e_R_rmse", "e_R_max", "tv_omega", "saturation_fraction"]
 rows = []
 for res in results.values():
-    s = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
-    s.columns = metrics
+    s = tables.means(res.summary, metrics)
     rows.append(s.assign(robot=res.experiment.robot).set_index("robot", append=True))
 pd.concat(rows)
 

@@ -21,7 +21,7 @@ import tempfile
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from analysis import plots
+from analysis import plots, tables
 from analysis.experiment import load_experiment, run_experiment
 
 with tempfile.TemporaryDirectory() as out:
@@ -30,8 +30,7 @@ with tempfile.TemporaryDirectory() as out:
 
 metrics = ["controller_time_median_s", "controller_time_p95_s", "controller_time_max_s",
            "build_time_s", "e_p_rmse", "e_R_rmse"]
-summary = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
-summary.columns = metrics
+summary = tables.means(res.summary, metrics)
 (summary.filter(like="time") * 1e3).add_suffix(" [ms]").round(3)
 
 # %%

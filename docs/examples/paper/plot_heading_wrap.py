@@ -21,7 +21,7 @@ import tempfile
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from analysis import plots
+from analysis import plots, tables
 from analysis.experiment import load_experiment, run_experiment
 
 exp = load_experiment("heading_wrap")
@@ -31,8 +31,7 @@ print(res.experiment.title, "-", len(res.runs), "runs")
 
 # %%
 metrics = ["e_p_rmse", "e_p_max", "e_R_rmse", "e_R_max", "tv_omega", "saturation_fraction"]
-summary = res.summary.set_index("label")[[f"{m}_mean" for m in metrics]]
-summary.columns = metrics
+summary = tables.means(res.summary, metrics)
 summary
 
 # %%
