@@ -5,7 +5,7 @@ The wheel speed servos (:mod:`dm_tasks.models`) make the body twist follow a com
 way one would on the robot: from rest, command a step, read the body twist of every control
 step from consecutive poses (``Log(X_k⁻¹ X_{k+1}) / dt``), and take the mean delay — the
 area between the unit step and the normalized response, ``D = Σ_k (1 - y_k) dt``. The
-first-order lag of :func:`problems.base.with_input_lag` (``ū_{k+1} = a ū_k + (1 - a) u``,
+first-order lag of :func:`gmpc.lag.with_input_lag` (``ū_{k+1} = a ū_k + (1 - a) u``,
 ``ū_k`` driving step ``k``) has mean delay ``dt / (1 - a)``; matching it gives
 ``a = 1 - dt / D`` and the time constant ``τ = -dt / ln a`` to put into
 ``Spec(input_lag=τ)``.

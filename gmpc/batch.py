@@ -23,9 +23,10 @@ import numpy as np
 
 import problems
 from analysis import metrics
-from gmpc.backends import compile_problem
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import CasadiProblem, quiet_stdout
+from gmpc.compile import compile_problem
+from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import ValidationError, check_positive
 from gmpc.lie import se2
 from gmpc.references import Reference, as_pose
@@ -95,24 +96,29 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     T = reference.steps if steps is None else check_positive("steps", steps, integer=True)
     if T > reference.steps:
         raise ValidationError("steps", f"{T} exceeds the reference length {reference.steps}")
-    P = compile_problem(r)
-    if not isinstance(P, CasadiProblem) or P.transcription != "condensed":
-        raise ValidationError("solver", f"{r.solver!r} does not use the condensed QP; use e.g. "
-                                        "daqp, qpoases or osqp")
+    # the same compiled problem and fused step as MPC: the formulation's initial state,
+    # the QP data and the solve in one function, here mapped over the batch
     form = problems.get(r.formulation)
+    P = compile_problem(r)
+    P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))
+    fs = P.fused_step if isinstance(P, CasadiProblem) else None
+    if fs is None:
+        raise ValidationError("solver", f"{r.solver!r} has no fused QP step; use a CasADi QP "
+                                        "solver, e.g. daqp, qpoases or osqp")
+    if P.ocp.needs_u_prev:
+        raise ValidationError("spec", "batch_closed_loop runs OCPs without input-rate terms")
     robot = get_robot(r.robot)
-    N, nx, nu = r.horizon, P.nx, P.nu
-    params_all = form.reference_params(reference)
-    params_all = np.vstack([params_all, np.repeat(params_all[-1:], N, axis=0)])
-    u_d_all = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
-    ref_inv = se2.inverse(reference.poses)
-    Fm = P.S.map(B, "thread", threads)
-    ins = {n: np.zeros((B, Fm.size1_in(i))) for i, n in enumerate(Fm.name_in())}
-    outs = {n: np.zeros((B, P.S.size1_out(i))) for i, n in enumerate(Fm.name_out())}
-    ins["lbx"][:], ins["ubx"][:] = P._in["lbx"], P._in["ubx"]
+    N, nu = r.horizon, P.nu
+    ref = ReferenceWindows(form, reference, N)
+    Fm = fs.F.map(B, "thread", threads)
+    ins = [np.zeros((B, Fm.size1_in(i))) for i in range(Fm.n_in())]
+    outs = [np.zeros((B, Fm.size1_out(i))) for i in range(Fm.n_out())]
+    pose_in, ref_in, par_in, w0_in = ins[:4]
+    w_out = outs[0]
     with quiet_stdout():
-        buf, ev = bind(Fm, [ins[n] for n in Fm.name_in()], [outs[n] for n in Fm.name_out()])
-    lo, hi = np.array(r.u_min), np.array(r.u_max)
+        buf, ev = bind(Fm, ins, outs)
+    lo, hi = P.u_min, P.u_max
+    core, block = P.nw_core, fs.block
     pose_log = np.empty((B, T, 3))
     u_log = np.empty((B, T, 2))
     failed = np.zeros((B, T), dtype=bool)
@@ -120,25 +126,28 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     t0 = time.perf_counter()
     for k in range(T):
         pose_log[:, k] = se2.to_xytheta(poses)
-        x_init = se2.log(ref_inv[k] @ poses)  # (B, 3)
-        ins["p"][:, :nx] = x_init
-        ins["p"][:, nx:] = params_all[k:k + N + 1].ravel()
-        if first:
-            ins["x0"][:] = u_d_all[k:k + N].ravel()
+        pose_in[:] = poses.reshape(B, 9)
+        ref_in[:] = ref.ref_inv[k].ravel()
+        par_in[:] = ref.params[k:k + N + 1].ravel()
+        if first:  # cold start: the reference inputs and the formulation's state guess
+            u_cold = ref.u_d[k:k + N]
+            for b in range(B):
+                x0 = fs.x_init(poses[b], ref.ref_inv[k])
+                w0_in[b] = P._pack(form.initial_guess(x0, ref.params[k:k + N + 1]), u_cold)
             with quiet_stdout():
                 ev()
             first = False
         else:
             ev()
-        w = outs["x"].reshape(B, N, nu)
-        u = w[:, 0].copy()
-        bad = ~np.all(np.isfinite(w.reshape(B, -1)), axis=1)
+        w = w_out[:, :core]
+        u = w[:, :block][:, -nu:].copy()  # u_0: the first block's inputs
+        bad = ~np.all(np.isfinite(w), axis=1)
         bad |= np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=1)
-        u[bad] = u_d_all[k]
+        u[bad] = ref.u_d[k]
         failed[:, k] = bad
-        # warm start: the shifted plan
-        ins["x0"][:, :-nu] = outs["x"][:, nu:]
-        ins["x0"][:, -nu:] = outs["x"][:, -nu:]
+        # warm start: the shifted plan (as FusedStep.shift_guess)
+        w0_in[:, :core - block] = w_out[:, block:core]
+        w0_in[:, core - block:core] = w_out[:, core - block:core]
         u = np.clip(u, robot.u_min, robot.u_max)
         u_log[:, k] = u
         zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt

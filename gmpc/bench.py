@@ -16,6 +16,7 @@ Run it with ``gmpc bench [--quick] --out FILE.json`` (also writes ``FILE.md``) o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from gmpc.backends.opti_rebuild import OptiRebuildProblem
+from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant
@@ -80,13 +82,8 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     r = spec.resolved()
     t0 = time.perf_counter()
     if mode == "official":
-        import problems
-
-        form = problems.get(r.formulation)
-        Q, R, Qf = r.weights()
-        assert r.solver is not None  # resolved() names one
-        problem = OptiRebuildProblem(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min),
-                                     np.array(r.u_max), r.solver, {}, convex=form.convex)
+        problem = compile_problem(dataclasses.replace(r, solver_options={}),
+                                  backend=OptiRebuildProblem.backend)
         ctrl = MPC(r, ref, problem=problem)
     else:
         ctrl = MPC(r, ref)

@@ -97,7 +97,7 @@ class Spec:
             eliminated); ``None`` = condensed for QP solvers except HPIPM, else multiple.
         input_lag: Time constant τ (s) of a first-order lag between the commanded and
             the applied input, put into the prediction model (the applied input becomes
-            two more states, :func:`problems.base.with_input_lag`); 0 = no lag. For the
+            two more states, :func:`gmpc.lag.with_input_lag`); 0 = no lag. For the
             MuJoCo robots' wheel servos :func:`dm_tasks.identify.input_lag` measures it
             (0.057 s Turtlebot 3, 0.039 s Scout mini).
 
@@ -181,10 +181,14 @@ class Spec:
             solver=solver, transcription=transcription,
         )
 
-    def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stage ``Q_k``, ``R_k`` (scaled by dt if ``scale_by_dt``) and terminal ``Q_f``."""
+    def weights(self, unscaled: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stage ``Q_k``, ``R_k`` (scaled by dt if ``scale_by_dt``) and terminal ``Q_f``.
+
+        With ``unscaled`` the stage weights are returned as given (the OCP's cost terms
+        apply the dt scaling themselves).
+        """
         r = self.resolved()
-        s = r.dt if r.scale_by_dt else 1.0
+        s = r.dt if r.scale_by_dt and not unscaled else 1.0
         return (s * _as_weight("Q", r.Q, 3), s * _as_weight("R", r.R, 2),
                 _as_weight("Qf", r.Qf, 3))
 

@@ -1,9 +1,11 @@
 r"""The small base every formulation module builds on, and the formulation registry.
 
 A formulation writes its stage model ONCE as CasADi SX expressions
-(:class:`StageModel`): the discrete dynamics ``x⁺ = f(x, u, p)`` (integrator already
-applied), a state residual ``r_x(x, p)`` and an input residual ``r_u(u, p)``. The
-optimal control problem every backend generates from it is
+(:class:`~gmpc.ocp.StageModel`): the discrete dynamics ``x⁺ = f(x, u, p)`` (integrator
+already applied), a state residual ``r_x(x, p)`` and an input residual ``r_u(u, p)``, and
+builds the whole optimal control problem from a spec (:meth:`Formulation.ocp`, an
+:class:`~gmpc.ocp.OCP`: cost terms and constraints as data). The default is the tracking
+problem
 
 .. math::
 
@@ -12,7 +14,8 @@ optimal control problem every backend generates from it is
 
 subject to ``x_0 = x_init``, ``x_{k+1} = f(x_k, u_k, p_k)`` and ``u_min <= u_k <= u_max``,
 with ``Q_k = Q dt``, ``R_k = R dt`` when the spec scales stage weights by ``dt`` (paper
-Remark 1) and ``Q_k = Q``, ``R_k = R`` otherwise (official code).
+Remark 1) and ``Q_k = Q``, ``R_k = R`` otherwise (official code). The backends in
+:mod:`gmpc.backends` compile any OCP; they never see the formulation.
 
 Per-step data enters only through the parameters: ``x_init`` (from the measured pose and
 the reference, :meth:`Formulation.initial_state`) and the stage parameters ``p_k``
@@ -22,140 +25,23 @@ the reference, :meth:`Formulation.initial_state`) and the stage parameters ``p_k
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
 import numpy as np
 
 from gmpc.errors import GMPCError, unknown_name
+from gmpc.lag import with_input_lag
+from gmpc.ocp import OCP, StageModel, is_zero
 
 if TYPE_CHECKING:
     from gmpc.references import Reference
     from gmpc.spec import Spec
 
-__all__ = ["StageModel", "Formulation", "register", "get", "names", "FORMULATIONS", "integrate",
-           "with_input_lag"]
-
-
-@dataclass(frozen=True)
-class StageModel:
-    """Symbolic stage model of a formulation (CasADi SX).
-
-    Attributes:
-        x: State symbol ``(nx, 1)``.
-        u: Input symbol ``(nu, 1)``.
-        p: Stage-parameter symbol ``(np, 1)``.
-        f: Discrete dynamics ``x⁺ = f(x, u, p)``, ``(nx, 1)``.
-        r_x: State residual ``r_x(x, p)``, ``(nx, 1)``.
-        r_u: Input residual ``r_u(u, p)``, ``(nu, 1)``.
-        state_names: Names of the state components.
-        param_names: Names of the stage parameters.
-
-    """
-
-    x: ca.SX
-    u: ca.SX
-    p: ca.SX
-    f: ca.SX
-    r_x: ca.SX
-    r_u: ca.SX
-    state_names: tuple[str, ...]
-    param_names: tuple[str, ...]
-
-    @property
-    def nx(self) -> int:
-        """State dimension."""
-        return self.x.numel()
-
-    @property
-    def nu(self) -> int:
-        """Input dimension."""
-        return self.u.numel()
-
-    @property
-    def np(self) -> int:
-        """Stage-parameter dimension."""
-        return self.p.numel()
-
-    def functions(self) -> dict[str, ca.Function]:
-        """CasADi functions ``f(x, u, p)``, ``r_x(x, p)``, ``r_u(u, p)``."""
-        return {
-            "f": ca.Function("f", [self.x, self.u, self.p], [self.f], ["x", "u", "p"], ["xn"]),
-            "r_x": ca.Function("r_x", [self.x, self.p], [self.r_x], ["x", "p"], ["r"]),
-            "r_u": ca.Function("r_u", [self.u, self.p], [self.r_u], ["u", "p"], ["r"]),
-        }
-
-    def affine_pieces(self) -> dict[str, ca.SX]:
-        """Coefficients of an affine model as expressions of ``p`` alone.
-
-        ``f = A x + B u + c``, ``r_x = E_x x + e_x``, ``r_u = E_u u + e_u``; keys ``A, B,
-        c, Ex, ex, Eu, eu``. Exact when :meth:`nonlinearity` is ``None`` (for other
-        models these are the Jacobians at ``x = 0, u = 0``).
-        """
-        zx, zu = ca.DM.zeros(self.nx), ca.DM.zeros(self.nu)
-
-        def at_zero(e: ca.SX) -> ca.SX:
-            return ca.substitute(ca.substitute(e, self.x, zx), self.u, zu)
-
-        return {
-            "A": at_zero(ca.jacobian(self.f, self.x)), "B": at_zero(ca.jacobian(self.f, self.u)),
-            "c": at_zero(self.f),
-            "Ex": at_zero(ca.jacobian(self.r_x, self.x)), "ex": at_zero(self.r_x),
-            "Eu": at_zero(ca.jacobian(self.r_u, self.u)), "eu": at_zero(self.r_u),
-        }
-
-    def nonlinearity(self) -> str | None:
-        """Why the model is not a convex QP (affine f, affine residuals), or ``None``.
-
-        Checked symbolically: the second derivatives of ``f`` in ``(x, u)`` and of the
-        residuals in ``x`` / ``u`` must be structurally zero.
-        """
-        z = ca.vertcat(self.x, self.u)
-        checks = [("dynamics f(x, u, p)", self.f, z), ("state residual r_x", self.r_x, self.x),
-                  ("input residual r_u", self.r_u, self.u)]
-        for what, expr, var in checks:
-            if not _is_zero(ca.jacobian(ca.vec(ca.jacobian(expr, var)), var)):
-                return f"{what} is not affine in the decision variables"
-        return None
-
-
-def with_input_lag(model: StageModel, tau: float, dt: float) -> StageModel:
-    """``model`` with a first-order lag between the commanded and the applied input.
-
-    The applied input ``ū`` (as many entries as ``u``) joins the state,
-    ``x' = [x; ū]``, and follows the command with time constant ``τ``: under a
-    zero-order-held command ``ū⁺ = a ū + (1 - a) u``, ``a = exp(-dt / τ)`` (exact for the
-    lag). The original dynamics are driven by ``ū``, held over the step:
-    ``x⁺ = f(x, ū, p)``. Residuals are unchanged (``r_x`` on ``x``, ``r_u`` on the
-    command), so an affine model stays affine and a convex QP stays one.
-
-    Args:
-        model: The stage model.
-        tau: Time constant (s), > 0.
-        dt: Step (s).
-
-    Returns:
-        The augmented model, ``nx + nu`` states (names ``<input>_applied`` appended).
-
-    """
-    nx, nu = model.nx, model.nu
-    a = math.exp(-dt / tau)
-    z = ca.SX.sym("x_lag", nx + nu)
-    x, ubar = z[:nx], z[nx:]
-    fns = model.functions()
-    f = ca.vertcat(fns["f"](x, ubar, model.p), a * ubar + (1.0 - a) * model.u)
-    names = tuple(f"u{i}_applied" for i in range(nu))
-    return StageModel(x=z, u=model.u, p=model.p, f=f, r_x=fns["r_x"](x, model.p),
-                      r_u=model.r_u, state_names=model.state_names + names,
-                      param_names=model.param_names)
-
-
-def _is_zero(expr: ca.SX) -> bool:
-    return all(expr.nz[i].is_zero() for i in range(expr.nnz()))
+__all__ = ["StageModel", "OCP", "Formulation", "register", "get", "names", "FORMULATIONS",
+           "integrate", "with_input_lag"]
 
 
 def integrate(
@@ -195,7 +81,7 @@ def integrate(
         f = rhs(x, u, p)
         A = ca.jacobian(f, x)
         b = ca.substitute(f, x, ca.DM.zeros(x.shape))
-        if not _is_zero(ca.jacobian(ca.vec(A), x)):
+        if not is_zero(ca.jacobian(ca.vec(A), x)):
             raise GMPCError("integrator 'zoh' needs dynamics affine in the state")
         n = x.numel()
         Phi, Gam, term = ca.SX.eye(n), ca.SX.eye(n) * dt, ca.SX.eye(n)
@@ -232,6 +118,23 @@ class Formulation(ABC):
     @abstractmethod
     def model(self, spec: Spec) -> StageModel:
         """The symbolic stage model for a (resolved) spec."""
+
+    def ocp(self, spec: Spec) -> OCP:
+        """The whole optimal control problem of a (resolved) spec.
+
+        The default is the library's tracking problem (:meth:`gmpc.ocp.OCP.tracking`):
+        state, input and terminal residual costs with the spec's weights and the input
+        box, on :meth:`model`, with the spec's input lag put into the model
+        (:func:`gmpc.lag.with_input_lag`). A formulation that wants more terms overrides
+        this and appends them with :meth:`gmpc.ocp.OCP.add`.
+        """
+        Q, R, Qf = spec.weights(unscaled=True)
+        model = self.model(spec)
+        if spec.input_lag > 0:
+            model = with_input_lag(model, spec.input_lag, spec.dt)
+        return OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
+                            scale_by_dt=spec.scale_by_dt, name=spec.formulation,
+                            convex_declared=self.convex)
 
     @staticmethod
     def scheme_and_integrator(spec: Spec) -> tuple[str, str]:

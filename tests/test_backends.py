@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import problems
-from gmpc.backends import compile_problem
+from gmpc.compile import compile_problem
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, CVXPY_SOLVERS
 from gmpc.errors import NotConvexError
 from gmpc.lie import se2
@@ -103,12 +103,15 @@ def test_built_once_equals_rebuilt(solver):
 def test_cvxpy_refuses_nonconvex_model_from_its_expressions():
     from gmpc.backends.cvxpy_backend import CvxpyProblem
 
+    from gmpc.ocp import OCP
+
     r = Spec(formulation="nmpc_lie").resolved()
     model = problems.get("nmpc_lie").model(r)
     Q, R, Qf = r.weights()
+    # declared convex, but its expressions say otherwise: the symbolic check catches it
+    ocp = OCP.tracking(model, 10, r.dt, Q, R, Qf, r.u_min, r.u_max, name="nmpc_lie")
     with pytest.raises(NotConvexError, match="nmpc_lie.*not affine"):
-        CvxpyProblem(model, 10, Q, R, Qf, np.array(r.u_min), np.array(r.u_max), "clarabel", {},
-                     convex=True, name="nmpc_lie")
+        CvxpyProblem(ocp, "clarabel", {})
 
 
 def test_status_mapping():

@@ -9,13 +9,16 @@ from gmpc.errors import ValidationError
 from gmpc.references import circle
 
 
-def test_batch_equals_one_by_one_closed_loops():
+@pytest.mark.parametrize("spec", [Spec(), Spec(solver="hpipm"),
+                                  Spec(solver="piqp", transcription="multiple")],
+                         ids=["daqp-condensed", "hpipm-multiple", "piqp-multiple"])
+def test_batch_equals_one_by_one_closed_loops(spec):
     ref = circle(0.15, 0.2, 0.02, 200)
     rng = np.random.default_rng(6)
     starts = np.stack([rng.uniform(-0.2, 0, 4), rng.uniform(-0.2, 0, 4),
                        rng.uniform(-np.pi / 6, 0, 4)], 1)
-    res = batch_closed_loop(Spec(), ref, starts)
-    ctrl = MPC(Spec(), ref)
+    res = batch_closed_loop(spec, ref, starts)
+    ctrl = MPC(spec, ref)
     for i, s in enumerate(starts):
         rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
         np.testing.assert_allclose(res.u[i], rec.u, atol=1e-6)
@@ -26,9 +29,9 @@ def test_batch_equals_one_by_one_closed_loops():
     assert summ["runs_per_s"] > 0
 
 
-def test_batch_rejects_nonconvex_and_multiple_shooting():
+def test_batch_rejects_nonconvex_and_unfused_solvers():
     ref = circle(steps=10)
     with pytest.raises(ValidationError, match="convex"):
         batch_closed_loop(Spec(formulation="nmpc_lie"), ref, [(0, 0, 0)])
-    with pytest.raises(ValidationError, match="condensed"):
-        batch_closed_loop(Spec(solver="hpipm"), ref, [(0, 0, 0)])
+    with pytest.raises(ValidationError, match="fused QP step"):
+        batch_closed_loop(Spec(solver="ipopt"), ref, [(0, 0, 0)])

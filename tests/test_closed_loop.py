@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from gmpc import MPC, KinematicPlant, RunRecord, Spec, closed_loop, make_controller
-from gmpc.backends import compile_problem
+from gmpc.compile import compile_problem
 from gmpc.errors import SolverError, ValidationError
 from gmpc.record import STEP_COLUMNS
 from gmpc.references import circle

@@ -7,7 +7,7 @@ import pytest
 
 import problems
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
-from gmpc.backends import compile_problem
+from gmpc.compile import compile_problem
 from gmpc.backends.base import SolveResult
 from gmpc.lie import se2
 from gmpc.references import butterfly, circle

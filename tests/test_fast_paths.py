@@ -7,7 +7,7 @@ import pytest
 
 import problems
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
-from gmpc.backends import compile_problem
+from gmpc.compile import compile_problem
 from gmpc.lie import se2
 from gmpc.references import butterfly, circle
 
@@ -85,7 +85,7 @@ def _loop(spec: Spec, fused: bool, steps: int = 150):
 def test_fused_step_equals_the_unfused_path(spec):
     fast_ctrl, fast = _loop(spec, True)
     slow_ctrl, slow = _loop(spec, False)
-    assert fast_ctrl._fused is not None and slow_ctrl._fused is None
+    assert fast_ctrl.fused and not slow_ctrl.fused
     np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
     np.testing.assert_allclose(fast.pose, slow.pose, atol=1e-9)
     assert list(fast.status) == list(slow.status)
@@ -119,8 +119,8 @@ def test_fused_reset_equals_a_fresh_controller():
 
 
 def test_nlp_solvers_are_not_fused():
-    assert MPC(Spec(formulation="nmpc_lie", solver="sqp_rti"), REF)._fused is None
-    assert MPC(Spec(solver="ipopt"), REF)._fused is None
+    assert not MPC(Spec(formulation="nmpc_lie", solver="sqp_rti"), REF).fused
+    assert not MPC(Spec(solver="ipopt"), REF).fused
 
 
 def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost():

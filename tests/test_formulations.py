@@ -139,7 +139,7 @@ def test_registry():
 def test_input_lag_model_is_the_exact_first_order_lag_and_stays_convex():
     import casadi as ca
 
-    from problems.base import with_input_lag
+    from gmpc.lag import with_input_lag
 
     spec = Spec().resolved()
     base = problems.get("gmpc").model(spec)

@@ -128,7 +128,7 @@ def test_input_lag_must_be_a_nonnegative_time_constant(bad):
 
 
 def test_input_lag_round_trips_and_enlarges_the_state():
-    from gmpc.backends import compile_problem
+    from gmpc.compile import compile_problem
 
     spec = Spec(input_lag=0.1)
     assert Spec.from_dict(spec.to_dict()) == spec

@@ -1,45 +1,57 @@
-"""Backends: generate a solver problem from a formulation's symbolic stage model, once.
+"""Backends: compile an optimal control problem (:class:`~gmpc.ocp.OCP`) once.
 
-* :class:`~gmpc.backends.casadi_backend.CasadiProblem` — CasADi qpsol/nlpsol;
-* :class:`~gmpc.backends.cvxpy_backend.CvxpyProblem` — CVXPY, convex specs only.
+* :class:`~gmpc.backends.casadi_backend.CasadiProblem` — CasADi qpsol/nlpsol (multiple
+  shooting or condensed; the fused one-call step for QP solvers);
+* :class:`~gmpc.backends.cvxpy_backend.CvxpyProblem` — CVXPY, convex QPs only;
+* :class:`~gmpc.backends.opti_rebuild.OptiRebuildProblem` — the official code's
+  rebuild-every-step pattern, for comparisons.
 
-:func:`compile_problem` picks the backend named by a :class:`~gmpc.spec.Spec`.
+:func:`compile_ocp` picks one by name. Backends import only the base layer (the OCP
+object, errors, status); they never see a formulation or a spec
+(:func:`gmpc.compile.compile_problem` turns a spec into an OCP and compiles it).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any
 
-import numpy as np
-
-import problems
 from gmpc.backends.base import CompiledProblem as CompiledProblem
 from gmpc.backends.base import SolveResult as SolveResult
+from gmpc.backends.casadi_backend import CasadiProblem
+from gmpc.backends.cvxpy_backend import CvxpyProblem
+from gmpc.backends.opti_rebuild import OptiRebuildProblem
 from gmpc.backends.registry import BACKENDS as BACKENDS
 from gmpc.backends.registry import solvers_for as solvers_for
 from gmpc.errors import unknown_name
+from gmpc.ocp import OCP
 
-if TYPE_CHECKING:
-    from gmpc.spec import Spec
-
-__all__ = ["compile_problem", "CompiledProblem", "SolveResult", "BACKENDS", "solvers_for"]
+__all__ = ["compile_ocp", "CompiledProblem", "SolveResult", "BACKENDS", "solvers_for",
+           "CasadiProblem", "CvxpyProblem", "OptiRebuildProblem"]
 
 
-def compile_problem(spec: Spec) -> CompiledProblem:
-    """Build the solver problem of ``spec`` (resolved) once."""
-    r = spec.resolved()
-    form = problems.get(r.formulation)
-    if r.backend == "casadi":
-        from gmpc.backends.casadi_backend import CasadiProblem as Cls
-    elif r.backend == "cvxpy":
-        from gmpc.backends.cvxpy_backend import CvxpyProblem as Cls  # type: ignore[assignment]
-    else:
-        raise unknown_name("backend", r.backend, BACKENDS)
-    assert r.solver is not None  # resolved() names one
-    Q, R, Qf = r.weights()
-    model = form.model(r)
-    if r.input_lag > 0:
-        model = problems.with_input_lag(model, r.input_lag, r.dt)
-    extra = {"transcription": r.transcription} if r.backend == "casadi" else {}
-    return Cls(model, r.horizon, Q, R, Qf, np.array(r.u_min), np.array(r.u_max),
-               r.solver, r.solver_options, convex=form.convex, name=r.formulation, **extra)
+def compile_ocp(ocp: OCP, backend: str, solver: str, options: dict[str, Any] | None = None,
+                transcription: str | None = None) -> CompiledProblem:
+    """Build the solver problem of ``ocp`` once.
+
+    Args:
+        ocp: The optimal control problem.
+        backend: ``casadi``, ``cvxpy`` or ``casadi-opti-rebuild`` (the official pattern).
+        solver: A solver of that backend (:func:`solvers_for`).
+        options: Solver options (merged over the backend's defaults).
+        transcription: CasADi only: ``multiple`` or ``condensed`` (``None``: the
+            solver's default).
+
+    Raises:
+        UnknownNameError: Unknown backend or solver.
+        NotConvexError: A QP-only backend or solver for an NLP, or a term the backend
+            or solver cannot express (the error names it and who can).
+
+    """
+    opts = dict(options or {})
+    if backend == "casadi":
+        return CasadiProblem(ocp, solver, opts, transcription=transcription)
+    if backend == "cvxpy":
+        return CvxpyProblem(ocp, solver, opts)
+    if backend == OptiRebuildProblem.backend:
+        return OptiRebuildProblem(ocp, solver, opts)
+    raise unknown_name("backend", backend, BACKENDS + (OptiRebuildProblem.backend,))

@@ -1,17 +1,39 @@
-"""Backend plugin interface: a compiled problem built once, solved with per-step data."""
+"""Backend plugin interface: an OCP compiled once, solved with per-step data.
+
+A backend turns an :class:`~gmpc.ocp.OCP` into a :class:`CompiledProblem`. Per step the
+problem takes ``x_init`` ``(nx,)``, the stage parameters ``params`` ``(N + 1, np)`` and, for
+OCPs with input-rate terms, the last applied input ``u_prev`` ``(nu,)``.
+
+The control step is one method for every backend (:meth:`CompiledProblem.step`): it maps
+the measured pose to ``x_init`` with the formulation's map bound by
+:meth:`CompiledProblem.bind_initial_state`, warm-starts from the shifted previous solution
+(or a cold guess), solves and keeps the result. Whether that is one compiled call (the
+CasADi QPs' fused step) or several is the compiled problem's business, not the
+controller's.
+"""
 
 from __future__ import annotations
 
+import math
+import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from gmpc.errors import NotConvexError
+from gmpc.ocp import OCP
 from gmpc.status import Status
-from problems.base import StageModel
 
-__all__ = ["SolveResult", "CompiledProblem"]
+__all__ = ["SolveResult", "CompiledProblem", "ColdGuess", "InitialState", "shift",
+           "unsupported"]
+
+#: ``x_init = initial_state(pose (3, 3), ref_pose_inv (3, 3))`` — numpy or CasADi.
+InitialState = Callable[[Any, Any], Any]
+#: ``(u (N, nu), x (N + 1, nx)) = cold_guess(x_init)`` for a cold start.
+ColdGuess = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass
@@ -27,6 +49,8 @@ class SolveResult:
         solver_time_s: Time the solver reports (s); NaN where it reports none.
         iterations: Solver iterations (-1 where unknown).
         native_status: The solver's own status string.
+        slack: Slack of every soft constraint, by term name ``(rows,)`` stacked over its
+            stages (empty when the OCP has none).
         warm: Backend data for warm-starting the next solve (duals, ...).
 
     """
@@ -39,19 +63,31 @@ class SolveResult:
     solver_time_s: float = float("nan")
     iterations: int = -1
     native_status: str = ""
+    slack: dict[str, np.ndarray] = field(default_factory=dict)
     warm: dict[str, Any] = field(default_factory=dict, repr=False)
 
 
-class CompiledProblem(ABC):
-    """The solver problem of one controller, built once.
+def shift(result: SolveResult) -> SolveResult:
+    """The previous solution shifted by one step (last entries repeated), for warm starts."""
+    u = np.concatenate((result.u[1:], result.u[-1:]))
+    x = np.concatenate((result.x[1:], result.x[-1:]))
+    return SolveResult(result.status, u, x, result.cost, 0.0, warm=result.warm)
 
-    Per-step data: ``x_init`` ``(nx,)`` and stage parameters ``params`` ``(N + 1, np)``.
+
+def unsupported(term: str, where: str, able: str) -> NotConvexError:
+    """The one error of a backend or solver that cannot express a term."""
+    return NotConvexError("ocp", f"{where} cannot express {term}; use {able}")
+
+
+class CompiledProblem(ABC):
+    """The solver problem of one controller, built once from an OCP.
 
     Attributes:
         backend: Backend name.
         solver: Solver name.
         horizon: N.
         build_time_s: Wall time spent building (s).
+        ocp: The OCP it was compiled from.
 
     """
 
@@ -60,28 +96,110 @@ class CompiledProblem(ABC):
     horizon: int
     build_time_s: float
 
-    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
-                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
-                 options: dict[str, Any]) -> None:
-        self.model = model
-        self.horizon = horizon
-        self.nx, self.nu, self.np = model.nx, model.nu, model.np
-        self.Q, self.R, self.Qf = Q, R, Qf
-        self.u_min, self.u_max = np.asarray(u_min, float), np.asarray(u_max, float)
+    def __init__(self, ocp: OCP, solver: str, options: dict[str, Any]) -> None:
+        self.ocp = ocp
+        self.model = ocp.model
+        self.horizon = ocp.horizon
+        self.nx, self.nu, self.np = ocp.model.nx, ocp.model.nu, ocp.model.np
+        self.u_min, self.u_max = ocp.input_box
         self.solver = solver
         self.options = dict(options)
+        self._initial_state: InitialState | None = None
+        self._last: SolveResult | None = None
 
-    def reset(self) -> None:  # noqa: B027 - optional hook, stateless problems keep it
+    # ------------------------------------------------------------------ solving
+    def reset(self) -> None:
         """Forget warm-start state kept between solves (called by ``MPC.reset``)."""
+        self._last = None
 
     @abstractmethod
-    def solve(self, x_init: np.ndarray, params: np.ndarray,
-              guess: SolveResult | None = None) -> SolveResult:
-        """Solve for ``x_init`` and ``params``; ``guess`` (already shifted) warm-starts."""
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
+        """Solve for ``x_init`` and ``params``; ``guess`` (already shifted) warm-starts.
 
+        ``u_prev`` ``(nu,)`` is the last applied input, read by input-rate terms (zeros
+        when not given).
+        """
 
-def shift(result: SolveResult) -> SolveResult:
-    """The previous solution shifted by one step (last entries repeated), for warm starts."""
-    u = np.concatenate((result.u[1:], result.u[-1:]))
-    x = np.concatenate((result.x[1:], result.x[-1:]))
-    return SolveResult(result.status, u, x, result.cost, 0.0, warm=result.warm)
+    def _u_prev(self, u_prev: np.ndarray | None) -> np.ndarray:
+        return np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+
+    # ------------------------------------------------------------------ the control step
+    def bind_initial_state(self, initial_state: InitialState, fuse: bool = True) -> None:
+        """Set the map from the measured pose to ``x_init`` (the formulation's formula).
+
+        Backends that fuse the step (when ``fuse``) trace it with CasADi symbols; the
+        others evaluate it with numpy every step.
+        """
+        self._initial_state = initial_state
+
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`step` is one compiled call."""
+        return False
+
+    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
+        """``x_init`` of the bound map (without the states the pose does not give)."""
+        if self._initial_state is None:
+            raise RuntimeError("bind_initial_state() first")
+        return np.asarray(self._initial_state(pose, ref_pose_inv), dtype=float)
+
+    def step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray, *,
+             extra: np.ndarray, u_prev: np.ndarray | None, warm: bool,
+             cold_guess: ColdGuess) -> Status:
+        """One control step; the result is kept (:meth:`last_result`, :attr:`plan`).
+
+        Args:
+            pose: Measured pose ``(3, 3)``.
+            ref_pose_inv: Inverse of the reference pose of this step ``(3, 3)``.
+            params: Stage parameters of the window ``(N + 1, np)``.
+            extra: States the pose does not give (e.g. the applied input of a lag
+                model), appended to ``x_init``; empty for none.
+            u_prev: The last applied input ``(nu,)``, for input-rate terms.
+            warm: Warm-start from the shifted previous solution (it must be a success).
+            cold_guess: The guess for a cold start, from the pose's ``x_init``.
+
+        Returns:
+            The shared status of the solve.
+
+        """
+        t0 = time.perf_counter()
+        x0 = self.x_init(pose, ref_pose_inv)
+        last = self._last
+        if warm and last is not None:
+            guess = shift(last)
+        else:
+            u, x = cold_guess(x0)
+            guess = SolveResult(Status.NOT_SOLVED, u, x, 0.0, 0.0)
+        if extra.size:
+            x0 = np.concatenate([x0, extra])
+        res = self.solve(x0, params, guess, u_prev)
+        res.wall_time_s = time.perf_counter() - t0
+        self._last = res
+        return res.status
+
+    @property
+    def plan(self) -> np.ndarray:
+        """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view; valid until the next)."""
+        assert self._last is not None
+        return self._last.u
+
+    @property
+    def step_stats(self) -> tuple[str, float, int]:
+        """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
+        r = self._last
+        assert r is not None
+        return r.native_status, r.solver_time_s, r.iterations
+
+    def last_result(self, status: Status | None = None) -> SolveResult | None:
+        """The last step's solve (its status overridden by ``status`` when given)."""
+        if self._last is None:
+            return None
+        if status is not None:
+            self._last.status = status
+        return self._last
+
+    @staticmethod
+    def finite_or_error(status: Status, value: float) -> Status:
+        """``NUMERICAL_ERROR`` for a successful status with a non-finite result."""
+        return Status.NUMERICAL_ERROR if status.ok and not math.isfinite(value) else status

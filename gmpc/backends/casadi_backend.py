@@ -22,15 +22,26 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from gmpc.backends.base import CompiledProblem, SolveResult
+from gmpc.backends.base import ColdGuess, CompiledProblem, SolveResult, unsupported
 from gmpc.backends.buffers import bind
-from gmpc.backends.condensing import condensed_qp
+from gmpc.backends.condensing import _slack_maker, condensed_qp, rollout
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
+from gmpc.backends.terms import TermFunctions
 from gmpc.errors import NotConvexError, unknown_name
+from gmpc.ocp import (
+    OCP,
+    InputRateConstraint,
+    InputRateCost,
+    PathConstraint,
+    TerminalConstraint,
+)
 from gmpc.status import Status, from_casadi
-from problems.base import StageModel
 
-__all__ = ["CasadiProblem", "FusedStep", "default_options"]
+__all__ = ["CasadiProblem", "FusedStep", "default_options", "STRUCTURED"]
+
+#: Solvers that read the stage structure of the multiple-shooting QP/NLP themselves and so
+#: take stage-separable OCPs only (:attr:`gmpc.ocp.OCP.stage_separable`).
+STRUCTURED = ("hpipm", "fatrop")
 
 
 @contextlib.contextmanager
@@ -115,87 +126,115 @@ def default_options(solver: str, horizon: int, nx: int, nu: int) -> dict[str, An
 
 
 class CasadiProblem(CompiledProblem):
-    """A StageModel transcribed once into a CasADi qpsol/nlpsol with parameters.
+    """An OCP transcribed once into a CasADi qpsol/nlpsol with parameters.
 
     Transcriptions:
 
     * ``multiple`` shooting (default for NLP solvers and HPIPM): states and inputs are
       decision variables, stage-interleaved, with the dynamics as equality constraints;
+      slacks of soft constraints follow the last state, constraint rows follow the
+      dynamics;
     * ``condensed`` (default for the other QP solvers): states are eliminated by
       rolling the dynamics forward from ``x_init``; the decision vector is the inputs
-      only and the constraints are their bounds. For affine dynamics this is the same QP,
-      smaller and dense.
+      (and the slacks) only. For affine dynamics this is the same QP, smaller and dense
+      (:mod:`gmpc.backends.condensing`).
+
+    Parameter vector ``P = [x_init, p_0, ..., p_N]`` (and ``u_prev`` last when the OCP has
+    input-rate terms).
     """
 
     backend = "casadi"
 
-    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
-                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
-                 options: dict[str, Any], *, convex: bool, name: str = "mpc",
+    def __init__(self, ocp: OCP, solver: str, options: dict[str, Any], *,
                  transcription: str | None = None) -> None:
         t0 = time.perf_counter()
-        super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
+        super().__init__(ocp, solver, options)
+        name = ocp.name
         if solver not in CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS:
             raise unknown_name("solver", solver, CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS)
+        why = ocp.nonlinearity()
+        convex = why is None
         if not convex and solver in CASADI_QP_SOLVERS:
-            raise NotConvexError("solver", f"{solver!r} is a QP solver but {name!r} is an NLP; "
-                                           f"use one of {', '.join(CASADI_NLP_SOLVERS)}")
+            raise NotConvexError("solver", f"{solver!r} is a QP solver but {name!r} is an NLP "
+                                           f"({why}); use one of {', '.join(CASADI_NLP_SOLVERS)}")
+        if solver in STRUCTURED and not ocp.stage_separable:
+            term = next(t.name for t in ocp.costs + ocp.constraints
+                        if isinstance(t, (InputRateCost, InputRateConstraint, PathConstraint,
+                                          TerminalConstraint)))
+            able = [s for s in CASADI_QP_SOLVERS + CASADI_NLP_SOLVERS if s not in STRUCTURED]
+            raise unsupported(f"term {term!r}", f"solver {solver!r} (stage structure only: "
+                                                f"stage costs and the input box)",
+                              f"one of {', '.join(able)} or backend 'cvxpy'")
         self.qp = solver in CASADI_QP_SOLVERS
         if transcription is None:
             transcription = "condensed" if self.qp and solver != "hpipm" else "multiple"
         if transcription not in ("multiple", "condensed"):
             raise unknown_name("transcription", transcription, ["multiple", "condensed"])
-        if transcription == "condensed" and solver in ("hpipm", "fatrop"):
+        if transcription == "condensed" and solver in STRUCTURED:
             raise NotConvexError("transcription", f"{solver!r} needs the multiple-shooting "
                                                   "structure; use transcription 'multiple'")
         self.transcription = transcription
-        N, nx, nu, npar = horizon, self.nx, self.nu, self.np
-        fns = model.functions()
-        F, RX, RU = fns["f"], fns["r_x"], fns["r_u"]
+        N, nx, nu, npar = self.horizon, self.nx, self.nu, self.np
+        F = self.model.functions()["f"]
+        terms = TermFunctions(ocp)
         x_init = ca.SX.sym("x_init", nx)
         ps = ca.SX.sym("p", npar, N + 1)
+        u_prev = ca.SX.sym("u_prev", nu) if ocp.needs_u_prev else None
         us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
         condensed = transcription == "condensed"
-        if condensed:
-            xs = [x_init]
-            for k in range(N):
-                xs.append(F(xs[k], us[k], ps[:, k]))
-        else:
-            xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
-        P = ca.vertcat(x_init, ca.vec(ps))
+        P = ca.vertcat(x_init, ca.vec(ps), *([u_prev] if u_prev is not None else []))
         self._qp_data: ca.Function | None = None
-        J = ca.SX(0)
+        lbg_rows, ubg_rows = np.zeros(0), np.zeros(0)
         if condensed and self.qp:  # dense QP data by the condensing recursion
+            cqp = condensed_qp(ocp, x_init, ps, u_prev, self.slack_min_l2(solver))
             self._qp_data = ca.Function("qp_data", [P],
-                                        list(condensed_qp(model, N, Q, R, Qf, x_init, ps)))
+                                        [cqp.H, cqp.g, cqp.c, cqp.A, cqp.lba, cqp.uba])
+            w, g, J, slacks = cqp.w, ca.SX(0, 1), ca.SX(0), cqp.slacks
+            xs, U = cqp.xs, cqp.U
         else:
-            Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
-            for k in range(N):
-                rx, ru = RX(xs[k], ps[:, k]), RU(us[k], ps[:, k])
-                J += ca.bilin(Qd, rx, rx) + ca.bilin(Rd, ru, ru)
-            rN = RX(xs[N], ps[:, N])
-            J += ca.bilin(Qfd, rN, rN)
+            U = ca.vertcat(*us)
+            xs = (rollout(ocp, x_init, us, ps) if condensed
+                  else [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)])
+            rows = terms.constraint_rows(xs, us, ps, u_prev, _slack_maker())
+            slacks = rows.slacks
+            J = terms.objective(xs, us, ps, u_prev)
+            if slacks:
+                J += terms.slack_penalty(slacks, self.slack_min_l2(solver))
+            g_rows, lbg_rows, ubg_rows = rows.stacked()
+            svars = [b.sym for b in slacks]
+            if condensed:
+                w, g = ca.vertcat(*us, *svars), g_rows
+            else:
+                g_list = [xs[0] - x_init] + [xs[k + 1] - F(xs[k], us[k], ps[:, k])
+                                             for k in range(N)]
+                if solver == "hpipm":  # stage rows: [dynamics_0, x_0 constraint, dynamics_1..]
+                    g_list = [g_list[1], g_list[0]] + g_list[2:]
+                w = ca.vertcat(*[v for k in range(N) for v in (xs[k], us[k])], xs[N], *svars)
+                g = ca.vertcat(*g_list, g_rows)
+        self.slack_layout = [(b.name, b.stage, int(b.sym.numel())) for b in slacks]
+        n_slack = sum(n for _, _, n in self.slack_layout)
+        self.nw_core = N * nu if condensed else N * (nx + nu) + nx
         if condensed:
-            w, g = ca.vertcat(*us), ca.SX(0, 1)
-            self._rollout = ca.Function("rollout", [x_init, w, ca.vec(ps)], [ca.horzcat(*xs)])
+            self._rollout = ca.Function("rollout", [x_init, U, ca.vec(ps)],
+                                        [ca.horzcat(*xs)])
             lbx, ubx = np.tile(self.u_min, N), np.tile(self.u_max, N)
         else:
-            g_list = [xs[0] - x_init] + [xs[k + 1] - F(xs[k], us[k], ps[:, k]) for k in range(N)]
-            if solver == "hpipm":  # stage rows: [dynamics_0, x_0 constraint (ng_0), dynamics_1..]
-                g_list = [g_list[1], g_list[0]] + g_list[2:]
-            w = ca.vertcat(*[v for k in range(N) for v in (xs[k], us[k])], xs[N])
-            g = ca.vertcat(*g_list)
             lb = np.full((N + 1, nx + nu), -np.inf)
             ub = np.full((N + 1, nx + nu), np.inf)
             lb[:N, nx:], ub[:N, nx:] = self.u_min, self.u_max
-            nw = N * (nx + nu) + nx
-            lbx, ubx = lb.ravel()[:nw], ub.ravel()[:nw]
+            lbx, ubx = lb.ravel()[:self.nw_core], ub.ravel()[:self.nw_core]
+        lbx = np.concatenate([lbx, np.zeros(n_slack)])
+        ubx = np.concatenate([ubx, np.full(n_slack, np.inf)])
         prob = {"x": w, "p": P, "f": J, "g": g}
         defaults = default_options(solver, N, nx, nu)
         sub = self.options.get("qpsol")
         if solver in ("sqpmethod", "sqp_rti") and sub and sub != defaults["qpsol"]:
             defaults["qpsol_options"] = {k: v for k, v in default_options(sub, N, nx, nu).items()
                                          if k not in ("print_time", "record_time")}
+        if solver == "osqp" and ocp.general_constraints:
+            # ADMM alone leaves ~1e-6 errors on active general constraints; the
+            # active-set polish recovers the exact solution
+            defaults = _merge(defaults, {"osqp": {"polishing": True}})
         opts = _merge(defaults, self.options)
         if (solver in ("sqpmethod", "sqp_rti") and not convex
                 and opts.get("qpsol") in self.NEEDS_CONVEX_QP
@@ -216,16 +255,21 @@ class CasadiProblem(CompiledProblem):
         self.S, self._stats_of = self._new_solver(name)
         # Zero-copy call path: numpy arrays bound once to the solver's buffers; per step
         # only the parameter and initial-guess arrays are overwritten in place.
+        n_dyn = self.ng - lbg_rows.size
         self._in = {"x0": np.zeros(self.nw), "p": np.zeros(P.numel()), "lbx": lbx.astype(float),
-                    "ubx": ubx.astype(float), "lbg": np.zeros(self.ng), "ubg": np.zeros(self.ng),
+                    "ubx": ubx.astype(float),
+                    "lbg": np.concatenate([np.zeros(n_dyn), lbg_rows]),
+                    "ubg": np.concatenate([np.zeros(n_dyn), ubg_rows]),
                     "lam_x0": np.zeros(self.nw), "lam_g0": np.zeros(self.ng)}
+        self.n_dyn = n_dyn
+        self._n_par = (N + 1) * npar
         self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
         self._bind()
         if condensed:
             self._xs = np.zeros((N + 1) * nx)
             self._rbuf, self._reval = bind(
-                self._rollout, (self._in["p"][:nx], self._res["x"], self._in["p"][nx:]),
-                (self._xs,))
+                self._rollout, (self._in["p"][:nx], self._res["x"][:self.nw_core],
+                                self._in["p"][nx:nx + self._n_par]), (self._xs,))
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
 
@@ -248,6 +292,15 @@ class CasadiProblem(CompiledProblem):
                                          [self._res[n] for n in self.S.name_out()])
         self._mem = -1
 
+    #: QP plugins that need a strictly convex Hessian, and the least quadratic weight they
+    #: get on slacks of L1-only soft constraints (moves the solution by ~1e-8).
+    STRICTLY_CONVEX = {"daqp": 1e-4}
+
+    @classmethod
+    def slack_min_l2(cls, solver: str) -> float:
+        """Least quadratic slack weight for ``solver`` (0: the exact L1 penalty)."""
+        return cls.STRICTLY_CONVEX.get(solver, 0.0)
+
     #: QP plugins that silently return wrong steps on an indefinite SQP subproblem.
     NEEDS_CONVEX_QP = frozenset({"daqp"})
 
@@ -260,32 +313,92 @@ class CasadiProblem(CompiledProblem):
         Zeroes the initial guesses; for plugins that keep state of their own
         (:attr:`STATEFUL`) the solver object is recreated (a few ms).
         """
+        super().reset()
         for key in ("x0", "lam_x0", "lam_g0"):
             self._in[key][:] = 0.0
         if self.solver in self.STATEFUL and self._mem >= 0:  # only once it has been used
             self.S, self._stats_of = self._new_solver(self._name)
             self._bind()
+        if self._fused is not None:
+            self._fused.reset()
+            self.__dict__.pop("_fused_status", None)
 
     def _find_memory(self) -> int:
         """The memory slot the buffer evaluates in (where its stats live)."""
         return _find_memory(self._stats_of)
 
-    def fuse(self, initial_state: Callable[[Any, Any], Any]) -> FusedStep | None:
-        """The whole control step as one CasADi call, or ``None`` where not available.
+    # ------------------------------------------------------------------ the control step
+    def bind_initial_state(self, initial_state: Callable[[Any, Any], Any],
+                           fuse: bool = True) -> None:
+        """Set the pose map; for QP solvers also fuse the whole step into one call.
 
-        Available for QP solvers (an NLP's warm start carries duals and an SQP-RTI's
-        single iteration is not a failure, so NLPs keep :meth:`solve`). See
-        :class:`FusedStep`.
-
-        Args:
-            initial_state: ``x_init = initial_state(pose, ref_pose_inv)`` written with
-                :mod:`gmpc.lie` operations, traced once with CasADi symbols (the same
-                formula the numpy path evaluates).
-
+        The fused step (:class:`FusedStep`) traces ``initial_state`` with CasADi symbols;
+        a map that cannot be traced, and NLP solvers (an NLP's warm start carries duals
+        and an SQP-RTI's single iteration is not a failure), keep the step-by-step path
+        of :meth:`CompiledProblem.step`. Both give the same numbers.
         """
-        if not self.qp:
+        super().bind_initial_state(initial_state, fuse)
+        self._fused = None
+        if self.qp and fuse:
+            try:
+                self._fused = FusedStep(self, initial_state)
+            except (TypeError, ValueError, AttributeError, RuntimeError, NotImplementedError):
+                self._fused = None  # not traceable with CasADi symbols: step by step
+
+    _fused: FusedStep | None = None
+
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`step` is one compiled call (:class:`FusedStep`)."""
+        return self._fused is not None
+
+    @property
+    def fused_step(self) -> FusedStep | None:
+        """The fused step bound by :meth:`bind_initial_state` (``None`` when unfused)."""
+        return self._fused
+
+    def step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray, *,
+             extra: np.ndarray, u_prev: np.ndarray | None, warm: bool,
+             cold_guess: ColdGuess) -> Status:
+        """One control step (see :meth:`CompiledProblem.step`), fused where available."""
+        fs = self._fused
+        if fs is None:
+            return super().step(pose, ref_pose_inv, params, extra=extra, u_prev=u_prev,
+                                warm=warm, cold_guess=cold_guess)
+        t0 = time.perf_counter()
+        if warm:
+            fs.shift_guess()
+        else:
+            fs.set_guess(*cold_guess(fs.x_init(pose, ref_pose_inv)))
+        if extra.size:
+            fs.extra[:] = extra
+        status = fs.solve(pose, ref_pose_inv, params, u_prev)
+        self._fused_wall = time.perf_counter() - t0
+        self._fused_status = status
+        return status
+
+    @property
+    def plan(self) -> np.ndarray:
+        """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view)."""
+        return self._fused.u if self._fused is not None else super().plan
+
+    @property
+    def step_stats(self) -> tuple[str, float, int]:
+        """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
+        fs = self._fused
+        if fs is None:
+            return super().step_stats
+        return fs.native_status, fs.solver_time_s, fs.iterations
+
+    def last_result(self, status: Status | None = None) -> SolveResult | None:
+        """The last step's solve (copies for the fused step)."""
+        fs = self._fused
+        if fs is None:
+            return super().last_result(status)
+        if not hasattr(self, "_fused_status"):
             return None
-        return FusedStep(self, initial_state)
+        return fs.result(status if status is not None else self._fused_status,
+                         self._fused_wall)
 
     #: Constraint violation below which a stalled NLP iterate counts as feasible.
     FEASIBILITY_TOL = 1e-6
@@ -298,30 +411,52 @@ class CasadiProblem(CompiledProblem):
 
     # ------------------------------------------------------------------ layout
     def _pack(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Decision vector of a guess (slacks zero)."""
+        w = np.zeros(self.nw)
         if self.transcription == "condensed":
-            return u.ravel()
+            w[:self.nw_core] = u.ravel()
+            return w
         N, nx, nu = self.horizon, self.nx, self.nu
-        w = np.empty((N + 1, nx + nu))
-        w[:, :nx] = x
-        w[:N, nx:] = u
-        return w.ravel()[: self.nw]
+        full = np.empty((N + 1, nx + nu))
+        full[:, :nx] = x
+        full[:N, nx:] = u
+        w[:self.nw_core] = full.ravel()[:self.nw_core]
+        return w
 
     def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         N, nx, nu = self.horizon, self.nx, self.nu
+        core = w[:self.nw_core]
         if self.transcription == "condensed":
             self._reval()
-            return self._xs.reshape(N + 1, nx).copy(), w.reshape(N, nu).copy()
-        full = np.concatenate([w, np.zeros(nu)]).reshape(N + 1, nx + nu)
+            return self._xs.reshape(N + 1, nx).copy(), core.reshape(N, nu).copy()
+        full = np.concatenate([core, np.zeros(nu)]).reshape(N + 1, nx + nu)
         return full[:, :nx].copy(), full[:N, nx:].copy()
 
-    def solve(self, x_init: np.ndarray, params: np.ndarray,
-              guess: SolveResult | None = None) -> SolveResult:
+    def slacks(self, w: np.ndarray) -> dict[str, np.ndarray]:
+        """Slack values of each soft constraint in a decision vector, stages stacked."""
+        out: dict[str, list[np.ndarray]] = {}
+        i = self.nw_core
+        for name, _, n in self.slack_layout:
+            out.setdefault(name, []).append(np.maximum(w[i:i + n], 0.0))
+            i += n
+        return {k: np.concatenate(v) for k, v in out.items()}
+
+    def _set_params(self, target: np.ndarray, params: np.ndarray,
+                    u_prev: np.ndarray | None) -> None:
+        """Write the stage parameters (and ``u_prev``) into a parameter buffer."""
+        n = self._n_par
+        target[:n] = params.ravel()
+        if self.ocp.needs_u_prev:
+            target[n:] = self._u_prev(u_prev)
+
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
         """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`."""
         t0 = time.perf_counter()
         inp, res = self._in, self._res
         nx = self.nx
         inp["p"][:nx] = x_init
-        inp["p"][nx:] = params.ravel()
+        self._set_params(inp["p"][nx:], params, u_prev)
         if guess is not None:
             inp["x0"][:] = self._pack(guess.x, guess.u)
             if not self.qp and "lam_g" in guess.warm:
@@ -366,10 +501,14 @@ class CasadiProblem(CompiledProblem):
         warm = {}
         if not self.qp:
             block = self.nx + self.nu if self.transcription == "multiple" else self.nu
-            warm = {"lam_x": _shift_blocks(res["lam_x"], block),
-                    "lam_g": _shift_blocks(res["lam_g"], self.nx) if self.ng else np.zeros(0)}
+            lam_g = res["lam_g"].copy()
+            if self.n_dyn:
+                lam_g[:self.n_dyn] = _shift_blocks(lam_g[:self.n_dyn], self.nx)
+            lam_x = res["lam_x"].copy()
+            lam_x[:self.nw_core] = _shift_blocks(lam_x[:self.nw_core], block)
+            warm = {"lam_x": lam_x, "lam_g": lam_g if self.ng else np.zeros(0)}
         return SolveResult(
-            status=status, u=u, x=x, cost=float(res["f"][0]),
+            status=status, u=u, x=x, cost=float(res["f"][0]), slack=self.slacks(w),
             wall_time_s=time.perf_counter() - t0,
             solver_time_s=_solver_time(stats),
             iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
@@ -379,19 +518,23 @@ class CasadiProblem(CompiledProblem):
 
 def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
                  opts: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
-    """A ``qpsol``-signature function solving ``min ½ wᵀHw + gᵀw + c`` over box bounds.
+    """A ``qpsol``-signature function solving the condensed QP.
 
-    ``(H, g, c) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`); returns the wrapper
+    ``(H, g, c, A, lba, uba) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`):
+    ``min ½ wᵀHw + gᵀw + c`` over the box and ``lba ≤ A w ≤ uba``. Returns the wrapper
     and the ``casadi.conic`` inside it (whose stats report the solve).
     """
     conic = ca.conic(f"{name}_qp", plugin, {"h": qp_data.sparsity_out(0),
-                                             "a": ca.Sparsity(0, nw)}, opts)
+                                             "a": qp_data.sparsity_out(3)}, opts)
     x0, lam_x0 = ca.MX.sym("x0", nw), ca.MX.sym("lam_x0", nw)
     p = ca.MX.sym("p", qp_data.nnz_in(0))
     lbx, ubx = ca.MX.sym("lbx", nw), ca.MX.sym("ubx", nw)
     lbg, ubg, lam_g0 = ca.MX.sym("lbg", 0), ca.MX.sym("ubg", 0), ca.MX.sym("lam_g0", 0)
-    H, g, c = qp_data(p)
-    sol = conic(h=H, g=g, a=ca.MX(0, nw), lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
+    H, g, c, A, lba, uba = qp_data(p)
+    if A.size1():
+        sol = conic(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
+    else:
+        sol = conic(h=H, g=g, a=ca.MX(0, nw), lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
     empty = ca.MX(0, 1)
     F = ca.Function(name, [x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0],
                     [sol["x"], sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel())],
@@ -466,21 +609,24 @@ class FusedStep:
             S, self.S = P._new_solver(f"{P._name}_fused")
             sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
-            states = P._rollout(x_init, sol["x"], par) if self.condensed else ca.DM(0, 1)
+            states = (P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
+                      if self.condensed else ca.DM(0, 1))
             return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
 
         self._make = make
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
         self.params, self.w0 = np.zeros(par.numel()), np.zeros(nw)
-        full = np.zeros((N + 1) * (nx + nu))  # multiple shooting: w padded to full stages
+        # multiple shooting: w padded to full stages (slacks, if any, follow x_N)
+        full = np.zeros(max(nw, (N + 1) * (nx + nu)))
         self.w = full[:nw] if not self.condensed else np.zeros(nw)
+        self.nw_core = P.nw_core
         self._states = np.zeros((N + 1) * nx)
         self._cost = np.zeros(1)
         if self.condensed:
-            self.u = self.w.reshape(N, nu)
+            self.u = self.w[:P.nw_core].reshape(N, nu)
             self.x = self._states.reshape(N + 1, nx)
         else:
-            stages = full.reshape(N + 1, nx + nu)
+            stages = full[:(N + 1) * (nx + nu)].reshape(N + 1, nx + nu)
             self.u, self.x = stages[:N, nx:], stages[:, :nx]
         self._build()
         self.solver_time_s, self.iterations, self.native_status = float("nan"), -1, ""
@@ -514,17 +660,20 @@ class FusedStep:
 
     def shift_guess(self) -> None:
         """Initial guess = the last solution shifted by one stage (tail repeated)."""
-        b, w, w0 = self.block, self.w, self.w0
-        w0[:-b] = w[b:]
-        w0[-b:] = w[-b:]
+        b, w, w0, n = self.block, self.w, self.w0, self.nw_core
+        w0[:n - b] = w[b:n]
+        w0[n - b:n] = w[n - b:n]
+        w0[n:] = 0.0  # slacks
 
-    def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray) -> Status:
+    def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+              u_prev: np.ndarray | None = None) -> Status:
         """Solve the step from the current guess :attr:`w0`.
 
         Args:
             pose: Measured pose ``(3, 3)``.
             ref_pose_inv: Inverse of the reference pose at this step ``(3, 3)``.
             params: Stage parameters of the window ``(N + 1, np)``.
+            u_prev: The last applied input (input-rate terms).
 
         Returns:
             The shared status of the solve.
@@ -532,7 +681,7 @@ class FusedStep:
         """
         self.pose[:] = pose.ravel()
         self.ref_inv[:] = ref_pose_inv.ravel()
-        self.params[:] = params.ravel()
+        self.problem._set_params(self.params, params, u_prev)
         try:
             if self._mem < 0:
                 with quiet_stdout():
@@ -557,7 +706,8 @@ class FusedStep:
     def result(self, status: Status, wall_time_s: float = 0.0) -> SolveResult:
         """The last solve as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
         return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
-                           self.solver_time_s, self.iterations, self.native_status)
+                           self.solver_time_s, self.iterations, self.native_status,
+                           slack=self.problem.slacks(self.w))
 
 
 def _solver_time(stats: dict[str, Any]) -> float:

@@ -22,54 +22,147 @@ Row ``i`` of ``H`` is swept right to left carrying ``Y = 2 B_iᵀ P_{i+1} Φ(i+1
 condensed problem) takes 1.7x the operations at N = 10 and 2.6x at N = 50 (3 933 vs
 2 317 and 104 593 vs 39 957 instructions). The constant ``c`` is the cost of the free
 response.
+
+Terms outside that separable pattern — a stage residual in both ``x`` and ``u``, the
+input increment ``Δu_k = u_k - u_{k-1}`` (it couples neighbouring inputs), the slack
+penalties of soft constraints — are added exactly by differentiating their rolled-out
+expression once at build time (they are quadratic in the decision vector). Affine
+constraints are condensed the same way: with the states rolled out, every row
+``lb ≤ g(x_k(U), u_k, p_k) ≤ ub`` becomes ``lb - g⁰ ≤ A [U; S] ≤ ub - g⁰``, ``A`` and the
+free-response value ``g⁰`` expressions of the parameters. Slacks of soft constraints
+extend the decision vector: ``w = [U; S]``.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from problems.base import StageModel
+from gmpc.backends.terms import SlackBlock, TermFunctions
+from gmpc.ocp import OCP, InputRateCost, StageCost, TerminalCost
 
-__all__ = ["condensed_qp"]
+__all__ = ["CondensedQP", "condensed_qp", "rollout"]
 
 
-def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
-                 Qf: np.ndarray, x_init: ca.SX, ps: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """Dense QP data ``(H, g, c)`` of the condensed problem, as SX expressions.
+@dataclass
+class CondensedQP:
+    """Dense QP ``min ½ wᵀHw + gᵀw + c`` s.t. ``lba ≤ A w ≤ uba``, ``w = [U; S]`` (SX).
+
+    Attributes:
+        H: ``(nw, nw)`` dense symmetric.
+        g: ``(nw, 1)``.
+        c: Constant (1x1).
+        A: ``(nrows, nw)`` constraint matrix (0 rows when the OCP has no constraint
+            besides the input box).
+        lba: Lower row bounds ``(nrows, 1)`` (expressions of the parameters).
+        uba: Upper row bounds.
+        w: The decision symbols ``[U; S]``.
+        slacks: Slack blocks of soft constraints, in their order in ``S``.
+        xs: Rolled-out states ``x_0..x_N`` (expressions of ``x_init``, ``U``, ``ps``).
+        U: The input symbols ``[u_0; …; u_{N-1}]`` (the head of ``w``).
+    """
+
+    H: ca.SX
+    g: ca.SX
+    c: ca.SX
+    A: ca.SX
+    lba: ca.SX
+    uba: ca.SX
+    w: ca.SX
+    slacks: list[SlackBlock]
+    xs: list[ca.SX]
+    U: ca.SX
+
+
+def rollout(ocp: OCP, x_init: Any, us: list[Any], ps: Any) -> list[Any]:
+    """States ``x_0 = x_init``, ``x_{k+1} = f(x_k, u_k, p_k)`` as expressions."""
+    F = ocp.model.functions()["f"]
+    xs = [x_init]
+    for k in range(ocp.horizon):
+        xs.append(F(xs[k], us[k], ps[:, k]))
+    return xs
+
+
+def _separable(ocp: OCP) -> tuple[list[StageCost], list[StageCost], list[Any]]:
+    """State-only stage terms, input-only stage terms, and every other cost term."""
+    m = ocp.model
+    state, inp, other = [], [], []
+    for t in ocp.costs:
+        if isinstance(t, StageCost):
+            dx, du = ca.depends_on(t.residual, m.x), ca.depends_on(t.residual, m.u)
+            if dx and not du:
+                state.append(t)
+            elif du and not dx:
+                inp.append(t)
+            else:
+                other.append(t)
+        elif isinstance(t, InputRateCost):
+            other.append(t)
+    return state, inp, other
+
+
+def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None,
+                 slack_min_l2: float = 0.0) -> CondensedQP:
+    """The condensed QP of an affine OCP, as SX expressions.
 
     Args:
-        model: An affine stage model.
-        horizon: N.
-        Q: State weight ``(nx_r, nx_r)`` of the residual ``r_x`` (stage scaling applied).
-        R: Input weight of ``r_u``.
-        Qf: Terminal weight.
+        ocp: A convex-QP OCP (:meth:`gmpc.ocp.OCP.is_qp`).
         x_init: Initial-state symbol ``(nx, 1)``.
         ps: Stage-parameter symbol ``(np, N + 1)``.
+        u_prev: The last applied input ``(nu, 1)`` (input-rate terms), or ``None``.
+        slack_min_l2: Least quadratic slack weight (see
+            :meth:`~gmpc.backends.terms.TermFunctions.slack_penalty`).
 
     Returns:
-        ``H`` ``(N nu, N nu)`` dense symmetric, ``g`` ``(N nu, 1)`` and the constant
-        ``c`` (1x1) with cost ``½ Uᵀ H U + gᵀ U + c``, ``U = [u_0; …; u_{N-1}]``.
+        The :class:`CondensedQP`; ``U = [u_0; …; u_{N-1}]`` is the first ``N nu`` of ``w``.
 
     """
-    N = horizon
-    pieces = model.affine_pieces()
-    fn = ca.Function("pieces", [model.p], list(pieces.values()))
-    stage = [dict(zip(pieces, fn(ps[:, k]), strict=True)) for k in range(N + 1)]
-    Qd, Rd, Qfd = ca.DM(Q), ca.DM(R), ca.DM(Qf)
+    N, m = ocp.horizon, ocp.model
+    nu = m.nu
+    state_terms, input_terms, other = _separable(ocp)
+    terminal = [t for t in ocp.costs if isinstance(t, TerminalCost)]
+    A_, B_, c_ = m.affine(m.f)
+    outs = [A_, B_, c_]
+    for t in state_terms + terminal:
+        Ex, _, ex = m.affine(t.residual)
+        outs += [Ex, ex]
+    for t in input_terms:
+        _, Eu, eu = m.affine(t.residual)
+        outs += [Eu, eu]
+    fn = ca.Function("pieces", [m.p], outs)
+    stage = [fn(ps[:, k]) for k in range(N + 1)]
+    ns, nt = len(state_terms), len(terminal)
+    Ws = [ca.DM(ocp.stage_weight(t)) for t in state_terms]
+    Wt = [ca.DM(t.weight) for t in terminal]
+    Wi = [ca.DM(ocp.stage_weight(t)) for t in input_terms]
 
-    def state_cost(k: int, W: ca.DM) -> tuple[ca.SX, ca.SX]:
-        Ex, ex = stage[k]["Ex"], stage[k]["ex"]
-        return ca.mtimes([Ex.T, W, Ex]), ca.mtimes([Ex.T, W, ex])
+    def pieces(k: int, first: int, count: int) -> list[tuple[Any, Any]]:
+        return [(stage[k][3 + 2 * (first + i)], stage[k][4 + 2 * (first + i)])
+                for i in range(count)]
 
-    A = [stage[k]["A"] for k in range(N)]
-    B = [stage[k]["B"] for k in range(N)]
+    def state_cost(k: int) -> tuple[Any, Any]:
+        """``(W_k, w_k)`` of the state terms at stage k (terminal terms at N)."""
+        terms = (zip(pieces(k, ns, nt), Wt, strict=True) if k == N
+                 else zip(pieces(k, 0, ns), Ws, strict=True))
+        Wk: Any = None
+        wk: Any = None
+        for (Ex, ex), W in terms:
+            a, b = ca.mtimes([Ex.T, W, Ex]), ca.mtimes([Ex.T, W, ex])
+            Wk, wk = (a, b) if Wk is None else (Wk + a, wk + b)
+        if Wk is None:
+            nx = m.nx
+            return ca.SX(nx, nx), ca.SX(nx, 1)
+        return Wk, wk
+
+    A = [stage[k][0] for k in range(N)]
+    B = [stage[k][1] for k in range(N)]
     xbar = [x_init]
     for k in range(N):
-        xbar.append(ca.mtimes(A[k], xbar[k]) + stage[k]["c"])
-    Wk = [state_cost(k, Qd) for k in range(N)] + [state_cost(N, Qfd)]
+        xbar.append(ca.mtimes(A[k], xbar[k]) + stage[k][2])
+    Wk = [state_cost(k) for k in range(N + 1)]
     # backward sweeps: the cost-to-go Hessians P_k and the adjoints λ_k of the free response
     P: list[Any] = [None] * (N + 1)
     lam: list[Any] = [None] * (N + 1)
@@ -78,12 +171,16 @@ def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
     for k in range(N - 1, 0, -1):
         P[k] = Wk[k][0] + ca.mtimes([A[k].T, P[k + 1], A[k]])
         lam[k] = ca.mtimes(Wk[k][0], xbar[k]) + Wk[k][1] + ca.mtimes(A[k].T, lam[k + 1])
-    nu = model.nu
+    first_input = 3 + 2 * (ns + nt)
     lower: list[list[Any]] = [[ca.SX(nu, nu)] * N for _ in range(N)]  # strictly lower part
     diag, g = [], []
     for i in range(N):
-        Eu, eu = stage[i]["Eu"], stage[i]["eu"]
-        V, v = ca.mtimes([Eu.T, Rd, Eu]), ca.mtimes([Eu.T, Rd, eu])
+        V: Any = ca.SX(nu, nu)
+        v: Any = ca.SX(nu, 1)
+        for j, W in enumerate(Wi):
+            Eu, eu = stage[i][first_input + 2 * j], stage[i][first_input + 2 * j + 1]
+            a, b = ca.mtimes([Eu.T, W, Eu]), ca.mtimes([Eu.T, W, eu])
+            V, v = (a, b) if j == 0 else (V + a, v + b)
         Y = 2 * ca.mtimes(B[i].T, P[i + 1])
         diag.append(2 * V + ca.mtimes(Y, B[i]))
         for j in range(i - 1, -1, -1):
@@ -94,9 +191,62 @@ def condensed_qp(model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
     H = ca.densify(L + L.T + ca.diagcat(*diag))
     c = ca.SX(0)
     for k in range(N + 1):
-        rx = ca.mtimes(stage[k]["Ex"], xbar[k]) + stage[k]["ex"]
-        c += ca.bilin(Qfd if k == N else Qd, rx, rx)
+        terms = (zip(pieces(k, ns, nt), Wt, strict=True) if k == N
+                 else zip(pieces(k, 0, ns), Ws, strict=True))
+        for (Ex, ex), W in terms:
+            rx = ca.mtimes(Ex, xbar[k]) + ex
+            c += ca.bilin(W, rx, rx)
     for k in range(N):
-        ru = stage[k]["eu"]
-        c += ca.bilin(Rd, ru, ru)
-    return H, ca.vertcat(*g), c
+        for j, W in enumerate(Wi):
+            ru = stage[k][first_input + 2 * j + 1]
+            c += ca.bilin(W, ru, ru)
+    gvec = ca.vertcat(*g)
+
+    # everything outside the separable pattern: differentiated once, exactly (quadratic)
+    us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+    U = ca.vertcat(*us)
+    xs = rollout(ocp, x_init, us, ps)
+    terms = TermFunctions(ocp)
+    rows = terms.constraint_rows(xs, us, ps, u_prev, _slack_maker())
+    slack_syms = [blk.sym for blk in rows.slacks]
+    w = ca.vertcat(U, *slack_syms) if slack_syms else U
+    nw = int(w.numel())
+    extra: Any = terms.slack_penalty(rows.slacks, slack_min_l2)
+    if other:
+        extra = extra + _other_cost(ocp, other, xs, us, ps, u_prev)
+    if not isinstance(extra, int):
+        He, ge = ca.hessian(extra, w)
+        zero = ca.DM.zeros(nw)
+        H = ca.densify(ca.diagcat(H, ca.SX(nw - N * nu, nw - N * nu)) + He)
+        gvec = ca.vertcat(gvec, ca.SX(nw - N * nu, 1)) + ca.substitute(ge, w, zero)
+        c = c + ca.substitute(extra, w, zero)
+    G, lb, ub = rows.stacked()
+    if G.numel():
+        Amat = ca.densify(ca.jacobian(G, w))
+        g0 = ca.substitute(G, w, ca.DM.zeros(nw))
+        lba, uba = ca.DM(lb) - g0, ca.DM(ub) - g0
+    else:
+        Amat, lba, uba = ca.SX(0, nw), ca.SX(0, 1), ca.SX(0, 1)
+    return CondensedQP(H, gvec, c, Amat, lba, uba, w, rows.slacks, xs, U)
+
+
+def _slack_maker() -> Any:
+    """``make_slack(n, stage)`` creating numbered SX slack symbols."""
+    count = [0]
+
+    def make(n: int, k: int) -> ca.SX:
+        count[0] += 1
+        return ca.SX.sym(f"s{k}_{count[0]}", n)
+
+    return make
+
+
+def _other_cost(ocp: OCP, other: list[Any], xs: list[Any], us: list[Any], ps: Any,
+                u_prev: Any) -> Any:
+    """The non-separable stage terms (cross residuals, input increments) summed."""
+    sub = OCP(ocp.model, ocp.horizon, ocp.dt, costs=tuple(other), name=ocp.name)
+    terms = TermFunctions(sub)
+    total: Any = 0
+    for k in range(ocp.horizon):
+        total = total + terms.stage_cost(k, xs[k], us[k], ps[:, k], us[k - 1] if k else u_prev)
+    return total

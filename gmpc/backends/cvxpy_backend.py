@@ -1,4 +1,4 @@
-"""CVXPY backend: a DPP-parametrized QP derived from the symbolic StageModel, built once.
+"""CVXPY backend: a DPP-parametrized QP derived from the symbolic OCP, built once.
 
 The affine dynamics ``x⁺ = A(p) x + B(p) u + c(p)`` and affine residuals
 ``r_x = E_x(p) x + e_x(p)``, ``r_u = E_u(p) u + e_u(p)`` are extracted from the CasADi
@@ -30,8 +30,16 @@ from gmpc.backends.base import CompiledProblem, SolveResult
 from gmpc.backends.cvxpy_fast import FastPathUnavailableError, FastSolver, build_fast
 from gmpc.backends.registry import CVXPY_SOLVERS
 from gmpc.errors import NotConvexError, unknown_name
+from gmpc.ocp import (
+    OCP,
+    InputRateConstraint,
+    InputRateCost,
+    PathConstraint,
+    StageCost,
+    TerminalConstraint,
+    TerminalCost,
+)
 from gmpc.status import Status, from_cvxpy
-from problems.base import StageModel
 
 __all__ = ["CvxpyProblem"]
 
@@ -43,6 +51,12 @@ _DEFAULT_OPTS: dict[str, dict[str, Any]] = {
 }
 
 
+def pieces_key(pieces: dict[str, ca.SX], key: str, expr: ca.SX) -> str:
+    """Register an affine piece under ``key`` and return the key."""
+    pieces[key] = expr
+    return key
+
+
 def _factor(W: np.ndarray) -> np.ndarray:
     """``L`` with ``Lᵀ L = W`` for a PSD ``W`` (eigen-factor; zero rows dropped)."""
     vals, vecs = np.linalg.eigh(W)
@@ -51,7 +65,7 @@ def _factor(W: np.ndarray) -> np.ndarray:
 
 
 class CvxpyProblem(CompiledProblem):
-    """A convex StageModel as a DPP CVXPY problem.
+    """A convex-QP OCP as a DPP CVXPY problem (every cost term and affine constraint).
 
     Options (``options``) go to the solver, except ``fast`` (default ``True``): solve
     through :mod:`gmpc.backends.cvxpy_fast` (persistent solver fed from CVXPY's compiled
@@ -68,22 +82,47 @@ class CvxpyProblem(CompiledProblem):
 
     backend = "cvxpy"
 
-    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
-                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
-                 options: dict[str, Any], *, convex: bool, name: str = "mpc") -> None:
+    def __init__(self, ocp: OCP, solver: str, options: dict[str, Any]) -> None:
         t0 = time.perf_counter()
-        super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
+        super().__init__(ocp, solver, options)
+        name = ocp.name
         want_fast = bool(self.options.pop("fast", True))
         if solver not in CVXPY_SOLVERS:
             raise unknown_name("solver (backend 'cvxpy')", solver, CVXPY_SOLVERS)
-        why = None if convex else "it is registered as an NLP"
-        why = why or model.nonlinearity()
+        why = ocp.nonlinearity()
         if why:
             raise NotConvexError("backend", f"cvxpy accepts convex QPs only; formulation "
                                             f"{name!r} is not one: {why}")
-        N, nx, nu = horizon, self.nx, self.nu
+        model = self.model
+        N, nx, nu = self.horizon, self.nx, self.nu
         p = model.p
-        pieces = model.affine_pieces()
+        # affine pieces of every expression of the OCP, as expressions of p
+        pieces: dict[str, ca.SX] = {}
+        pieces["A"], pieces["B"], pieces["c"] = model.affine(model.f)
+        self._stage_terms: list[tuple[np.ndarray, str | None, str | None, str]] = []
+        for i, t in enumerate(c for c in ocp.costs if isinstance(c, StageCost)):
+            Jx, Ju, e = model.affine(t.residual)
+            kx = ku = None
+            if ca.depends_on(t.residual, model.x):
+                kx = pieces_key(pieces, f"s{i}x", Jx)
+            if ca.depends_on(t.residual, model.u):
+                ku = pieces_key(pieces, f"s{i}u", Ju)
+            self._stage_terms.append((_factor(ocp.stage_weight(t)), kx, ku,
+                                      pieces_key(pieces, f"s{i}e", e)))
+        self._terminal_terms: list[tuple[np.ndarray, str, str]] = []
+        for i, t in enumerate(c for c in ocp.costs if isinstance(c, TerminalCost)):
+            Jx, _, e = model.affine(t.residual)
+            self._terminal_terms.append((_factor(t.weight), pieces_key(pieces, f"t{i}x", Jx),
+                                         pieces_key(pieces, f"t{i}e", e)))
+        self._path: list[tuple[Any, str, str | None, str]] = []
+        for i, con in enumerate(ocp.general_constraints):
+            if isinstance(con, (PathConstraint, TerminalConstraint)):
+                Jx, Ju, e = model.affine(con.expr)
+                ku = (pieces_key(pieces, f"g{i}u", Ju)
+                      if isinstance(con, PathConstraint) and ca.depends_on(con.expr, model.u)
+                      else None)
+                self._path.append((con, pieces_key(pieces, f"g{i}x", Jx), ku,
+                                   pieces_key(pieces, f"g{i}e", e)))
         names = list(pieces)
         dense = {k: ca.densify(pieces[k]) for k in names}
         self._varying = [k for k in names if ca.depends_on(pieces[k], p)]
@@ -109,48 +148,54 @@ class CvxpyProblem(CompiledProblem):
         self._names = names
         self._const = const
 
-        # One parameter per varying piece holding all N + 1 stages side by side (the mapped
-        # function's output layout), so a step sets each piece with a single assignment.
-        # ...and all of them (plus x_init, in column 0 of its own rows) live in ONE
-        # parameter, so a step makes a single (validated) assignment.
+        # All varying pieces of all N + 1 stages (the mapped function's output layout) and
+        # the per-step data (x_init, and u_prev for input-rate terms, in column 0 of the
+        # first rows) live in ONE parameter, so a step makes a single assignment.
+        self._n_data = nx + (nu if ocp.needs_u_prev else 0)
         sizes = {k: len(self._entries[k]) if k in self._entries else const[k].shape[0]
                  for k in self._varying}
-        total = nx + sum(sizes.values())
+        total = self._n_data + sum(sizes.values())
         self._theta = cp.Parameter((total, N + 1), name="theta")
         self._rows: dict[str, slice] = {}
-        start = nx
+        start = self._n_data
         for key in self._varying:
             self._rows[key] = slice(start, start + sizes[key])
             start += sizes[key]
         self._stacked = {k: self._theta[self._rows[k], :] for k in self._varying}
-        # θ as one CasADi function of (x_init, params (np, N + 1)): x_init in column 0 of
-        # the first nx rows, then the varying pieces of all stages.
-        xs, ps = ca.MX.sym("x_init", nx), ca.MX.sym("params", self.np, N + 1)
+        # θ as one CasADi function of (data = [x_init; u_prev], params (np, N + 1))
+        xs, ps = ca.MX.sym("data", self._n_data), ca.MX.sym("params", self.np, N + 1)
         stage = dict(zip(names, self._eval(ps), strict=True))
         self._theta_fn = ca.Function(
             "theta", [xs, ps],
-            [ca.vertcat(ca.horzcat(xs, ca.MX.zeros(nx, N)), *[stage[k] for k in self._varying])])
+            [ca.vertcat(ca.horzcat(xs, ca.MX.zeros(self._n_data, N)),
+                        *[stage[k] for k in self._varying])])
 
-        def vec_piece(key: str, k: int) -> Any:
-            return self._stacked[key][:, k] if key in self._varying else const[key].ravel()
-
-        self._params = {k: [vec_piece(k, i) for i in range(N + 1)] for k in ("c", "ex", "eu")}
         X = cp.Variable((N + 1, nx), name="x")
         U = cp.Variable((N, nu), name="u")
         self._x_init = self._theta[:nx, 0]
-        LQ, LR, LQf = _factor(Q), _factor(R), _factor(Qf)
-        P = self._params
-        cons = [X[0] == self._x_init, U >= self.u_min[None, :], U <= self.u_max[None, :]]
+        cons = [X[0] == self._x_init]
+        if np.any(np.isfinite(self.u_min)):
+            cons.append(U >= np.where(np.isfinite(self.u_min), self.u_min, -1e20)[None, :])
+        if np.any(np.isfinite(self.u_max)):
+            cons.append(U <= np.where(np.isfinite(self.u_max), self.u_max, 1e20)[None, :])
         cost: Any = 0
         for k in range(N):
             cons.append(X[k + 1] == self._matvec("A", k, X[k]) + self._matvec("B", k, U[k])
-                        + P["c"][k])
-        # Residual terms: one vectorized term when the Jacobian is stage-invariant (the
+                        + self._vec("c", k))
+        # Residual terms: one vectorized term when the Jacobians are stage-invariant (the
         # usual case), else one term per stage. Fewer terms keep CVXPY's per-solve
         # bookkeeping (objective evaluation, parameter application) small.
-        cost += self._residual_cost(LQ, "Ex", "ex", X[:N], N, const)
-        cost += self._residual_cost(LR, "Eu", "eu", U, N, const)
-        cost += cp.sum_squares(LQf @ (self._matvec("Ex", N, X[N]) + P["ex"][N]))
+        for L, kx, ku, ke in self._stage_terms:
+            cost += self._residual_cost(L, [(kx, X[:N]), (ku, U)], ke, N)
+        for L, kx, ke in self._terminal_terms:
+            cost += cp.sum_squares(L @ (self._matvec(kx, N, X[N]) + self._vec(ke, N)))
+        for t in ocp.costs:
+            if isinstance(t, InputRateCost):  # Δu_k = u_k - u_{k-1}, u_{-1} = u_prev
+                L = _factor(ocp.stage_weight(t))
+                cost += cp.sum_squares(L @ (U[0] - self._theta[nx:nx + nu, 0]))
+                if N > 1:
+                    cost += cp.sum_squares(L @ (U[1:] - U[:-1]).T)
+        cost += self._constraints(cons, X, U)
         self.prob = cp.Problem(cp.Minimize(cost), cons)
         if not self.prob.is_dpp():
             raise NotConvexError("backend", f"formulation {name!r} is not DPP in CVXPY")
@@ -158,7 +203,7 @@ class CvxpyProblem(CompiledProblem):
         self._solver = _SOLVER_NAMES[solver]
         self._opts = dict(_DEFAULT_OPTS[solver], **self.options)
         # first compile now so per-step solves only refresh parameters
-        self._set(np.zeros(nx), np.zeros((N + 1, self.np)))
+        self._set(np.zeros(nx), np.zeros((N + 1, self.np)), None)
         try:
             self.prob.get_problem_data(self._solver, solver_opts=dict(self._opts))
         except cp.error.SolverError:  # pragma: no cover - solver missing
@@ -168,26 +213,83 @@ class CvxpyProblem(CompiledProblem):
         if want_fast:
             try:
                 self._fast = build_fast(self.prob, self._solver, self._opts, self._theta_fn,
-                                        self._theta, [self.U, self.X])
+                                        self._theta, [self.U, self.X]
+                                        + [S for _, S in self._slack_vars])
                 self.fast_reason = ""
             except (FastPathUnavailableError, cp.error.SolverError) as exc:
                 self.fast_reason = str(exc)
         self.fast = self._fast is not None
         self.build_time_s = time.perf_counter() - t0
 
-    def _residual_cost(self, L: np.ndarray, jac: str, off: str, Z: Any, N: int,
-                       const: dict[str, np.ndarray]) -> Any:
-        """``Σ_k ||L (E_k z_k + e_k)||²`` over stages ``0..N-1`` (rows of ``Z``)."""
-        if jac in self._varying:
-            P = self._params
-            return sum(cp.sum_squares(L @ (self._matvec(jac, k, Z[k]) + P[off][k]))
-                       for k in range(N))
-        E = const[jac]
+    def _vec(self, key: str, k: int) -> Any:
+        """A vector piece at stage k (a parameter slice, or its constant)."""
+        if key in self._varying:
+            return self._stacked[key][:, k]
+        return self._const[key].ravel()
+
+    def _constraints(self, cons: list[Any], X: Any, U: Any) -> Any:
+        """Append the rows of every general constraint to ``cons``; return slack penalties."""
+        ocp, N = self.ocp, self.horizon
+        penalty: Any = 0
+        self._slack_vars: list[tuple[str, Any]] = []
+        rows: list[tuple[Any, Any, np.ndarray, np.ndarray, Any]] = []
+        for con, kx, ku, ke in self._path:
+            n = int(con.expr.numel())
+            lo = np.broadcast_to(np.asarray(con.lb, dtype=float), (n,))
+            hi = np.broadcast_to(np.asarray(con.ub, dtype=float), (n,))
+            stages = ocp.path_stages(con) if isinstance(con, PathConstraint) else (N,)
+            exprs = []
+            for k in stages:
+                e = self._matvec(kx, k, X[k]) + self._vec(ke, k)
+                if ku is not None:
+                    e = e + self._matvec(ku, k, U[k])
+                exprs.append(e)
+            rows.append((con.name, exprs, lo, hi, con.soft))
+        for con in ocp.general_constraints:
+            if isinstance(con, InputRateConstraint):
+                rate = np.broadcast_to(np.asarray(con.max_rate, dtype=float), (self.nu,)) * ocp.dt
+                u_prev = self._theta[self.nx:self.nx + self.nu, 0]
+                exprs = [U[k] - (U[k - 1] if k else u_prev) for k in range(N)]
+                rows.append((con.name, exprs, -rate, rate, con.soft))
+        for name, exprs, lo, hi, soft in rows:
+            lowi, upi = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+            S = None
+            if soft is not None:
+                S = cp.Variable((len(exprs), lo.size), nonneg=True, name=f"slack_{name}")
+                self._slack_vars.append((name, S))
+                penalty += soft.l1 * cp.sum(S)
+                if soft.l2:
+                    penalty += soft.l2 * cp.sum_squares(S)
+            for j, e in enumerate(exprs):
+                s = 0 if S is None else S[j]
+                if lowi.size:
+                    cons.append((e + s)[lowi] >= lo[lowi])
+                if upi.size:
+                    cons.append((e - s)[upi] <= hi[upi])
+        return penalty
+
+    def _residual_cost(self, L: np.ndarray, parts: list[tuple[str | None, Any]], off: str,
+                       N: int) -> Any:
+        """``Σ_k ||L (Σ_parts E_k z_k + e_k)||²`` over stages ``0..N-1`` (rows of each ``Z``)."""
+        parts = [(key, Z) for key, Z in parts if key is not None]
+        if any(key in self._varying for key, _ in parts):
+            terms = []
+            for k in range(N):
+                r = self._vec(off, k)
+                for key, Z in parts:
+                    r = self._matvec(key, k, Z[k]) + r
+                terms.append(cp.sum_squares(L @ r))
+            return sum(terms)
+        offset: Any
         if off in self._varying:
-            offset: Any = self._stacked[off][:, :N]
+            offset = self._stacked[off][:, :N]
         else:
-            offset = np.repeat(const[off], N, axis=1)
-        return cp.sum_squares(L @ (E @ Z.T + offset))
+            offset = np.repeat(self._const[off], N, axis=1)
+        lin: Any = None
+        for key, Z in parts:
+            term = self._const[key] @ Z.T
+            lin = term if lin is None else lin + term
+        return cp.sum_squares(L @ (lin + offset))
 
     def _matvec(self, key: str, k: int, z: Any) -> Any:
         """``M_k z`` for a Jacobian piece: constant part plus its varying entries at stage k."""
@@ -214,12 +316,18 @@ class CvxpyProblem(CompiledProblem):
         self.X.value = None
         self.U.value = None
 
-    def _set(self, x_init: np.ndarray, params: np.ndarray) -> None:
-        self._theta_val = np.array(self._theta_fn(x_init, params.T))
+    def _data(self, x_init: np.ndarray, u_prev: np.ndarray | None) -> np.ndarray:
+        """The per-step data column ``[x_init; u_prev]`` (``u_prev`` only when needed)."""
+        if self._n_data == self.nx:
+            return x_init
+        return np.concatenate([x_init, self._u_prev(u_prev)])
+
+    def _set(self, x_init: np.ndarray, params: np.ndarray, u_prev: np.ndarray | None) -> None:
+        self._theta_val = np.array(self._theta_fn(self._data(x_init, u_prev), params.T))
         self._theta.value = self._theta_val
 
-    def solve(self, x_init: np.ndarray, params: np.ndarray,
-              guess: SolveResult | None = None) -> SolveResult:
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
         """Solve once; see :class:`~gmpc.backends.base.CompiledProblem`.
 
         Fast path (default): :class:`~gmpc.backends.cvxpy_fast.FastSolver`
@@ -232,8 +340,8 @@ class CvxpyProblem(CompiledProblem):
         """
         t0 = time.perf_counter()
         if self._fast is not None:
-            return self._solve_fast(x_init, params, guess, t0)
-        self._set(x_init, params)
+            return self._solve_fast(x_init, params, guess, t0, u_prev)
+        self._set(x_init, params, u_prev)
         n = self.horizon
         try:
             data, chain, inverse = self.prob.get_problem_data(self._solver,
@@ -252,8 +360,10 @@ class CvxpyProblem(CompiledProblem):
         x = (np.reshape(pv[self.X.id], (n + 1, self.nx), order="F") if ok
              else np.full((n + 1, self.nx), np.nan))
         attr = sol.attr or {}
+        slack = {name: np.maximum(np.reshape(pv[S.id], S.shape, order="F").ravel(), 0.0)
+                 for name, S in self._slack_vars if ok and pv.get(S.id) is not None}
         return SolveResult(
-            status=status, u=np.array(u), x=np.array(x),
+            status=status, u=np.array(u), x=np.array(x), slack=slack,
             cost=float(sol.opt_val) if ok else float("nan"),
             wall_time_s=time.perf_counter() - t0,
             solver_time_s=float(attr.get(cp.settings.SOLVE_TIME) or np.nan),
@@ -262,23 +372,26 @@ class CvxpyProblem(CompiledProblem):
         )
 
     def _solve_fast(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None,
-                    t0: float) -> SolveResult:
+                    t0: float, u_prev: np.ndarray | None) -> SolveResult:
         """One solve through the fast path (see :mod:`gmpc.backends.cvxpy_fast`)."""
         n, fast = self.horizon, self._fast
         assert fast is not None
-        fast.set_data(x_init, params)
+        fast.set_data(self._data(x_init, u_prev), params)
         try:
             status_cp, values, cost, raw = fast.run(guess is not None)
         except (ValueError, RuntimeError, ArithmeticError, cp.error.SolverError) as exc:
             return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
                                np.full((n + 1, self.nx), np.nan), float("nan"),
                                time.perf_counter() - t0, native_status=str(exc)[:200])
+        slack: dict[str, np.ndarray] = {}
         if values is None:
             u, x = np.full((n, self.nu), np.nan), np.full((n + 1, self.nx), np.nan)
         else:
-            u, x = values
+            u, x = values[:2]
+            slack = {name: np.maximum(np.ravel(v), 0.0)
+                     for (name, _), v in zip(self._slack_vars, values[2:], strict=True)}
         return SolveResult(
-            status=from_cvxpy(status_cp), u=u, x=x, cost=cost,
+            status=from_cvxpy(status_cp), u=u, x=x, cost=cost, slack=slack,
             wall_time_s=time.perf_counter() - t0, solver_time_s=raw.solve_time,
             iterations=raw.iterations, native_status=raw.native,
         )

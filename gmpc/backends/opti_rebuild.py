@@ -1,6 +1,6 @@
 """The official code's pattern, for honest comparisons: rebuild a CasADi Opti every step.
 
-:class:`OptiRebuildProblem` takes the same symbolic :class:`~problems.base.StageModel` as
+:class:`OptiRebuildProblem` takes the same :class:`~gmpc.ocp.OCP` as
 the other backends (the formulation is still written once) but, like the paper's official
 scripts, creates a fresh ``casadi.Opti`` problem — variables, constraints, cost, solver —
 inside every :meth:`solve`. Benchmarks label it ``mode="official"``; it is the thing the
@@ -17,47 +17,59 @@ import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult
 from gmpc.backends.casadi_backend import quiet_stdout
+from gmpc.backends.terms import TermFunctions
+from gmpc.ocp import OCP
 from gmpc.status import Status, from_casadi
-from problems.base import StageModel
 
 __all__ = ["OptiRebuildProblem"]
 
 
 class OptiRebuildProblem(CompiledProblem):
-    """Rebuild-per-step Opti problem (qpOASES for QPs, IPOPT for NLPs, as the official code)."""
+    """Rebuild-per-step Opti problem (qpOASES for QPs, IPOPT for NLPs, as the official code).
+
+    Any OCP: the objective and the constraint rows come from the same
+    :class:`~gmpc.backends.terms.TermFunctions` as the built-once backends.
+    """
 
     backend = "casadi-opti-rebuild"
 
-    def __init__(self, model: StageModel, horizon: int, Q: np.ndarray, R: np.ndarray,
-                 Qf: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, solver: str,
-                 options: dict[str, Any], *, convex: bool, name: str = "mpc") -> None:
-        super().__init__(model, horizon, Q, R, Qf, u_min, u_max, solver, options)
-        self.convex = convex
+    def __init__(self, ocp: OCP, solver: str, options: dict[str, Any]) -> None:
+        super().__init__(ocp, solver, options)
+        self.convex = ocp.is_qp
+        self.terms = TermFunctions(ocp)
         self.build_time_s = 0.0  # everything happens per step
 
-    def solve(self, x_init: np.ndarray, params: np.ndarray,
-              guess: SolveResult | None = None) -> SolveResult:
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
         """Build and solve a new Opti problem (the official per-step pattern)."""
         t0 = time.perf_counter()
         N, nx, nu = self.horizon, self.nx, self.nu
-        fns = self.model.functions()
-        F, RX, RU = fns["f"], fns["r_x"], fns["r_u"]
+        F = self.model.functions()["f"]
         opti = ca.Opti("conic") if self.convex else ca.Opti()
         X = opti.variable(nx, N + 1)
         U = opti.variable(nu, N)
         x0 = opti.parameter(nx)
         Pp = opti.parameter(self.np, N + 1)
+        up = opti.parameter(nu)
         opti.set_value(x0, x_init)
         opti.set_value(Pp, params.T)
+        opti.set_value(up, self._u_prev(u_prev))
         opti.subject_to(X[:, 0] == x0)
+        xs = [X[:, k] for k in range(N + 1)]
+        us = [U[:, k] for k in range(N)]
         J = ca.MX(0)
         for k in range(N):
             opti.subject_to(X[:, k + 1] == F(X[:, k], U[:, k], Pp[:, k]))
             opti.subject_to(opti.bounded(self.u_min, U[:, k], self.u_max))
-            rx, ru = RX(X[:, k], Pp[:, k]), RU(U[:, k], Pp[:, k])
-            J += ca.bilin(ca.DM(self.Q), rx, rx) + ca.bilin(ca.DM(self.R), ru, ru)
-        rN = RX(X[:, N], Pp[:, N])
-        opti.minimize(J + ca.bilin(ca.DM(self.Qf), rN, rN))
+            J += self.terms.stage_cost(k, xs[k], us[k], Pp[:, k], us[k - 1] if k else up)
+        J += self.terms.terminal_cost(xs[N], Pp[:, N])
+        rows = self.terms.constraint_rows(xs, us, Pp, up,
+                                          lambda n, k: opti.variable(n))
+        for g, lo, hi in zip(rows.g, rows.lb, rows.ub, strict=True):
+            opti.subject_to(opti.bounded(lo, g, hi))
+        for b in rows.slacks:
+            opti.subject_to(b.sym >= 0)
+        opti.minimize(J + self.terms.slack_penalty(rows.slacks))
         if guess is not None:
             opti.set_initial(X, guess.x.T)
             opti.set_initial(U, guess.u.T)

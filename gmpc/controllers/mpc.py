@@ -9,11 +9,13 @@ from typing import Any
 import numpy as np
 
 import problems
-from gmpc.backends import CompiledProblem, SolveResult, compile_problem
-from gmpc.backends.base import shift
+from gmpc.backends import CompiledProblem, SolveResult
+from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
+from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_shape
-from gmpc.lie import se2
+from gmpc.lag import FirstOrderLag
+from gmpc.ocp import OCP
 from gmpc.references import Reference
 from gmpc.spec import Spec
 from gmpc.status import Status
@@ -45,10 +47,12 @@ class MPC:
             loop) and the fallback is applied; ``None`` = no budget.
         allow_reference_outside_bounds: Accept a reference whose inputs ``u_d`` leave the
             input bounds (it cannot be tracked exactly); by default that is an error.
-        fused: Run the whole step (initial state, QP data, solve) as one compiled call
-            where the backend offers it (CasADi QP solvers,
+        fused: Let the compiled problem run the whole step (initial state, QP data,
+            solve) as one compiled call where it can (CasADi QP solvers,
             :class:`~gmpc.backends.casadi_backend.FusedStep`); same numbers as the
-            unfused path, a fraction of the Python overhead.
+            step-by-step path, a fraction of the Python overhead.
+        ocp: An OCP to compile instead of the formulation's own (e.g. with more cost
+            terms or constraints, :meth:`gmpc.ocp.OCP.add`).
 
     Raises:
         ValidationError: ``dt`` mismatch, or reference inputs outside the bounds.
@@ -56,7 +60,8 @@ class MPC:
 
     def __init__(self, spec: Spec, reference: Reference, *, strict: bool = False,
                  problem: CompiledProblem | None = None, time_budget_s: float | None = None,
-                 allow_reference_outside_bounds: bool = False, fused: bool = True) -> None:
+                 allow_reference_outside_bounds: bool = False, fused: bool = True,
+                 ocp: OCP | None = None) -> None:
         self.spec = spec.resolved()
         if not np.isclose(self.spec.dt, reference.dt, rtol=1e-9, atol=0):
             raise ValidationError("dt", f"spec.dt = {self.spec.dt} s differs from the "
@@ -76,26 +81,18 @@ class MPC:
         self.time_budget_s = (None if time_budget_s is None
                               else check_positive("time_budget_s", time_budget_s))
         self.formulation = problems.get(self.spec.formulation)
-        self.problem = problem if problem is not None else compile_problem(self.spec)
+        self.problem = problem if problem is not None else compile_problem(self.spec, ocp)
         self.build_time_s = self.problem.build_time_s
         self.name = f"{self.spec.formulation}/{self.spec.scheme}"
         N = self.spec.horizon
-        params = self.formulation.reference_params(reference)  # (K + 1, np)
-        self._params = np.vstack([params, np.repeat(params[-1:], N, axis=0)])
-        self._u_d = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
-        self._ref_inv = se2.inverse(reference.poses)
+        windows = ReferenceWindows(self.formulation, reference, N)
+        self._params, self._u_d, self._ref_inv = windows.params, windows.u_d, windows.ref_inv
         self._lo, self._hi = lo, hi
         # input-lag model: the applied input is a state the pose does not give; it is
         # estimated by running the same lag on the commands sent
-        lag = self.spec.input_lag
-        self._lag_decay = math.exp(-self.spec.dt / lag) if lag > 0 else None
-        self._fused = None
-        if fused and hasattr(self.problem, "fuse"):
-            try:
-                self._fused = self.problem.fuse(self._initial_state)
-            except (TypeError, ValueError, AttributeError, RuntimeError, NotImplementedError):
-                self._fused = None  # initial_state is not traceable with CasADi: unfused
-
+        self._lag = (FirstOrderLag(self.spec.input_lag, self.spec.dt)
+                     if self.spec.input_lag > 0 else None)
+        self.problem.bind_initial_state(self._initial_state, fuse=fused)
         self.info = StepInfo()
         self.reset()
 
@@ -106,27 +103,25 @@ class MPC:
     def reset(self) -> None:
         """Drop the warm start, the stored plan and the solver's own warm-start state."""
         self.problem.reset()
-        if self._fused is not None:
-            self._fused.reset()
-        self._guess: SolveResult | None = None
-        self._warm = False  # fused path: the buffers hold a solution to shift
-        self._u_applied = np.zeros(2)  # lag model: the robot starts at rest
+        self._warm = False  # the problem holds a successful solution to shift
+        if self._lag is not None:
+            self._lag.reset()  # lag model: the robot starts at rest
+        self._u_last = np.zeros(2)  # the last applied (saturated) command, u_{-1}
         self._plan: np.ndarray | None = None
         self._plan_age = 0
-        self._last: SolveResult | None = None
-        self._last_fused: tuple[Status, float] | None = None
+        self._status: Status | None = None
 
     @property
     def fused(self) -> bool:
-        """Whether a step is one compiled call (see :meth:`CasadiProblem.fuse`)."""
-        return self._fused is not None
+        """Whether a step is one compiled call (see :meth:`CasadiProblem.bind_initial_state`)."""
+        return self.problem.fused
 
     @property
     def last_result(self) -> SolveResult | None:
         """The last solve (predicted inputs and states, status, times), or ``None``."""
-        if self._last_fused is not None and self._fused is not None:
-            return self._fused.result(*self._last_fused)
-        return self._last
+        if self._status is None:
+            return None
+        return self.problem.last_result(self._status)
 
     def __call__(self, k: int, pose: np.ndarray) -> np.ndarray:
         """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3)."""
@@ -139,61 +134,41 @@ class MPC:
             pose = check_shape("pose", pose, (3, 3))
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
-        fs = self._fused
-        if fs is not None:
-            if self._warm:
-                fs.shift_guess()
-            else:
-                x_init = fs.x_init(pose, self._ref_inv[k])
-                fs.set_guess(self._u_d[k:k + N], self._cold_states(k, x_init, params))
-            if self._lag_decay is not None:
-                fs.extra[:] = self._u_applied
-            status = fs.solve(pose, self._ref_inv[k], params)
-            plan, native = fs.u, fs.native_status
-            solver_time, iterations = fs.solver_time_s, fs.iterations
-        else:
-            x_init = self.formulation.initial_state(pose, self.reference.poses[k],
-                                                    self._ref_inv[k])
-            guess = self._guess
-            if guess is None:
-                guess = SolveResult(Status.NOT_SOLVED, self._u_d[k:k + N].copy(),
-                                    self._cold_states(k, x_init, params), 0.0, 0.0)
-            if self._lag_decay is not None:
-                x_init = np.concatenate([x_init, self._u_applied])
-            res = self.problem.solve(x_init, params, guess)
-            status, plan, native = res.status, res.u, res.native_status
-            solver_time, iterations = res.solver_time_s, res.iterations
+        extra = self._lag.value if self._lag is not None else self._no_extra
+        status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
+                                   u_prev=self._u_last, warm=self._warm,
+                                   cold_guess=lambda x0: (self._u_d[k:k + N].copy(),
+                                                          self._cold_states(k, x0, params)))
+        native, solver_time, iterations = self.problem.step_stats
         if (self.time_budget_s is not None and status.ok
                 and time.perf_counter() - t0 > self.time_budget_s):
             status, native = Status.TIME_LIMIT, "over the per-step time budget"
-        if fs is not None:
-            self._last_fused = (status, time.perf_counter() - t0)
-        else:
-            res.status, res.native_status = status, native
-            self._last = res
+        self._status = status
         if status.ok:
+            plan = self.problem.plan
             u = plan[0].copy()
             self._plan, self._plan_age = plan.copy(), 0
             self._warm = self.spec.warm_start
-            if fs is None:
-                self._guess = shift(res) if self.spec.warm_start else None
             fallback = ""
         else:
             if self.strict:
                 raise SolverError(f"{self.name} ({self.spec.backend}/{self.spec.solver}) failed "
                                   f"at step {k}: {status} ({native})")
-            self._guess, self._warm = None, False
+            self._warm = False
             if self._plan is not None and self._plan_age + 1 < len(self._plan):
                 self._plan_age += 1
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
-        if self._lag_decay is not None:
-            a = self._lag_decay
-            self._u_applied = a * self._u_applied + (1.0 - a) * np.clip(u, self._lo, self._hi)
+        applied = np.clip(u, self._lo, self._hi)
+        self._u_last = applied
+        if self._lag is not None:
+            self._lag.advance(applied)
         self.info = StepInfo(status, fallback, solver_time, time.perf_counter() - t0,
                              iterations)
         return u
+
+    _no_extra = np.zeros(0)
 
     def _cold_states(self, k: int, x_init: np.ndarray, params: np.ndarray) -> np.ndarray:
         """Cold-start state guess ``(N + 1, nx)``.
@@ -202,7 +177,7 @@ class MPC:
         of a lag model.
         """
         x = self.formulation.initial_guess(x_init, params)
-        if self._lag_decay is None:
+        if self._lag is None:
             return x
         return np.hstack([x, self._u_d[k:k + len(x)]])
 

@@ -14,6 +14,7 @@ from gmpc.errors import (
     check_shape,
     check_time_constant,
 )
+from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot, get_robot
@@ -28,7 +29,7 @@ class KinematicPlant:
     by ``delay`` steps (the queue starts at zero input), optionally passes it through a
     first-order lag (the applied input ``ū`` drives the step, then follows the command:
     ``ū <- a ū + (1 - a) u``, ``a = exp(-dt / input_lag)``, the discretization of
-    :func:`problems.base.with_input_lag`), adds seeded Gaussian noise to the body twist
+    :mod:`gmpc.lag`), adds seeded Gaussian noise to the body twist
     and integrates exactly: ``X <- X Exp((C u + n) dt)``.
 
     Args:
@@ -67,7 +68,6 @@ class KinematicPlant:
             raise ValidationError("delay", f"must be an integer >= 0, got {delay!r}")
         self.delay = int(delay)
         self.input_lag = check_time_constant("input_lag", input_lag)
-        self._a = float(np.exp(-self.dt / input_lag)) if input_lag > 0 else 0.0
         self.seed = seed
         self.reset(start)
 
@@ -75,7 +75,7 @@ class KinematicPlant:
         """Place the robot at ``start``, clear the delay queue, reseed the noise."""
         self.pose = as_pose(start, "start")
         self.applied = np.zeros(2)
-        self._lagged = np.zeros(2)
+        self._lag = FirstOrderLag(self.input_lag, self.dt)
         self.saturated = False
         self._queue: deque[np.ndarray] = deque([np.zeros(2)] * self.delay)
         self._rng = np.random.default_rng(self.seed)
@@ -91,8 +91,7 @@ class KinematicPlant:
         if self.delay:
             self._queue.append(clipped)
             clipped = self._queue.popleft()
-        if self.input_lag > 0:
-            clipped, self._lagged = self._lagged, self._a * self._lagged + (1 - self._a) * clipped
+        clipped = self._lag.advance(clipped)
         self.applied = clipped
         zeta = np.array([clipped[0], 0.0, clipped[1]])
         if self.noise_std is not None:

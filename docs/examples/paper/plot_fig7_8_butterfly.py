@@ -85,7 +85,7 @@ for res in results.values():
 #   do not hold.
 # * Putting the lag into the model fixes the cause with the same weights: the applied
 #   input becomes two more states of the (still convex) QP, ``Spec(input_lag=τ)``
-#   (:func:`problems.base.with_input_lag`), with τ from a step response of the simulated
+#   (:func:`gmpc.lag.with_input_lag`), with τ from a step response of the simulated
 #   robot. On the Turtlebot 3 the chatter is gone and the lag-aware GMPC has by far the
 #   smallest errors (``experiments/servo_lag.toml`` runs this case with its claims). On
 #   the Scout mini it cuts GMPC's errors and its ``tv_omega`` by more than half, but the

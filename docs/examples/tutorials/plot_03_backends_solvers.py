@@ -19,7 +19,7 @@ import pandas as pd
 
 import problems
 from gmpc import KinematicPlant, Spec, closed_loop
-from gmpc.backends import compile_problem
+from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
