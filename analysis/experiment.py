@@ -377,7 +377,7 @@ def _plant(task: RunTask, ref: Reference) -> Any:
                               twist_noise_std=opts.get("twist_noise_std"),
                               delay=int(opts.get("delay", 0)), seed=task.seed)
     from dm_tasks.models import PARAMS
-    from gmpc.plants import MujocoPlant
+    from dm_tasks.plant import MujocoPlant
 
     kwargs: dict[str, Any] = {}
     if opts.get("model_params"):

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import metrics as mt
+from gmpc import metrics as mt
 from gmpc.errors import ValidationError
 from gmpc.record import RunRecord
 
@@ -293,7 +293,7 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
         ss_last: Steady-state window: mean over the last ``ss_last`` s.
         converge_e_p: ``t_conv_e_p_s`` is the time after which ``e_p < converge_e_p`` (m)
             for the rest of the run (NaN if it never settles), see
-            :func:`analysis.metrics.time_to_converge`.
+            :func:`gmpc.metrics.time_to_converge`.
         converge_e_R: Same for ``e_R`` (rad).
 
     Returns:

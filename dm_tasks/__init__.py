@@ -14,7 +14,7 @@ Example::
     ts = env.step([0.15, 0.2])
 
 :data:`ALL_TASKS` lists every ``(robot, reference)`` pair; :mod:`dm_tasks.render` draws
-runs from a top view (MuJoCo offscreen rendering); :class:`gmpc.plants.mujoco.MujocoPlant`
+runs from a top view (MuJoCo offscreen rendering); :class:`dm_tasks.plant.MujocoPlant`
 adapts an environment to the closed loop.
 
 Rendering backend: on a machine without a display (no ``DISPLAY``) and without
@@ -49,12 +49,14 @@ except Exception as _exc:  # ImportError, AttributeError (PyOpenGL without libOS
 
 from dm_tasks.models import TIMESTEP as TIMESTEP  # noqa: E402
 from dm_tasks.physics import Physics as Physics  # noqa: E402
+from dm_tasks.plant import MujocoPlant as MujocoPlant  # noqa: E402
 from dm_tasks.task import TrackTrajectory as TrackTrajectory  # noqa: E402
 from dm_tasks.tracking import ALL_TASKS as ALL_TASKS  # noqa: E402
 from dm_tasks.tracking import load as load  # noqa: E402
 from dm_tasks.tracking import make_reference as make_reference  # noqa: E402
 
 __all__ = [
+    "MujocoPlant",
     "ALL_TASKS",
     "GL_IMPORT_ERROR",
     "load",

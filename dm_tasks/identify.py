@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from dm_tasks.plant import MujocoPlant
 from gmpc.errors import GMPCError, check_positive
 from gmpc.lie import se2
 from gmpc.references import pose_regulation
@@ -38,8 +39,6 @@ def step_response(robot: Robot | str, command: tuple[float, float],
         ``(steps, 2)``: the mean forward speed and yaw rate over each step.
 
     """
-    from gmpc.plants.mujoco import MujocoPlant
-
     rob = get_robot(robot)
     steps = check_positive("steps", steps, integer=True)
     ref = pose_regulation((0.0, 0.0, 0.0), dt=rob.dt, steps=steps + 1)

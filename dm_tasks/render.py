@@ -4,7 +4,7 @@
 robot's path (blue) and the reference (green) as flat capsules on the floor,
 with the start (green disc) and the final reference pose (red disc); :func:`save_png`
 writes the image. The robot is drawn where the physics has it (e.g. at the end of a run
-of :class:`gmpc.plants.mujoco.MujocoPlant`), or at ``robot_pose``.
+of :class:`dm_tasks.plant.MujocoPlant`), or at ``robot_pose``.
 
 Offscreen rendering needs an OpenGL backend, chosen by ``MUJOCO_GL`` before dm_control is
 imported (``import dm_tasks`` sets ``egl`` on a machine without a display): ``egl`` needs
@@ -25,6 +25,7 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco.engine import MovableCamera
 
+from dm_tasks import GL_IMPORT_ERROR
 from dm_tasks.physics import Physics
 from gmpc.errors import GMPCError, ValidationError
 from gmpc.lie import se2
@@ -47,12 +48,10 @@ class RenderError(GMPCError, RuntimeError):
 
 
 def _backend_message(exc: BaseException) -> str:
-    import dm_tasks
-
     gl = os.environ.get("MUJOCO_GL")
     cause = f"MUJOCO_GL={gl!r} ({type(exc).__name__}: {exc})"
-    if dm_tasks.GL_IMPORT_ERROR:
-        cause = f"{dm_tasks.GL_IMPORT_ERROR}; fell back to {cause}"
+    if GL_IMPORT_ERROR:
+        cause = f"{GL_IMPORT_ERROR}; fell back to {cause}"
     return (
         f"MuJoCo offscreen rendering failed with {cause}. Set MUJOCO_GL=egl and install "
         f"the Debian packages {GL_PACKAGES['egl']}, or MUJOCO_GL=osmesa with "
@@ -146,7 +145,7 @@ def top_view(
 
     Args:
         env_or_physics: An environment from :func:`dm_tasks.load`, its
-            :class:`~dm_tasks.physics.Physics`, or a :class:`~gmpc.plants.mujoco.MujocoPlant`.
+            :class:`~dm_tasks.physics.Physics`, or a :class:`~dm_tasks.plant.MujocoPlant`.
         poses: The robot's path, ``(N, 3)`` ``(x, y, θ)`` or ``(N, 3, 3)``; optional.
         reference: The reference path (a Reference, ``(M, 3)`` or ``(M, 3, 3)``); default
             the environment task's reference when an environment or plant is given.

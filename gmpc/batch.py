@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 import problems
-from analysis import metrics
+from gmpc import metrics
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import CasadiProblem, quiet_stdout
 from gmpc.compile import compile_problem
@@ -102,7 +102,7 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     P = compile_problem(r)
     P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))
     fs = P.fused_step if isinstance(P, CasadiProblem) else None
-    if fs is None:
+    if fs is None or not isinstance(P, CasadiProblem):
         raise ValidationError("solver", f"{r.solver!r} has no fused QP step; use a CasADi QP "
                                         "solver, e.g. daqp, qpoases or osqp")
     if P.ocp.needs_u_prev:

@@ -174,7 +174,7 @@ def closed_loop_wall(steps: int = 1000, repeats: int = 3) -> float:
 
 def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
     """Wall time (s) of a GMPC closed loop of ``steps`` on a MuJoCo robot (incl. physics)."""
-    from gmpc.plants import MujocoPlant
+    from dm_tasks.plant import MujocoPlant
 
     ref = circle(0.15, 0.2, 0.02, steps)
     ctrl = MPC(Spec(robot=robot), ref)

@@ -89,7 +89,7 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
         plant = KinematicPlant(robot, dt=dt, start=x0)
     else:
         try:
-            from gmpc.plants.mujoco import MujocoPlant
+            from dm_tasks.plant import MujocoPlant
         except ImportError as exc:
             raise ValidationError("--plant", f"mujoco plant unavailable: {exc}") from exc
         plant = MujocoPlant(robot, ref)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import metrics
+from gmpc import metrics
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 

@@ -28,23 +28,24 @@ class FailingProblem(CompiledProblem):
 
     def __init__(self, inner: CompiledProblem, fail_on: Iterable[int],
                  status: Status = Status.MAX_ITER) -> None:
+        super().__init__(inner.ocp, inner.solver, inner.options)
         self.inner = inner
         self.fail_on = set(fail_on)
         self.fail_status = status
         self.calls = 0
-        self.backend, self.solver = inner.backend, inner.solver
-        self.horizon, self.build_time_s = inner.horizon, inner.build_time_s
-        self.nx, self.nu, self.np = inner.nx, inner.nu, inner.np
+        self.backend = inner.backend
+        self.build_time_s = inner.build_time_s
 
     def reset(self) -> None:
         """Reset the inner problem (the failure schedule keeps counting)."""
+        super().reset()
         self.inner.reset()
 
-    def solve(self, x_init: np.ndarray, params: np.ndarray,
-              guess: SolveResult | None = None) -> SolveResult:
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
         """Solve with ``inner``, or fail on the chosen calls."""
         i, self.calls = self.calls, self.calls + 1
-        res = self.inner.solve(x_init, params, guess)
+        res = self.inner.solve(x_init, params, guess, u_prev)
         if i in self.fail_on:
             res.status = self.fail_status
             res.native_status = "injected failure"

@@ -132,6 +132,7 @@ class Formulation(ABC):
         model = self.model(spec)
         if spec.input_lag > 0:
             model = with_input_lag(model, spec.input_lag, spec.dt)
+        assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
         return OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
                             scale_by_dt=spec.scale_by_dt, name=spec.formulation,
                             convex_declared=self.convex)

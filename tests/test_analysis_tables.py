@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import metrics, tables
+from analysis import tables
 from analysis.tables import RunFailure
+from gmpc import metrics
 from gmpc.errors import ValidationError
 from gmpc.record import RunRecord
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import problems
-from gmpc.compile import compile_problem
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, CVXPY_SOLVERS
+from gmpc.compile import compile_problem
 from gmpc.errors import NotConvexError
 from gmpc.lie import se2
 from gmpc.references import butterfly, circle
@@ -102,7 +102,6 @@ def test_built_once_equals_rebuilt(solver):
 
 def test_cvxpy_refuses_nonconvex_model_from_its_expressions():
     from gmpc.backends.cvxpy_backend import CvxpyProblem
-
     from gmpc.ocp import OCP
 
     r = Spec(formulation="nmpc_lie").resolved()

@@ -7,8 +7,8 @@ import pytest
 
 import problems
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
-from gmpc.compile import compile_problem
 from gmpc.backends.base import SolveResult
+from gmpc.compile import compile_problem
 from gmpc.lie import se2
 from gmpc.references import butterfly, circle
 from gmpc.status import Status

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import dm_tasks
-from analysis.metrics import heading_error, position_error
 from dm_tasks import models, render
+from dm_tasks.plant import MujocoPlant
 from gmpc.errors import UnknownNameError, ValidationError
 from gmpc.lie import se2
+from gmpc.metrics import heading_error, position_error
 from gmpc.plants import KinematicPlant, Plant
-from gmpc.plants.mujoco import MujocoPlant
 from gmpc.references import circle, from_inputs
 from gmpc.robots import SCOUT_MINI, TURTLEBOT3, Robot
 

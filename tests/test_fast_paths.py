@@ -127,6 +127,7 @@ def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost():
     import casadi as ca
 
     from gmpc.backends.condensing import condensed_qp
+    from gmpc.compile import ocp_of
 
     rng = np.random.default_rng(3)
     for scheme, integrator in [("improved", "euler"), ("naive-code", "zoh"), ("naive", "rk4")]:
@@ -145,7 +146,8 @@ def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost():
         J += ca.bilin(ca.DM(Qf), x, x)
         Hr, gr = ca.hessian(J, us)
         ref = ca.Function("ref", [x0, ps, us], [Hr, gr, J])
-        rec = ca.Function("rec", [x0, ps], list(condensed_qp(model, N, Q, R, Qf, x0, ps)))
+        cqp = condensed_qp(ocp_of(spec), x0, ps)
+        rec = ca.Function("rec", [x0, ps], [cqp.H, cqp.g, cqp.c])
         xv, pv = rng.normal(size=3) * 0.1, rng.normal(size=(5, N + 1)) * 0.3
         H1, g1, c1 = (np.array(v) for v in ref(xv, pv, np.zeros(2 * N)))
         H2, g2, c2 = (np.array(v) for v in rec(xv, pv))

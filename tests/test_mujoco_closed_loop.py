@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dm_tasks.plant import MujocoPlant
 from gmpc import MPC, Spec, closed_loop
 from gmpc.cli import main
-from gmpc.plants import MujocoPlant
 from gmpc.references import butterfly, circle
 
 

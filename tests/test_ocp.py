@@ -12,7 +12,7 @@ import problems
 from gmpc import MPC, Spec
 from gmpc.backends import compile_ocp
 from gmpc.backends.casadi_backend import STRUCTURED
-from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, CVXPY_SOLVERS
+from gmpc.backends.registry import CASADI_QP_SOLVERS, CVXPY_SOLVERS
 from gmpc.compile import ocp_of
 from gmpc.errors import NotConvexError, ValidationError
 from gmpc.lie import se2

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis import metrics
+from gmpc import metrics
 from gmpc.errors import UnknownNameError, ValidationError
 from gmpc.lie import se2
 from gmpc.plants import KinematicPlant

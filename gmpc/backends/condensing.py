@@ -39,7 +39,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
 from gmpc.backends.terms import SlackBlock, TermFunctions
 from gmpc.ocp import OCP, InputRateCost, StageCost, TerminalCost
@@ -89,7 +88,9 @@ def rollout(ocp: OCP, x_init: Any, us: list[Any], ps: Any) -> list[Any]:
 def _separable(ocp: OCP) -> tuple[list[StageCost], list[StageCost], list[Any]]:
     """State-only stage terms, input-only stage terms, and every other cost term."""
     m = ocp.model
-    state, inp, other = [], [], []
+    state: list[StageCost] = []
+    inp: list[StageCost] = []
+    other: list[Any] = []
     for t in ocp.costs:
         if isinstance(t, StageCost):
             dx, du = ca.depends_on(t.residual, m.x), ca.depends_on(t.residual, m.u)
@@ -206,12 +207,12 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
     us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
     U = ca.vertcat(*us)
     xs = rollout(ocp, x_init, us, ps)
-    terms = TermFunctions(ocp)
-    rows = terms.constraint_rows(xs, us, ps, u_prev, _slack_maker())
+    tf = TermFunctions(ocp)
+    rows = tf.constraint_rows(xs, us, ps, u_prev, _slack_maker())
     slack_syms = [blk.sym for blk in rows.slacks]
     w = ca.vertcat(U, *slack_syms) if slack_syms else U
     nw = int(w.numel())
-    extra: Any = terms.slack_penalty(rows.slacks, slack_min_l2)
+    extra: Any = tf.slack_penalty(rows.slacks, slack_min_l2)
     if other:
         extra = extra + _other_cost(ocp, other, xs, us, ps, u_prev)
     if not isinstance(extra, int):

@@ -100,19 +100,19 @@ class CvxpyProblem(CompiledProblem):
         pieces: dict[str, ca.SX] = {}
         pieces["A"], pieces["B"], pieces["c"] = model.affine(model.f)
         self._stage_terms: list[tuple[np.ndarray, str | None, str | None, str]] = []
-        for i, t in enumerate(c for c in ocp.costs if isinstance(c, StageCost)):
-            Jx, Ju, e = model.affine(t.residual)
+        for i, sc in enumerate(c for c in ocp.costs if isinstance(c, StageCost)):
+            Jx, Ju, e = model.affine(sc.residual)
             kx = ku = None
-            if ca.depends_on(t.residual, model.x):
+            if ca.depends_on(sc.residual, model.x):
                 kx = pieces_key(pieces, f"s{i}x", Jx)
-            if ca.depends_on(t.residual, model.u):
+            if ca.depends_on(sc.residual, model.u):
                 ku = pieces_key(pieces, f"s{i}u", Ju)
-            self._stage_terms.append((_factor(ocp.stage_weight(t)), kx, ku,
+            self._stage_terms.append((_factor(ocp.stage_weight(sc)), kx, ku,
                                       pieces_key(pieces, f"s{i}e", e)))
         self._terminal_terms: list[tuple[np.ndarray, str, str]] = []
-        for i, t in enumerate(c for c in ocp.costs if isinstance(c, TerminalCost)):
-            Jx, _, e = model.affine(t.residual)
-            self._terminal_terms.append((_factor(t.weight), pieces_key(pieces, f"t{i}x", Jx),
+        for i, tc in enumerate(c for c in ocp.costs if isinstance(c, TerminalCost)):
+            Jx, _, e = model.affine(tc.residual)
+            self._terminal_terms.append((_factor(tc.weight), pieces_key(pieces, f"t{i}x", Jx),
                                          pieces_key(pieces, f"t{i}e", e)))
         self._path: list[tuple[Any, str, str | None, str]] = []
         for i, con in enumerate(ocp.general_constraints):
@@ -189,9 +189,9 @@ class CvxpyProblem(CompiledProblem):
             cost += self._residual_cost(L, [(kx, X[:N]), (ku, U)], ke, N)
         for L, kx, ke in self._terminal_terms:
             cost += cp.sum_squares(L @ (self._matvec(kx, N, X[N]) + self._vec(ke, N)))
-        for t in ocp.costs:
-            if isinstance(t, InputRateCost):  # Δu_k = u_k - u_{k-1}, u_{-1} = u_prev
-                L = _factor(ocp.stage_weight(t))
+        for rc in ocp.costs:
+            if isinstance(rc, InputRateCost):  # Δu_k = u_k - u_{k-1}, u_{-1} = u_prev
+                L = _factor(ocp.stage_weight(rc))
                 cost += cp.sum_squares(L @ (U[0] - self._theta[nx:nx + nu, 0]))
                 if N > 1:
                     cost += cp.sum_squares(L @ (U[1:] - U[:-1]).T)
@@ -268,10 +268,10 @@ class CvxpyProblem(CompiledProblem):
                     cons.append((e - s)[upi] <= hi[upi])
         return penalty
 
-    def _residual_cost(self, L: np.ndarray, parts: list[tuple[str | None, Any]], off: str,
+    def _residual_cost(self, L: np.ndarray, given: list[tuple[str | None, Any]], off: str,
                        N: int) -> Any:
         """``Σ_k ||L (Σ_parts E_k z_k + e_k)||²`` over stages ``0..N-1`` (rows of each ``Z``)."""
-        parts = [(key, Z) for key, Z in parts if key is not None]
+        parts = [(key, Z) for key, Z in given if key is not None]
         if any(key in self._varying for key, _ in parts):
             terms = []
             for k in range(N):

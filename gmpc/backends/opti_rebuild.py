@@ -64,7 +64,7 @@ class OptiRebuildProblem(CompiledProblem):
             J += self.terms.stage_cost(k, xs[k], us[k], Pp[:, k], us[k - 1] if k else up)
         J += self.terms.terminal_cost(xs[N], Pp[:, N])
         rows = self.terms.constraint_rows(xs, us, Pp, up,
-                                          lambda n, k: opti.variable(n))
+                                          lambda n, _k: opti.variable(int(n)))
         for g, lo, hi in zip(rows.g, rows.lb, rows.ub, strict=True):
             opti.subject_to(opti.bounded(lo, g, hi))
         for b in rows.slacks:

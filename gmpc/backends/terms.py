@@ -125,7 +125,7 @@ class TermFunctions:
         return J
 
     def constraint_rows(self, xs: Sequence[Any], us: Sequence[Any], ps: Any, u_prev: Any,
-                        make_slack: Callable[[str, int], Any]) -> ConstraintRows:
+                        make_slack: Callable[[int, int], Any]) -> ConstraintRows:
         """Rows of every constraint but the input box, in declaration then stage order.
 
         Args:

@@ -23,9 +23,10 @@ import numpy as np
 import pandas as pd
 
 import dm_tasks
+from dm_tasks.plant import MujocoPlant
 from gmpc import Spec, closed_loop
 from gmpc.controllers import make_controller
-from gmpc.plants import KinematicPlant, MujocoPlant
+from gmpc.plants import KinematicPlant
 
 ref = dm_tasks.make_reference("turtlebot3", "circle", steps=500)  # 10 s of the Fig. 6 circle
 env = dm_tasks.load("turtlebot3", ref, start_offset=(-0.05, -0.05, 0.0))
@@ -38,7 +39,7 @@ print("reward after one step:", round(float(ts.reward), 3))
 # %%
 # The same closed loop, a different plant
 # ---------------------------------------
-# :class:`~gmpc.plants.mujoco.MujocoPlant` puts an environment behind the plant interface of
+# :class:`~dm_tasks.plant.MujocoPlant` puts an environment behind the plant interface of
 # :class:`~gmpc.plants.kinematic.KinematicPlant`, so :func:`~gmpc.loop.closed_loop` does not
 # change.
 

@@ -4,8 +4,8 @@ The plant drives the environment's physics and task directly — per step the ta
 ``u`` to the robot's limits and commands the wheel servos (``before_step``), the physics
 advances one control period (``reference.dt / 2 ms`` substeps) and the pose is read off
 the base body — so it is not bound by the episode's time limit and can run longer than
-the environment's reference. ``dm_control`` is imported when a plant is built, not when
-this module is imported.
+the environment's reference. It lives in :mod:`dm_tasks` (the robots-and-tasks layer),
+beside the environments it adapts; the closed loop sees only the plant interface.
 """
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dm_tasks.physics import Physics
+from dm_tasks.task import TrackTrajectory
+from dm_tasks.tracking import load
 from gmpc.errors import ValidationError, check_finite
 from gmpc.references import Reference, as_pose, pose_regulation
 from gmpc.robots import Robot, get_robot
 
 if TYPE_CHECKING:
     from dm_control.rl.control import Environment
-
-    from dm_tasks.physics import Physics
-    from dm_tasks.task import TrackTrajectory
 
 __all__ = ["MujocoPlant"]
 
@@ -58,22 +58,20 @@ class MujocoPlant:
         start: Any = None,
         **load_kwargs: Any,
     ) -> None:
-        import dm_tasks
-
         if isinstance(env_or_robot, (Robot, str)):
             robot = get_robot(env_or_robot)
             if reference is None:
                 reference = pose_regulation((0.0, 0.0, 0.0), dt=robot.dt, steps=1)
             load_kwargs.setdefault("start_offset", (0.0, 0.0, 0.0))
-            env = dm_tasks.load(robot, reference, **load_kwargs)
+            env = load(robot, reference, **load_kwargs)
         else:
             if reference is not None or load_kwargs:
                 raise ValidationError(
                     "reference", "pass reference and load arguments with a robot, not an env"
                 )
             env = env_or_robot
-        if not isinstance(getattr(env, "physics", None), dm_tasks.Physics) or not isinstance(
-            getattr(env, "task", None), dm_tasks.TrackTrajectory
+        if not isinstance(getattr(env, "physics", None), Physics) or not isinstance(
+            getattr(env, "task", None), TrackTrajectory
         ):
             raise ValidationError(
                 "env_or_robot",
