@@ -5,7 +5,7 @@
 period ``reference.dt`` (``reference.dt / TIMESTEP`` physics substeps, 10 at 50 Hz) and
 the time limit ``reference.duration``, so an episode has ``reference.steps`` steps.
 
-Named references use the paper's settings (DESIGN.md): ``circle`` with ``μ = 0.15`` m/s,
+Named references use the paper's settings: ``circle`` with ``μ = 0.15`` m/s,
 ``ω = 0.2`` rad/s (20 s), ``butterfly`` with scale 0.2 m (Turtlebot 3) or 1.8 m (Scout
 mini) over one 50 s period. :data:`ALL_TASKS` lists every ``(robot, reference)`` pair.
 """

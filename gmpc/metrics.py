@@ -1,7 +1,8 @@
 """Tracking metrics, vectorized over runs and steps (time is the last axis of errors).
 
 * ``e_p = ||p - p_d||₂`` (m), position error;
-* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (DESIGN.md);
+* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (the library conventions, docs
+  "Architecture");
 * convergence time, control effort and total variation (smoothness) of the inputs.
 """
 

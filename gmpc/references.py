@@ -2,7 +2,7 @@
 
 A :class:`Reference` of ``K`` steps holds ``K + 1`` poses ``X_d[k]`` and ``K`` inputs
 ``u_d[k] = (μ_d, ω_d)``, related by ``X_d[k+1] = X_d[k] Exp(C u_d[k] dt)`` with
-``C = [[1, 0], [0, 0], [0, 1]]`` (DESIGN.md). Generators: :func:`circle`,
+``C = [[1, 0], [0, 0], [0, 1]]`` (the library conventions). Generators: :func:`circle`,
 :func:`butterfly`, :func:`pose_regulation`, :func:`from_inputs`.
 
 Padding: a horizon window that runs past the end (:meth:`Reference.window`) repeats the

@@ -94,7 +94,7 @@ def test_hat_vee_and_adm_layout():
     xi = np.array([1.0, 2.0, 3.0])
     np.testing.assert_array_equal(se2.hat(xi), [[0, -3, 1], [3, 0, 2], [0, 0, 0]])
     np.testing.assert_array_equal(se2.vee(se2.hat(xi)), xi)
-    # DESIGN.md: adm(ζ) = [[0, ω, −v_y], [−ω, 0, v_x], [0, 0, 0]]
+    # the convention: adm(ζ) = [[0, ω, −v_y], [−ω, 0, v_x], [0, 0, 0]]
     np.testing.assert_array_equal(se2.adm(xi), [[0, 3, -2], [-3, 0, 1], [0, 0, 0]])
 
 

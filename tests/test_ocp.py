@@ -266,3 +266,19 @@ def test_condensed_and_multiple_shooting_agree_on_random_ocps(case):
     np.testing.assert_allclose(a.u, b.u, atol=1e-6)
     np.testing.assert_allclose(a.x, b.x, atol=1e-6)
     assert abs(a.cost - b.cost) <= 1e-6 * max(1.0, abs(a.cost))
+
+
+def test_soft_constraints_in_closed_loop_agree_across_transcriptions():
+    # 300 steps from outside a soft heading band, Δω cost: DAQP on the condensed QP (its
+    # slacks regularized for a well-conditioned dual) against PIQP on multiple shooting
+    from gmpc import KinematicPlant, closed_loop
+
+    ref = circle(0.15, 0.2, 0.02, 300)
+    ocp = BASE.add(InputRateCost(weight=[0.0, 20.0]),
+                   PathConstraint("heading_band", M.x[2], lb=-0.1, ub=0.1, soft=Soft()))
+    start = (-0.05, -0.05, -0.4)
+    a = closed_loop(MPC(SPEC, ref, ocp=ocp), KinematicPlant("turtlebot3"), ref, start=start)
+    b = closed_loop(MPC(Spec(solver="piqp", transcription="multiple"), ref, ocp=ocp),
+                    KinematicPlant("turtlebot3"), ref, start=start)
+    assert a.failures == 0 and b.failures == 0
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)

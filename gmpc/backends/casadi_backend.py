@@ -293,8 +293,12 @@ class CasadiProblem(CompiledProblem):
         self._mem = -1
 
     #: QP plugins that need a strictly convex Hessian, and the least quadratic weight they
-    #: get on slacks of L1-only soft constraints (moves the solution by ~1e-8).
-    STRICTLY_CONVEX = {"daqp": 1e-4}
+    #: get on slacks of soft constraints. The L1 penalty stays exact (a feasible constraint
+    #: keeps zero slack for any quadratic weight); only an active slack moves, by about
+    #: ``2 s / l1`` relative. Smaller weights leave DAQP's dual active set so badly
+    #: conditioned (slack curvature 1e-4 beside state weights 1e4) that it returned a
+    #: suboptimal plan flagged optimal.
+    STRICTLY_CONVEX = {"daqp": 1.0}
 
     @classmethod
     def slack_min_l2(cls, solver: str) -> float:

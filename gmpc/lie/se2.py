@@ -1,6 +1,6 @@
 """SE(2): planar rigid motions, numeric (batched numpy) and symbolic (CasADi) faces.
 
-Conventions (DESIGN.md, paper section II):
+Conventions (paper section II; the docs page "Architecture" lists them all):
 
 * A pose ``X`` is the 3x3 homogeneous matrix ``[[R, p], [0, 0, 1]]``; coordinates
   ``(x, y, θ)`` with θ in (-π, π].
