@@ -207,9 +207,9 @@ pd.DataFrame({label: {"e_p RMSE [m]": r.summary()["e_p_rmse"], "max |Δω| [rad/
               for label, r in runs2.items()}).T
 
 # %%
-# The increment cost turns the jump of ω at the start into a ramp; the band (soft, so never infeasible)
-# pulls the heading in; CVXPY solves the same problem to its tolerance. A soft constraint
-# reports the slack it used — here at the start, outside the band:
+# The increment cost turns the jump of ω at the start into a ramp; the band (soft, so never
+# infeasible) pulls the heading in; CVXPY solves the same problem to its tolerance. A soft
+# constraint reports the slack it used — here at the start, outside the band:
 
 first = MPC(gspec, ref2, ocp=banded)
 first(0, ref2.poses[0] @ se2.from_xytheta(np.array(start2)))
