@@ -29,8 +29,11 @@ from typing import Any
 import numpy as np
 
 from gmpc.backends.opti_rebuild import OptiRebuildProblem
+from gmpc.backends.registry import available_solvers
+from gmpc.batch import batch_closed_loop
 from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
+from gmpc.lie import se2
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant
 from gmpc.references import Reference, circle
@@ -67,8 +70,6 @@ def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
     ref = circle(0.15, 0.15, 0.02, steps + 60)
     rec = closed_loop(MPC(Spec(), ref), KinematicPlant("turtlebot3"), ref, steps=steps,
                       start=(-0.06, -0.06, 0.0))
-    from gmpc.lie import se2
-
     return ref, se2.from_xytheta(rec.pose)
 
 
@@ -137,8 +138,6 @@ def horizon_scaling(results: list[dict[str, Any]], lo: int = 10,
 
 
 def _combos(quick: bool) -> list[tuple[Spec, str]]:
-    from gmpc.cli import available_solvers
-
     avail = available_solvers()
     qp = avail["casadi (QP)"] if not quick else ["daqp", "qpoases", "osqp"]
     nlp = avail["casadi (NLP)"]
@@ -191,8 +190,6 @@ def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10
     Fig. 6 setting: circle μ = 0.15, ω = 0.2, starts x, y ~ U[-0.2, 0], θ ~ U[-π/6, 0].
     The one-by-one rate is measured on ``sequential`` of the runs (same controller reused).
     """
-    from gmpc.batch import batch_closed_loop
-
     ref = circle(0.15, 0.2, 0.02, steps)
     rng = np.random.default_rng(0)
     starts = np.stack([rng.uniform(-0.2, 0, runs), rng.uniform(-0.2, 0, runs),
@@ -225,8 +222,6 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         it = tqdm(jobs, desc="bench")
     results = []
     for spec, mode, n in it:
-        import dataclasses
-
         spec_n = dataclasses.replace(spec, horizon=n)
         nsteps = min(len(poses), 40) if mode == "official" else len(poses)
         results.append(bench_one(spec_n, ref, poses[:nsteps], mode))

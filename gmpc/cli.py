@@ -10,9 +10,10 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
+from gmpc.backends.registry import available_solvers
 from gmpc.errors import GMPCError, ValidationError
 
-__all__ = ["main", "build_run", "available_solvers"]
+__all__ = ["main", "build_run"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,22 +29,6 @@ def _floats(text: str, n: int, field: str) -> tuple[float, ...]:
     if len(vals) != n:
         raise ValidationError(field, f"expected {n} comma-separated numbers, got {text!r}")
     return vals
-
-
-def available_solvers() -> dict[str, list[str]]:
-    """Solvers whose plugins load on this machine, per backend and problem class."""
-    import casadi as ca
-    import cvxpy as cp
-
-    from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, CVXPY_SOLVERS
-
-    installed = {s.lower() for s in cp.installed_solvers()}
-    return {
-        "casadi (QP)": [s for s in CASADI_QP_SOLVERS if ca.has_conic(s)],
-        "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS
-                         if ca.has_nlpsol("sqpmethod" if s == "sqp_rti" else s)],
-        "cvxpy": [s for s in CVXPY_SOLVERS if s in installed],
-    }
 
 
 def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:

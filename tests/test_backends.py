@@ -58,7 +58,8 @@ def test_every_qp_solver_and_backend_agree_on_gmpc(backend, solver, case, refere
     np.testing.assert_allclose(res.x[1], ref.x[1], atol=1e-6)
 
 
-@pytest.mark.parametrize("formulation", ["nmpc_lie", "nmpc_euler"])
+@pytest.mark.parametrize("formulation", [n for n in problems.names()
+                                         if not problems.get(n).convex])
 @pytest.mark.parametrize("case", list(CASES))
 def test_nlp_solvers_agree(formulation, case):
     # sqp_rti stops after one QP by design; it is checked in closed loop (test_fast_paths)

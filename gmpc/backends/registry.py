@@ -16,6 +16,7 @@ __all__ = [
     "default_solver",
     "default_transcription",
     "LONG_HORIZON",
+    "available_solvers",
 ]
 
 #: CasADi conic (QP) plugins usable for a convex formulation.
@@ -50,6 +51,20 @@ def solvers_for(backend: str, convex: bool, formulation: str = "") -> tuple[str,
             )
         return CVXPY_SOLVERS
     raise unknown_name("backend", backend, BACKENDS)
+
+
+def available_solvers() -> dict[str, list[str]]:
+    """Solvers whose plugins load on this machine, per backend and problem class."""
+    import casadi as ca  # the plugins are probed only when asked
+    import cvxpy as cp
+
+    installed = {s.lower() for s in cp.installed_solvers()}
+    return {
+        "casadi (QP)": [s for s in CASADI_QP_SOLVERS if ca.has_conic(s)],
+        "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS
+                         if ca.has_nlpsol("sqpmethod" if s == "sqp_rti" else s)],
+        "cvxpy": [s for s in CVXPY_SOLVERS if s in installed],
+    }
 
 
 #: Above this horizon the default CasADi QP is PIQP on the multiple-shooting QP (its time
