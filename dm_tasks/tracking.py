@@ -29,12 +29,13 @@ __all__ = ["ALL_TASKS", "REFERENCES", "load", "make_reference"]
 
 
 def _circle(robot: Robot, **kwargs: Any) -> Reference:
-    return references.circle(**{"mu": 0.15, "omega": 0.2, "dt": robot.dt, **kwargs})
+    return references.circle(**{**references.paper_defaults("circle", robot), "dt": robot.dt,
+                                **kwargs})
 
 
 def _butterfly(robot: Robot, **kwargs: Any) -> Reference:
-    scale = 1.8 if robot.drive == "skid_steer" else 0.2
-    return references.butterfly(**{"scale": scale, "dt": robot.dt, **kwargs})
+    return references.butterfly(**{**references.paper_defaults("butterfly", robot),
+                                   "dt": robot.dt, **kwargs})
 
 
 #: Named references: ``name -> builder(robot, **overrides) -> Reference``.

@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from gmpc.errors import ValidationError, check_finite, check_positive, check_shape
+from gmpc.errors import ValidationError, check_finite, check_positive, check_shape, unknown_name
 from gmpc.lie import se2
+from gmpc.robots import get_robot
 
 __all__ = [
     "Reference",
@@ -27,6 +28,8 @@ __all__ = [
     "circle",
     "butterfly",
     "pose_regulation",
+    "paper_defaults",
+    "PAPER_REFERENCE_DEFAULTS",
     "as_pose",
 ]
 
@@ -232,3 +235,36 @@ def pose_regulation(goal: Any = (0.0, 0.0, 0.0), dt: float = 0.02, steps: int = 
         poses, np.zeros((steps, 2)), check_positive("dt", dt), name="pose_regulation",
         params={"goal": se2.to_xytheta(G).tolist(), "dt": dt, "steps": steps},
     )
+
+
+#: The paper's reference settings — the ONE registry every entry point reads (CLI, experiment
+#: files, dm_control tasks): ``kind -> parameter -> value``. Circle: μ = 0.15 m/s, ω = 0.2
+#: rad/s (Fig. 6); butterfly: scale 0.2 m, period 50 s (Figs. 7/8, Turtlebot).
+PAPER_REFERENCE_DEFAULTS: dict[str, dict[str, float]] = {
+    "circle": {"mu": 0.15, "omega": 0.2},
+    "butterfly": {"scale": 0.2, "period": 50.0},
+}
+#: Per-drive overrides: the paper's Scout mini (skid steer) flies a 9x larger butterfly.
+DRIVE_REFERENCE_DEFAULTS: dict[str, dict[str, dict[str, float]]] = {
+    "skid_steer": {"butterfly": {"scale": 1.8}},
+}
+
+
+def paper_defaults(kind: str, robot: Any = None) -> dict[str, float]:
+    """The paper's parameters of reference ``kind`` for ``robot`` (a Robot, a name or None).
+
+    Example:
+        >>> paper_defaults("butterfly", "scout_mini")["scale"]
+        1.8
+        >>> paper_defaults("butterfly", "turtlebot3")["scale"]
+        0.2
+
+    Raises:
+        UnknownNameError: ``kind`` has no paper defaults.
+    """
+    if kind not in PAPER_REFERENCE_DEFAULTS:
+        raise unknown_name("reference", kind, PAPER_REFERENCE_DEFAULTS)
+    out = dict(PAPER_REFERENCE_DEFAULTS[kind])
+    if robot is not None:
+        out.update(DRIVE_REFERENCE_DEFAULTS.get(get_robot(robot).drive, {}).get(kind, {}))
+    return out
