@@ -263,6 +263,7 @@ class CasadiProblem(CompiledProblem):
                     "lam_x0": np.zeros(self.nw), "lam_g0": np.zeros(self.ng)}
         self.n_dyn = n_dyn
         self._n_par = (N + 1) * npar
+        self._has_u_prev = ocp.needs_u_prev
         self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
         self._bind()
         if condensed:
@@ -369,7 +370,6 @@ class CasadiProblem(CompiledProblem):
         if fs is None:
             return super().step(pose, ref_pose_inv, params, extra=extra, u_prev=u_prev,
                                 warm=warm, cold_guess=cold_guess)
-        t0 = time.perf_counter()
         if warm:
             fs.shift_guess()
         else:
@@ -377,7 +377,6 @@ class CasadiProblem(CompiledProblem):
         if extra.size:
             fs.extra[:] = extra
         status = fs.solve(pose, ref_pose_inv, params, u_prev)
-        self._fused_wall = time.perf_counter() - t0
         self._fused_status = status
         return status
 
@@ -401,8 +400,7 @@ class CasadiProblem(CompiledProblem):
             return super().last_result(status)
         if not hasattr(self, "_fused_status"):
             return None
-        return fs.result(status if status is not None else self._fused_status,
-                         self._fused_wall)
+        return fs.result(status if status is not None else self._fused_status)
 
     #: Constraint violation below which a stalled NLP iterate counts as feasible.
     FEASIBILITY_TOL = 1e-6
@@ -450,7 +448,7 @@ class CasadiProblem(CompiledProblem):
         """Write the stage parameters (and ``u_prev``) into a parameter buffer."""
         n = self._n_par
         target[:n] = params.ravel()
-        if self.ocp.needs_u_prev:
+        if self._has_u_prev:
             target[n:] = self._u_prev(u_prev)
 
     def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
@@ -618,6 +616,7 @@ class FusedStep:
             return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
 
         self._make = make
+        self._has_u_prev = P._has_u_prev
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
         self.params, self.w0 = np.zeros(par.numel()), np.zeros(nw)
         # multiple shooting: w padded to full stages (slacks, if any, follow x_N)
@@ -685,7 +684,10 @@ class FusedStep:
         """
         self.pose[:] = pose.ravel()
         self.ref_inv[:] = ref_pose_inv.ravel()
-        self.problem._set_params(self.params, params, u_prev)
+        if self._has_u_prev:
+            self.problem._set_params(self.params, params, u_prev)
+        else:
+            self.params[:] = params.ravel()
         try:
             if self._mem < 0:
                 with quiet_stdout():

@@ -93,6 +93,10 @@ class MPC:
         self._lag = (FirstOrderLag(self.spec.input_lag, self.spec.dt)
                      if self.spec.input_lag > 0 else None)
         self.problem.bind_initial_state(self._initial_state, fuse=fused)
+        ocp = getattr(self.problem, "ocp", None)
+        self._track_applied = self._lag is not None or bool(ocp is not None
+                                                            and ocp.needs_u_prev)
+        self._k = 0
         self.info = StepInfo()
         self.reset()
 
@@ -121,7 +125,10 @@ class MPC:
         """The last solve (predicted inputs and states, status, times), or ``None``."""
         if self._status is None:
             return None
-        return self.problem.last_result(self._status)
+        res = self.problem.last_result(self._status)
+        if res is not None:
+            res.wall_time_s = self.info.wall_time_s  # the whole controller call
+        return res
 
     def __call__(self, k: int, pose: np.ndarray) -> np.ndarray:
         """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3)."""
@@ -135,10 +142,10 @@ class MPC:
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
         extra = self._lag.value if self._lag is not None else self._no_extra
+        self._k = k
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
                                    u_prev=self._u_last, warm=self._warm,
-                                   cold_guess=lambda x0: (self._u_d[k:k + N].copy(),
-                                                          self._cold_states(k, x0, params)))
+                                   cold_guess=self._cold_guess)
         native, solver_time, iterations = self.problem.step_stats
         if (self.time_budget_s is not None and status.ok
                 and time.perf_counter() - t0 > self.time_budget_s):
@@ -160,15 +167,21 @@ class MPC:
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
-        applied = np.clip(u, self._lo, self._hi)
-        self._u_last = applied
-        if self._lag is not None:
-            self._lag.advance(applied)
+        if self._track_applied:  # only rate terms and the lag model read the applied input
+            applied = np.clip(u, self._lo, self._hi)
+            self._u_last = applied
+            if self._lag is not None:
+                self._lag.advance(applied)
         self.info = StepInfo(status, fallback, solver_time, time.perf_counter() - t0,
                              iterations)
         return u
 
     _no_extra = np.zeros(0)
+
+    def _cold_guess(self, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cold-start guess of the current step: the reference inputs and state guess."""
+        k, N = self._k, self.spec.horizon
+        return self._u_d[k:k + N].copy(), self._cold_states(k, x_init, self._params[k:k + N + 1])
 
     def _cold_states(self, k: int, x_init: np.ndarray, params: np.ndarray) -> np.ndarray:
         """Cold-start state guess ``(N + 1, nx)``.
