@@ -1,8 +1,14 @@
 """Tracking metrics, vectorized over runs and steps (time is the last axis of errors).
 
 * ``e_p = ||p - p_d||₂`` (m), position error;
-* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (DESIGN.md);
+* ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2);
 * convergence time, control effort and total variation (smoothness) of the inputs.
+
+Shapes, fixed by the parameter and never guessed: poses enter the errors as
+``(x, y, θ)`` rows ``(..., 3)`` (convert homogeneous matrices with
+:func:`gmpc.lie.se2.to_xytheta`); the leading axes are batch axes of any size, so three
+rows ``(3, 3)`` are three poses. Time-series metrics take errors or inputs with time along
+``axis`` and reduce it; they need at least one sample.
 """
 
 from __future__ import annotations
@@ -17,37 +23,66 @@ __all__ = ["position_error", "heading_error", "rmse", "steady_state", "max_error
            "time_to_converge", "control_effort", "total_variation"]
 
 
-def _coords(a: Any, name: str) -> np.ndarray:
-    a = np.asarray(a, dtype=float)
-    if a.ndim >= 2 and a.shape[-2:] == (3, 3):
-        return np.stack([a[..., 0, 2], a[..., 1, 2], np.arctan2(a[..., 1, 0], a[..., 0, 0])], -1)
-    if a.ndim >= 1 and a.shape[-1] == 3:
-        return a
-    raise ValidationError(name, f"expected poses (..., 3, 3) or (x, y, θ) (..., 3), got {a.shape}")
+def _rows(a: Any, name: str) -> np.ndarray:
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(name, f"expected (x, y, θ) rows (..., 3), got {a!r}") from exc
+    if a.ndim < 1 or a.shape[-1] != 3:
+        raise ValidationError(name, f"expected (x, y, θ) rows (..., 3), got shape {a.shape}")
+    return a
+
+
+def _pair(pose: Any, pose_ref: Any) -> tuple[np.ndarray, np.ndarray]:
+    a, b = _rows(pose, "pose"), _rows(pose_ref, "pose_ref")
+    try:
+        np.broadcast_shapes(a.shape, b.shape)
+    except ValueError as exc:
+        raise ValidationError("pose_ref", f"shape {b.shape} does not broadcast with pose "
+                              f"{a.shape}") from exc
+    return a, b
 
 
 def position_error(pose: Any, pose_ref: Any) -> np.ndarray:
-    """``e_p`` (m) between poses given as ``(..., 3, 3)`` matrices or ``(..., 3)`` coordinates."""
-    a, b = _coords(pose, "pose"), _coords(pose_ref, "pose_ref")
+    """``e_p`` (m) between poses.
+
+    Args:
+        pose: ``(x, y, θ)`` rows (m, m, rad), ``(..., 3)``.
+        pose_ref: Reference rows, ``(..., 3)``, broadcast against ``pose``.
+
+    Returns:
+        Errors (m), the broadcast batch shape ``(...)``.
+
+    """
+    a, b = _pair(pose, pose_ref)
     return np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1])
 
 
 def heading_error(pose: Any, pose_ref: Any) -> np.ndarray:
-    """``e_R = |Log(R_dᵀ R)|`` (rad) in [0, π], same inputs as :func:`position_error`."""
-    a, b = _coords(pose, "pose"), _coords(pose_ref, "pose_ref")
+    """``e_R = |Log(R_dᵀ R)|`` (rad) in [0, π]; same arguments as :func:`position_error`."""
+    a, b = _pair(pose, pose_ref)
     d = a[..., 2] - b[..., 2]
     return np.abs(np.arctan2(np.sin(d), np.cos(d)))
 
 
+def _series(e: Any, axis: int, name: str = "e") -> np.ndarray:
+    e = np.asarray(e, dtype=float)
+    if e.ndim == 0:
+        raise ValidationError(name, "expected a time series (at least one axis), got a scalar")
+    if e.shape[axis] == 0:
+        raise ValidationError(name, "needs at least one sample")
+    return e
+
+
 def rmse(e: Any, axis: int = -1) -> np.ndarray:
     """Root mean square over ``axis`` (time)."""
-    e = np.asarray(e, dtype=float)
+    e = _series(e, axis)
     return np.sqrt(np.mean(e * e, axis=axis))
 
 
 def steady_state(e: Any, dt: float, last: float = 2.0, axis: int = -1) -> np.ndarray:
     """Mean of ``e`` over the last ``last`` seconds (samples every ``dt`` s) along ``axis``."""
-    e = np.asarray(e, dtype=float)
+    e = _series(e, axis)
     window = check_positive("last", last) / check_positive("dt", dt)
     n = max(1, min(e.shape[axis], int(round(window))))
     return np.mean(np.take(e, np.arange(e.shape[axis] - n, e.shape[axis]), axis=axis), axis=axis)
@@ -55,7 +90,7 @@ def steady_state(e: Any, dt: float, last: float = 2.0, axis: int = -1) -> np.nda
 
 def max_error(e: Any, axis: int = -1) -> np.ndarray:
     """Maximum over ``axis``."""
-    return np.max(np.asarray(e, dtype=float), axis=axis)
+    return np.max(_series(e, axis), axis=axis)
 
 
 def time_to_converge(e: Any, dt: float, threshold: float, axis: int = -1) -> np.ndarray:
@@ -77,10 +112,8 @@ def time_to_converge(e: Any, dt: float, threshold: float, axis: int = -1) -> np.
     """
     dt = check_positive("dt", dt)
     threshold = check_positive("threshold", threshold)
-    above = np.moveaxis(np.asarray(e, dtype=float), axis, -1) >= threshold
+    above = np.moveaxis(_series(e, axis), axis, -1) >= threshold
     T = above.shape[-1]
-    if T == 0:
-        raise ValidationError("e", "needs at least one sample")
     any_above = above.any(axis=-1)
     last_above = T - 1 - np.argmax(above[..., ::-1], axis=-1)
     k = np.where(any_above, last_above + 1, 0)

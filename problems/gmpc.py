@@ -42,7 +42,7 @@ def a_matrix(zeta_d: ca.SX, scheme: str) -> ca.SX:
     if scheme == "improved":
         return se2.adm(zeta_d)
     if scheme == "naive":  # adm of the rotational part only: (0, 0, ω_d)
-        o = _ops.ops_for(zeta_d)
+        o = _ops.ops_for(zeta_d, role="tangent")
         _, _, w = o.tangent(zeta_d)
         return se2.adm(o.vec([0.0 * w, 0.0 * w, w]))
     if scheme == "naive-code":

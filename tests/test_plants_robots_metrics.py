@@ -88,8 +88,9 @@ def test_metrics_hand_computed():
     q = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -np.pi + 0.1]])
     np.testing.assert_allclose(metrics.position_error(p, q), [0.0, 5.0])
     np.testing.assert_allclose(metrics.heading_error(p, q), [0.0, 0.2], atol=1e-12)
-    np.testing.assert_allclose(metrics.heading_error(se2.from_xytheta(p), se2.from_xytheta(q)),
-                               [0.0, 0.2], atol=1e-12)
+    np.testing.assert_allclose(
+        metrics.heading_error(se2.to_xytheta(se2.from_xytheta(p)),
+                              se2.to_xytheta(se2.from_xytheta(q))), [0.0, 0.2], atol=1e-12)
     e = np.array([[1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 2.0]])  # 2 runs x 4 steps
     np.testing.assert_allclose(metrics.rmse(e), [np.sqrt(7.5), 1.0])
     np.testing.assert_allclose(metrics.steady_state(e, dt=0.5, last=1.0), [3.5, 1.0])

@@ -150,20 +150,29 @@ CASADI = _CasadiOps()
 SCALAR = _ScalarOps()
 
 
-SE2_SINGLE = ((3,), (3, 3))
-SO2_SINGLE = ((), (2, 2), (3, 3))
+#: Argument roles and the unbatched shapes of each. The role is fixed by the parameter a
+#: value is passed to, never guessed from its shape: a batch of three SE(2) tangents,
+#: shape ``(3, 3)``, is three tangents, not one matrix.
+ROLES: dict[str, tuple[tuple[int, ...], ...]] = {
+    "tangent": ((3,),),            # SE(2) tangent or (x, y, θ) row; batched (..., 3)
+    "matrix": ((3, 3),),           # SE(2) homogeneous matrix; batched (..., 3, 3)
+    "angle": ((),),                # SO(2) angle (rad); batched (...)
+    "rotation": ((2, 2), (3, 3)),  # SO(2) rotation (..., 2, 2) or an SE(2) matrix
+}
 
 
-def ops_for(*xs: Any, single: tuple[tuple[int, ...], ...] = SE2_SINGLE
-            ) -> _NumpyOps | _CasadiOps | _ScalarOps:
-    """The namespace for these arguments.
+def ops_for(*xs: Any, role: str) -> _NumpyOps | _CasadiOps | _ScalarOps:
+    """The namespace for arguments that all play ``role`` (a key of :data:`ROLES`).
 
-    CasADi if any is symbolic/DM; the scalar face if every argument has one of the
-    unbatched shapes ``single`` (SE(2): a tangent ``(3,)`` or a matrix ``(3, 3)``;
-    SO(2): an angle ``()`` or a matrix); else batched numpy.
+    CasADi if any is symbolic/DM; the scalar face if every argument has the unbatched
+    shape of its role (a tangent ``(3,)``, an SE(2) matrix ``(3, 3)``, an angle ``()``,
+    a rotation ``(2, 2)`` or ``(3, 3)``); else the batched numpy face. The role is the
+    caller's statement of what the argument is, so the trailing axes of one element are
+    known and every other axis is a batch axis, of any size (0 and 3 included).
     """
     if is_casadi(*xs):
         return CASADI
+    single = ROLES[role]
     for x in xs:
         if np.shape(x) not in single:
             return NUMPY

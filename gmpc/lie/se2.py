@@ -13,7 +13,11 @@ Conventions (DESIGN.md, paper section II):
 
 Every function accepts numpy arrays (tangents ``(..., 3)``, matrices ``(..., 3, 3)``,
 batched over leading axes, returned as float64) or CasADi SX/MX/DM (3-vectors,
-3x3 matrices), and returns the same kind. The formulas are written once against
+3x3 matrices), and returns the same kind. What an argument is — a tangent (or an
+``(x, y, θ)`` row) or a matrix — is fixed by the parameter it is passed to, never
+guessed from its shape: ``exp`` of an array ``(3, 3)`` is the exponential of three
+tangents, ``(3, 3, 3)``; ``log`` of a ``(3, 3)`` is the logarithm of one matrix, ``(3,)``.
+Batches of any size, empty included, work. The formulas are written once against
 :mod:`gmpc.lie._ops`; Taylor branches near θ = 0 use ``casadi.if_else`` with safe
 values in the unused branch, so CasADi gradients stay finite at θ = 0.
 """
@@ -79,7 +83,7 @@ def _matrix(X: Any) -> Any:
 def hat(xi: Any) -> Any:
     """se(2) matrix of a tangent ``[v_x, v_y, ω]``; ``(..., 3) -> (..., 3, 3)``."""
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     vx, vy, w = o.tangent(xi)
     return o.mat([[0.0, -w, vx], [w, 0.0, vy], [0.0, 0.0, 0.0]])
 
@@ -87,7 +91,7 @@ def hat(xi: Any) -> Any:
 def vee(W: Any) -> Any:
     """Inverse of :func:`hat`: ``[W02, W12, W10]``; ``(..., 3, 3) -> (..., 3)``."""
     W = _matrix(W)
-    o = ops_for(W)
+    o = ops_for(W, role="matrix")
     return o.vec([o.entry(W, 0, 2), o.entry(W, 1, 2), o.entry(W, 1, 0)])
 
 
@@ -103,7 +107,7 @@ def exp(xi: Any) -> Any:
     ``V(ω) = [[sin ω/ω, -(1-cos ω)/ω], [(1-cos ω)/ω, sin ω/ω]]``.
     """
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     vx, vy, w = o.tangent(xi)
     a, b = _v_coeffs(o, w)
     c, s = o.cos(w), o.sin(w)
@@ -123,7 +127,7 @@ def log(X: Any) -> Any:
     ``V^{-1} = [[α, θ/2], [-θ/2, α]]``, ``α = (θ/2) cot(θ/2) = cos(θ/2)/sinc(θ/2)``.
     """
     X = _matrix(X)
-    o = ops_for(X)
+    o = ops_for(X, role="matrix")
     th = o.atan2(o.entry(X, 1, 0), o.entry(X, 0, 0))
     x, y = o.entry(X, 0, 2), o.entry(X, 1, 2)
     half = 0.5 * th
@@ -139,7 +143,7 @@ def identity(batch: tuple[int, ...] = ()) -> np.ndarray:
 def from_xytheta(q: Any) -> Any:
     """Pose matrix from coordinates ``(x, y, θ)`` (m, m, rad); ``(..., 3) -> (..., 3, 3)``."""
     q = _tangent(q)
-    o = ops_for(q)
+    o = ops_for(q, role="tangent")
     x, y, th = o.tangent(q)
     c, s = o.cos(th), o.sin(th)
     return o.mat([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
@@ -148,7 +152,7 @@ def from_xytheta(q: Any) -> Any:
 def to_xytheta(X: Any) -> Any:
     """Coordinates ``(x, y, θ)`` with θ in (-π, π]; ``(..., 3, 3) -> (..., 3)``."""
     X = _matrix(X)
-    o = ops_for(X)
+    o = ops_for(X, role="matrix")
     th = o.atan2(o.entry(X, 1, 0), o.entry(X, 0, 0))
     return o.vec([o.entry(X, 0, 2), o.entry(X, 1, 2), th])
 
@@ -156,7 +160,7 @@ def to_xytheta(X: Any) -> Any:
 def inverse(X: Any) -> Any:
     """Group inverse ``[[R^T, -R^T p], [0, 1]]``; ``(..., 3, 3) -> (..., 3, 3)``."""
     X = _matrix(X)
-    o = ops_for(X)
+    o = ops_for(X, role="matrix")
     c, s = o.entry(X, 0, 0), o.entry(X, 1, 0)
     x, y = o.entry(X, 0, 2), o.entry(X, 1, 2)
     return o.mat([[c, s, -c * x - s * y], [-s, c, s * x - c * y], [0.0, 0.0, 1.0]])
@@ -165,7 +169,7 @@ def inverse(X: Any) -> Any:
 def compose(X: Any, Y: Any) -> Any:
     """Group product ``X Y``; batched matrix product."""
     X, Y = _matrix(X), _matrix(Y)
-    return ops_for(X, Y).matmul(X, Y)
+    return ops_for(X, Y, role="matrix").matmul(X, Y)
 
 
 def Ad(X: Any) -> Any:
@@ -174,7 +178,7 @@ def Ad(X: Any) -> Any:
     ``Ad(X) = [[R, [y, -x]^T], [0, 0, 1]]``.
     """
     X = _matrix(X)
-    o = ops_for(X)
+    o = ops_for(X, role="matrix")
     c, s = o.entry(X, 0, 0), o.entry(X, 1, 0)
     x, y = o.entry(X, 0, 2), o.entry(X, 1, 2)
     return o.mat([[c, -s, y], [s, c, -x], [0.0, 0.0, 1.0]])
@@ -187,7 +191,7 @@ def ad(xi: Any) -> Any:
     of ``Ad(Exp(t ξ))`` at ``t = 0``.
     """
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     vx, vy, w = o.tangent(xi)
     return o.mat([[0.0, -w, vy], [w, 0.0, -vx], [0.0, 0.0, 0.0]])
 
@@ -195,7 +199,7 @@ def ad(xi: Any) -> Any:
 def adm(xi: Any) -> Any:
     """``adm(ζ) = -ad(ζ) = [[0, ω, -v_y], [-ω, 0, v_x], [0, 0, 0]]`` (paper eq. 17)."""
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     vx, vy, w = o.tangent(xi)
     return o.mat([[0.0, w, -vy], [-w, 0.0, vx], [0.0, 0.0, 0.0]])
 
@@ -211,7 +215,7 @@ def jr(xi: Any) -> Any:
               [ 0, 0, 1          ]]
     """
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     r1, r2, th = o.tangent(xi)
     g = one_minus_cos_over_sq(o, th)
     a, b = sinc(o, th), th * g
@@ -232,7 +236,7 @@ def jr_inv(xi: Any) -> Any:
     ``|θ| < 2π``.
     """
     xi = _tangent(xi)
-    o = ops_for(xi)
+    o = ops_for(xi, role="tangent")
     r1, r2, th = o.tangent(xi)
     g = one_minus_cos_over_sq(o, th)
     a, b = sinc(o, th), th * g
