@@ -1,6 +1,10 @@
 """``gmpc experiment`` and ``gmpc sweep``, added to the ``gmpc`` command.
 
 :func:`register` is called from :mod:`gmpc.cli`; heavy imports happen in the handlers.
+``--out`` is checked before any work; a second process on the same ``--out`` stops with
+one line naming the first (:class:`gmpc.fsio.OutputLock`). ``--quick`` applies the
+experiment's ``[quick]`` table and explicit options (``--seeds``) then win over it. The
+exit status is 0, 2 for a user error, or 1 with the count when runs failed.
 
 Examples::
 
@@ -15,6 +19,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 __all__ = ["register"]
@@ -44,8 +49,10 @@ def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
                    help="local = in process (default; 'process' if --workers > 1, 'dask' "
                         "with --scheduler)")
     p.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
-    p.add_argument("--quick", action="store_true", help="apply the [quick] overrides")
-    p.add_argument("--seeds", help="override the seeds: a count N (0..N-1) or a list 1,5,9")
+    p.add_argument("--quick", action="store_true",
+                   help="apply the [quick] overrides; explicit options (--seeds) win")
+    p.add_argument("--seeds", help="override the seeds: a count N (0..N-1) or a list 1,5,9 "
+                                   "(wins over --quick)")
     p.add_argument("--no-resume", action="store_true", help="redo finished runs")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -76,32 +83,44 @@ def _print_result(res: Any) -> None:
     print(f"report: {res.report}")
 
 
+def _status(res: Any) -> int:
+    """Exit status: 0, or 1 with one line giving the count when runs failed."""
+    if res.failed:
+        print(f"gmpc: error: {res.failed} of {len(res.runs)} runs failed (see the 'failed run' "
+              f"lines and {res.out / 'runs'}/*/error.json)", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _experiment(args: argparse.Namespace) -> int:
     from analysis.experiment import list_experiments, load_experiment, run_experiment
-    from gmpc.errors import ValidationError
+    from gmpc.errors import ValidationError, check_output
 
     if args.list or not args.name:
         for name in list_experiments():
             exp = load_experiment(name)
             print(f"{name:13s} {exp.title}")
         return 0
-    if not args.out:
+    if args.out is None:
         raise ValidationError("--out", "required: the output folder")
+    out = check_output("--out", args.out)  # before any work
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
-    res = run_experiment(exp, args.out, plant=args.plant, executor=_executor(args),
+    res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=not args.no_progress,
                          figures=not args.no_figures,
                          overrides={"seeds": seeds} if seeds is not None else None)
     _print_result(res)
-    return 0
+    return _status(res)
 
 
 def _sweep(args: argparse.Namespace) -> int:
     from analysis.experiment import run_experiment
     from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
+    from gmpc.errors import check_output
 
+    out = check_output("--out", args.out)  # before any work
     grid = parse_grid(args.grid or [])
     fixed: dict[str, Any] = {}
     for item in args.set or []:
@@ -111,12 +130,12 @@ def _sweep(args: argparse.Namespace) -> int:
     controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
     exp = sweep_experiment(args.base, grid, fixed=fixed, seeds=_seeds(args.seeds),
                            controllers=controllers)
-    res = run_experiment(exp, args.out, plant=args.plant, executor=_executor(args),
+    res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=not args.no_progress,
                          figures=not args.no_figures)
     _print_result(res)
-    return 0
+    return _status(res)
 
 
 def register(subparsers: Any) -> None:

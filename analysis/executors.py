@@ -139,13 +139,16 @@ class DaskExecutor(Executor):
         processes: Local cluster workers are processes (default) or threads of this
             process (faster to start; the task function must then be thread-safe).
         threads_per_worker: Threads per local worker.
+        connect_timeout_s: How long to try to reach ``scheduler`` (s) before the one-line
+            :class:`~gmpc.errors.ValidationError` naming it.
 
     """
 
     name = "dask"
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 processes: bool = True, threads_per_worker: int = 1) -> None:
+                 processes: bool = True, threads_per_worker: int = 1,
+                 connect_timeout_s: float = 10.0) -> None:
         try:
             from distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - a declared dependency
@@ -154,7 +157,12 @@ class DaskExecutor(Executor):
         self.scheduler = scheduler
         self._cluster = None
         if scheduler:
-            self._client = Client(scheduler)
+            try:
+                self._client = Client(scheduler, timeout=connect_timeout_s)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise ValidationError("scheduler", f"cannot reach the Dask scheduler "
+                                      f"{scheduler!r} within {connect_timeout_s:g} s "
+                                      f"({type(exc).__name__}: {exc})") from None
             self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
         else:
             self.workers = check_positive("workers", workers if workers is not None

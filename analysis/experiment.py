@@ -80,14 +80,11 @@ import difflib
 import hashlib
 import json
 import math
-import os
 import re
-import shutil
 import threading
 import time
 import tomllib
 import traceback
-import uuid
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -109,7 +106,8 @@ from analysis.tables import (
     summarize,
     summary_markdown,
 )
-from gmpc.errors import ValidationError, check_positive, unknown_name
+from gmpc.errors import ValidationError, check_output, check_positive, read_text, unknown_name
+from gmpc.fsio import OutputLock, TornFolderError, dumps, publish_files, verify_manifest
 from gmpc.record import RunRecord
 from gmpc.references import Reference
 
@@ -127,6 +125,9 @@ __all__ = [
     "run_experiment",
     "evaluate_claims",
 ]
+
+#: Lock file of an output folder (:class:`gmpc.fsio.OutputLock`): one process at a time.
+LOCK_FILE = ".gmpc.lock"
 
 #: Where experiment names are looked up.
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
@@ -185,6 +186,45 @@ def _pose(where: str, value: Any) -> tuple[float, float, float]:
         raise ValidationError(where, f"expected [x, y, theta], got {value!r}")
     x, y, th = (number(f"{where}[{i}]", v) for i, v in enumerate(value))
     return (x, y, th)
+
+
+def _controller_options(where: str, name: str, mpc: bool, options: dict[str, Any]
+                        ) -> dict[str, Any]:
+    """Check a controller's ``options`` at load: names it takes, values of the right kind.
+
+    The accepted names are the controller's keyword arguments (:class:`~gmpc.controllers.MPC`
+    without ``spec``, ``reference`` and ``problem``; a feedback law's gains etc.). A feedback
+    law is built once on a one-step reference to check the values; an MPC option whose
+    default is a boolean must be ``true``/``false``, ``time_budget_s`` a number > 0.
+    """
+    import inspect
+
+    from gmpc.controllers import FEEDBACK, MPC
+    from gmpc.references import circle
+
+    cls = MPC if mpc else FEEDBACK[name]
+    params = {k: p for k, p in inspect.signature(cls.__init__).parameters.items()
+              if k not in ("self", "spec", "reference", "problem")
+              and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    for key, value in options.items():
+        if key not in params:
+            close = difflib.get_close_matches(str(key), list(params), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ValidationError(f"{where}.{key}", f"{name!r} takes no option {key!r}; valid: "
+                                  f"{', '.join(params) or 'none'}.{hint}")
+        default = params[key].default
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise ValidationError(f"{where}.{key}", f"must be true or false, got {value!r}")
+        if key == "time_budget_s":
+            check_positive(f"{where}.{key}", value)
+    if not mpc:
+        try:
+            cls(circle(steps=1), **options)
+        except ValidationError as exc:
+            raise ValidationError(where, str(exc)) from exc
+        except (TypeError, ValueError) as exc:
+            raise ValidationError(where, f"{type(exc).__name__}: {exc}") from exc
+    return options
 
 
 def _merge(base: Mapping[str, Any], over: Mapping[str, Any],
@@ -611,11 +651,11 @@ class Experiment:
                 if bad:
                     raise ValidationError(f"{where}.sweep.{bad[0]}", "feedback laws sweep "
                                                                      "dt only")
+            options = _controller_options(f"{where}.options", name, mpc,
+                                          _table(f"{where}.options", e.get("options", {})))
             out.append({"index": i, "label": _str(f"{where}.label", e.get("label", name)),
                         "controller": name, "mpc": mpc, "preset": e.get("preset"),
-                        "fields": fields, "options": _table(f"{where}.options",
-                                                            e.get("options", {})),
-                        "sweep": sweep})
+                        "fields": fields, "options": options, "sweep": sweep})
         labels = [e["label"] for e in out]
         dup = sorted({lab for lab in labels if labels.count(lab) > 1})
         if dup:
@@ -729,9 +769,7 @@ class Experiment:
         text, source, name = str(text_or_path), "<text>", None
         if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
             path = Path(text_or_path)
-            if not path.is_file():
-                raise ValidationError("experiment", f"no such file {str(path)!r}")
-            text, source, name = path.read_text(), str(path), path.stem
+            text, source, name = read_text("experiment", path), str(path), path.stem
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -905,20 +943,17 @@ class ExperimentResult:
 def _finished(folder: Path, task: RunTask) -> bool:
     try:
         stored = json.loads((folder / "task.json").read_text())
-    except (OSError, ValueError):
+        if stored.get("hash") != task.hash or not (folder / "steps.csv").is_file():
+            return False
+        verify_manifest(folder, what="run folder")  # a torn folder is redone
+    except (OSError, ValueError, TornFolderError):
         return False
-    return stored.get("hash") == task.hash and (folder / "steps.csv").is_file()
+    return True
 
 
 def _store(folder: Path, task: RunTask, item: RunRecord | RunFailure) -> None:
-    """Write a run folder atomically: into a hidden temporary folder, then rename."""
-    tmp = folder.parent / f".{folder.name}.{uuid.uuid4().hex[:8]}.tmp"
-    item.save(tmp)
-    (tmp / "task.json").write_text(json.dumps({"hash": task.hash, "task": task.to_dict()},
-                                              indent=2, default=str) + "\n")
-    if folder.exists():
-        shutil.rmtree(folder)
-    os.replace(tmp, folder)
+    """Write a run folder as a whole (a temporary sibling renamed into place)."""
+    item.save(folder, extra={"task.json": dumps({"hash": task.hash, "task": task.to_dict()})})
 
 
 def _load(folder: Path) -> RunRecord | RunFailure:
@@ -1003,27 +1038,41 @@ def run_experiment(
             are retried).
         progress: Show a progress bar over runs.
         figures: Draw figures.
-        overrides: Applied before ``quick`` (see :meth:`Experiment.with_overrides`).
+        overrides: Applied after ``quick``, so explicit options win over the quick
+            table (see :meth:`Experiment.with_overrides`).
         executor_options: More arguments of the executor class.
 
     Returns:
         :class:`ExperimentResult`.
 
     """
-    from tqdm.auto import tqdm
-
-    from analysis.report import write_report
-
     t0 = time.perf_counter()
+    out = check_output("out", out)  # before any work
     if not isinstance(executor, Executor) and executor not in EXECUTORS:
         raise unknown_name("executor", str(executor), EXECUTORS)
     exp = load_experiment(experiment)
-    if overrides:
-        exp = exp.with_overrides(overrides)
     if quick:
         exp = exp.quick_version()
+    if overrides:  # explicit options win over --quick
+        exp = exp.with_overrides(overrides)
     tasks = exp.tasks(plant)
-    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with OutputLock(out / LOCK_FILE, "out"):
+        return _run_locked(exp, tasks, out, t0, executor=executor, workers=workers,
+                           scheduler=scheduler, quick=quick, resume=resume,
+                           progress=progress, figures=figures,
+                           executor_options=executor_options)
+
+
+def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
+                executor: str | Executor, workers: int | None, scheduler: str | None,
+                quick: bool, resume: bool, progress: bool, figures: bool,
+                executor_options: Mapping[str, Any] | None) -> ExperimentResult:
+    """:func:`run_experiment` once ``out`` is checked and locked."""
+    from tqdm.auto import tqdm
+
+    from analysis.report import report_markdown
+
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     pending = [t for t in tasks if not (resume and _finished(runs_dir / t.run_id, t))]
@@ -1061,29 +1110,44 @@ def run_experiment(
     by_label = summary if list(rep.group_by) == ["label"] else summarize(runs, by=["label"])
     claims = evaluate_claims(rep.claims, by_label)
     summary_md = summary_markdown(summary, rep.metrics)
-    _clean_for_parquet(runs).to_parquet(out / "runs.parquet", index=False)
-    _clean_for_parquet(steps).to_parquet(out / "steps.parquet", index=False)
-    summary.to_csv(out / "summary.csv", index=False)
-    (out / "summary.md").write_text(f"# {exp.title}\n\n{summary_md}")
-    (out / "experiment.json").write_text(json.dumps(
-        {"experiment": exp.to_dict(), "source": exp.source, "plant": tasks[0].plant,
-         "quick": quick, "runs": len(tasks)}, indent=2, default=str) + "\n")
-    figs: dict[str, list[Path]] = {}
-    if figures:
+    n_failed = int((runs["status"] != "ok").sum())
+    kinds = rep.figures if rep.figures is not None else (
+        ("paths", "errors", "inputs", "controller_time") + (("ablation",) if exp.sweep
+                                                              else ()))
+    staged: dict[str, list[Path]] = {}
+
+    def write_figures(path: Path) -> None:
         from analysis.plots import experiment_figures
 
-        kinds = rep.figures if rep.figures is not None else (
-            ("paths", "errors", "inputs", "controller_time") + (("ablation",) if exp.sweep
-                                                                  else ()))
         axes = rep.ablation_axes or tuple(exp.sweep) or ("label",)
-        figs = experiment_figures(steps, runs, out / "figures", kinds, exp.title,
-                                  ablation_axes=axes, ablation_metrics=rep.ablation_metrics,
-                                  ablation_hue=rep.ablation_hue, log_errors=rep.log_errors)
-    n_failed = int((runs["status"] != "ok").sum())
+        staged.update(experiment_figures(
+            steps, runs, path, kinds, exp.title, ablation_axes=axes,
+            ablation_metrics=rep.ablation_metrics, ablation_hue=rep.ablation_hue,
+            log_errors=rep.log_errors))
+
+    def write_report(path: Path) -> None:
+        info = {"plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
+                "executed": len(pending), "reused": len(tasks) - len(pending),
+                "wall_time_s": time.perf_counter() - t0}
+        path.write_text(report_markdown(path.parent, exp, runs, summary_md, claims, staged,
+                                        info), encoding="utf-8")
+
+    files: dict[str, Any] = {
+        "runs.parquet": lambda p: _clean_for_parquet(runs).to_parquet(p, index=False),
+        "steps.parquet": lambda p: _clean_for_parquet(steps).to_parquet(p, index=False),
+        "summary.csv": lambda p: summary.to_csv(p, index=False),
+        "summary.md": f"# {exp.title}\n\n{summary_md}",
+        "experiment.json": dumps({"experiment": exp.to_dict(), "source": exp.source,
+                                  "plant": tasks[0].plant, "quick": quick,
+                                  "runs": len(tasks)}),
+    }
+    if figures:
+        files["figures"] = write_figures
+    files["report.md"] = write_report
+    publish_files(out, files)  # whole or nothing, under out/manifest.json
+    figs = {k: [out / "figures" / f.name for f in v] for k, v in staged.items()}
+    report = out / "report.md"
     wall = time.perf_counter() - t0
-    report = write_report(out, exp, runs, summary_md, claims, figs, info={
-        "plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
-        "executed": len(pending), "reused": len(tasks) - len(pending), "wall_time_s": wall})
     return ExperimentResult(exp, out, runs, steps, summary, summary_md, claims, figs, report,
                             executed=len(pending), reused=len(tasks) - len(pending),
                             failed=n_failed, wall_time_s=wall)

@@ -35,6 +35,7 @@ import pandas as pd
 
 from analysis import metrics as mt
 from gmpc.errors import ValidationError
+from gmpc.fsio import dumps, verify_manifest, write_folder
 from gmpc.record import RunRecord
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "means",
     "METRIC_INFO",
     "load_runs",
+    "load_tables",
     "read_record",
     "step_table",
     "run_metrics",
@@ -77,7 +79,7 @@ METRIC_COLUMNS = (
     "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
     "t_conv_e_p_s", "t_conv_e_R_s",
     "effort_mu", "effort_omega", "tv_mu", "tv_omega",
-    "saturation_fraction", "failures",
+    "saturation_fraction", "failures", "inaccurate",
     "controller_time_median_s", "controller_time_p95_s", "controller_time_max_s",
     "build_time_s",
 )
@@ -91,7 +93,7 @@ TIMING_COLUMNS = (
 #: Metrics shown in Markdown summaries by default.
 SUMMARY_METRICS = (
     "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max", "t_conv_e_p_s",
-    "tv_omega", "saturation_fraction", "failures", "controller_time_median_s",
+    "tv_omega", "saturation_fraction", "failures", "inaccurate", "controller_time_median_s",
     "controller_time_p95_s",
 )
 #: Metric -> (Markdown header, display scale). Times in ms in Markdown.
@@ -112,6 +114,7 @@ METRIC_INFO: dict[str, tuple[str, float]] = {
     "tv_omega": ("TV ω [rad/s]", 1.0),
     "saturation_fraction": ("saturated", 1.0),
     "failures": ("solver failures", 1.0),
+    "inaccurate": ("inaccurate solves", 1.0),
     "controller_time_median_s": ("ctrl median [ms]", 1e3),
     "controller_time_p95_s": ("ctrl p95 [ms]", 1e3),
     "controller_time_max_s": ("ctrl max [ms]", 1e3),
@@ -138,18 +141,20 @@ class RunFailure:
     error: str = ""
     traceback: str = ""
 
-    def save(self, out: str | Path) -> Path:
-        """Write ``error.json`` (meta, error, traceback) into the folder ``out``."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        text = json.dumps({"meta": self.meta, "error": self.error,
-                           "traceback": self.traceback}, indent=2, default=str)
-        (out / "error.json").write_text(text + "\n")
-        return out
+    def save(self, out: str | Path, extra: dict[str, str] | None = None) -> Path:
+        """Write the folder ``out`` as a whole.
+
+        Files: ``error.json`` (meta, error, traceback; strict JSON), ``manifest.json`` and
+        ``extra`` files (name -> text). Same whole-or-nothing rule as
+        :meth:`gmpc.record.RunRecord.save`.
+        """
+        text = dumps({"meta": self.meta, "error": self.error, "traceback": self.traceback})
+        return write_folder(out, {"error.json": text, **(extra or {})})
 
     @classmethod
     def load(cls, path: str | Path) -> RunFailure:
-        """Reload from a folder written by :meth:`save`."""
+        """Reload from a folder written by :meth:`save` (its manifest checked)."""
+        verify_manifest(path, what="run folder")
         data = json.loads((Path(path) / "error.json").read_text())
         return cls(meta=data.get("meta", {}), error=data.get("error", ""),
                    traceback=data.get("traceback", ""))
@@ -195,6 +200,25 @@ def load_runs(path: str | Path) -> list[RunRecord | RunFailure]:
         else:
             out.append(read_record(d))
     return out
+
+
+def load_tables(out: str | Path) -> dict[str, pd.DataFrame]:
+    """The tables an experiment wrote into ``out``, after checking its manifest.
+
+    Returns:
+        ``{"runs": runs.parquet, "steps": steps.parquet, "summary": summary.csv}``.
+
+    Raises:
+        gmpc.fsio.TornFolderError: The tables are incomplete or come from two different
+            writes (an interrupted or concurrent run): rerun the experiment (finished runs
+            are reused).
+
+    """
+    out = Path(out)
+    verify_manifest(out, what="experiment tables in")
+    return {"runs": pd.read_parquet(out / "runs.parquet"),
+            "steps": pd.read_parquet(out / "steps.parquet"),
+            "summary": pd.read_csv(out / "summary.csv")}
 
 
 def _expand(items: Iterable[RunItem] | RunItem) -> list[RunRecord | RunFailure]:
@@ -299,7 +323,9 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
     Returns:
         Metric name -> value. Effort ``Σ u² dt`` per channel; ``tv_*`` total variation
         ``Σ |u_{k+1} - u_k|`` of the applied input; ``failures`` counts steps with a
-        solver fallback; controller times are wall times of the controller call.
+        solver fallback (an iteration- or time-capped solve is one), ``inaccurate`` steps
+        applied with status ``optimal_inaccurate`` (neither a success nor a failure);
+        controller times are wall times of the controller call.
 
     """
     dt, e_p, e_R, u = record.dt, record.e_p, record.e_R, record.u
@@ -317,6 +343,7 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
         "tv_omega": float(mt.total_variation(u[:, 1])),
         "saturation_fraction": base["saturation_fraction"],
         "failures": base["failures"],
+        "inaccurate": base["inaccurate"],
         "controller_time_median_s": base["solve_time_median_s"],
         "controller_time_p95_s": base["solve_time_p95_s"],
         "controller_time_max_s": base["solve_time_max_s"],
@@ -358,6 +385,7 @@ def run_table(runs: Iterable[RunItem] | RunItem, *, ss_last: float = 2.0,
     df = df[list(DESCRIPTOR_COLUMNS) + extra + list(RUN_COLUMNS[len(DESCRIPTOR_COLUMNS):])]
     df["steps"] = df["steps"].astype(int)
     df["failures"] = df["failures"].astype(float)
+    df["inaccurate"] = df["inaccurate"].astype(float)
     return _sorted(_fix_dtypes(df), ["run_id"])
 
 

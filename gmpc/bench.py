@@ -16,8 +16,6 @@ Run it with ``gmpc bench [--quick] --out FILE.json`` (also writes ``FILE.md``) o
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import platform
 import time
@@ -293,25 +291,16 @@ def to_markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _strict_json(value: Any) -> Any:
-    """``value`` with NaN/inf floats replaced by ``None`` (strict JSON has no NaN)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict_json(v) for v in value]
-    return value
-
-
 def _cmd(args: argparse.Namespace) -> int:
+    from gmpc.errors import check_output
+    from gmpc.fsio import dumps, write_file
+
+    out = check_output("--out", args.out, kind="file")  # before the 30 s of work
     data = run(quick=args.quick)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    # NaN (a solver that reports no time) is written as null
-    out.write_text(json.dumps(_strict_json(data), indent=2, allow_nan=False) + "\n")
     md = to_markdown(data)
-    out.with_suffix(".md").write_text(md)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_file(out, dumps(data))  # strict JSON: NaN (a solver without a time) is null
+    write_file(out.with_suffix(".md"), md)
     print(md)
     print(f"wrote {out} and {out.with_suffix('.md')}")
     return 0

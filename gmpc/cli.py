@@ -1,16 +1,21 @@
 """Command line: ``gmpc run``, ``gmpc list``, ``gmpc demo``.
 
-User errors print one line (``gmpc: error: <field>: <what to fix>``) and exit with status 2.
+User errors print one line (``gmpc: error: <field>: <what to fix>``) and exit with status 2,
+before any work: output paths are checked first (:func:`gmpc.errors.check_output`), and
+warnings raised on the way are not printed with the error. An I/O failure (a full disk)
+is one line with status 1; the previous results are left intact (:mod:`gmpc.fsio`).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, NoReturn
 
-from gmpc.errors import GMPCError, ValidationError
+from gmpc.errors import GMPCError, ValidationError, check_output
 
 __all__ = ["main", "build_run", "available_solvers"]
 
@@ -46,6 +51,11 @@ def available_solvers() -> dict[str, list[str]]:
     }
 
 
+#: ``gmpc run`` options that only an MPC takes (a feedback law rejects them).
+_MPC_ONLY = ("scheme", "preset", "integrator", "horizon", "backend", "solver", "input_lag",
+             "strict", "time_budget")
+
+
 def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
     """Controller, plant, reference and start pose from parsed ``gmpc run`` arguments."""
     from gmpc import references
@@ -67,6 +77,11 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
     else:  # argparse restricts choices
         raise ValidationError("--reference", f"unknown {args.reference!r}")
     if args.formulation in FEEDBACK:
+        given = [f"--{n.replace('_', '-')}" for n in _MPC_ONLY if getattr(args, n)
+                 not in (None, False)]
+        if given:
+            raise ValidationError(given[0], f"{args.formulation!r} is a feedback law; "
+                                            f"{', '.join(given)} apply to MPC formulations only")
         controller = make_controller(args.formulation, ref)
         spec = None
     else:
@@ -97,12 +112,20 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
     return controller, plant, ref, {"spec": spec, "start": x0}
 
 
+def run_lock(out: Path) -> Path:
+    """Lock file of a ``gmpc run`` folder: a hidden sibling (the folder is replaced whole)."""
+    return out.parent / f".{out.name}.gmpc.lock"
+
+
 def _run(args: argparse.Namespace) -> int:
+    from gmpc.fsio import OutputLock
     from gmpc.loop import closed_loop
 
-    controller, plant, ref, info = build_run(args)
-    rec = closed_loop(controller, plant, ref, start=info["start"], progress=args.progress)
-    out = rec.save(args.out)
+    out = check_output("--out", args.out)  # before any work
+    with OutputLock(run_lock(out.resolve()), "--out"):
+        controller, plant, ref, info = build_run(args)
+        rec = closed_loop(controller, plant, ref, start=info["start"], progress=args.progress)
+        out = rec.save(out)
     s = rec.summary()
     print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
@@ -201,11 +224,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             i += 1
     parser = _parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except GMPCError as exc:
-        print(f"gmpc: error: {exc}", file=sys.stderr)
-        return 2
+    # warnings are held back: an error prints its one line alone, a success shows them
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = int(args.func(args))
+        except GMPCError as exc:
+            print(f"gmpc: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except OSError as exc:  # the disk, not the user: one line, status 1
+            where = f" {exc.filename!r}" if exc.filename else ""
+            print(f"gmpc: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+            return 1
+    for w in caught:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return code
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

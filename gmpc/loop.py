@@ -11,7 +11,7 @@ from gmpc.errors import ValidationError, check_positive
 from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
-from gmpc.references import Reference
+from gmpc.references import Reference, as_pose
 
 __all__ = ["closed_loop"]
 
@@ -51,6 +51,7 @@ def closed_loop(
     if not np.isclose(plant.dt, reference.dt, rtol=1e-9, atol=0):
         raise ValidationError("dt", f"plant dt {plant.dt} s != reference dt {reference.dt} s")
     if start is not None:
+        as_pose(start, "start")  # (x, y, θ) or an SE(2) matrix: checked before any work
         plant.reset(start)
     controller.reset()
     pose = np.empty((T, 3))

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import metrics
+from gmpc.fsio import dumps, verify_manifest, write_folder
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
@@ -26,18 +25,8 @@ STEP_COLUMNS = (
 SUMMARY_KEYS = (
     "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
     "solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "failures",
-    "fallbacks", "saturation_fraction", "build_time_s", "steps",
+    "inaccurate", "fallbacks", "saturation_fraction", "build_time_s", "steps",
 )
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual file mode
-    os.replace(tmp, path)
 
 
 @dataclass
@@ -92,8 +81,23 @@ class RunRecord:
         """Steps whose solve did not return a usable solution."""
         return int(np.sum(self.fallback != ""))
 
+    @property
+    def inaccurate(self) -> int:
+        """Steps whose solve was applied but reported ``optimal_inaccurate``.
+
+        Counted apart from both success (``optimal``) and :attr:`failures`; a solve
+        stopped by an iteration or time cap is a failure (``max_iter`` / ``time_limit``),
+        never one of these.
+        """
+        return int(np.sum(self.status == "optimal_inaccurate"))
+
     def summary(self, ss_last: float = 2.0) -> dict[str, Any]:
-        """Run metrics (``ss`` = mean over the last ``ss_last`` seconds)."""
+        """Run metrics (``ss`` = mean over the last ``ss_last`` seconds).
+
+        ``failures`` counts steps that fell back, ``inaccurate`` steps whose solution was
+        applied with status ``optimal_inaccurate``; the other steps were ``optimal`` (or a
+        feedback law's ``ok``).
+        """
         e_p, e_R, dt = self.e_p, self.e_R, self.dt
         st = self.solve_time_s
         return {
@@ -107,6 +111,7 @@ class RunRecord:
             "solve_time_p95_s": float(np.percentile(st, 95)),
             "solve_time_max_s": float(np.max(st)),
             "failures": self.failures,
+            "inaccurate": self.inaccurate,
             "fallbacks": {str(k): int(v) for k, v in
                           zip(*np.unique(self.fallback[self.fallback != ""], return_counts=True),
                                               strict=True)},
@@ -132,24 +137,40 @@ class RunRecord:
         })
 
     # ------------------------------------------------------------------ persistence
-    def save(self, out: str | Path) -> Path:
-        """Write ``steps.csv`` (17 significant digits), ``summary.json``, ``meta.json``.
+    def save(self, out: str | Path, extra: dict[str, str] | None = None) -> Path:
+        """Write the run folder ``out`` as a whole.
 
-        Files are written atomically (temporary file, then rename).
+        Files: ``steps.csv`` (17 significant digits), ``summary.json``, ``meta.json``
+        (strict JSON: a non-finite number is ``null``) and ``manifest.json``. They go
+        into a hidden temporary sibling that replaces ``out`` in one rename
+        (:func:`gmpc.fsio.write_folder`); a failure (a full disk included) leaves the
+        previous folder intact and no temporary files.
+
+        Args:
+            out: The run folder.
+            extra: More files (name -> text) to write into the same folder.
+
         """
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        _atomic_write(out / "steps.csv", self.to_frame().to_csv(index=False, float_format="%.17g"))
         summary = dict(self.summary(), spec=self.meta.get("spec"),
                        controller=self.meta.get("controller"))
-        _atomic_write(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
-        _atomic_write(out / "meta.json", json.dumps(self.meta, indent=2, default=str) + "\n")
-        return out
+        return write_folder(out, {
+            "steps.csv": self.to_frame().to_csv(index=False, float_format="%.17g"),
+            "summary.json": dumps(summary),
+            "meta.json": dumps(self.meta),
+            **(extra or {}),
+        })
 
     @classmethod
     def load(cls, path: str | Path) -> RunRecord:
-        """Reload a run saved by :meth:`save` (arrays bit-identical)."""
+        """Reload a run saved by :meth:`save` (arrays bit-identical).
+
+        Raises:
+            gmpc.fsio.TornFolderError: The folder is incomplete or mixes two saves (its
+                files do not match its manifest).
+
+        """
         path = Path(path)
+        verify_manifest(path, what="run folder")
         floats = [c for c in STEP_COLUMNS
                   if c not in ("k", "status", "fallback", "saturated", "iterations")]
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN

@@ -5,9 +5,15 @@ A :class:`Reference` of ``K`` steps holds ``K + 1`` poses ``X_d[k]`` and ``K`` i
 ``C = [[1, 0], [0, 0], [0, 1]]`` (DESIGN.md). Generators: :func:`circle`,
 :func:`butterfly`, :func:`pose_regulation`, :func:`from_inputs`.
 
-Padding: a horizon window that runs past the end (:meth:`Reference.window`) repeats the
-last input and the last pose. Note the padded poses are then not consistent with the
-padded inputs; only the final ``N`` steps of a run that uses the whole reference see it.
+Shapes: poses ``(K + 1, 3, 3)``, inputs ``(K, 2)``, ``(x, y, θ)`` rows ``(K + 1, 3)``;
+any ``K >= 1`` works (a 3-step reference is three steps, never a matrix). Every pose is
+checked for SE(2) (:func:`gmpc.errors.check_se2`).
+
+Padding (the documented rule for a reference shorter than a horizon): a horizon window
+that runs past the end (:meth:`Reference.window`, and the MPC's stage parameters) holds
+the last pose and repeats the last input. The held poses are then not consistent with
+the repeated inputs; only the final ``N`` steps of a run that uses the whole reference,
+or every step of a reference shorter than ``N``, see it.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gmpc.errors import ValidationError, check_finite, check_positive, check_shape
+from gmpc.errors import ValidationError, check_finite, check_positive, check_se2, check_shape
 from gmpc.lie import se2
 
 __all__ = [
@@ -35,7 +41,11 @@ C = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
 
 
 def as_pose(value: Any, field_name: str = "pose") -> np.ndarray:
-    """A pose as a 3x3 matrix, from ``(x, y, θ)`` or a 3x3 homogeneous matrix.
+    """One pose as a 3x3 matrix, from ``(x, y, θ)`` or a 3x3 homogeneous matrix.
+
+    This takes exactly one pose, so the two shapes cannot be confused; a matrix is checked
+    for SE(2) with :func:`gmpc.errors.check_se2` (tolerance
+    :data:`gmpc.errors.SE2_TOL`).
 
     Raises:
         ValidationError: NaN/inf, a wrong shape, or a matrix that is not in SE(2).
@@ -45,14 +55,7 @@ def as_pose(value: Any, field_name: str = "pose") -> np.ndarray:
     if arr.shape == (3,):
         return se2.from_xytheta(arr)
     if arr.shape == (3, 3):
-        R = arr[:2, :2]
-        if not (
-            np.allclose(R.T @ R, np.eye(2), atol=1e-8)
-            and np.isclose(np.linalg.det(R), 1.0, atol=1e-8)
-            and np.allclose(arr[2], [0.0, 0.0, 1.0])
-        ):
-            raise ValidationError(field_name, "3x3 matrix is not a homogeneous SE(2) pose")
-        return arr.copy()
+        return check_se2(field_name, arr).copy()
     raise ValidationError(field_name, f"expected (x, y, theta) or a 3x3 matrix, got {arr.shape}")
 
 
@@ -87,6 +90,7 @@ class Reference:
         if u.shape[0] < 1:
             raise ValidationError("Reference.u_d", "needs at least one step")
         X = check_shape("Reference.poses", self.poses, (u.shape[0] + 1, 3, 3))
+        check_se2("Reference.poses", X)
         object.__setattr__(self, "u_d", _frozen(u))
         object.__setattr__(self, "poses", _frozen(X))
         object.__setattr__(self, "dt", float(self.dt))

@@ -29,9 +29,10 @@ import problems
 from gmpc.backends.registry import default_solver, default_transcription, solvers_for
 from gmpc.errors import (
     ValidationError,
-    check_finite,
+    check_numbers,
     check_positive,
     check_time_constant,
+    read_text,
     unknown_name,
 )
 from gmpc.robots import get_robot
@@ -43,7 +44,7 @@ Weight = tuple[float, ...] | tuple[tuple[float, ...], ...]
 
 def _as_weight(name: str, value: Any, n: int) -> np.ndarray:
     """A weight given as a length-n diagonal or an n x n matrix, checked PSD."""
-    W = check_finite(name, value)
+    W = check_numbers(name, value)
     if W.shape == (n,):
         W = np.diag(W)
     if W.shape != (n, n):
@@ -56,13 +57,50 @@ def _as_weight(name: str, value: Any, n: int) -> np.ndarray:
     return W
 
 
-def _tuple(value: Any) -> Any:
+def _tuple(name: str, value: Any) -> Any:
+    """A vector or matrix of numbers as (nested) float tuples; strings are not numbers."""
     if value is None:
         return None
-    arr = np.asarray(value, dtype=float)
+    arr = check_numbers(name, value)
     if arr.ndim == 1:
         return tuple(float(v) for v in arr)
-    return tuple(tuple(float(v) for v in row) for row in arr)
+    if arr.ndim == 2:
+        return tuple(tuple(float(v) for v in row) for row in arr)
+    raise ValidationError(name, f"expected a list or a matrix of numbers, got shape {arr.shape}")
+
+
+_OPTION_SCALARS = (bool, int, float, str)
+
+
+def _solver_options(value: Any) -> dict[str, Any]:
+    """Check ``solver_options``: a table of option names to values.
+
+    Values are numbers, strings, booleans, lists of them, or nested tables (a plugin's
+    own sub-options).
+    """
+    if not isinstance(value, dict):
+        raise ValidationError("solver_options", f"expected a table of option = value, got "
+                                                f"{value!r}")
+
+    def check(path: str, v: Any) -> None:
+        if isinstance(v, dict):
+            for k, x in v.items():
+                if not isinstance(k, str) or not k:
+                    raise ValidationError(path, f"option names are non-empty strings, got {k!r}")
+                check(f"{path}.{k}", x)
+        elif isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                check(f"{path}[{i}]", x)
+        elif not isinstance(v, _OPTION_SCALARS) or (isinstance(v, float) and not np.isfinite(v)):
+            raise ValidationError(path, f"expected a number, string, boolean, list or table, "
+                                        f"got {v!r}")
+
+    check("solver_options", value)
+    return dict(value)
+
+
+_STR_FIELDS = ("formulation", "robot", "backend")
+_OPTIONAL_STR_FIELDS = ("scheme", "integrator", "solver", "transcription")
 
 
 @dataclass(frozen=True)
@@ -123,9 +161,13 @@ class Spec:
     input_lag: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in _STR_FIELDS + _OPTIONAL_STR_FIELDS:
+            v = getattr(self, name)
+            if not (isinstance(v, str) and v) and not (v is None and name in _OPTIONAL_STR_FIELDS):
+                raise ValidationError(name, f"expected a name (a non-empty string), got {v!r}")
         for name in ("Q", "R", "Qf", "u_min", "u_max"):
-            object.__setattr__(self, name, _tuple(getattr(self, name)))
-        object.__setattr__(self, "solver_options", dict(self.solver_options))
+            object.__setattr__(self, name, _tuple(name, getattr(self, name)))
+        object.__setattr__(self, "solver_options", _solver_options(self.solver_options))
         form = problems.get(self.formulation)
         if self.scheme is not None and self.scheme not in form.schemes:
             raise unknown_name(f"scheme (formulation {self.formulation!r})", self.scheme,
@@ -140,8 +182,8 @@ class Spec:
         _as_weight("R", self.R if self.R is not None else form.default_R, 2)
         if self.Qf is not None:
             _as_weight("Qf", self.Qf, 3)
-        lo = check_finite("u_min", self.u_min if self.u_min is not None else robot.u_min)
-        hi = check_finite("u_max", self.u_max if self.u_max is not None else robot.u_max)
+        lo = check_numbers("u_min", self.u_min if self.u_min is not None else robot.u_min)
+        hi = check_numbers("u_max", self.u_max if self.u_max is not None else robot.u_max)
         if lo.shape != (2,) or hi.shape != (2,):
             raise ValidationError("u_min/u_max", "expected 2 entries (mu, omega)")
         if np.any(lo > hi):
@@ -175,9 +217,9 @@ class Spec:
             integrator=self.integrator or form.integrators[0],
             Q=Q,
             R=self.R if self.R is not None else form.default_R,
-            Qf=self.Qf if self.Qf is not None else _tuple(100.0 * _as_weight("Q", Q, 3)),
-            u_min=self.u_min if self.u_min is not None else _tuple(robot.u_min),
-            u_max=self.u_max if self.u_max is not None else _tuple(robot.u_max),
+            Qf=self.Qf if self.Qf is not None else _tuple("Qf", 100.0 * _as_weight("Q", Q, 3)),
+            u_min=self.u_min if self.u_min is not None else _tuple("u_min", robot.u_min),
+            u_max=self.u_max if self.u_max is not None else _tuple("u_max", robot.u_max),
             solver=solver, transcription=transcription,
         )
 
@@ -225,6 +267,8 @@ class Spec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Spec:
         """Build from a dict; an unknown key is an error naming the nearest valid key."""
+        if not isinstance(data, dict):
+            raise ValidationError("spec", f"expected a table of spec fields, got {data!r}")
         valid = [f.name for f in dataclasses.fields(cls)]
         for key in data:
             if key not in valid:
@@ -248,7 +292,7 @@ class Spec:
         """Parse TOML text or a ``.toml`` file path."""
         text = str(text_or_path)
         if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
-            text = Path(text_or_path).read_text()
+            text = read_text("toml", Path(text_or_path))
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from enum import StrEnum
+from typing import Any
 
-__all__ = ["Status", "from_casadi", "from_cvxpy"]
+__all__ = ["Status", "from_casadi", "from_cvxpy", "capped", "ITERATION_CAPS"]
 
 
 class Status(StrEnum):
     """Outcome of one solve.
 
     ``OPTIMAL`` and ``OPTIMAL_INACCURATE`` are usable solutions; everything else makes
-    the controller fall back (see :class:`gmpc.controllers.MPC`).
+    the controller fall back (see :class:`gmpc.controllers.MPC`). A solve stopped by an
+    iteration or time cap is ``MAX_ITER`` / ``TIME_LIMIT``, never ``OPTIMAL`` (see
+    :func:`capped`); run summaries and tables count ``OPTIMAL_INACCURATE`` steps apart
+    (``inaccurate``) from both successes and failures.
     """
 
     OPTIMAL = "optimal"
@@ -62,9 +67,47 @@ def _map_casadi(return_status: str, success: bool) -> Status:
     return Status.ERROR
 
 
-def from_cvxpy(status: str | None) -> Status:
-    """Map a CVXPY ``problem.status`` string to :class:`Status`."""
+#: Solver options that cap the iterations (SCS ``max_iters``; OSQP, Clarabel ``max_iter``).
+ITERATION_CAPS = ("max_iters", "max_iter")
+
+
+def capped(native: str | None = None, iterations: int | None = None,
+           options: Mapping[str, Any] | None = None) -> Status | None:
+    """``MAX_ITER`` / ``TIME_LIMIT`` if a solve stopped at a cap, else ``None``.
+
+    A solver may report a capped solve as (inaccurately) solved — SCS says ``solved
+    (inaccurate - reached max_iters)``, which CVXPY maps to ``optimal_inaccurate``. A
+    solve is capped when its native status names a cap (``max_iter``, ``time_limit``) or
+    its iteration count reached an iteration cap of ``options`` (:data:`ITERATION_CAPS`).
+    """
+    text = (native or "").lower().replace(" ", "_")
+    if "time_limit" in text:
+        return Status.TIME_LIMIT
+    if "max_iter" in text:
+        return Status.MAX_ITER
+    if iterations is not None and iterations > 0 and options:
+        for key in ITERATION_CAPS:
+            cap = options.get(key)
+            if isinstance(cap, int) and not isinstance(cap, bool) and iterations >= cap:
+                return Status.MAX_ITER
+    return None
+
+
+def from_cvxpy(status: str | None, *, native: str | None = None,
+               iterations: int | None = None,
+               options: Mapping[str, Any] | None = None) -> Status:
+    """Map a CVXPY ``problem.status`` string to :class:`Status`.
+
+    A solve stopped by an iteration or time cap is never ``optimal`` (nor
+    ``optimal_inaccurate``): see :func:`capped`, which ``native`` (the solver's own status
+    text), ``iterations`` and the solver ``options`` feed.
+    """
     import cvxpy as cp
+
+    if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        cap = capped(native, iterations, options)
+        if cap is not None:
+            return cap
 
     table = {
         cp.OPTIMAL: Status.OPTIMAL,

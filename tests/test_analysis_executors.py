@@ -1,5 +1,7 @@
 """Executors: in-process, process pool and Dask give identical tables."""
 
+import dataclasses
+
 import pandas as pd
 import pytest
 
@@ -81,8 +83,11 @@ def test_executor_map_reports_task_exceptions():
 def test_execute_turns_exceptions_into_failures():
     bad = dict(MIXED, controllers=[{"label": "bad", "controller": "dfl",
                                     "options": {"kp": "x"}}])
-    (task, _) = Experiment.from_dict(bad).tasks()
-    out = execute(task)
+    with pytest.raises(ValidationError, match=r"^controllers\[0\]\.options: ValueError"):
+        Experiment.from_dict(bad)  # bad options are refused at load
+    good = dict(MIXED, controllers=[{"label": "bad", "controller": "dfl"}])
+    (task, _) = Experiment.from_dict(good).tasks()
+    out = execute(dataclasses.replace(task, options={"kp": "x"}))  # past the load check
     assert isinstance(out, RunFailure) and out.meta["run_id"] == "bad__s000"
     assert out.error.startswith("ValueError:") and "kp" in out.traceback
 

@@ -122,23 +122,25 @@ def test_relative_start_and_quick_overrides():
 
 
 def test_failing_run_is_recorded_reported_and_retried(tmp_path):
+    # a run that fails at run time: SCS capped at one iteration (max_iter), strict
     d = small(controllers=SMALL["controllers"] + [
-        {"label": "broken", "controller": "fbc", "options": {"heading": "sideways"}}])
+        {"label": "broken", "controller": "gmpc", "backend": "cvxpy", "solver": "scs",
+         "solver_options": {"max_iters": 1}, "options": {"strict": True}}])
     res = ex.run_experiment(ex.Experiment.from_dict(d), tmp_path, progress=False)
     assert (res.executed, res.reused, res.failed) == (6, 0, 2)
     runs = res.runs.set_index("run_id")
     assert list(runs.loc[["broken__s000", "broken__s001"], "status"]) == ["error", "error"]
-    assert "heading: unknown 'sideways'" in runs.loc["broken__s000", "error"]
+    assert "max_iter" in runs.loc["broken__s000", "error"]
     assert math.isnan(runs.loc["broken__s000", "e_p_rmse"])
     assert (runs.loc[["gmpc__s000", "fbc__s001"], "status"] == "ok").all()
     summ = res.summary.set_index("label")
     assert summ.loc["broken", "n_errors"] == 2 and summ.loc["GMPC", "n_errors"] == 0
     assert summ.loc["GMPC", "e_p_rmse_mean"] > 0
     err = json.loads((tmp_path / "runs" / "broken__s000" / "error.json").read_text())
-    assert "UnknownNameError" in err["error"] and "Traceback" in err["traceback"]
+    assert "SolverError" in err["error"] and "Traceback" in err["traceback"]
     report = res.report.read_text()
     assert "## Failed runs" in report and "broken__s001" in report
-    assert "| broken | fbc | - | 0 (+2 failed) |" in res.summary_md
+    assert "| broken | gmpc/improved | scs | 0 (+2 failed) |" in res.summary_md
     # Resume: the four finished runs are reused, the failed ones retried.
     again = ex.run_experiment(ex.Experiment.from_dict(d), tmp_path, progress=False,
                               figures=False)

@@ -166,7 +166,8 @@ def test_fast_path_keeps_the_cvxpy_parameter_in_sync():
 @pytest.mark.parametrize("solver, opts, expected", [
     ("osqp", {"max_iter": 5}, Status.MAX_ITER),
     ("clarabel", {"max_iter": 2}, Status.MAX_ITER),
-    ("scs", {"max_iters": 5}, Status.OPTIMAL_INACCURATE),  # SCS: "solved inaccurate"
+    # SCS reports "solved (inaccurate - reached max_iters)": capped, so never a success
+    ("scs", {"max_iters": 5}, Status.MAX_ITER),
 ])
 def test_statuses_map_like_the_generic_path(solver, opts, expected):
     x_init, params = data("butterfly-k300")

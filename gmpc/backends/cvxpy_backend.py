@@ -240,7 +240,9 @@ class CvxpyProblem(CompiledProblem):
                                                               solver_opts=self._opts)
             raw = chain.solve_via_data(self.prob, data, guess is not None, False, self._opts)
             sol = chain.invert(raw, inverse)
-            status = from_cvxpy(sol.status)
+            attr0 = sol.attr or {}
+            status = from_cvxpy(sol.status, iterations=attr0.get(cp.settings.NUM_ITERS),
+                                options=self._opts)
         except cp.error.SolverError as exc:
             return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
                                np.full((n + 1, self.nx), np.nan), float("nan"),
@@ -278,7 +280,8 @@ class CvxpyProblem(CompiledProblem):
         else:
             u, x = values
         return SolveResult(
-            status=from_cvxpy(status_cp), u=u, x=x, cost=cost,
+            status=from_cvxpy(status_cp, native=raw.native, iterations=raw.iterations,
+                              options=self._opts), u=u, x=x, cost=cost,
             wall_time_s=time.perf_counter() - t0, solver_time_s=raw.solve_time,
             iterations=raw.iterations, native_status=raw.native,
         )

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from gmpc.controllers.base import StepInfo
-from gmpc.errors import ValidationError, check_shape, unknown_name
+from gmpc.errors import ValidationError, check_se2, unknown_name
 from gmpc.lie import se2
 from gmpc.references import Reference
 
@@ -42,7 +42,7 @@ class _Feedback:
         if not 0 <= k < self.reference.steps:
             last = self.reference.steps - 1
             raise ValidationError("k", f"step {k} outside the reference (0..{last})")
-        return se2.to_xytheta(check_shape("pose", pose, (3, 3)))
+        return se2.to_xytheta(check_se2("pose", pose))
 
 
 class ErrorFeedback(_Feedback):

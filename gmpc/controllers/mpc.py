@@ -12,7 +12,7 @@ import problems
 from gmpc.backends import CompiledProblem, SolveResult, compile_problem
 from gmpc.backends.base import shift
 from gmpc.controllers.base import StepInfo
-from gmpc.errors import SolverError, ValidationError, check_positive, check_shape
+from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.lie import se2
 from gmpc.references import Reference
 from gmpc.spec import Spec
@@ -134,9 +134,7 @@ class MPC:
         if not 0 <= k < self.reference.steps:
             last = self.reference.steps - 1
             raise ValidationError("k", f"step {k} outside the reference (0..{last})")
-        if not (type(pose) is np.ndarray and pose.shape == (3, 3)  # the common case, cheap
-                and pose.dtype == np.float64 and math.isfinite(pose.sum())):
-            pose = check_shape("pose", pose, (3, 3))
+        pose = check_se2("pose", pose)  # finite, 3x3, in SE(2); about 1 µs
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
         fs = self._fused

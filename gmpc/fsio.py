@@ -1,0 +1,371 @@
+"""Whole-or-nothing files on disk: strict JSON, staged folders with a manifest, a lock.
+
+Everything gmpc writes goes through here:
+
+* :func:`dumps` — strict JSON (RFC 8259: no ``NaN``/``Infinity``; a non-finite float is
+  written as ``null``; numpy scalars and arrays as numbers and lists).
+* :func:`write_folder` — a folder written as a whole: its files are written into a hidden
+  temporary sibling (``.<name>.tmp-<id>``), a ``manifest.json`` (every file's size and
+  SHA-256) is added last, and the sibling replaces the target in one rename (an atomic
+  exchange on Linux; elsewhere the old folder is first moved aside). On any failure — an
+  exception, a full disk (``ENOSPC``) — the temporary sibling is removed and the previous
+  folder is left as it was. (Whole-or-nothing against a killed process or a full disk;
+  files are not fsync'ed, so a power cut may still lose the latest write.)
+* :func:`publish_files` — files published into an existing folder that holds other
+  things (an experiment's tables beside its ``runs/``): staged in a hidden subfolder,
+  then the folder's manifest is removed, the files are moved in, and the new manifest is
+  written last, so an interrupted publish leaves no manifest rather than a mix.
+* :func:`verify_manifest` — the check a reload runs: a missing manifest, a missing file or
+  a file whose size or hash differs raises one :class:`TornFolderError`.
+* :class:`OutputLock` — an advisory lock (``fcntl.flock``) on an output folder; a second
+  process on the same folder stops with one line naming the holder's pid and command.
+  The kernel drops the lock when its process dies, so a killed run leaves no stale lock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import errno
+import hashlib
+import json
+import math
+import os
+import shutil
+import sys
+import time
+import uuid
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gmpc.errors import GMPCError, ValidationError
+
+__all__ = [
+    "MANIFEST",
+    "TornFolderError",
+    "LockedError",
+    "strict",
+    "dumps",
+    "write_file",
+    "write_folder",
+    "publish_files",
+    "verify_manifest",
+    "OutputLock",
+    "fault_hook",
+]
+
+#: Name of the manifest file in a folder written by :func:`write_folder`.
+MANIFEST = "manifest.json"
+
+#: Test hook: called with a step name before every write and rename of this module, so a
+#: test can inject a kill or a full disk at each step. ``None`` in normal use.
+fault_hook: Callable[[str], None] | None = None
+
+
+def _step(name: str) -> None:
+    if fault_hook is not None:
+        fault_hook(name)
+
+
+class TornFolderError(GMPCError):
+    """A folder on disk is incomplete or mixes two writes (its manifest does not match)."""
+
+
+class LockedError(ValidationError):
+    """Another process holds the lock of an output folder."""
+
+
+# ------------------------------------------------------------------------------- JSON
+def strict(value: Any) -> Any:
+    """``value`` as plain JSON data: non-finite floats -> ``None``; numpy -> Python.
+
+    Tuples become lists, paths and other objects their ``str``.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, str) or value is None:
+        return value
+    if isinstance(value, Mapping):
+        return {str(k): strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict(value.tolist())
+    return str(value)
+
+
+def dumps(value: Any, *, indent: int | None = 2, sort_keys: bool = False) -> str:
+    """Strict JSON text of ``value`` (see :func:`strict`), with a final newline if indented."""
+    text = json.dumps(strict(value), indent=indent, sort_keys=sort_keys, allow_nan=False,
+                      ensure_ascii=False)
+    return text + "\n" if indent is not None else text
+
+
+# ------------------------------------------------------------------------------- files
+def _hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _write(path: Path, data: str | bytes) -> None:
+    _step(f"write {path.name}")
+    if isinstance(data, bytes):
+        path.write_bytes(data)
+    else:
+        path.write_text(data, encoding="utf-8")
+
+
+def _manifest(folder: Path, token: str) -> dict[str, Any]:
+    files = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != MANIFEST:
+            rel = p.relative_to(folder).as_posix()
+            files[rel] = {"bytes": p.stat().st_size, "sha256": _hash(p)}
+    return {"token": token, "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "files": files}
+
+
+_libc: Any = None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths (Linux ``renameat2(RENAME_EXCHANGE)``); False if unsupported."""
+    global _libc
+    if not sys.platform.startswith("linux"):
+        return False
+    if _libc is None:
+        try:
+            _libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            _libc.renameat2  # noqa: B018 - probe: glibc >= 2.28
+        except (OSError, AttributeError):
+            _libc = False
+    if _libc is False:
+        return False
+    AT_FDCWD, RENAME_EXCHANGE = -100, 2
+    rc = _libc.renameat2(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def write_file(path: str | Path, data: str | bytes) -> Path:
+    """Write one file atomically: a hidden temporary sibling renamed over ``path``.
+
+    On any failure (a full disk included) the temporary file is removed and a previous
+    ``path`` is intact.
+    """
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:12]}"
+    try:
+        _write(tmp, data)
+        _step(f"rename {path.name}")
+        os.replace(tmp, path)
+    finally:
+        _remove(tmp)
+    return path
+
+
+def write_folder(folder: str | Path, files: Mapping[str, str | bytes | Callable[[Path], Any]]
+                 ) -> Path:
+    """Write ``folder`` as a whole (see the module docstring); returns its path.
+
+    Args:
+        folder: Target folder; an existing one is replaced only once the new one is
+            complete.
+        files: Relative name -> text, bytes, or a callable that writes the file at the
+            path it is given (for writers such as ``DataFrame.to_parquet``).
+
+    Raises:
+        OSError: The write failed (the disk is full, ...); nothing was left behind and
+            the previous folder is intact.
+
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    token = uuid.uuid4().hex
+    tmp = folder.parent / f".{folder.name}.tmp-{token[:12]}"
+    try:
+        tmp.mkdir()
+        for name, data in files.items():
+            path = tmp / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if callable(data):
+                _step(f"write {name}")
+                data(path)
+            else:
+                _write(path, data)
+        _write(tmp / MANIFEST, dumps(_manifest(tmp, token)))
+        _step("rename")
+        if folder.exists() or folder.is_symlink():
+            if not folder.is_dir():
+                raise ValidationError("out", f"{str(folder)!r} exists and is not a folder")
+            if not _exchange(tmp, folder):  # fallback: move the old folder aside first
+                old = folder.parent / f".{folder.name}.old-{token[:12]}"
+                os.replace(folder, old)
+                _step("rename new")
+                os.replace(tmp, folder)
+                tmp = old
+        else:
+            os.replace(tmp, folder)
+    finally:
+        _remove(tmp)  # the old folder after an exchange, or the unfinished new one
+    return folder
+
+
+def publish_files(folder: str | Path, files: Mapping[str, str | bytes | Callable[[Path], Any]],
+                  *, manifest: str = MANIFEST) -> Path:
+    """Publish ``files`` into the existing ``folder`` under a manifest (module docstring).
+
+    Args:
+        folder: The folder (created if missing). Other content is left alone.
+        files: Relative name -> text, bytes or a writer callable; a name with a ``/``
+            publishes a whole subfolder (its first component is replaced as a whole).
+        manifest: Manifest file name (one per set of files a reload checks together).
+
+    Raises:
+        OSError: The write failed; the staging folder is removed and the previous files
+            and manifest are untouched.
+
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    token = uuid.uuid4().hex
+    stage = folder / f".stage-{token[:12]}"
+    try:
+        stage.mkdir()
+        for name, data in files.items():
+            path = stage / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if callable(data):
+                _step(f"write {name}")
+                data(path)
+            else:
+                _write(path, data)
+        man = _manifest(stage, token)
+        _write(stage / f".{manifest}", dumps(man))
+        _step("unpublish")
+        with contextlib.suppress(FileNotFoundError):
+            (folder / manifest).unlink()
+        for top in sorted({Path(n).parts[0] for n in files}):
+            _step(f"rename {top}")
+            src, dst = stage / top, folder / top
+            if dst.is_dir() and not dst.is_symlink():
+                os.replace(dst, stage / f".old-{top}")
+            os.replace(src, dst)
+        _step("rename manifest")
+        os.replace(stage / f".{manifest}", folder / manifest)
+    finally:
+        _remove(stage)
+    return folder
+
+
+def verify_manifest(folder: str | Path, *, manifest: str = MANIFEST,
+                    what: str = "folder") -> dict[str, Any]:
+    """Check ``folder`` against its manifest; return the manifest.
+
+    Raises:
+        TornFolderError: No manifest, or a listed file is missing or differs (size or
+            SHA-256): the folder is torn or mixes two writes. The message names the
+            first mismatch.
+
+    """
+    folder = Path(folder)
+    try:
+        man = json.loads((folder / manifest).read_text(encoding="utf-8"))
+        listed = man["files"]
+    except FileNotFoundError as exc:
+        raise TornFolderError(f"{what} {str(folder)!r} has no {manifest}: it is incomplete "
+                              "(interrupted write) or not written by this version; "
+                              "write it again") from exc
+    except (ValueError, KeyError, TypeError) as exc:
+        raise TornFolderError(f"{what} {str(folder)!r}: unreadable {manifest}") from exc
+    for rel, info in listed.items():
+        p = folder / rel
+        if not p.is_file():
+            raise TornFolderError(f"{what} {str(folder)!r} is torn: {rel} is missing")
+        if p.stat().st_size != info.get("bytes") or _hash(p) != info.get("sha256"):
+            raise TornFolderError(f"{what} {str(folder)!r} is torn or mixed: {rel} differs "
+                                  "from its manifest (another write replaced it)")
+    return dict(man)
+
+
+# ------------------------------------------------------------------------------- lock
+class OutputLock:
+    """Advisory lock on an output folder for one process (a context manager).
+
+    The lock file (``lock_path``) holds the holder's pid, host and command line. A second
+    process raises :class:`LockedError` (a :class:`~gmpc.errors.ValidationError`, so the
+    CLI prints one line and exits 2) naming them. ``fcntl.flock`` is released by the
+    kernel when the holder exits or is killed, so there are no stale locks; the small
+    hidden lock file stays.
+
+    Args:
+        lock_path: The lock file (created).
+        field: Field named in the error (``--out``).
+
+    """
+
+    def __init__(self, lock_path: str | Path, field: str = "--out") -> None:
+        self.path = Path(lock_path)
+        self.field = field
+        self._fd: int | None = None
+
+    def acquire(self) -> OutputLock:
+        """Take the lock or raise :class:`LockedError`."""
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.read(fd, 4096).decode("utf-8", "replace").strip() or "unknown"
+            finally:
+                os.close(fd)
+            raise LockedError(self.field, f"{str(self.path.parent)!r} is in use by another "
+                                          f"gmpc process ({holder}); wait for it to finish "
+                                          "or choose another folder") from None
+        os.ftruncate(fd, 0)
+        cmd = " ".join(sys.argv)[:200]
+        os.write(fd, f"pid {os.getpid()} on {os.uname().nodename}: {cmd}".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        """Release the lock (idempotent)."""
+        if self._fd is not None:
+            import fcntl
+
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> OutputLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
