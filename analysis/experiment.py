@@ -202,9 +202,9 @@ def _controller_options(where: str, name: str, mpc: bool, options: dict[str, Any
     from gmpc.controllers import FEEDBACK, MPC
     from gmpc.references import circle
 
-    cls = MPC if mpc else FEEDBACK[name]
-    params = {k: p for k, p in inspect.signature(cls.__init__).parameters.items()
-              if k not in ("self", "spec", "reference", "problem")
+    cls: type = MPC if mpc else FEEDBACK[name]
+    params = {k: p for k, p in inspect.signature(cls).parameters.items()
+              if k not in ("spec", "reference", "problem")
               and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
     for key, value in options.items():
         if key not in params:
