@@ -9,7 +9,8 @@ Everything gmpc writes goes through here:
   SHA-256) is added last, and the sibling replaces the target in one rename (an atomic
   exchange on Linux; elsewhere the old folder is first moved aside). On any failure — an
   exception, a full disk (``ENOSPC``) — the temporary sibling is removed and the previous
-  folder is left as it was. (Whole-or-nothing against a killed process or a full disk;
+  folder is left as it was; temporaries a killed writer could not remove are swept by the
+  next write of the same folder. (Whole-or-nothing against a killed process or a full disk;
   files are not fsync'ed, so a power cut may still lose the latest write.)
 * :func:`publish_files` — files published into an existing folder that holds other
   things (an experiment's tables beside its ``runs/``): staged in a hidden subfolder,
@@ -178,6 +179,8 @@ def write_file(path: str | Path, data: str | bytes) -> Path:
     ``path`` is intact.
     """
     path = Path(path)
+    for stale in path.parent.glob(f".{path.name}.tmp-*"):
+        _remove(stale)  # left by a killed writer
     tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:12]}"
     try:
         _write(tmp, data)
@@ -205,6 +208,9 @@ def write_folder(folder: str | Path, files: Mapping[str, str | bytes | Callable[
     """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
+    for stale in (*folder.parent.glob(f".{folder.name}.tmp-*"),
+                  *folder.parent.glob(f".{folder.name}.old-*")):
+        _remove(stale)  # left by a killed writer (the caller holds the folder's lock)
     token = uuid.uuid4().hex
     tmp = folder.parent / f".{folder.name}.tmp-{token[:12]}"
     try:
@@ -252,6 +258,8 @@ def publish_files(folder: str | Path, files: Mapping[str, str | bytes | Callable
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob(".stage-*"):
+        _remove(stale)  # left by a killed writer (the caller holds the folder's lock)
     token = uuid.uuid4().hex
     stage = folder / f".stage-{token[:12]}"
     try:
