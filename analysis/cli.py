@@ -56,6 +56,9 @@ def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
     p.add_argument("--no-resume", action="store_true", help="redo finished runs")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-limits", action="store_true",
+                   help="lift the caps on run length, horizon, grid size and total work "
+                        "(gmpc.budget)")
 
 
 def _executor(args: argparse.Namespace) -> str:
@@ -83,6 +86,13 @@ def _print_result(res: Any) -> None:
     print(f"report: {res.report}")
 
 
+def _limits(args: argparse.Namespace) -> None:
+    if args.no_limits:
+        from gmpc.budget import lift_limits
+
+        lift_limits()
+
+
 def _status(res: Any) -> int:
     """Exit status: 0, or 1 with one line giving the count when runs failed."""
     if res.failed:
@@ -103,6 +113,7 @@ def _experiment(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise ValidationError("--out", "required: the output folder")
+    _limits(args)
     out = check_output("--out", args.out)  # before any work
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
@@ -120,6 +131,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
     from gmpc.errors import check_output
 
+    _limits(args)
     out = check_output("--out", args.out)  # before any work
     grid = parse_grid(args.grid or [])
     fixed: dict[str, Any] = {}

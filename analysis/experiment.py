@@ -509,11 +509,24 @@ class Experiment:
         self._data = copy.deepcopy(data)
         self._data["name"] = self.name
         self._variants = self._expand()
+        self._check_work()
         self.report = self._parse_report(_table("report", data.get("report", {})))
         self.quick = _table("quick", data.get("quick", {}))
         _check_keys("quick", self.quick, [k for k in TOP_KEYS if k not in ("name", "quick")])
         if self.quick:
             self.quick_version()  # validate the quick variant now
+
+    def _check_work(self) -> None:
+        """Bounded work (:mod:`gmpc.budget`): each run's length and the whole experiment."""
+        from gmpc.budget import check_experiment_steps, check_steps
+
+        field = "reference.steps" if "steps" in self.reference else "reference.duration"
+        total = 0
+        for v in self._variants:
+            steps = self.reference_table(v.dt)["steps"]
+            check_steps(field, steps, v.dt)
+            total += steps * len(self.seeds)
+        check_experiment_steps("seeds", len(self._variants) * len(self.seeds), total)
 
     # -------------------------------------------------------------- parsing
     @staticmethod
@@ -605,7 +618,10 @@ class Experiment:
         if isinstance(seeds, bool):
             raise ValidationError("seeds", "expected a count or a list of integers")
         if isinstance(seeds, int):
-            return tuple(range(check_positive("seeds", seeds, integer=True)))
+            from gmpc.budget import check_runs
+
+            return tuple(range(check_runs("seeds", check_positive("seeds", seeds,
+                                                                  integer=True))))
         if isinstance(seeds, (list, tuple)) and seeds and all(
                 isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
             if len(set(seeds)) != len(seeds):

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gmpc.budget import check_grid_points
 from gmpc.errors import ValidationError
 from gmpc.spec import Spec
 
@@ -94,6 +95,7 @@ def _inclusive_range(field: str, start: Any, stop: Any, step: Any) -> list[Any]:
     if s == 0 or (b - a) * s < 0:
         raise ValidationError(field, f"range {start}:{stop}:{step} is empty or endless")
     n = int(math.floor((b - a) / s + 1e-9)) + 1
+    check_grid_points(field, n)  # counted before the values exist
     vals = [a + i * s for i in range(n)]
     if all(float(v).is_integer() for v in (a, b, s)) and not any(
             isinstance(v, float) for v in (start, stop, step)):
@@ -134,7 +136,8 @@ def axis_values(axis: str, spec: Any) -> list[Any]:
             if len(arg) != 3 or not float(number(field, arg[2])).is_integer() or arg[2] < 1:
                 raise ValidationError(field, "linspace = [start, stop, n] with n >= 1")
             vals = [float(v) for v in np.linspace(number(field, arg[0]),
-                                                  number(field, arg[1]), int(arg[2]))]
+                                                  number(field, arg[1]),
+                                                  check_grid_points(field, int(arg[2])))]
     elif isinstance(spec, (list, tuple)):
         vals = list(spec)
     else:
@@ -184,6 +187,7 @@ def expand_grid(grid: Mapping[str, Any]) -> list[tuple[dict[str, Any], dict[str,
 
     """
     axes = {a: axis_values(a, v) for a, v in grid.items()}
+    check_grid_points("grid", math.prod(len(v) for v in axes.values()))
     out = []
     for combo in itertools.product(*axes.values()):
         fields: dict[str, Any] = {}
@@ -247,7 +251,7 @@ def parse_values(field: str, text: str) -> list[Any]:
         if not n.is_integer() or n < 1:
             raise ValidationError(field, "linspace(start,stop,n) with n >= 1")
         return [float(v) for v in np.linspace(number(field, args[0]), number(field, args[1]),
-                                              int(n))]
+                                              check_grid_points(field, int(n)))]
     if text.count(":") == 2 and not any(c in text for c in "[{\"'"):
         a, b, s = text.split(":")
         ints = all(_scalar(field, x).__class__ is int for x in (a, b, s))

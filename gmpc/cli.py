@@ -121,6 +121,10 @@ def _run(args: argparse.Namespace) -> int:
     from gmpc.fsio import OutputLock
     from gmpc.loop import closed_loop
 
+    if args.no_limits:
+        from gmpc.budget import lift_limits
+
+        lift_limits()
     out = check_output("--out", args.out)  # before any work
     with OutputLock(run_lock(out.resolve()), "--out"):
         controller, plant, ref, info = build_run(args)
@@ -194,6 +198,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
     r.add_argument("--time-budget", type=float, help="per-step wall-time budget (s)")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.add_argument("--no-limits", action="store_true",
+                   help="lift the caps on run length and horizon (gmpc.budget)")
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=_run)
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gmpc.budget import check_steps
 from gmpc.errors import ValidationError, check_finite, check_positive, check_se2, check_shape
 from gmpc.lie import se2
 
@@ -175,7 +176,7 @@ def circle(
     start: Any = (0.0, 0.0, 0.0),
 ) -> Reference:
     """Circle of constant input ``(μ, ω)``; radius ``μ/ω`` (m), period ``2π/|ω|`` (s)."""
-    steps = check_positive("steps", steps, integer=True)
+    steps = check_steps("steps", check_positive("steps", steps, integer=True), dt)
     check_finite("mu", mu)
     check_finite("omega", omega)
     u = np.tile([float(mu), float(omega)], (steps, 1))
@@ -216,7 +217,7 @@ def butterfly(
     """
     scale = check_positive("scale", scale)
     period = check_positive("period", period)
-    steps = check_positive("steps", steps, integer=True)
+    steps = check_steps("steps", check_positive("steps", steps, integer=True), dt)
     t = np.arange(steps) * check_positive("dt", dt)
     _, _, dx, dy, ddx, ddy = _butterfly_curve(scale, period, t)
     speed2 = dx * dx + dy * dy
@@ -229,7 +230,7 @@ def butterfly(
 
 def pose_regulation(goal: Any = (0.0, 0.0, 0.0), dt: float = 0.02, steps: int = 500) -> Reference:
     """Stand still at ``goal``: every pose is the goal, every input zero."""
-    steps = check_positive("steps", steps, integer=True)
+    steps = check_steps("steps", check_positive("steps", steps, integer=True), dt)
     G = as_pose(goal, "goal")
     poses = np.broadcast_to(G, (steps + 1, 3, 3))
     return Reference(

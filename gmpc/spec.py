@@ -27,6 +27,7 @@ import numpy as np
 
 import problems
 from gmpc.backends.registry import default_solver, default_transcription, solvers_for
+from gmpc.budget import check_horizon
 from gmpc.errors import (
     ValidationError,
     check_numbers,
@@ -175,7 +176,7 @@ class Spec:
         if self.integrator is not None and self.integrator not in form.integrators:
             raise unknown_name(f"integrator (formulation {self.formulation!r})",
                                self.integrator, form.integrators)
-        check_positive("horizon", self.horizon, integer=True)
+        check_horizon("horizon", check_positive("horizon", self.horizon, integer=True))
         check_positive("dt", self.dt)
         robot = get_robot(self.robot)
         _as_weight("Q", self.Q if self.Q is not None else form.default_Q, 3)

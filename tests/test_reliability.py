@@ -432,3 +432,49 @@ def test_experiment_lock(tmp_path):
                               figures=False)
     ex.run_experiment(ex.Experiment.from_dict(_small()), tmp_path, progress=False,
                       figures=False)
+
+
+# ---------------------------------------------------------------------------- bounded work
+@pytest.mark.parametrize("argv, field, cap", [
+    (["run", "--formulation", "gmpc", "--steps", "1000000000"], "steps:", "cap of 2 GiB"),
+    (["run", "--formulation", "gmpc", "--reference", "butterfly", "--dt", "1e-12"], "steps:",
+     "50 s at dt = 1e-12 s"),
+    (["run", "--formulation", "gmpc", "--horizon", "100000"], "horizon:", "cap of 1000"),
+    (["sweep", "fig5", "--grid", "horizon=1:1000000000:1"], "--grid horizon:",
+     "cap of 10000"),
+    (["sweep", "fig5", "--grid", "dt=linspace(0.01,0.02,100000)"], "--grid dt:",
+     "cap of 10000"),
+    (["experiment", "fig5", "--seeds", "1000000000"], "seeds:", "cap of 1000000"),
+])
+def test_work_above_a_cap_is_refused_before_allocating(tmp_path, capsys, argv, field, cap):
+    import tracemalloc
+
+    tracemalloc.start()
+    code = main(argv + ["--out", str(tmp_path / "o")])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    _one_line_error(capsys, code, field)
+    assert peak < 200e6  # refused from the estimate, nothing big was allocated
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_toml_run_of_a_trillion_steps_is_refused_at_load(capsys):
+    d = _small()
+    d["reference"] = {"kind": "circle", "steps": 10**12}
+    with pytest.raises(ValidationError, match=r"^reference.steps: 1000000000000 steps .*cap"):
+        ex.Experiment.from_dict(d)
+    d["reference"] = {"kind": "circle", "duration": 60.0}
+    d["seeds"] = 100_000
+    with pytest.raises(ValidationError, match=r"^seeds: 100000 runs of 3e\+08 control steps"):
+        ex.Experiment.from_dict(d)
+
+
+def test_the_caps_lift_for_users_who_mean_it(monkeypatch):
+    from gmpc import budget
+
+    with pytest.raises(ValidationError, match="^horizon: 1001 is above the cap of 1000"):
+        Spec(horizon=1001)
+    monkeypatch.setenv("GMPC_NO_LIMITS", "1")
+    assert budget.limits_lifted() and Spec(horizon=1001).horizon == 1001
+    assert references.circle(steps=5).steps == 5
+    assert budget.run_bytes(1000) == 1000 * budget.BYTES_PER_STEP
