@@ -7,7 +7,9 @@ raising, so that one bad run never stops a long experiment.
 
 * :class:`InProcessExecutor` (``local``) — a plain loop, for debugging and small runs;
 * :class:`ProcessExecutor` (``process``) — :class:`concurrent.futures.ProcessPoolExecutor`
-  with ``workers`` processes (``spawn`` start method: safe with threads and CasADi);
+  with ``workers`` processes (``spawn`` start method: safe with threads and CasADi). An
+  interrupt terminates the workers (:meth:`Executor.terminate`); a worker whose parent
+  was killed (``kill -9``) exits within 0.5 s, so no worker or resource tracker is left;
 * :class:`DaskExecutor` (``dask``) — ``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded workers by default, or the scheduler at ``scheduler``
   (``tcp://host:8786``) for sweeps that outgrow one machine.
@@ -66,6 +68,10 @@ class Executor(ABC):
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Release workers (idempotent)."""
 
+    def terminate(self) -> None:
+        """Release workers at once, abandoning running tasks (on an interrupt)."""
+        self.close()
+
     def __enter__(self) -> Executor:
         return self
 
@@ -91,6 +97,24 @@ class InProcessExecutor(Executor):
                 yield i, exc
 
 
+def _watch_parent(parent: int, period_s: float = 0.5) -> None:
+    """Pool-worker initializer: exit when the parent process is gone (killed with -9).
+
+    A worker blocked on its task queue would otherwise outlive a killed parent (and keep
+    the resource tracker alive with it); this daemon thread checks every ``period_s``.
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(period_s)
+
+    threading.Thread(target=watch, name="gmpc-parent-watch", daemon=True).start()
+
+
 class ProcessExecutor(Executor):
     """A local pool of ``workers`` processes.
 
@@ -109,7 +133,8 @@ class ProcessExecutor(Executor):
             raise unknown_name("start_method", start_method,
                                multiprocessing.get_all_start_methods())
         self._pool = ProcessPoolExecutor(self.workers,
-                                         mp_context=multiprocessing.get_context(start_method))
+                                         mp_context=multiprocessing.get_context(start_method),
+                                         initializer=_watch_parent, initargs=(os.getpid(),))
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         """See :meth:`Executor.map`."""
@@ -126,6 +151,19 @@ class ProcessExecutor(Executor):
     def close(self) -> None:
         """Shut the pool down (waits for running tasks, cancels queued ones)."""
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def terminate(self) -> None:
+        """Stop now: cancel queued tasks, terminate the workers, reap them (idempotent)."""
+        procs = list(getattr(self._pool, "_processes", {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=5)
+            if p.is_alive():  # pragma: no cover - a worker that ignores SIGTERM
+                p.kill()
+                p.join(timeout=5)
 
 
 class DaskExecutor(Executor):

@@ -77,6 +77,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -124,6 +125,7 @@ __all__ = [
     "execute",
     "run_experiment",
     "evaluate_claims",
+    "code_fingerprint",
 ]
 
 #: Lock file of an output folder (:class:`gmpc.fsio.OutputLock`): one process at a time.
@@ -359,9 +361,24 @@ class RunTask:
         return d
 
     @property
+    def code(self) -> dict[str, str]:
+        """The code this run depends on (:func:`code_fingerprint`).
+
+        The package version and a hash of the sources of its formulation, backend,
+        controller, loop and plant.
+        """
+        spec = self.spec or {}
+        return code_fingerprint(spec.get("formulation"), spec.get("backend"),
+                                self.plant["kind"])
+
+    @property
     def hash(self) -> str:
-        """Content hash; a stored run is reused only if its task hash matches."""
-        text = json.dumps(self.to_dict(), sort_keys=True, default=str)
+        """Content hash of the task and of :attr:`code`.
+
+        A stored run is reused only if its task hash matches, so a run made by other code
+        (another version, changed sources) is redone, never reused.
+        """
+        text = json.dumps({**self.to_dict(), "code": self.code}, sort_keys=True, default=str)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def meta(self) -> dict[str, Any]:
@@ -379,6 +396,39 @@ class RunTask:
                 "robot": self.robot, "reference": self.reference["kind"],
                 "reference_params": self.reference, "dt": self.reference["dt"],
                 "start": list(self.start)}
+
+
+@functools.lru_cache(maxsize=64)
+def code_fingerprint(formulation: str | None, backend: str | None, plant: str
+                     ) -> dict[str, str]:
+    """``{"version": gmpc.__version__, "sources": sha256[:16]}`` of the code a run uses.
+
+    Sources hashed: the formulation's module and ``problems/base.py``, the backend package
+    ``gmpc/backends/`` (MPC runs), ``gmpc/controllers/``, ``gmpc/loop.py``,
+    ``gmpc/lie/``, ``gmpc/references.py``, and the plant (``gmpc/plants/`` and, for
+    MuJoCo, ``dm_tasks/``). Read once per process.
+    """
+    import inspect
+
+    import gmpc
+    import problems
+
+    root = Path(gmpc.__file__).resolve().parent
+    files = [root / "loop.py", root / "references.py", *sorted((root / "controllers").glob(
+        "*.py")), *sorted((root / "lie").glob("*.py")), *sorted((root / "plants").glob("*.py"))]
+    if formulation is not None:
+        form_file = inspect.getsourcefile(type(problems.get(formulation)))
+        files += [Path(form_file or ""), Path(problems.__file__).resolve().parent / "base.py"]
+    if backend is not None:
+        files += sorted((root / "backends").glob("*.py"))
+    if plant == "mujoco":
+        files += sorted((root.parent / "dm_tasks").rglob("*.py"))
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return {"version": gmpc.__version__, "sources": h.hexdigest()[:16]}
 
 
 def _reusable(task: RunTask) -> bool:
@@ -969,7 +1019,8 @@ def _finished(folder: Path, task: RunTask) -> bool:
 
 def _store(folder: Path, task: RunTask, item: RunRecord | RunFailure) -> None:
     """Write a run folder as a whole (a temporary sibling renamed into place)."""
-    item.save(folder, extra={"task.json": dumps({"hash": task.hash, "task": task.to_dict()})})
+    item.save(folder, extra={"task.json": dumps({"hash": task.hash, "task": task.to_dict(),
+                                                 "code": task.code})})
 
 
 def _load(folder: Path) -> RunRecord | RunFailure:
@@ -1112,10 +1163,15 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
                     n_failed += 1
                     bar.set_postfix(failed=n_failed)
                 bar.update(1)
-        finally:
-            bar.close()
+        except BaseException:  # an interrupt: stop the workers now, keep what is stored
+            if not isinstance(executor, Executor):
+                ex.terminate()
+            raise
+        else:
             if not isinstance(executor, Executor):
                 ex.close()
+        finally:
+            bar.close()
     items = [results[t.run_id] if t.run_id in results else _load(runs_dir / t.run_id)
              for t in tasks]
     rep = exp.report

@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import sys
 
 import numpy as np
 import pandas as pd
@@ -478,3 +479,71 @@ def test_the_caps_lift_for_users_who_mean_it(monkeypatch):
     assert budget.limits_lifted() and Spec(horizon=1001).horizon == 1001
     assert references.circle(steps=5).steps == 5
     assert budget.run_bytes(1000) == 1000 * budget.BYTES_PER_STEP
+
+
+# ------------------------------------------------------------------- resume keyed on code
+def test_a_run_made_by_other_code_is_redone_not_reused(tmp_path, monkeypatch):
+    exp = ex.Experiment.from_dict(_small())
+    first = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
+    stored = json.loads(next((tmp_path / "runs").glob("*/task.json")).read_text())
+    assert stored["code"] == ex.code_fingerprint(None, None, "kinematic")
+    assert stored["code"]["version"] == __import__("gmpc").__version__
+    again = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
+    assert (again.executed, again.reused) == (0, 1)
+    monkeypatch.setattr(ex, "code_fingerprint",
+                        lambda *a: {"version": "9.9.9", "sources": "changed"})
+    changed = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
+    assert (changed.executed, changed.reused) == (1, 0)
+    assert first.runs["run_id"].tolist() == changed.runs["run_id"].tolist()
+
+
+# ------------------------------------------------------------------------ clean shutdown
+def _children(pid):
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def _alive(pid):
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_killing_a_process_executor_experiment_leaves_no_workers(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    script = tmp_path / "kill_me.py"
+    script.write_text(
+        "import sys\n"
+        "from analysis.experiment import Experiment, run_experiment\n"
+        "d = {'name': 'k', 'seeds': 40, 'reference': {'kind': 'circle', 'duration': 4.0},\n"
+        "     'controllers': [{'label': 'G', 'controller': 'gmpc'}]}\n"
+        "if __name__ == '__main__':\n"
+        "    run_experiment(Experiment.from_dict(d), sys.argv[1], executor='process',\n"
+        "                   workers=2, progress=False, figures=False)\n")
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out")])
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list((tmp_path / "out" / "runs").glob("g__*")):
+            time.sleep(0.2)  # until the workers finish their first runs
+        kids = _children(proc.pid)
+        assert len(kids) >= 2, kids  # two workers (and the resource tracker)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.2)
+    assert [k for k in kids if _alive(k)] == []
