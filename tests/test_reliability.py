@@ -519,7 +519,8 @@ def _alive(pid):
     return state != "Z"
 
 
-def test_killing_a_process_executor_experiment_leaves_no_workers(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT"])
+def test_killing_a_process_executor_experiment_leaves_no_workers(tmp_path, sig):
     import signal
     import subprocess
     import time
@@ -541,8 +542,8 @@ def test_killing_a_process_executor_experiment_leaves_no_workers(tmp_path):
         kids = _children(proc.pid)
         assert len(kids) >= 2, kids  # two workers (and the resource tracker)
     finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+        proc.send_signal(getattr(signal, sig))
+        proc.wait(timeout=60)  # an interrupt: the workers are terminated, not waited for
     deadline = time.time() + 10
     while time.time() < deadline and any(_alive(k) for k in kids):
         time.sleep(0.2)
