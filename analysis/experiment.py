@@ -107,7 +107,14 @@ from analysis.tables import (
     summarize,
     summary_markdown,
 )
-from gmpc.errors import ValidationError, check_output, check_positive, read_text, unknown_name
+from gmpc.errors import (
+    ValidationError,
+    check_numbers,
+    check_output,
+    check_positive,
+    read_text,
+    unknown_name,
+)
 from gmpc.fsio import OutputLock, TornFolderError, dumps, publish_files, verify_manifest
 from gmpc.record import RunRecord
 from gmpc.references import Reference
@@ -619,17 +626,20 @@ class Experiment:
                 kin["delay"], int) or kin["delay"] < 0):
             raise ValidationError("plant.kinematic.delay", "must be an integer >= 0")
         if "twist_noise_std" in kin:
-            std = np.broadcast_to(np.asarray(kin["twist_noise_std"], float), (3,))
-            if np.any(~np.isfinite(std)) or np.any(std < 0):
-                raise ValidationError("plant.kinematic.twist_noise_std", "must be >= 0")
+            std = check_numbers("plant.kinematic.twist_noise_std", kin["twist_noise_std"])
+            if std.shape not in ((), (1,), (3,)) or np.any(std < 0):
+                raise ValidationError("plant.kinematic.twist_noise_std",
+                                      "a number or 3 numbers (v_x, v_y, ω), each >= 0")
         muj = _table("plant.mujoco", plant.get("mujoco", {}))
         _check_keys("plant.mujoco", muj, MUJOCO_KEYS)
         if muj.get("model_params"):
             from dm_tasks.models import ModelParams
 
-            _check_keys("plant.mujoco.model_params", _table("plant.mujoco.model_params",
-                                                            muj["model_params"]),
+            mp = _table("plant.mujoco.model_params", muj["model_params"])
+            _check_keys("plant.mujoco.model_params", mp,
                         [f.name for f in dataclasses.fields(ModelParams)])
+            for k, v in mp.items():  # every field is a number or a list of numbers
+                check_numbers(f"plant.mujoco.model_params.{k}", v)
         return {"kind": kind, "kinematic": kin, "mujoco": muj}
 
     @staticmethod

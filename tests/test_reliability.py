@@ -195,6 +195,17 @@ def test_experiment_files_are_validated_entirely_at_load(entry, field):
     assert info.value.field == field
 
 
+@pytest.mark.parametrize("plant, field", [
+    ({"kinematic": {"twist_noise_std": "abc"}}, "plant.kinematic.twist_noise_std"),
+    ({"kinematic": {"twist_noise_std": [0.1, 0.2]}}, "plant.kinematic.twist_noise_std"),
+    ({"mujoco": {"model_params": {"friction": "x"}}}, "plant.mujoco.model_params.friction"),
+])
+def test_plant_options_are_validated_at_load(plant, field):
+    with pytest.raises(ValidationError) as info:
+        ex.Experiment.from_dict({**_small(), "plant": plant})
+    assert info.value.field == field
+
+
 def test_experiment_exits_1_with_the_count_when_runs_fail(tmp_path, capsys):
     path = tmp_path / "small.toml"
     path.write_text("""seeds = 1
