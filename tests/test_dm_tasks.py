@@ -355,7 +355,7 @@ def test_mujoco_plant_follows_the_kinematic_plant_for_the_turtlebot() -> None:
     mj_plant, kin = MujocoPlant(TURTLEBOT3, start=start), KinematicPlant(TURTLEBOT3, start=start)
     err_p, err_r = [], []
     for u in inputs:
-        a, b = mj_plant.step(u), kin.step(u)
+        a, b = se2.to_xytheta(mj_plant.step(u)), se2.to_xytheta(kin.step(u))  # rows
         err_p.append(position_error(a, b))
         err_r.append(heading_error(a, b))
     assert max(err_p) < 0.03  # a few cm
