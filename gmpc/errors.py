@@ -130,13 +130,21 @@ def check_numbers(field: str, value: Any) -> np.ndarray:
 
 
 def check_finite(field: str, value: Any) -> np.ndarray:
-    """Return ``value`` as a float64 array, raising if it holds NaN or inf."""
-    if isinstance(value, (str, bytes)):
-        raise ValidationError(field, f"expected numbers, got {value!r}")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(field, f"expected numbers, got {value!r}") from exc
+    """Return ``value`` as a float64 array, raising if it holds NaN or inf.
+
+    Strings (``"0.1"``, ``["1", "2"]``), ``None`` and ragged nestings are errors, not
+    converted.
+    """
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value
+    else:
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError) as exc:  # ragged
+            raise ValidationError(field, f"expected numbers, got {value!r}") from exc
+        if raw.dtype.kind not in "biuf":  # strings, objects (ragged, None): not numbers
+            raise ValidationError(field, f"expected numbers, got {value!r}")
+        arr = raw.astype(float, copy=False)
     if arr.size < 64 and math.isfinite(arr.sum()):  # fast path for small inputs
         return arr
     if not np.all(np.isfinite(arr)):

@@ -559,3 +559,17 @@ def test_killing_a_process_executor_experiment_leaves_no_workers(tmp_path, sig):
     while time.time() < deadline and any(_alive(k) for k in kids):
         time.sleep(0.2)
     assert [k for k in kids if _alive(k)] == []
+
+
+@pytest.mark.parametrize("call, field", [
+    (lambda: references.from_inputs([["0.1", "0.2"]], 0.02), "u_d"),
+    (lambda: references.from_inputs([[0.1, None]], 0.02), "u_d"),
+    (lambda: references.circle(mu="0.15"), "mu"),
+    (lambda: references.circle(dt="0.02"), "dt"),
+    (lambda: references.circle(start=["0", 0, 0]), "start"),
+    (lambda: references.Reference(np.zeros((2, 3, 3)), [[0.1, 0.0]], 0.02), "Reference.poses"),
+])
+def test_reference_inputs_are_numbers_not_strings(call, field):
+    with pytest.raises(ValidationError) as info:
+        call()
+    assert info.value.field == field
