@@ -573,3 +573,20 @@ def test_reference_inputs_are_numbers_not_strings(call, field):
     with pytest.raises(ValidationError) as info:
         call()
     assert info.value.field == field
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "--formulation", "gmpc", "--out", "/dev/null"],
+    ["experiment", "fig5", "--out", ""],
+    ["run", "--formulation", "gmpc", "--steps", "1000000000", "--out", "{tmp}/r"],
+])
+def test_a_real_process_prints_one_line_and_no_warning(tmp_path, argv):
+    import subprocess
+
+    env = {**os.environ, "PYTHONWARNINGS": "default"}  # any warning would be shown
+    args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    p = subprocess.run([sys.executable, "-m", "gmpc.cli", *args], capture_output=True,
+                       text=True, env=env, timeout=120)
+    assert p.returncode == 2
+    assert p.stdout == ""
+    assert len(p.stderr.splitlines()) == 1 and p.stderr.startswith("gmpc: error: "), p.stderr
