@@ -5,7 +5,7 @@ The wheel speed servos (:mod:`dm_tasks.models`) make the body twist follow a com
 way one would on the robot: from rest, command a step, read the body twist of every control
 step from consecutive poses (``Log(X_k⁻¹ X_{k+1}) / dt``), and take the mean delay — the
 area between the unit step and the normalized response, ``D = Σ_k (1 - y_k) dt``. The
-first-order lag of :func:`problems.base.with_input_lag` (``ū_{k+1} = a ū_k + (1 - a) u``,
+first-order lag of :func:`gmpc.lag.with_input_lag` (``ū_{k+1} = a ū_k + (1 - a) u``,
 ``ū_k`` driving step ``k``) has mean delay ``dt / (1 - a)``; matching it gives
 ``a = 1 - dt / D`` and the time constant ``τ = -dt / ln a`` to put into
 ``Spec(input_lag=τ)``.
@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from dm_tasks.plant import MujocoPlant
 from gmpc.errors import GMPCError, check_positive
 from gmpc.lie import se2
 from gmpc.references import pose_regulation
@@ -38,8 +39,6 @@ def step_response(robot: Robot | str, command: tuple[float, float],
         ``(steps, 2)``: the mean forward speed and yaw rate over each step.
 
     """
-    from gmpc.plants.mujoco import MujocoPlant
-
     rob = get_robot(robot)
     steps = check_positive("steps", steps, integer=True)
     ref = pose_regulation((0.0, 0.0, 0.0), dt=rob.dt, steps=steps + 1)

@@ -16,6 +16,7 @@ Run it with ``gmpc bench [--quick] --out FILE.json`` (also writes ``FILE.md``) o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import time
@@ -26,7 +27,11 @@ from typing import Any
 import numpy as np
 
 from gmpc.backends.opti_rebuild import OptiRebuildProblem
+from gmpc.backends.registry import available_solvers
+from gmpc.batch import batch_closed_loop
+from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
+from gmpc.lie import se2
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant
 from gmpc.references import Reference, circle
@@ -63,8 +68,6 @@ def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
     ref = circle(0.15, 0.15, 0.02, steps + 60)
     rec = closed_loop(MPC(Spec(), ref), KinematicPlant("turtlebot3"), ref, steps=steps,
                       start=(-0.06, -0.06, 0.0))
-    from gmpc.lie import se2
-
     return ref, se2.from_xytheta(rec.pose)
 
 
@@ -78,13 +81,8 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     r = spec.resolved()
     t0 = time.perf_counter()
     if mode == "official":
-        import problems
-
-        form = problems.get(r.formulation)
-        Q, R, Qf = r.weights()
-        assert r.solver is not None  # resolved() names one
-        problem = OptiRebuildProblem(form.model(r), r.horizon, Q, R, Qf, np.array(r.u_min),
-                                     np.array(r.u_max), r.solver, {}, convex=form.convex)
+        problem = compile_problem(dataclasses.replace(r, solver_options={}),
+                                  backend=OptiRebuildProblem.backend)
         ctrl = MPC(r, ref, problem=problem)
     else:
         ctrl = MPC(r, ref)
@@ -138,8 +136,6 @@ def horizon_scaling(results: list[dict[str, Any]], lo: int = 10,
 
 
 def _combos(quick: bool) -> list[tuple[Spec, str]]:
-    from gmpc.cli import available_solvers
-
     avail = available_solvers()
     qp = avail["casadi (QP)"] if not quick else ["daqp", "qpoases", "osqp"]
     nlp = avail["casadi (NLP)"]
@@ -175,7 +171,7 @@ def closed_loop_wall(steps: int = 1000, repeats: int = 3) -> float:
 
 def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
     """Wall time (s) of a GMPC closed loop of ``steps`` on a MuJoCo robot (incl. physics)."""
-    from gmpc.plants import MujocoPlant
+    from dm_tasks.plant import MujocoPlant
 
     ref = circle(0.15, 0.2, 0.02, steps)
     ctrl = MPC(Spec(robot=robot), ref)
@@ -192,8 +188,6 @@ def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10
     Fig. 6 setting: circle μ = 0.15, ω = 0.2, starts x, y ~ U[-0.2, 0], θ ~ U[-π/6, 0].
     The one-by-one rate is measured on ``sequential`` of the runs (same controller reused).
     """
-    from gmpc.batch import batch_closed_loop
-
     ref = circle(0.15, 0.2, 0.02, steps)
     rng = np.random.default_rng(0)
     starts = np.stack([rng.uniform(-0.2, 0, runs), rng.uniform(-0.2, 0, runs),
@@ -226,8 +220,6 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         it = tqdm(jobs, desc="bench")
     results = []
     for spec, mode, n in it:
-        import dataclasses
-
         spec_n = dataclasses.replace(spec, horizon=n)
         nsteps = min(len(poses), 40) if mode == "official" else len(poses)
         results.append(bench_one(spec_n, ref, poses[:nsteps], mode))

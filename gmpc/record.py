@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import metrics
+from gmpc import metrics
 from gmpc.fsio import dumps, verify_manifest, write_folder
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]

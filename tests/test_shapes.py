@@ -1,6 +1,6 @@
 """One shape convention, decided by the argument's role: batches of every size, 3 included.
 
-Every public function of :mod:`gmpc.lie`, :mod:`gmpc.references` and :mod:`analysis.metrics`
+Every public function of :mod:`gmpc.lie`, :mod:`gmpc.references` and :mod:`gmpc.metrics`
 is run on hypothesis batches of 0-7 elements (and a 2-D batch) and compared with the same
 function applied element by element. A batch of three tangents ``(3, 3)`` used to be read as
 one matrix; these tests pin that it is three tangents.
@@ -15,8 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis import metrics
-from gmpc import MPC, KinematicPlant, Spec, closed_loop, references
+from gmpc import MPC, KinematicPlant, Spec, closed_loop, metrics, references
 from gmpc.cli import main
 from gmpc.errors import ValidationError
 from gmpc.lie import SE2, se2, so2
