@@ -77,17 +77,15 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
-import os
 import re
-import shutil
 import threading
 import time
 import tomllib
 import traceback
-import uuid
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -109,7 +107,15 @@ from analysis.tables import (
     summarize,
     summary_markdown,
 )
-from gmpc.errors import ValidationError, check_positive, unknown_name
+from gmpc.errors import (
+    ValidationError,
+    check_numbers,
+    check_output,
+    check_positive,
+    read_text,
+    unknown_name,
+)
+from gmpc.fsio import OutputLock, TornFolderError, dumps, publish_files, verify_manifest
 from gmpc.record import RunRecord
 from gmpc.references import Reference
 
@@ -126,7 +132,11 @@ __all__ = [
     "execute",
     "run_experiment",
     "evaluate_claims",
+    "code_fingerprint",
 ]
+
+#: Lock file of an output folder (:class:`gmpc.fsio.OutputLock`): one process at a time.
+LOCK_FILE = ".gmpc.lock"
 
 #: Where experiment names are looked up.
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
@@ -185,6 +195,45 @@ def _pose(where: str, value: Any) -> tuple[float, float, float]:
         raise ValidationError(where, f"expected [x, y, theta], got {value!r}")
     x, y, th = (number(f"{where}[{i}]", v) for i, v in enumerate(value))
     return (x, y, th)
+
+
+def _controller_options(where: str, name: str, mpc: bool, options: dict[str, Any]
+                        ) -> dict[str, Any]:
+    """Check a controller's ``options`` at load: names it takes, values of the right kind.
+
+    The accepted names are the controller's keyword arguments (:class:`~gmpc.controllers.MPC`
+    without ``spec``, ``reference`` and ``problem``; a feedback law's gains etc.). A feedback
+    law is built once on a one-step reference to check the values; an MPC option whose
+    default is a boolean must be ``true``/``false``, ``time_budget_s`` a number > 0.
+    """
+    import inspect
+
+    from gmpc.controllers import FEEDBACK, MPC
+    from gmpc.references import circle
+
+    cls: type = MPC if mpc else FEEDBACK[name]
+    params = {k: p for k, p in inspect.signature(cls).parameters.items()
+              if k not in ("spec", "reference", "problem")
+              and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    for key, value in options.items():
+        if key not in params:
+            close = difflib.get_close_matches(str(key), list(params), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ValidationError(f"{where}.{key}", f"{name!r} takes no option {key!r}; valid: "
+                                  f"{', '.join(params) or 'none'}.{hint}")
+        default = params[key].default
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise ValidationError(f"{where}.{key}", f"must be true or false, got {value!r}")
+        if key == "time_budget_s":
+            check_positive(f"{where}.{key}", value)
+    if not mpc:
+        try:
+            cls(circle(steps=1), **options)
+        except ValidationError as exc:
+            raise ValidationError(where, str(exc)) from exc
+        except (TypeError, ValueError) as exc:
+            raise ValidationError(where, f"{type(exc).__name__}: {exc}") from exc
+    return options
 
 
 def _merge(base: Mapping[str, Any], over: Mapping[str, Any],
@@ -319,9 +368,24 @@ class RunTask:
         return d
 
     @property
+    def code(self) -> dict[str, str]:
+        """The code this run depends on (:func:`code_fingerprint`).
+
+        The package version and a hash of the sources of its formulation, backend,
+        controller, loop and plant.
+        """
+        spec = self.spec or {}
+        return code_fingerprint(spec.get("formulation"), spec.get("backend"),
+                                self.plant["kind"])
+
+    @property
     def hash(self) -> str:
-        """Content hash; a stored run is reused only if its task hash matches."""
-        text = json.dumps(self.to_dict(), sort_keys=True, default=str)
+        """Content hash of the task and of :attr:`code`.
+
+        A stored run is reused only if its task hash matches, so a run made by other code
+        (another version, changed sources) is redone, never reused.
+        """
+        text = json.dumps({**self.to_dict(), "code": self.code}, sort_keys=True, default=str)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def meta(self) -> dict[str, Any]:
@@ -339,6 +403,39 @@ class RunTask:
                 "robot": self.robot, "reference": self.reference["kind"],
                 "reference_params": self.reference, "dt": self.reference["dt"],
                 "start": list(self.start)}
+
+
+@functools.lru_cache(maxsize=64)
+def code_fingerprint(formulation: str | None, backend: str | None, plant: str
+                     ) -> dict[str, str]:
+    """``{"version": gmpc.__version__, "sources": sha256[:16]}`` of the code a run uses.
+
+    Sources hashed: the formulation's module and ``problems/base.py``, the backend package
+    ``gmpc/backends/`` (MPC runs), ``gmpc/controllers/``, ``gmpc/loop.py``,
+    ``gmpc/lie/``, ``gmpc/references.py``, and the plant (``gmpc/plants/`` and, for
+    MuJoCo, ``dm_tasks/``). Read once per process.
+    """
+    import inspect
+
+    import gmpc
+    import problems
+
+    root = Path(gmpc.__file__).resolve().parent
+    files = [root / "loop.py", root / "references.py", *sorted((root / "controllers").glob(
+        "*.py")), *sorted((root / "lie").glob("*.py")), *sorted((root / "plants").glob("*.py"))]
+    if formulation is not None:
+        form_file = inspect.getsourcefile(type(problems.get(formulation)))
+        files += [Path(form_file or ""), Path(problems.__file__).resolve().parent / "base.py"]
+    if backend is not None:
+        files += sorted((root / "backends").glob("*.py"))
+    if plant == "mujoco":
+        files += sorted((root.parent / "dm_tasks").rglob("*.py"))
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return {"version": gmpc.__version__, "sources": h.hexdigest()[:16]}
 
 
 def _reusable(task: RunTask) -> bool:
@@ -469,11 +566,24 @@ class Experiment:
         self._data = copy.deepcopy(data)
         self._data["name"] = self.name
         self._variants = self._expand()
+        self._check_work()
         self.report = self._parse_report(_table("report", data.get("report", {})))
         self.quick = _table("quick", data.get("quick", {}))
         _check_keys("quick", self.quick, [k for k in TOP_KEYS if k not in ("name", "quick")])
         if self.quick:
             self.quick_version()  # validate the quick variant now
+
+    def _check_work(self) -> None:
+        """Bounded work (:mod:`gmpc.budget`): each run's length and the whole experiment."""
+        from gmpc.budget import check_experiment_steps, check_steps
+
+        field = "reference.steps" if "steps" in self.reference else "reference.duration"
+        total = 0
+        for v in self._variants:
+            steps = self.reference_table(v.dt)["steps"]
+            check_steps(field, steps, v.dt)
+            total += steps * len(self.seeds)
+        check_experiment_steps("seeds", len(self._variants) * len(self.seeds), total)
 
     # -------------------------------------------------------------- parsing
     @staticmethod
@@ -516,17 +626,20 @@ class Experiment:
                 kin["delay"], int) or kin["delay"] < 0):
             raise ValidationError("plant.kinematic.delay", "must be an integer >= 0")
         if "twist_noise_std" in kin:
-            std = np.broadcast_to(np.asarray(kin["twist_noise_std"], float), (3,))
-            if np.any(~np.isfinite(std)) or np.any(std < 0):
-                raise ValidationError("plant.kinematic.twist_noise_std", "must be >= 0")
+            std = check_numbers("plant.kinematic.twist_noise_std", kin["twist_noise_std"])
+            if std.shape not in ((), (1,), (3,)) or np.any(std < 0):
+                raise ValidationError("plant.kinematic.twist_noise_std",
+                                      "a number or 3 numbers (v_x, v_y, ω), each >= 0")
         muj = _table("plant.mujoco", plant.get("mujoco", {}))
         _check_keys("plant.mujoco", muj, MUJOCO_KEYS)
         if muj.get("model_params"):
             from dm_tasks.models import ModelParams
 
-            _check_keys("plant.mujoco.model_params", _table("plant.mujoco.model_params",
-                                                            muj["model_params"]),
+            mp = _table("plant.mujoco.model_params", muj["model_params"])
+            _check_keys("plant.mujoco.model_params", mp,
                         [f.name for f in dataclasses.fields(ModelParams)])
+            for k, v in mp.items():  # every field is a number or a list of numbers
+                check_numbers(f"plant.mujoco.model_params.{k}", v)
         return {"kind": kind, "kinematic": kin, "mujoco": muj}
 
     @staticmethod
@@ -565,7 +678,10 @@ class Experiment:
         if isinstance(seeds, bool):
             raise ValidationError("seeds", "expected a count or a list of integers")
         if isinstance(seeds, int):
-            return tuple(range(check_positive("seeds", seeds, integer=True)))
+            from gmpc.budget import check_runs
+
+            return tuple(range(check_runs("seeds", check_positive("seeds", seeds,
+                                                                  integer=True))))
         if isinstance(seeds, (list, tuple)) and seeds and all(
                 isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
             if len(set(seeds)) != len(seeds):
@@ -611,11 +727,11 @@ class Experiment:
                 if bad:
                     raise ValidationError(f"{where}.sweep.{bad[0]}", "feedback laws sweep "
                                                                      "dt only")
+            options = _controller_options(f"{where}.options", name, mpc,
+                                          _table(f"{where}.options", e.get("options", {})))
             out.append({"index": i, "label": _str(f"{where}.label", e.get("label", name)),
                         "controller": name, "mpc": mpc, "preset": e.get("preset"),
-                        "fields": fields, "options": _table(f"{where}.options",
-                                                            e.get("options", {})),
-                        "sweep": sweep})
+                        "fields": fields, "options": options, "sweep": sweep})
         labels = [e["label"] for e in out]
         dup = sorted({lab for lab in labels if labels.count(lab) > 1})
         if dup:
@@ -729,9 +845,7 @@ class Experiment:
         text, source, name = str(text_or_path), "<text>", None
         if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
             path = Path(text_or_path)
-            if not path.is_file():
-                raise ValidationError("experiment", f"no such file {str(path)!r}")
-            text, source, name = path.read_text(), str(path), path.stem
+            text, source, name = read_text("experiment", path), str(path), path.stem
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -905,20 +1019,18 @@ class ExperimentResult:
 def _finished(folder: Path, task: RunTask) -> bool:
     try:
         stored = json.loads((folder / "task.json").read_text())
-    except (OSError, ValueError):
+        if stored.get("hash") != task.hash or not (folder / "steps.csv").is_file():
+            return False
+        verify_manifest(folder, what="run folder")  # a torn folder is redone
+    except (OSError, ValueError, TornFolderError):
         return False
-    return stored.get("hash") == task.hash and (folder / "steps.csv").is_file()
+    return True
 
 
 def _store(folder: Path, task: RunTask, item: RunRecord | RunFailure) -> None:
-    """Write a run folder atomically: into a hidden temporary folder, then rename."""
-    tmp = folder.parent / f".{folder.name}.{uuid.uuid4().hex[:8]}.tmp"
-    item.save(tmp)
-    (tmp / "task.json").write_text(json.dumps({"hash": task.hash, "task": task.to_dict()},
-                                              indent=2, default=str) + "\n")
-    if folder.exists():
-        shutil.rmtree(folder)
-    os.replace(tmp, folder)
+    """Write a run folder as a whole (a temporary sibling renamed into place)."""
+    item.save(folder, extra={"task.json": dumps({"hash": task.hash, "task": task.to_dict(),
+                                                 "code": task.code})})
 
 
 def _load(folder: Path) -> RunRecord | RunFailure:
@@ -1003,27 +1115,41 @@ def run_experiment(
             are retried).
         progress: Show a progress bar over runs.
         figures: Draw figures.
-        overrides: Applied before ``quick`` (see :meth:`Experiment.with_overrides`).
+        overrides: Applied after ``quick``, so explicit options win over the quick
+            table (see :meth:`Experiment.with_overrides`).
         executor_options: More arguments of the executor class.
 
     Returns:
         :class:`ExperimentResult`.
 
     """
-    from tqdm.auto import tqdm
-
-    from analysis.report import write_report
-
     t0 = time.perf_counter()
+    out = check_output("out", out)  # before any work
     if not isinstance(executor, Executor) and executor not in EXECUTORS:
         raise unknown_name("executor", str(executor), EXECUTORS)
     exp = load_experiment(experiment)
-    if overrides:
-        exp = exp.with_overrides(overrides)
     if quick:
         exp = exp.quick_version()
+    if overrides:  # explicit options win over --quick
+        exp = exp.with_overrides(overrides)
     tasks = exp.tasks(plant)
-    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with OutputLock(out / LOCK_FILE, "out"):
+        return _run_locked(exp, tasks, out, t0, executor=executor, workers=workers,
+                           scheduler=scheduler, quick=quick, resume=resume,
+                           progress=progress, figures=figures,
+                           executor_options=executor_options)
+
+
+def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
+                executor: str | Executor, workers: int | None, scheduler: str | None,
+                quick: bool, resume: bool, progress: bool, figures: bool,
+                executor_options: Mapping[str, Any] | None) -> ExperimentResult:
+    """:func:`run_experiment` once ``out`` is checked and locked."""
+    from tqdm.auto import tqdm
+
+    from analysis.report import report_markdown
+
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     pending = [t for t in tasks if not (resume and _finished(runs_dir / t.run_id, t))]
@@ -1047,10 +1173,15 @@ def run_experiment(
                     n_failed += 1
                     bar.set_postfix(failed=n_failed)
                 bar.update(1)
-        finally:
-            bar.close()
+        except BaseException:  # an interrupt: stop the workers now, keep what is stored
+            if not isinstance(executor, Executor):
+                ex.terminate()
+            raise
+        else:
             if not isinstance(executor, Executor):
                 ex.close()
+        finally:
+            bar.close()
     items = [results[t.run_id] if t.run_id in results else _load(runs_dir / t.run_id)
              for t in tasks]
     rep = exp.report
@@ -1061,29 +1192,44 @@ def run_experiment(
     by_label = summary if list(rep.group_by) == ["label"] else summarize(runs, by=["label"])
     claims = evaluate_claims(rep.claims, by_label)
     summary_md = summary_markdown(summary, rep.metrics)
-    _clean_for_parquet(runs).to_parquet(out / "runs.parquet", index=False)
-    _clean_for_parquet(steps).to_parquet(out / "steps.parquet", index=False)
-    summary.to_csv(out / "summary.csv", index=False)
-    (out / "summary.md").write_text(f"# {exp.title}\n\n{summary_md}")
-    (out / "experiment.json").write_text(json.dumps(
-        {"experiment": exp.to_dict(), "source": exp.source, "plant": tasks[0].plant,
-         "quick": quick, "runs": len(tasks)}, indent=2, default=str) + "\n")
-    figs: dict[str, list[Path]] = {}
-    if figures:
+    n_failed = int((runs["status"] != "ok").sum())
+    kinds = rep.figures if rep.figures is not None else (
+        ("paths", "errors", "inputs", "controller_time") + (("ablation",) if exp.sweep
+                                                              else ()))
+    staged: dict[str, list[Path]] = {}
+
+    def write_figures(path: Path) -> None:
         from analysis.plots import experiment_figures
 
-        kinds = rep.figures if rep.figures is not None else (
-            ("paths", "errors", "inputs", "controller_time") + (("ablation",) if exp.sweep
-                                                                  else ()))
         axes = rep.ablation_axes or tuple(exp.sweep) or ("label",)
-        figs = experiment_figures(steps, runs, out / "figures", kinds, exp.title,
-                                  ablation_axes=axes, ablation_metrics=rep.ablation_metrics,
-                                  ablation_hue=rep.ablation_hue, log_errors=rep.log_errors)
-    n_failed = int((runs["status"] != "ok").sum())
+        staged.update(experiment_figures(
+            steps, runs, path, kinds, exp.title, ablation_axes=axes,
+            ablation_metrics=rep.ablation_metrics, ablation_hue=rep.ablation_hue,
+            log_errors=rep.log_errors))
+
+    def write_report(path: Path) -> None:
+        info = {"plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
+                "executed": len(pending), "reused": len(tasks) - len(pending),
+                "wall_time_s": time.perf_counter() - t0}
+        path.write_text(report_markdown(path.parent, exp, runs, summary_md, claims, staged,
+                                        info), encoding="utf-8")
+
+    files: dict[str, Any] = {
+        "runs.parquet": lambda p: _clean_for_parquet(runs).to_parquet(p, index=False),
+        "steps.parquet": lambda p: _clean_for_parquet(steps).to_parquet(p, index=False),
+        "summary.csv": lambda p: summary.to_csv(p, index=False),
+        "summary.md": f"# {exp.title}\n\n{summary_md}",
+        "experiment.json": dumps({"experiment": exp.to_dict(), "source": exp.source,
+                                  "plant": tasks[0].plant, "quick": quick,
+                                  "runs": len(tasks)}),
+    }
+    if figures:
+        files["figures"] = write_figures
+    files["report.md"] = write_report
+    publish_files(out, files)  # whole or nothing, under out/manifest.json
+    figs = {k: [out / "figures" / f.name for f in v] for k, v in staged.items()}
+    report = out / "report.md"
     wall = time.perf_counter() - t0
-    report = write_report(out, exp, runs, summary_md, claims, figs, info={
-        "plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
-        "executed": len(pending), "reused": len(tasks) - len(pending), "wall_time_s": wall})
     return ExperimentResult(exp, out, runs, steps, summary, summary_md, claims, figs, report,
                             executed=len(pending), reused=len(tasks) - len(pending),
                             failed=n_failed, wall_time_s=wall)

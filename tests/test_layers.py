@@ -99,3 +99,16 @@ def test_no_function_local_imports_of_project_modules():
                         if top in PACKAGES and top not in LAZY_OK:
                             found.append(f"{f.relative_to(ROOT)}:{sub.lineno} imports {mod}")
     assert found == []
+
+
+def test_every_module_is_in_a_layer():
+    import tomllib
+
+    layers = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"][
+        "contracts"][0]["layers"]
+    named = {m.strip() for layer in layers for m in layer.replace("|", ":").split(":")}
+    graph = grimp.build_graph(*PACKAGES, exclude_type_checking_imports=True)
+    loose = sorted(m for m in graph.modules
+                   if m not in PACKAGES and not any(m == n or m.startswith(n + ".")
+                                                    for n in named))
+    assert loose == []

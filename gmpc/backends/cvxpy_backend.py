@@ -348,7 +348,9 @@ class CvxpyProblem(CompiledProblem):
                                                               solver_opts=self._opts)
             raw = chain.solve_via_data(self.prob, data, guess is not None, False, self._opts)
             sol = chain.invert(raw, inverse)
-            status = from_cvxpy(sol.status)
+            attr0 = sol.attr or {}
+            status = from_cvxpy(sol.status, iterations=attr0.get(cp.settings.NUM_ITERS),
+                                options=self._opts)
         except cp.error.SolverError as exc:
             return SolveResult(Status.ERROR, np.full((n, self.nu), np.nan),
                                np.full((n + 1, self.nx), np.nan), float("nan"),
@@ -391,7 +393,8 @@ class CvxpyProblem(CompiledProblem):
             slack = {name: np.maximum(np.ravel(v), 0.0)
                      for (name, _), v in zip(self._slack_vars, values[2:], strict=True)}
         return SolveResult(
-            status=from_cvxpy(status_cp), u=u, x=x, cost=cost, slack=slack,
+            status=from_cvxpy(status_cp, native=raw.native, iterations=raw.iterations,
+                              options=self._opts), u=u, x=x, cost=cost, slack=slack,
             wall_time_s=time.perf_counter() - t0, solver_time_s=raw.solve_time,
             iterations=raw.iterations, native_status=raw.native,
         )

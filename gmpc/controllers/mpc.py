@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -13,7 +12,7 @@ from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
 from gmpc.controllers.window import ReferenceWindows
-from gmpc.errors import SolverError, ValidationError, check_positive, check_shape
+from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.lag import FirstOrderLag
 from gmpc.ocp import OCP
 from gmpc.references import Reference
@@ -136,9 +135,7 @@ class MPC:
         if not 0 <= k < self.reference.steps:
             last = self.reference.steps - 1
             raise ValidationError("k", f"step {k} outside the reference (0..{last})")
-        if not (type(pose) is np.ndarray and pose.shape == (3, 3)  # the common case, cheap
-                and pose.dtype == np.float64 and math.isfinite(pose.sum())):
-            pose = check_shape("pose", pose, (3, 3))
+        pose = check_se2("pose", pose)  # finite, 3x3, in SE(2); about 1 µs
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
         extra = self._lag.value if self._lag is not None else self._no_extra
