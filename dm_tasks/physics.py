@@ -15,6 +15,8 @@ import numpy as np
 from dm_control import mujoco
 
 from dm_tasks.models import ModelParams, model_xml
+from dm_tasks.official import OfficialParams, is_official, official_model_xml
+from gmpc.errors import ValidationError
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot
@@ -46,9 +48,27 @@ class Physics(mujoco.Physics):
     robot: Robot
 
     @classmethod
-    def from_robot(cls, robot: Robot, params: ModelParams | None = None) -> Physics:
-        """Compile the MJCF of :func:`dm_tasks.models.model_xml` for ``robot``."""
-        physics = cls.from_xml_string(model_xml(robot, params))
+    def from_robot(
+        cls, robot: Robot, params: ModelParams | OfficialParams | None = None
+    ) -> Physics:
+        """Compile the MJCF for ``robot``.
+
+        :func:`dm_tasks.official.official_model_xml` for the paper's simulated robots
+        (``official_*``), :func:`dm_tasks.models.model_xml` otherwise.
+
+        Raises:
+            ValidationError: ``params`` of the wrong kind for this robot.
+
+        """
+        if is_official(robot):
+            if params is not None and not isinstance(params, OfficialParams):
+                raise ValidationError("model_params", f"{robot.name!r} takes OfficialParams")
+            xml = official_model_xml(robot, params)
+        else:
+            if params is not None and not isinstance(params, ModelParams):
+                raise ValidationError("model_params", f"{robot.name!r} takes ModelParams")
+            xml = model_xml(robot, params)
+        physics = cls.from_xml_string(xml)
         physics.robot = robot
         return physics
 
@@ -59,7 +79,8 @@ class Physics(mujoco.Physics):
         self._base = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "base")
         self._qadr = int(m.jnt_qposadr[root])
         self._vadr = int(m.jnt_dofadr[root])
-        joints = m.actuator_trnid[:, 0]
+        # A wheel may have several actuators (a PI loop); its joint is listed once.
+        joints = list(dict.fromkeys(int(j) for j in m.actuator_trnid[:, 0]))
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
@@ -95,7 +116,7 @@ class Physics(mujoco.Physics):
 
     def wheel_commands(self) -> np.ndarray:
         """Commanded wheel speeds (rad/s) of the velocity servos, shape ``(n_wheels,)``."""
-        return self.data.ctrl.copy()
+        return self.data.ctrl[: len(self._wheel_vadr)].copy()
 
     # ------------------------------------------------------------------ placing
     def rest_state(self) -> tuple[float, np.ndarray, np.ndarray]:

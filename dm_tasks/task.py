@@ -118,11 +118,12 @@ class TrackTrajectory(base.Task):
                 task's robot has wheels.
 
         """
-        if physics.model.nu != self.robot.n_wheels:
+        n_driven = len(physics.wheel_speeds())
+        if n_driven != self.robot.n_wheels or physics.model.nu % n_driven:
             raise ValidationError(
                 "robot",
                 f"{self.robot.name!r} has {self.robot.n_wheels} wheels but the physics "
-                f"has {physics.model.nu} actuators",
+                f"has {physics.model.nu} actuators on {n_driven} wheels",
             )
         if self.start_offset is None:
             lim = np.asarray(START_OFFSET_RANGE)
@@ -148,7 +149,8 @@ class TrackTrajectory(base.Task):
         clipped, saturated = self.robot.clip(u)
         self.last_saturated = bool(saturated)
         self.last_applied = clipped
-        physics.set_control(self.robot.wheel_speeds(clipped))
+        w = self.robot.wheel_speeds(clipped)
+        physics.set_control(np.tile(w, physics.model.nu // len(w)))  # one per actuator group
 
     def tracking_error(self, physics: Physics) -> np.ndarray:
         """``(e_p, e_R)`` (m, rad) between the robot and ``X_d[k]``, shape ``(2,)``."""

@@ -17,7 +17,8 @@ from typing import Any
 
 from dm_control.rl import control
 
-from dm_tasks.models import TIMESTEP, ModelParams
+from dm_tasks.models import ModelParams
+from dm_tasks.official import OfficialParams
 from dm_tasks.physics import Physics
 from dm_tasks.task import TrackTrajectory
 from gmpc import references
@@ -72,15 +73,16 @@ def load(
     reference: Reference | str = "circle",
     *,
     reference_kwargs: Mapping[str, Any] | None = None,
-    model_params: ModelParams | None = None,
+    model_params: ModelParams | OfficialParams | None = None,
     environment_kwargs: Mapping[str, Any] | None = None,
     **task_kwargs: Any,
 ) -> control.Environment:
     """Load a tracking task.
 
     Args:
-        robot: ``"turtlebot3"``, ``"scout_mini"`` or a :class:`~gmpc.robots.Robot`
-            (its ``name`` selects the model parameters of :mod:`dm_tasks.models`).
+        robot: A name of :data:`gmpc.robots.ROBOTS` or a :class:`~gmpc.robots.Robot`
+            (its ``name`` selects the model: :mod:`dm_tasks.official` for ``official_*``,
+            :mod:`dm_tasks.models` otherwise).
         reference: A :class:`~gmpc.references.Reference` or ``"circle"`` / ``"butterfly"``.
         reference_kwargs: Overrides of a named reference's parameters (e.g.
             ``{"steps": 50}``); not allowed with a Reference object.
@@ -107,13 +109,14 @@ def load(
         raise ValidationError("reference_kwargs", "only allowed with a reference name")
     if not isinstance(reference, Reference):
         raise ValidationError("reference", f"expected a Reference or a name, got {reference!r}")
-    n_sub = reference.dt / TIMESTEP
+    physics = Physics.from_robot(robot, model_params)
+    timestep = float(physics.timestep())  # TIMESTEP, or the official models' own
+    n_sub = reference.dt / timestep
     if abs(n_sub - round(n_sub)) > 1e-8 or round(n_sub) < 1:
         raise ValidationError(
             "reference.dt",
-            f"{reference.dt} s is not a positive multiple of the physics timestep {TIMESTEP} s",
+            f"{reference.dt} s is not a positive multiple of the physics timestep {timestep} s",
         )
-    physics = Physics.from_robot(robot, model_params)
     task = TrackTrajectory(reference, robot, **task_kwargs)
     return control.Environment(
         physics,

@@ -18,6 +18,13 @@ Dimensions:
   the models is wheel radius 0.0875 m (175 mm tyres), wheel width 0.09 m, track 0.490 m
   (outer width 0.580 m minus one wheel width), wheelbase 0.463 m, effective-track factor
   χ = 1.9 (measured on the MuJoCo model; ``1 + (wheelbase/track)²`` for Coulomb friction).
+
+The paper's own simulated robots, ``official_turtlebot`` and ``official_scout_mini``
+(:mod:`dm_tasks.official`): limits are the command limits of the official code's PyBullet
+environments (Turtlebot: μ ∈ [0, 0.22] m/s, no reversing, ω ∈ [-2.86, 2.86] rad/s; Scout
+mini: μ ∈ [-3, 3] m/s, ω ∈ [-5, 5] rad/s), and ``wheel_radius``/``track`` are the values
+those environments mix commands with (Kobuki: 0.035 m, 0.23 m; Scout mini: 0.175 m,
+0.55 m — its real wheels are 0.082 m, so it drives at 0.46 of the command).
 """
 
 from __future__ import annotations
@@ -29,7 +36,16 @@ import numpy as np
 
 from gmpc.errors import ValidationError, check_finite, check_positive, unknown_name
 
-__all__ = ["Robot", "TURTLEBOT3", "SCOUT_MINI", "ROBOTS", "get_robot", "unicycle"]
+__all__ = [
+    "Robot",
+    "TURTLEBOT3",
+    "SCOUT_MINI",
+    "OFFICIAL_TURTLEBOT",
+    "OFFICIAL_SCOUT_MINI",
+    "ROBOTS",
+    "get_robot",
+    "unicycle",
+]
 
 #: Relative distance to a limit within which an input counts as saturated.
 SATURATION_TOL = 1e-9
@@ -217,11 +233,48 @@ SCOUT_MINI = Robot(
     track_scale=1.9,
 )
 
-ROBOTS: dict[str, Robot] = {r.name: r for r in (TURTLEBOT3, SCOUT_MINI)}
+# The paper's own simulated robots (its PyBullet environments, measured; dm_tasks.official):
+# limits are those environments' command limits, wheel_radius and track the values their
+# commands are mixed with (the Scout mini env mixes with 0.175 m / 0.55 m although its
+# wheels are 0.082 m and its contact track about 0.454 m).
+OFFICIAL_TURTLEBOT = Robot(
+    name="official_turtlebot",
+    mu_min=0.0,
+    mu_max=0.22,
+    omega_min=-2.86,
+    omega_max=2.86,
+    rate_hz=50.0,
+    drive="differential",
+    wheel_radius=0.035,
+    track=0.23,
+    wheel_width=0.02,
+    mass=2.4,
+    size=(0.35, 0.35, 0.1),
+)
+
+OFFICIAL_SCOUT_MINI = Robot(
+    name="official_scout_mini",
+    mu_min=-3.0,
+    mu_max=3.0,
+    omega_min=-5.0,
+    omega_max=5.0,
+    rate_hz=50.0,
+    drive="skid_steer",
+    wheel_radius=0.175,
+    track=0.55,
+    wheelbase=0.463,
+    wheel_width=0.06,
+    mass=73.0,
+    size=(0.612, 0.580, 0.245),
+)
+
+ROBOTS: dict[str, Robot] = {
+    r.name: r for r in (TURTLEBOT3, SCOUT_MINI, OFFICIAL_TURTLEBOT, OFFICIAL_SCOUT_MINI)
+}
 
 
 def get_robot(name: str | Robot) -> Robot:
-    """Look up a robot by name (``turtlebot3``, ``scout_mini``); a Robot passes through."""
+    """Look up a robot by name (a key of :data:`ROBOTS`); a Robot passes through."""
     if isinstance(name, Robot):
         return name
     if name not in ROBOTS:
