@@ -60,7 +60,8 @@ is a :class:`~gmpc.errors.ValidationError` naming it and the nearest valid key):
     metric = "e_p_ss"
     lhs = "GMPC improved"             # controller labels
     op = "<"
-    rhs = "GMPC naive"
+    rhs = "GMPC naive"                # a label, or a number (a threshold)
+    factor = 1.0                      # optional: holds if lhs op factor * rhs
 
     [quick]                           # overrides for --quick (same keys as the top level)
     seeds = 4
@@ -152,7 +153,7 @@ START_KEYS = ("pose", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
 REPORT_KEYS = ("group_by", "metrics", "figures", "ss_last", "converge_e_p", "converge_e_R",
                "log_errors", "ablation_axes", "ablation_metric", "ablation_hue", "claims")
-CLAIM_KEYS = ("text", "metric", "lhs", "op", "rhs")
+CLAIM_KEYS = ("text", "metric", "lhs", "op", "rhs", "factor")
 CLAIM_OPS = ("<", "<=", ">", ">=")
 _MERGEABLE = {("reference",), ("plant",), ("plant", "kinematic"), ("plant", "mujoco"),
               ("plant", "mujoco", "model_params"), ("start",), ("sweep",), ("report",)}
@@ -688,8 +689,12 @@ class Experiment:
             if c["op"] not in CLAIM_OPS:
                 raise unknown_name(f"{where}.op", c["op"], CLAIM_OPS)
             for side in ("lhs", "rhs"):
+                if side == "rhs" and _is_number(c[side]):
+                    continue  # a threshold: "FBC's e_p RMSE > 0.5 m"
                 if c[side] not in labels:
                     raise unknown_name(f"{where}.{side}", c[side], labels)
+            if "factor" in c:
+                check_positive(f"{where}.factor", c["factor"])
             claims.append(dict(c))
         for key in ("ss_last", "converge_e_p", "converge_e_R"):
             if key in rep:
@@ -927,12 +932,18 @@ def _load(folder: Path) -> RunRecord | RunFailure:
     return RunFailure.load(folder)
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def evaluate_claims(claims: Sequence[Mapping[str, Any]], by_label: pd.DataFrame
                     ) -> list[dict[str, Any]]:
-    """Check claims ``mean(metric | lhs) op mean(metric | rhs)`` on a per-label summary.
+    """Check claims ``mean(metric | lhs) op factor · mean(metric | rhs)`` per label.
 
     Args:
-        claims: Tables with ``metric``, ``lhs``, ``op``, ``rhs`` (labels) and ``text``.
+        claims: Tables with ``metric``, ``lhs``, ``op``, ``rhs`` (a label, or a number:
+            a threshold in the metric's unit), optional ``factor`` (default 1: ``lhs >
+            10 · rhs`` reads "ten times") and ``text``.
         by_label: :func:`~analysis.tables.summarize` grouped by ``label``.
 
     Returns:
@@ -946,7 +957,11 @@ def evaluate_claims(claims: Sequence[Mapping[str, Any]], by_label: pd.DataFrame
     for c in claims:
         col = f"{c['metric']}_mean"
         a = float(means[col].get(c["lhs"], math.nan)) if col in means else math.nan
-        b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
+        if _is_number(c["rhs"]):
+            b = float(c["rhs"])
+        else:
+            b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
+        b *= float(c.get("factor", 1.0))
         holds = bool(ops[c["op"]](a, b)) if not (math.isnan(a) or math.isnan(b)) else False
         out.append({**c, "text": c.get("text") or f"{c['lhs']} {c['op']} {c['rhs']} on "
                     f"{c['metric']}", "lhs_value": a, "rhs_value": b, "holds": holds})

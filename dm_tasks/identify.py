@@ -17,40 +17,64 @@ import math
 
 import numpy as np
 
-from gmpc.errors import GMPCError, check_positive
+from gmpc.errors import GMPCError, ValidationError, check_positive, check_shape
 from gmpc.lie import se2
 from gmpc.references import pose_regulation
 from gmpc.robots import Robot, get_robot
 
-__all__ = ["step_response", "mean_delay", "input_lag"]
+__all__ = ["step_response", "step_gain", "mean_delay", "input_lag"]
 
 
 def step_response(robot: Robot | str, command: tuple[float, float],
-                  steps: int = 100) -> np.ndarray:
-    """Body velocities ``(μ, ω)`` per control step after a step command from rest.
+                  steps: int = 100, *, before: tuple[float, float] = (0.0, 0.0),
+                  lead_steps: int = 0) -> np.ndarray:
+    """Body velocities ``(μ, ω)`` per control step after a step command.
+
+    Protocol (as measured on the paper's simulator): place the robot at rest, hold
+    ``before`` for ``lead_steps`` steps (settling at zero, or cruising), then hold
+    ``command`` for ``steps`` steps.
 
     Args:
         robot: Robot or its name (its MuJoCo model, its control period).
-        command: The commanded ``(μ, ω)`` (m/s, rad/s), held from step 0.
-        steps: Control steps to simulate.
+        command: The commanded ``(μ, ω)`` (m/s, rad/s) of the step.
+        steps: Control steps to record after the step.
+        before: The command ``(μ, ω)`` held before the step.
+        lead_steps: Steps ``before`` is held (>= 0); 0 = the step starts from rest.
 
     Returns:
-        ``(steps, 2)``: the mean forward speed and yaw rate over each step.
+        ``(steps, 2)``: the mean forward speed and yaw rate over each step after it.
 
     """
     from gmpc.plants.mujoco import MujocoPlant
 
     rob = get_robot(robot)
     steps = check_positive("steps", steps, integer=True)
-    ref = pose_regulation((0.0, 0.0, 0.0), dt=rob.dt, steps=steps + 1)
+    if isinstance(lead_steps, bool) or not isinstance(lead_steps, int) or lead_steps < 0:
+        raise ValidationError("lead_steps", f"must be an integer >= 0, got {lead_steps!r}")
+    ref = pose_regulation((0.0, 0.0, 0.0), dt=rob.dt, steps=steps + lead_steps + 1)
     plant = MujocoPlant(rob, ref)
     poses = [plant.reset((0.0, 0.0, 0.0))]
-    u = np.asarray(command, dtype=float)
+    u0 = check_shape("before", before, (2,))
+    for _ in range(lead_steps):
+        poses = [plant.step(u0)]
+    u = check_shape("command", command, (2,))
     for _ in range(steps):
         poses.append(plant.step(u))
     P = np.array(poses)
     twist = se2.log(se2.inverse(P[:-1]) @ P[1:]) / rob.dt
     return twist[:, [0, 2]]
+
+
+def step_gain(response: np.ndarray, command: float, settle: int = 20) -> float:
+    """Gain of a step from zero: final value (mean of the last ``settle`` samples) / command.
+
+    Raises:
+        ValidationError: A zero command.
+
+    """
+    if command == 0:
+        raise ValidationError("command", "a step gain needs a non-zero command")
+    return float(np.mean(np.asarray(response)[-settle:])) / float(command)
 
 
 def mean_delay(response: np.ndarray, dt: float, settle: int = 20) -> float:

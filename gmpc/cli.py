@@ -60,7 +60,7 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
         steps = args.steps if args.steps is not None else 1000
         ref = references.circle(args.mu, args.omega, dt, steps)
     elif args.reference == "butterfly":
-        default_scale = 1.8 if robot.name == "scout_mini" else 0.2
+        default_scale = 1.8 if robot.drive == "skid_steer" else 0.2
         scale = args.scale if args.scale is not None else default_scale
         steps = args.steps if args.steps is not None else int(round(50.0 / dt))
         ref = references.butterfly(scale, dt, steps)

@@ -181,7 +181,8 @@ def test_dm_env_conformance(robot: str, ref: str) -> None:
     np.testing.assert_array_equal(act_spec.minimum, env.task.robot.u_min)
     np.testing.assert_array_equal(act_spec.maximum, env.task.robot.u_max)
     assert env.control_timestep() == pytest.approx(0.02)
-    assert env.control_timestep() / env.physics.timestep() == pytest.approx(10)
+    n_sub = 40 if robot.startswith("official_") else 10  # official models: 0.5 ms physics
+    assert env.control_timestep() / env.physics.timestep() == pytest.approx(n_sub)
     ts = env.reset()
     assert ts.step_type == dm_env.StepType.FIRST and ts.reward is None and ts.discount is None
     types, rewards = [], []
@@ -290,6 +291,10 @@ def test_load_names_and_errors() -> None:
         ("turtlebot3", "butterfly"),
         ("scout_mini", "circle"),
         ("scout_mini", "butterfly"),
+        ("official_turtlebot", "circle"),
+        ("official_turtlebot", "butterfly"),
+        ("official_scout_mini", "circle"),
+        ("official_scout_mini", "butterfly"),
     )
     with pytest.raises(UnknownNameError, match="Did you mean 'turtlebot3'"):
         dm_tasks.load("turtlebot", "circle")
