@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import metrics as mt
+from analysis.decay import decay_rate
 from gmpc.errors import ValidationError
 from gmpc.record import RunRecord
 
@@ -75,7 +76,7 @@ STEP_COLUMNS = DESCRIPTOR_COLUMNS + (
 METRIC_COLUMNS = (
     "steps", "duration_s",
     "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
-    "t_conv_e_p_s", "t_conv_e_R_s",
+    "t_conv_e_p_s", "t_conv_e_R_s", "e_p_decay_rate",
     "effort_mu", "effort_omega", "tv_mu", "tv_omega",
     "saturation_fraction", "failures",
     "controller_time_median_s", "controller_time_p95_s", "controller_time_max_s",
@@ -106,6 +107,7 @@ METRIC_INFO: dict[str, tuple[str, float]] = {
     "e_R_max": ("e_R max [rad]", 1.0),
     "t_conv_e_p_s": ("t conv e_p [s]", 1.0),
     "t_conv_e_R_s": ("t conv e_R [s]", 1.0),
+    "e_p_decay_rate": ("e_p decay rate [1/s]", 1.0),
     "effort_mu": ("∫μ² [m²/s]", 1.0),
     "effort_omega": ("∫ω² [rad²/s]", 1.0),
     "tv_mu": ("TV μ [m/s]", 1.0),
@@ -297,7 +299,8 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
         converge_e_R: Same for ``e_R`` (rad).
 
     Returns:
-        Metric name -> value. Effort ``Σ u² dt`` per channel; ``tv_*`` total variation
+        Metric name -> value. ``e_p_decay_rate`` (1/s) is the fitted exponential rate
+        of :func:`analysis.decay.decay_rate` (from 5 s on, above 1e-10 m). Effort ``Σ u² dt`` per channel; ``tv_*`` total variation
         ``Σ |u_{k+1} - u_k|`` of the applied input; ``failures`` counts steps with a
         solver fallback; controller times are wall times of the controller call.
 
@@ -311,6 +314,7 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
                                 "e_R_max")},
         "t_conv_e_p_s": float(mt.time_to_converge(e_p, dt, converge_e_p)),
         "t_conv_e_R_s": float(mt.time_to_converge(e_R, dt, converge_e_R)),
+        "e_p_decay_rate": decay_rate(e_p, dt),
         "effort_mu": float(mt.control_effort(u[:, 0], dt)),
         "effort_omega": float(mt.control_effort(u[:, 1], dt)),
         "tv_mu": float(mt.total_variation(u[:, 0])),

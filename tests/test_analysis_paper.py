@@ -5,14 +5,14 @@ import pytest
 from analysis.experiment import run_experiment
 
 
-def test_fig5_improved_linearization_has_no_steady_state_error(tmp_path):
+def test_fig5_improved_linearization_converges_within_the_papers_window(tmp_path):
     res = run_experiment("fig5", tmp_path, progress=False, figures=False)
     s = res.summary.set_index("label")["e_p_ss_mean"]
     assert res.failed == 0 and res.runs["failures"].sum() == 0
     assert s["GMPC improved"] < 1e-6  # converges onto the circle
-    assert s["GMPC naive"] > 5e-3 and s["GMPC naive-code"] > 5e-3  # biased orbits
+    assert s["GMPC naive"] > 5e-3 and s["GMPC naive-code"] > 5e-3  # slow: tau ~ 21 s
     assert s["GMPC improved"] < s["GMPC naive"] and s["GMPC improved"] < s["GMPC naive-code"]
-    assert [c["holds"] for c in res.claims] == [True, True]
+    assert [c["holds"] for c in res.claims] == [True] * 5
     assert res.runs["steps"].tolist() == [1650] * 3
 
 
