@@ -147,7 +147,7 @@ REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
 }
 PLANT_KINDS = ("kinematic", "mujoco")
-KINEMATIC_KEYS = ("twist_noise_std", "delay")
+KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag")
 MUJOCO_KEYS = ("model_params",)
 START_KEYS = ("pose", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
@@ -376,7 +376,9 @@ def _plant(task: RunTask, ref: Reference) -> Any:
 
         return KinematicPlant(task.robot, dt=ref.dt, start=task.start,
                               twist_noise_std=opts.get("twist_noise_std"),
-                              delay=int(opts.get("delay", 0)), seed=task.seed)
+                              delay=int(opts.get("delay", 0)), seed=task.seed,
+                              gain=opts.get("gain", (1.0, 1.0)),
+                              input_lag=float(opts.get("input_lag", 0.0)))
     from dm_tasks.models import PARAMS
     from gmpc.plants import MujocoPlant
 

@@ -41,6 +41,10 @@ class KinematicPlant:
         seed: Seed of the noise generator.
         input_lag: Time constant (s) of a first-order input lag (>= 0; 0 = none); the
             robot starts at rest.
+        gain: Actuator gains ``(g_μ, g_ω)`` (> 0): the robot moves with ``(g_μ μ̄, g_ω ω̄)``
+            for the applied input ``ū`` — a model mismatch (the paper's simulated Scout
+            mini drives at 0.46 and yaws at about 0.1 of its command); ``applied`` stays
+            the input the controller's command became after saturation, delay and lag.
 
     """
 
@@ -53,6 +57,7 @@ class KinematicPlant:
         delay: int = 0,
         seed: int | None = 0,
         input_lag: float = 0.0,
+        gain: Any = (1.0, 1.0),
     ) -> None:
         self.robot = get_robot(robot)
         self.dt = check_positive("dt", self.robot.dt if dt is None else dt)
@@ -68,6 +73,10 @@ class KinematicPlant:
         self.delay = int(delay)
         self.input_lag = check_time_constant("input_lag", input_lag)
         self._a = float(np.exp(-self.dt / input_lag)) if input_lag > 0 else 0.0
+        g = check_shape("gain", np.broadcast_to(np.asarray(gain, dtype=float), (2,)), (2,))
+        if not np.all(g > 0):
+            raise ValidationError("gain", f"actuator gains must be > 0, got {g}")
+        self.gain = g
         self.seed = seed
         self.reset(start)
 
@@ -94,7 +103,7 @@ class KinematicPlant:
         if self.input_lag > 0:
             clipped, self._lagged = self._lagged, self._a * self._lagged + (1 - self._a) * clipped
         self.applied = clipped
-        zeta = np.array([clipped[0], 0.0, clipped[1]])
+        zeta = np.array([self.gain[0] * clipped[0], 0.0, self.gain[1] * clipped[1]])
         if self.noise_std is not None:
             zeta = zeta + self._rng.normal(0.0, 1.0, 3) * self.noise_std
         self.pose = self.pose @ se2.exp(zeta * self.dt)
