@@ -17,7 +17,8 @@ is a :class:`~gmpc.errors.ValidationError` naming it and the nearest valid key):
     kind = "circle"                   # circle | butterfly | pose_regulation
     duration = 20.0                   # s (or steps = 1000); butterfly: one period
     mu = 0.15                         # circle: m/s; omega (rad/s); start = [x, y, θ]
-    # butterfly: scale (m), period (s), start; pose_regulation: goal = [x, y, θ]
+    # butterfly: scale (m), period (s), start, official_feedforward (bool: the official
+    # code's zero-first, one-sample-lagged inputs); pose_regulation: goal = [x, y, θ]
 
     [plant]
     kind = "kinematic"                # kinematic | mujoco (CLI --plant overrides)
@@ -143,7 +144,7 @@ TOP_KEYS = ("name", "title", "paper", "description", "robot", "dt", "reference",
             "start", "seeds", "controllers", "sweep", "report", "quick")
 REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "circle": {"mu": 0.15, "omega": 0.2, "start": (0.0, 0.0, 0.0)},
-    "butterfly": {"scale": 0.2, "period": 50.0, "start": None},
+    "butterfly": {"scale": 0.2, "period": 50.0, "start": None, "official_feedforward": False},
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
 }
 PLANT_KINDS = ("kinematic", "mujoco")
@@ -227,7 +228,8 @@ def build_reference(ref: Mapping[str, Any]) -> Reference:
         return references.circle(p["mu"], p["omega"], dt, steps, start=p["start"])
     if kind == "butterfly":
         return references.butterfly(p["scale"], dt, steps, period=p["period"],
-                                    start=p["start"])
+                                    start=p["start"],
+                                    official_feedforward=p["official_feedforward"])
     return references.pose_regulation(p["goal"], dt, steps)
 
 
@@ -388,6 +390,23 @@ def _plant(task: RunTask, ref: Reference) -> Any:
     return MujocoPlant(task.robot, ref, start=task.start, **kwargs)
 
 
+def _extended(task: RunTask) -> dict[str, Any]:
+    """The task's reference table run on past its end by the MPC horizon.
+
+    An MPC's window past the end of a reference repeats the last pose and input (see
+    :meth:`gmpc.references.Reference.window`), inconsistent with each other, so in the
+    last ``N`` steps of a run the controller would track a clamped target and the
+    metrics (e.g. "converged") would judge that artefact. The generators continue the
+    curve instead: the controller sees ``steps + N`` steps, the run records ``steps``.
+    """
+    if not task.spec:
+        return task.reference
+    from gmpc.spec import Spec
+
+    horizon = int(task.spec.get("horizon", Spec.__dataclass_fields__["horizon"].default))
+    return {**task.reference, "steps": int(task.reference["steps"]) + horizon}
+
+
 def execute(task: RunTask) -> RunRecord | RunFailure:
     """Run one task: build (or reuse) its controller, build its plant, close the loop.
 
@@ -397,10 +416,12 @@ def execute(task: RunTask) -> RunRecord | RunFailure:
     from gmpc.loop import closed_loop
 
     try:
-        ref = _reference(task.reference)
+        ref = _reference(_extended(task))
         controller = _controller(task, ref)
         plant = _plant(task, ref)
-        return closed_loop(controller, plant, ref, start=task.start, meta=task.meta())
+        steps = int(task.reference["steps"])
+        return closed_loop(controller, plant, ref, steps=steps, start=task.start,
+                           meta=task.meta())
     except Exception as exc:  # recorded, never fatal to the experiment
         return RunFailure(task.failure_meta(), f"{type(exc).__name__}: {exc}",
                           traceback.format_exc())
@@ -503,6 +524,8 @@ class Experiment:
             if k in ref:
                 ref[k] = list(_pose(f"reference.{k}", ref[k]))
         if kind == "butterfly":
+            if not isinstance(ref.get("official_feedforward", False), bool):
+                raise ValidationError("reference.official_feedforward", "expected true or false")
             check_positive("reference.scale", ref.get("scale", 0.2))
             check_positive("reference.period", ref.get("period", 50.0))
         return ref

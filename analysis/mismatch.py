@@ -3,8 +3,9 @@
 ``experiments/mismatch.toml`` sets a butterfly, a grid of actuator gains ``(g_μ, g_ω)``
 (the kinematic plant's ``gain``) and of first-order input lags (its ``input_lag``), and
 the controllers: GMPC (official weights), GMPC with the input-lag model
-(``Spec(input_lag=model_lag)``), the Euler NMPC and the Lie-group NMPC (official weights),
-and FBC. :func:`run_mismatch` runs every controller on every grid point and returns one
+(``Spec(input_lag=model_lag)``), the Euler NMPC (IPOPT) and the Lie-group NMPC (SQP
+real-time iteration: with IPOPT it needs about 0.1 s a step on the mismatched plant), both
+with the official weights, and FBC. :func:`run_mismatch` runs every controller on every grid point and returns one
 row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``); :func:`heatmap` draws e_p RMSE over
 ``(g_μ, g_ω)`` per controller with failed cells marked.
 
@@ -82,7 +83,8 @@ def _controller(label: str, ref: Any, robot: str, model_lag: float) -> Any:
         return make_controller("fbc", ref)
     form = {"GMPC": "gmpc", "GMPC + lag model": "gmpc", "NMPC (Euler)": "nmpc_euler",
             "NMPC (Lie)": "nmpc_lie"}[label]
-    spec = Spec.preset("official", formulation=form, robot=robot, dt=ref.dt)
+    extra = {"solver": "sqp_rti"} if form == "nmpc_lie" else {}  # IPOPT: ~0.1 s a step here
+    spec = Spec.preset("official", formulation=form, robot=robot, dt=ref.dt, **extra)
     if label == "GMPC + lag model":
         spec = dataclasses.replace(spec, input_lag=model_lag)
     return make_controller(form, ref, spec)

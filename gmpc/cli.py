@@ -55,7 +55,8 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
 
     robot = get_robot(args.robot)
     dt = args.dt if args.dt is not None else robot.dt
-    x0 = _floats(args.x0, 3, "--x0")
+    if args.official_feedforward and args.reference != "butterfly":
+        raise ValidationError("--official-feedforward", "only with --reference butterfly")
     if args.reference == "circle":
         steps = args.steps if args.steps is not None else 1000
         ref = references.circle(args.mu, args.omega, dt, steps)
@@ -63,9 +64,14 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
         default_scale = 1.8 if robot.drive == "skid_steer" else 0.2
         scale = args.scale if args.scale is not None else default_scale
         steps = args.steps if args.steps is not None else int(round(50.0 / dt))
-        ref = references.butterfly(scale, dt, steps)
+        ref = references.butterfly(scale, dt, steps,
+                                   official_feedforward=args.official_feedforward)
     else:  # argparse restricts choices
         raise ValidationError("--reference", f"unknown {args.reference!r}")
+    # default start: the origin on the circle, the reference's first pose on the butterfly
+    x0 = (_floats(args.x0, 3, "--x0") if args.x0 is not None
+          else (0.0, 0.0, 0.0) if args.reference == "circle"
+          else tuple(float(v) for v in ref.xytheta[0]))
     if args.formulation in FEEDBACK:
         controller = make_controller(args.formulation, ref)
         spec = None
@@ -159,7 +165,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--mu", type=float, default=0.15, help="circle linear velocity (m/s)")
     r.add_argument("--omega", type=float, default=0.2, help="circle angular velocity (rad/s)")
     r.add_argument("--scale", type=float, help="butterfly scale (m)")
-    r.add_argument("--x0", default="0,0,0", help="start pose X,Y,THETA (m, m, rad)")
+    r.add_argument("--x0", help="start pose X,Y,THETA (m, m, rad); default 0,0,0 on the "
+                                "circle, the reference's first pose on the butterfly")
+    r.add_argument("--official-feedforward", action="store_true", dest="official_feedforward",
+                   help="butterfly: the official code's feed-forward (first input zero, "
+                        "inputs lagged one sample)")
     r.add_argument("--steps", type=int)
     r.add_argument("--dt", type=float)
     r.add_argument("--backend")

@@ -193,12 +193,16 @@ def butterfly(
     steps: int = 2500,
     period: float = 50.0,
     start: Any = None,
+    official_feedforward: bool = False,
 ) -> Reference:
     """Figure-eight ("butterfly") ``x = s sin(4πt/T)``, ``y = s sin(2πt/T)`` (paper Fig. 3b).
 
     Inputs from the curve's derivatives at ``t_k``: ``μ = |ṗ|``,
-    ``ω = (ẋ ÿ - ẏ ẍ) / |ṗ|²``; poses integrated from them on the group. (The official
-    code zeroes the first input and lags the feed-forward by one sample; we do not.)
+    ``ω = (ẋ ÿ - ẏ ẍ) / |ṗ|²``; poses integrated from them on the group. The official
+    code zeroes the first input and lags the feed-forward by one sample; by default we do
+    not (``official_feedforward=True`` does: the same poses, inputs ``u_d[0] = 0``,
+    ``u_d[k] = u[k-1]``; the inputs then lag the poses, and at the ±π heading crossing
+    FBC's raw heading error makes the official code's 2π spin).
 
     Args:
         scale: ``s`` (m): 0.2 for Turtlebot 3, 1.8 for Scout mini in the paper.
@@ -208,8 +212,12 @@ def butterfly(
         start: Start pose; default the curve's own start ``(0, 0, atan2(1, 2))`` so the
             integrated poses follow the analytic curve. ``(0, 0, 0)`` gives the official
             code's orientation (the same shape rotated about the origin).
+        official_feedforward: Use the official code's feed-forward (see above).
 
     """
+    if not isinstance(official_feedforward, bool):
+        raise ValidationError("official_feedforward", f"expected a bool, got "
+                                                      f"{official_feedforward!r}")
     scale = check_positive("scale", scale)
     period = check_positive("period", period)
     steps = check_positive("steps", steps, integer=True)
@@ -220,7 +228,12 @@ def butterfly(
     if start is None:
         start = (0.0, 0.0, float(np.arctan2(dy[0], dx[0])))
     params = {"scale": scale, "dt": dt, "steps": steps, "period": period}
-    return from_inputs(u, dt, start, name="butterfly", params=params)
+    ref = from_inputs(u, dt, start, name="butterfly", params=params)
+    if not official_feedforward:
+        return ref
+    lagged = np.vstack([np.zeros((1, 2)), u[:-1]])
+    return Reference(ref.poses, lagged, ref.dt, name="butterfly",
+                     params={**params, "official_feedforward": True})
 
 
 def pose_regulation(goal: Any = (0.0, 0.0, 0.0), dt: float = 0.02, steps: int = 500) -> Reference:
