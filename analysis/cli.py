@@ -87,6 +87,14 @@ def _experiment(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise ValidationError("--out", "required: the output folder")
+    from analysis.experiment import study_runner
+
+    runner = study_runner(args.name)
+    if runner is not None:  # a study with its own schema (e.g. mismatch)
+        import importlib
+
+        return int(importlib.import_module(runner).main(
+            ["--out", args.out] + (["--quick"] if args.quick else [])))
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
     res = run_experiment(exp, args.out, plant=args.plant, executor=_executor(args),

@@ -872,9 +872,24 @@ class Experiment:
                 f"{len(self.seeds)} seeds, reference {self.reference['kind']})")
 
 
+#: Studies whose TOML (top-level ``runner = "<name>"``) has its own schema and runner module.
+STUDY_RUNNERS = {"mismatch": "analysis.mismatch"}
+
+
+def study_runner(name: str) -> str | None:
+    """The runner module of ``experiments/<name>.toml`` if it is a study, else None."""
+    path = EXPERIMENTS_DIR / f"{name}.toml"
+    if not path.is_file():
+        return None
+    runner = tomllib.loads(path.read_text()).get("runner")
+    if runner is not None and runner not in STUDY_RUNNERS:
+        raise unknown_name(f"{path.name}: runner", runner, STUDY_RUNNERS)
+    return None if runner is None else STUDY_RUNNERS[runner]
+
+
 def list_experiments() -> list[str]:
-    """Names of the experiment files in :data:`EXPERIMENTS_DIR`."""
-    return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml"))
+    """Names of the experiment files in :data:`EXPERIMENTS_DIR` (studies excluded)."""
+    return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml") if study_runner(p.stem) is None)
 
 
 def load_experiment(name_or_path: str | Path | Experiment) -> Experiment:

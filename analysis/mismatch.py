@@ -17,7 +17,7 @@ more ω for (up to the 5 rad/s limit): they track with a larger error but do not
 
 Command line::
 
-    python -m analysis.mismatch [--quick] --out DIR
+    gmpc experiment mismatch [--quick] --out DIR     (or python -m analysis.mismatch)
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ __all__ = ["CONTROLLERS", "load_config", "grid", "run_mismatch", "heatmap", "mai
 
 #: Controller labels the study knows.
 CONTROLLERS = ("GMPC", "GMPC + lag model", "NMPC (Euler)", "NMPC (Lie)", "FBC")
-_KEYS = ("title", "description", "robot", "scale", "duration", "gain_mu", "gain_omega", "lag",
+_KEYS = ("runner", "title", "description", "robot", "scale", "duration", "gain_mu", "gain_omega", "lag",
          "model_lag", "fail_e_p_rmse", "controllers", "quick")
 _DEFAULT = Path(__file__).resolve().parent.parent / "experiments" / "mismatch.toml"
 
