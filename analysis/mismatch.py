@@ -5,8 +5,8 @@
 the controllers: GMPC (official weights), GMPC with the input-lag model
 (``Spec(input_lag=model_lag)``), the Euler NMPC (IPOPT) and the Lie-group NMPC (SQP
 real-time iteration: with IPOPT it needs about 0.1 s a step on the mismatched plant), both
-with the official weights, and FBC. :func:`run_mismatch` runs every controller on every grid point and returns one
-row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``); :func:`heatmap` draws e_p RMSE over
+with the official weights, and FBC. :func:`run_mismatch` runs every controller on every
+grid point and returns one row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``); :func:`heatmap` draws e_p RMSE over
 ``(g_μ, g_ω)`` per controller with failed cells marked.
 
 Why Fig. 8's FBC fails: the error-feedback law has fixed gains; with ``g_ω ≈ 0.1`` its
@@ -40,8 +40,8 @@ __all__ = ["CONTROLLERS", "load_config", "grid", "run_mismatch", "heatmap", "mai
 
 #: Controller labels the study knows.
 CONTROLLERS = ("GMPC", "GMPC + lag model", "NMPC (Euler)", "NMPC (Lie)", "FBC")
-_KEYS = ("runner", "title", "description", "robot", "scale", "duration", "gain_mu", "gain_omega", "lag",
-         "model_lag", "fail_e_p_rmse", "controllers", "quick")
+_KEYS = ("runner", "title", "description", "robot", "scale", "duration", "gain_mu",
+         "gain_omega", "lag", "model_lag", "fail_e_p_rmse", "controllers", "quick")
 _DEFAULT = Path(__file__).resolve().parent.parent / "experiments" / "mismatch.toml"
 
 
@@ -66,8 +66,11 @@ def load_config(path: str | Path = _DEFAULT, quick: bool = False) -> dict[str, A
 
 
 def grid(cfg: dict[str, Any]) -> list[tuple[float, float, float]]:
-    """Grid points ``(g_μ, g_ω, lag)``: every gain pair at lag 0, every lag at gains
-    ``(1, 1)`` and at the official Scout mini's ``(0.46, 0.1)`` when on the gain grid."""
+    """Grid points ``(g_μ, g_ω, lag)`` of a study.
+
+    Every gain pair at lag 0; every lag at gains ``(1, 1)`` and at the official Scout
+    mini's ``(0.46, 0.1)`` when they are on the gain grid.
+    """
     pts = [(gm, go, 0.0) for gm, go in itertools.product(cfg["gain_mu"], cfg["gain_omega"])]
     for g in ((1.0, 1.0), (0.46, 0.1)):
         if g[0] in cfg["gain_mu"] and g[1] in cfg["gain_omega"]:
@@ -122,8 +125,11 @@ def run_mismatch(cfg: dict[str, Any]) -> pd.DataFrame:
 
 
 def heatmap(runs: pd.DataFrame, out: str | Path) -> Path:
-    """Write ``out/mismatch_heatmap.png``: e_p RMSE over (g_μ, g_ω) at lag 0, per controller
-    (log colour scale; a cross marks a failed run)."""
+    """Write ``out/mismatch_heatmap.png`` and return its path.
+
+    e_p RMSE over ``(g_μ, g_ω)`` at lag 0, one panel per controller (log colour scale; a
+    cross marks a failed run).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -151,6 +157,7 @@ def heatmap(runs: pd.DataFrame, out: str | Path) -> Path:
         ax.set_xlabel("forward gain g_μ")
         ax.set_ylabel("yaw gain g_ω")
         ax.set_title(label)
+    assert im is not None  # at least one panel
     fig.colorbar(im, ax=axes[0].tolist(), label="e_p RMSE [m]")
     path = Path(out) / "mismatch_heatmap.png"
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -300,7 +300,8 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
 
     Returns:
         Metric name -> value. ``e_p_decay_rate`` (1/s) is the fitted exponential rate
-        of :func:`analysis.decay.decay_rate` (from 5 s on, above 1e-10 m). Effort ``Σ u² dt`` per channel; ``tv_*`` total variation
+        of :func:`analysis.decay.decay_rate` (from 5 s on, above 1e-10 m). Effort
+        ``Σ u² dt`` per channel; ``tv_*`` total variation
         ``Σ |u_{k+1} - u_k|`` of the applied input; ``failures`` counts steps with a
         solver fallback; controller times are wall times of the controller call.
 

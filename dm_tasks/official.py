@@ -205,7 +205,8 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
     ]
     for i, x in enumerate(p.casters):
         body.append(
-            f'<geom name="caster{i}" class="caster" pos="{_f(x, 0.0, p.caster_radius - r + 0.001)}" '
+            f'<geom name="caster{i}" class="caster" '
+            f'pos="{_f(x, 0.0, p.caster_radius - r + 0.001)}" '
             f'size="{_f(p.caster_radius)}" mass="0.01"/>'
         )
     actuators = []
@@ -220,7 +221,8 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
             actuators.append(f'<velocity name="{n}" joint="{n}" kv="{_f(p.servo_kv)}" '
                              f'ctrlrange="{_f(-wmax, wmax)}"/>')
     if p.servo_ki > 0:
-        actuators += [f'<intvelocity name="{n}_i" joint="{n}" kp="{_f(p.servo_ki)}" kv="{_f(p.servo_kd)}" '
+        actuators += [f'<intvelocity name="{n}_i" joint="{n}" kp="{_f(p.servo_ki)}" '
+                      f'kv="{_f(p.servo_kd)}" '
                       f'ctrlrange="{_f(-wmax, wmax)}" actrange="-1e9 1e9"/>'
                       for n in robot.wheel_names]
     return f"""<mujoco model="{robot.name}">
