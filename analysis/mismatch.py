@@ -6,8 +6,8 @@ the controllers: GMPC (official weights), GMPC with the input-lag model
 (``Spec(input_lag=model_lag)``), the Euler NMPC (IPOPT) and the Lie-group NMPC (SQP
 real-time iteration: with IPOPT it needs about 0.1 s a step on the mismatched plant), both
 with the official weights, and FBC. :func:`run_mismatch` runs every controller on every
-grid point and returns one row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``); :func:`heatmap` draws e_p RMSE over
-``(g_μ, g_ω)`` per controller with failed cells marked.
+grid point and returns one row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``);
+:func:`heatmap` draws e_p RMSE over ``(g_μ, g_ω)`` per controller, failed cells marked.
 
 Why Fig. 8's FBC fails: the error-feedback law has fixed gains; with ``g_ω ≈ 0.1`` its
 heading loop has a tenth of its designed gain and the heading error it needs to turn
