@@ -57,3 +57,18 @@ def test_cli_butterfly_starts_on_the_reference_unless_x0(tmp_path) -> None:
     assert s["steps"] == 20
     assert main(["run", "--formulation", "fbc", "--official-feedforward",
                  "--out", str(tmp_path / "d")]) == 2  # circle: one clear error
+
+
+def test_fbc_spins_with_the_official_feedforward_not_with_ours() -> None:
+    from gmpc.controllers import make_controller
+    from gmpc.loop import closed_loop
+    from gmpc.plants import KinematicPlant
+
+    lag = {}
+    for off in (False, True):
+        ref = butterfly(0.2, 0.02, 2500, start=(0, 0, 0), official_feedforward=off)
+        rec = closed_loop(make_controller("fbc", ref), KinematicPlant("turtlebot3"), ref,
+                          start=(0, 0, 0))
+        lag[off] = np.max(np.abs(np.unwrap(rec.pose[:, 2]) - np.unwrap(rec.pose_ref[:, 2])))
+    assert lag[False] < 1e-6  # ours: tracked exactly, no spin
+    assert lag[True] > 2 * np.pi - 0.3  # official: one full turn at the ±π crossing
