@@ -58,6 +58,9 @@ pd.DataFrame(res.claims)[["text", "lhs_value", "op", "rhs_value", "holds"]]
 
 # %%
 # **Verdict.** Reproduced and exceeded: with the QP built once, GMPC's controller call is
-# about an order of magnitude faster than the Euler NMPC with IPOPT (the paper: 1.5×).
+# more than an order of magnitude faster than the Euler NMPC with IPOPT (the paper: 1.5×;
+# the ratio measured here is printed above). The full statement — benchmark ratios,
+# our rebuild-every-step ``official`` mode and the official code's own ratio on this
+# stack — is in :ref:`fig9-statement`.
 # Its absolute spread is correspondingly smaller; the relative spread (p95 / median) is
 # similar for both on this machine.
