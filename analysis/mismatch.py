@@ -9,6 +9,10 @@ with the official weights, and FBC. :func:`run_mismatch` runs every controller o
 grid point and returns one row per run (``e_p_rmse``, ``e_R_rmse``, ``failed``);
 :func:`heatmap` draws e_p RMSE over ``(g_μ, g_ω)`` per controller, failed cells marked.
 
+Measured (full grid, 50 s): FBC fails in every cell with ``g_ω = 0.1`` (0.90 m RMSE at the
+paper's ``(0.46, 0.1)``), the MPCs only where ``g_μ = 0.1`` makes the butterfly's speed
+unreachable (GMPC 0.044 m, Euler NMPC 0.17 m, Lie NMPC 0.042 m at ``(0.46, 0.1)``).
+
 Why Fig. 8's FBC fails: the error-feedback law has fixed gains; with ``g_ω ≈ 0.1`` its
 heading loop has a tenth of its designed gain and the heading error it needs to turn
 grows until the robot leaves the curve. The MPCs re-plan from the measured pose every
@@ -148,14 +152,16 @@ def heatmap(runs: pd.DataFrame, out: str | Path) -> Path:
                                                 values="e_p_rmse")
         f = df[df["controller"] == label].pivot(index="gain_omega", columns="gain_mu",
                                                 values="failed")
-        im = ax.imshow(p.to_numpy(), origin="lower", norm=LogNorm(vmin, vmax), cmap="viridis")
+        shown = np.clip(p.to_numpy(), vmin, vmax)  # an exact 0 at the colour scale's floor
+        im = ax.imshow(shown, origin="lower", norm=LogNorm(vmin, vmax), cmap="viridis")
         for (i, j), bad in np.ndenumerate(f.to_numpy()):
             if bad:
                 ax.text(j, i, "×", ha="center", va="center", color="w", fontsize=14)
         ax.set_xticks(range(p.shape[1]), [f"{v:g}" for v in p.columns])
         ax.set_yticks(range(p.shape[0]), [f"{v:g}" for v in p.index])
         ax.set_xlabel("forward gain g_μ")
-        ax.set_ylabel("yaw gain g_ω")
+        if ax is axes[0][0]:
+            ax.set_ylabel("yaw gain g_ω")
         ax.set_title(label)
     assert im is not None  # at least one panel
     fig.colorbar(im, ax=axes[0].tolist(), label="e_p RMSE [m]")
