@@ -14,8 +14,8 @@ linearization changes. Besides the paper's two schemes we run the official code'
 of the naive one (``naive-code``, :ref:`theory-linearization`).
 
 A 33 s run cannot tell a slow decay from a biased orbit, so the schemes are also compared
-by their **exponential decay rate** :math:`\lambda` of :math:`e_p \approx c\,e^{-\lambda t}`
-(:func:`analysis.decay.decay_rate`: least squares on :math:`\ln e_p` from 5 s on, after
+by their **exponential decay rate** :math:`\\lambda` of :math:`e_p \approx c\\,e^{-\\lambda t}`
+(:func:`analysis.decay.decay_rate`: least squares on :math:`\\ln e_p` from 5 s on, after
 the start transient, leaving out errors below the 1e-10 m numerical floor), here and over
 150 s (``experiments/fig5_long.toml``).
 """
