@@ -386,7 +386,10 @@ def _plant(task: RunTask, ref: Reference) -> Any:
 
     kwargs: dict[str, Any] = {}
     if opts.get("model_params"):
-        kwargs["model_params"] = dataclasses.replace(PARAMS[task.robot], **opts["model_params"])
+        from dm_tasks.official import OFFICIAL_PARAMS
+
+        defaults = OFFICIAL_PARAMS.get(task.robot) or PARAMS[task.robot]
+        kwargs["model_params"] = dataclasses.replace(defaults, **opts["model_params"])
     return MujocoPlant(task.robot, ref, start=task.start, **kwargs)
 
 
@@ -549,10 +552,13 @@ class Experiment:
         _check_keys("plant.mujoco", muj, MUJOCO_KEYS)
         if muj.get("model_params"):
             from dm_tasks.models import ModelParams
+            from dm_tasks.official import OfficialParams
 
+            fields = dict.fromkeys(f.name for cls in (ModelParams, OfficialParams)
+                                   for f in dataclasses.fields(cls))  # per robot kind
             _check_keys("plant.mujoco.model_params", _table("plant.mujoco.model_params",
                                                             muj["model_params"]),
-                        [f.name for f in dataclasses.fields(ModelParams)])
+                        list(fields))
         return {"kind": kind, "kinematic": kin, "mujoco": muj}
 
     @staticmethod

@@ -110,3 +110,17 @@ def test_fig7_fig8_official_quick_reproduce_the_papers_ordering(tmp_path) -> Non
         assert all(c["holds"] for c in res.claims), [c for c in res.claims if not c["holds"]]
     s8 = f8.summary.set_index("label")["e_p_rmse_mean"]
     assert s8["GMPC"] < 0.1 and s8["FBC"] > 0.3  # GMPC tracks, FBC fails
+
+
+def test_experiment_model_params_override_the_official_defaults(tmp_path) -> None:
+    from analysis.experiment import Experiment
+
+    data = {"robot": "official_scout_mini", "reference": {"kind": "circle", "steps": 20},
+            "plant": {"kind": "mujoco",
+                      "mujoco": {"model_params": {"torsional_friction": 0.1}}},
+            "controllers": [{"controller": "fbc"}]}
+    res = run_experiment(Experiment.from_dict(data), tmp_path, progress=False, figures=False)
+    assert res.failed == 0 and res.runs["e_p_rmse"].iloc[0] > 0
+    data["plant"]["mujoco"]["model_params"] = {"torsional": 0.1}
+    with pytest.raises(ValidationError, match="torsional_friction"):
+        Experiment.from_dict(data)
