@@ -22,11 +22,15 @@ import argparse
 import sys
 from typing import Any
 
+from analysis.experiment import list_experiments, load_experiment, run_experiment, study_runner
+from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
+from gmpc.budget import lift_limits
+from gmpc.errors import ValidationError, check_output
+
 __all__ = ["register"]
 
 
 def _seeds(text: str | None) -> int | list[int] | None:
-    from gmpc.errors import ValidationError
 
     if text is None:
         return None
@@ -88,7 +92,6 @@ def _print_result(res: Any) -> None:
 
 def _limits(args: argparse.Namespace) -> None:
     if args.no_limits:
-        from gmpc.budget import lift_limits
 
         lift_limits()
 
@@ -103,8 +106,6 @@ def _status(res: Any) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from analysis.experiment import list_experiments, load_experiment, run_experiment
-    from gmpc.errors import ValidationError, check_output
 
     if args.list or not args.name:
         for name in list_experiments():
@@ -115,6 +116,9 @@ def _experiment(args: argparse.Namespace) -> int:
         raise ValidationError("--out", "required: the output folder")
     _limits(args)
     out = check_output("--out", args.out)  # before any work
+    runner = study_runner(args.name)
+    if runner is not None:  # a study with its own schema (e.g. mismatch)
+        return int(runner(["--out", str(out)] + (["--quick"] if args.quick else [])))
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
@@ -127,9 +131,6 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from analysis.experiment import run_experiment
-    from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
-    from gmpc.errors import check_output
 
     _limits(args)
     out = check_output("--out", args.out)  # before any work

@@ -17,7 +17,8 @@ is a :class:`~gmpc.errors.ValidationError` naming it and the nearest valid key):
     kind = "circle"                   # circle | butterfly | pose_regulation
     duration = 20.0                   # s (or steps = 1000); butterfly: one period
     mu = 0.15                         # circle: m/s; omega (rad/s); start = [x, y, θ]
-    # butterfly: scale (m), period (s), start; pose_regulation: goal = [x, y, θ]
+    # butterfly: scale (m), period (s), start, official_feedforward (bool: the official
+    # code's zero-first, one-sample-lagged inputs); pose_regulation: goal = [x, y, θ]
 
     [plant]
     kind = "kinematic"                # kinematic | mujoco (CLI --plant overrides)
@@ -60,7 +61,8 @@ is a :class:`~gmpc.errors.ValidationError` naming it and the nearest valid key):
     metric = "e_p_ss"
     lhs = "GMPC improved"             # controller labels
     op = "<"
-    rhs = "GMPC naive"
+    rhs = "GMPC naive"                # a label, or a number (a threshold)
+    factor = 1.0                      # optional: holds if lhs op factor * rhs
 
     [quick]                           # overrides for --quick (same keys as the top level)
     seeds = 4
@@ -87,7 +89,7 @@ import time
 import tomllib
 import traceback
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,6 +97,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from analysis import mismatch
 from analysis.executors import EXECUTORS, Executor, make_executor
 from analysis.sweep import SPEC_FIELDS, axis_values, expand_grid, number
 from analysis.tables import (
@@ -152,17 +155,17 @@ TOP_KEYS = ("name", "title", "paper", "description", "robot", "dt", "reference",
             "start", "seeds", "controllers", "sweep", "report", "quick")
 REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "circle": {"mu": 0.15, "omega": 0.2, "start": (0.0, 0.0, 0.0)},
-    "butterfly": {"scale": 0.2, "period": 50.0, "start": None},
+    "butterfly": {"scale": 0.2, "period": 50.0, "start": None, "official_feedforward": False},
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
 }
 PLANT_KINDS = ("kinematic", "mujoco")
-KINEMATIC_KEYS = ("twist_noise_std", "delay")
+KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag")
 MUJOCO_KEYS = ("model_params",)
 START_KEYS = ("pose", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
 REPORT_KEYS = ("group_by", "metrics", "figures", "ss_last", "converge_e_p", "converge_e_R",
                "log_errors", "ablation_axes", "ablation_metric", "ablation_hue", "claims")
-CLAIM_KEYS = ("text", "metric", "lhs", "op", "rhs")
+CLAIM_KEYS = ("text", "metric", "lhs", "op", "rhs", "factor")
 CLAIM_OPS = ("<", "<=", ">", ">=")
 _MERGEABLE = {("reference",), ("plant",), ("plant", "kinematic"), ("plant", "mujoco"),
               ("plant", "mujoco", "model_params"), ("start",), ("sweep",), ("report",)}
@@ -275,7 +278,8 @@ def build_reference(ref: Mapping[str, Any]) -> Reference:
         return references.circle(p["mu"], p["omega"], dt, steps, start=p["start"])
     if kind == "butterfly":
         return references.butterfly(p["scale"], dt, steps, period=p["period"],
-                                    start=p["start"])
+                                    start=p["start"],
+                                    official_feedforward=p["official_feedforward"])
     return references.pose_regulation(p["goal"], dt, steps)
 
 
@@ -472,14 +476,36 @@ def _plant(task: RunTask, ref: Reference) -> Any:
 
         return KinematicPlant(task.robot, dt=ref.dt, start=task.start,
                               twist_noise_std=opts.get("twist_noise_std"),
-                              delay=int(opts.get("delay", 0)), seed=task.seed)
+                              delay=int(opts.get("delay", 0)), seed=task.seed,
+                              gain=opts.get("gain", (1.0, 1.0)),
+                              input_lag=float(opts.get("input_lag", 0.0)))
     from dm_tasks.models import PARAMS
     from dm_tasks.plant import MujocoPlant
 
     kwargs: dict[str, Any] = {}
     if opts.get("model_params"):
-        kwargs["model_params"] = dataclasses.replace(PARAMS[task.robot], **opts["model_params"])
+        from dm_tasks.official import OFFICIAL_PARAMS
+
+        defaults = OFFICIAL_PARAMS.get(task.robot) or PARAMS[task.robot]
+        kwargs["model_params"] = dataclasses.replace(defaults, **opts["model_params"])
     return MujocoPlant(task.robot, ref, start=task.start, **kwargs)
+
+
+def _extended(task: RunTask) -> dict[str, Any]:
+    """The task's reference table run on past its end by the MPC horizon.
+
+    An MPC's window past the end of a reference repeats the last pose and input (see
+    :meth:`gmpc.references.Reference.window`), inconsistent with each other, so in the
+    last ``N`` steps of a run the controller would track a clamped target and the
+    metrics (e.g. "converged") would judge that artefact. The generators continue the
+    curve instead: the controller sees ``steps + N`` steps, the run records ``steps``.
+    """
+    if not task.spec:
+        return task.reference
+    from gmpc.spec import Spec
+
+    horizon = int(task.spec.get("horizon", Spec.__dataclass_fields__["horizon"].default))
+    return {**task.reference, "steps": int(task.reference["steps"]) + horizon}
 
 
 def execute(task: RunTask) -> RunRecord | RunFailure:
@@ -491,10 +517,12 @@ def execute(task: RunTask) -> RunRecord | RunFailure:
     from gmpc.loop import closed_loop
 
     try:
-        ref = _reference(task.reference)
+        ref = _reference(_extended(task))
         controller = _controller(task, ref)
         plant = _plant(task, ref)
-        return closed_loop(controller, plant, ref, start=task.start, meta=task.meta())
+        steps = int(task.reference["steps"])
+        return closed_loop(controller, plant, ref, steps=steps, start=task.start,
+                           meta=task.meta())
     except Exception as exc:  # recorded, never fatal to the experiment
         return RunFailure(task.failure_meta(), f"{type(exc).__name__}: {exc}",
                           traceback.format_exc())
@@ -610,6 +638,8 @@ class Experiment:
             if k in ref:
                 ref[k] = list(_pose(f"reference.{k}", ref[k]))
         if kind == "butterfly":
+            if not isinstance(ref.get("official_feedforward", False), bool):
+                raise ValidationError("reference.official_feedforward", "expected true or false")
             check_positive("reference.scale", ref.get("scale", 0.2))
             check_positive("reference.period", ref.get("period", 50.0))
         return ref
@@ -634,10 +664,12 @@ class Experiment:
         _check_keys("plant.mujoco", muj, MUJOCO_KEYS)
         if muj.get("model_params"):
             from dm_tasks.models import ModelParams
+            from dm_tasks.official import OfficialParams
 
+            fields = dict.fromkeys(f.name for cls in (ModelParams, OfficialParams)
+                                   for f in dataclasses.fields(cls))  # per robot kind
             mp = _table("plant.mujoco.model_params", muj["model_params"])
-            _check_keys("plant.mujoco.model_params", mp,
-                        [f.name for f in dataclasses.fields(ModelParams)])
+            _check_keys("plant.mujoco.model_params", mp, list(fields))
             for k, v in mp.items():  # every field is a number or a list of numbers
                 check_numbers(f"plant.mujoco.model_params.{k}", v)
         return {"kind": kind, "kinematic": kin, "mujoco": muj}
@@ -804,8 +836,12 @@ class Experiment:
             if c["op"] not in CLAIM_OPS:
                 raise unknown_name(f"{where}.op", c["op"], CLAIM_OPS)
             for side in ("lhs", "rhs"):
+                if side == "rhs" and _is_number(c[side]):
+                    continue  # a threshold: "FBC's e_p RMSE > 0.5 m"
                 if c[side] not in labels:
                     raise unknown_name(f"{where}.{side}", c[side], labels)
+            if "factor" in c:
+                check_positive(f"{where}.factor", c["factor"])
             claims.append(dict(c))
         for key in ("ss_last", "converge_e_p", "converge_e_R"):
             if key in rep:
@@ -956,9 +992,24 @@ class Experiment:
                 f"{len(self.seeds)} seeds, reference {self.reference['kind']})")
 
 
+#: Studies whose TOML (top-level ``runner = "<name>"``) has its own schema and runner module.
+STUDY_RUNNERS: dict[str, Callable[[list[str]], int]] = {"mismatch": mismatch.main}
+
+
+def study_runner(name: str) -> Callable[[list[str]], int] | None:
+    """The runner (``main(argv) -> exit code``) of a study with its own schema, else None."""
+    path = EXPERIMENTS_DIR / f"{name}.toml"
+    if not path.is_file():
+        return None
+    runner = tomllib.loads(path.read_text()).get("runner")
+    if runner is not None and runner not in STUDY_RUNNERS:
+        raise unknown_name(f"{path.name}: runner", runner, STUDY_RUNNERS)
+    return None if runner is None else STUDY_RUNNERS[runner]
+
+
 def list_experiments() -> list[str]:
-    """Names of the experiment files in :data:`EXPERIMENTS_DIR`."""
-    return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml"))
+    """Names of the experiment files in :data:`EXPERIMENTS_DIR` (studies excluded)."""
+    return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.toml") if study_runner(p.stem) is None)
 
 
 def load_experiment(name_or_path: str | Path | Experiment) -> Experiment:
@@ -1039,12 +1090,18 @@ def _load(folder: Path) -> RunRecord | RunFailure:
     return RunFailure.load(folder)
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def evaluate_claims(claims: Sequence[Mapping[str, Any]], by_label: pd.DataFrame
                     ) -> list[dict[str, Any]]:
-    """Check claims ``mean(metric | lhs) op mean(metric | rhs)`` on a per-label summary.
+    """Check claims ``mean(metric | lhs) op factor · mean(metric | rhs)`` per label.
 
     Args:
-        claims: Tables with ``metric``, ``lhs``, ``op``, ``rhs`` (labels) and ``text``.
+        claims: Tables with ``metric``, ``lhs``, ``op``, ``rhs`` (a label, or a number:
+            a threshold in the metric's unit), optional ``factor`` (default 1: ``lhs >
+            10 · rhs`` reads "ten times") and ``text``.
         by_label: :func:`~analysis.tables.summarize` grouped by ``label``.
 
     Returns:
@@ -1058,7 +1115,11 @@ def evaluate_claims(claims: Sequence[Mapping[str, Any]], by_label: pd.DataFrame
     for c in claims:
         col = f"{c['metric']}_mean"
         a = float(means[col].get(c["lhs"], math.nan)) if col in means else math.nan
-        b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
+        if _is_number(c["rhs"]):
+            b = float(c["rhs"])
+        else:
+            b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
+        b *= float(c.get("factor", 1.0))
         holds = bool(ops[c["op"]](a, b)) if not (math.isnan(a) or math.isnan(b)) else False
         out.append({**c, "text": c.get("text") or f"{c['lhs']} {c['op']} {c['rhs']} on "
                     f"{c['metric']}", "lhs_value": a, "rhs_value": b, "holds": holds})

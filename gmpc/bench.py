@@ -31,6 +31,8 @@ from gmpc.backends.registry import available_solvers
 from gmpc.batch import batch_closed_loop
 from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
+from gmpc.errors import check_output
+from gmpc.fsio import dumps, write_file
 from gmpc.lie import se2
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant
@@ -284,8 +286,6 @@ def to_markdown(data: dict[str, Any]) -> str:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from gmpc.errors import check_output
-    from gmpc.fsio import dumps, write_file
 
     out = check_output("--out", args.out, kind="file")  # before the 30 s of work
     data = run(quick=args.quick)

@@ -15,8 +15,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+import problems
+from analysis.cli import register as register_analysis
+from gmpc import references
 from gmpc.backends.registry import available_solvers
+from gmpc.bench import register as register_bench
+from gmpc.budget import lift_limits
+from gmpc.controllers import FEEDBACK, controller_names, make_controller
+from gmpc.demo import main as demo_main
 from gmpc.errors import GMPCError, ValidationError, check_output
+from gmpc.fsio import OutputLock
+from gmpc.loop import closed_loop
+from gmpc.plants import KinematicPlant, Plant
+from gmpc.references import __all__ as refs
+from gmpc.robots import ROBOTS, get_robot
+from gmpc.spec import Spec
 
 __all__ = ["main", "build_run"]
 
@@ -43,24 +56,25 @@ _MPC_ONLY = ("scheme", "preset", "integrator", "horizon", "backend", "solver", "
 
 def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
     """Controller, plant, reference and start pose from parsed ``gmpc run`` arguments."""
-    from gmpc import references
-    from gmpc.controllers import FEEDBACK, make_controller
-    from gmpc.robots import get_robot
-    from gmpc.spec import Spec
-
     robot = get_robot(args.robot)
     dt = args.dt if args.dt is not None else robot.dt
-    x0 = _floats(args.x0, 3, "--x0")
+    if args.official_feedforward and args.reference != "butterfly":
+        raise ValidationError("--official-feedforward", "only with --reference butterfly")
     if args.reference == "circle":
         steps = args.steps if args.steps is not None else 1000
         ref = references.circle(args.mu, args.omega, dt, steps)
     elif args.reference == "butterfly":
-        default_scale = 1.8 if robot.name == "scout_mini" else 0.2
+        default_scale = 1.8 if robot.drive == "skid_steer" else 0.2
         scale = args.scale if args.scale is not None else default_scale
         steps = args.steps if args.steps is not None else int(round(50.0 / dt))
-        ref = references.butterfly(scale, dt, steps)
+        ref = references.butterfly(scale, dt, steps,
+                                   official_feedforward=args.official_feedforward)
     else:  # argparse restricts choices
         raise ValidationError("--reference", f"unknown {args.reference!r}")
+    # default start: the origin on the circle, the reference's first pose on the butterfly
+    x0 = (_floats(args.x0, 3, "--x0") if args.x0 is not None
+          else (0.0, 0.0, 0.0) if args.reference == "circle"
+          else tuple(float(v) for v in ref.xytheta[0]))
     if args.formulation in FEEDBACK:
         given = [f"--{n.replace('_', '-')}" for n in _MPC_ONLY if getattr(args, n)
                  not in (None, False)]
@@ -80,11 +94,9 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
             spec = Spec(formulation=args.formulation, **fields)
         controller = make_controller(args.formulation, ref, spec, strict=args.strict,
                                      time_budget_s=args.time_budget)
-    from gmpc.plants import Plant
 
     plant: Plant
     if args.plant == "kinematic":
-        from gmpc.plants import KinematicPlant
 
         plant = KinematicPlant(robot, dt=dt, start=x0)
     else:
@@ -103,11 +115,8 @@ def run_lock(out: Path) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gmpc.fsio import OutputLock
-    from gmpc.loop import closed_loop
 
     if args.no_limits:
-        from gmpc.budget import lift_limits
 
         lift_limits()
     out = check_output("--out", args.out)  # before any work
@@ -124,10 +133,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _list(_: argparse.Namespace) -> int:
-    import problems
-    from gmpc.controllers import FEEDBACK
-    from gmpc.references import __all__ as refs
-    from gmpc.robots import ROBOTS
 
     print("formulations:")
     for name in problems.names():
@@ -148,15 +153,12 @@ def _list(_: argparse.Namespace) -> int:
 
 
 def _demo(_: argparse.Namespace) -> int:
-    from gmpc.demo import main as demo_main
 
     demo_main()
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
-    from gmpc.controllers import controller_names
-    from gmpc.robots import ROBOTS
 
     p = _Parser(prog="gmpc", description="Geometric MPC for wheeled robots on SE(2).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -171,7 +173,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--mu", type=float, default=0.15, help="circle linear velocity (m/s)")
     r.add_argument("--omega", type=float, default=0.2, help="circle angular velocity (rad/s)")
     r.add_argument("--scale", type=float, help="butterfly scale (m)")
-    r.add_argument("--x0", default="0,0,0", help="start pose X,Y,THETA (m, m, rad)")
+    r.add_argument("--x0", help="start pose X,Y,THETA (m, m, rad); default 0,0,0 on the "
+                                "circle, the reference's first pose on the butterfly")
+    r.add_argument("--official-feedforward", action="store_true", dest="official_feedforward",
+                   help="butterfly: the official code's feed-forward (first input zero, "
+                        "inputs lagged one sample)")
     r.add_argument("--steps", type=int)
     r.add_argument("--dt", type=float)
     r.add_argument("--backend")
@@ -190,15 +196,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
         func=_list)
     sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
-    from gmpc.bench import register as register_bench
 
     register_bench(sub)
-    try:  # experiment / sweep subcommands live beside what they drive
-        from analysis.cli import register as register_analysis
-    except ImportError:
-        pass
-    else:
-        register_analysis(sub)
+    register_analysis(sub)  # experiment / sweep subcommands live beside what they drive
     return p
 
 

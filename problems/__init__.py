@@ -21,11 +21,9 @@ from problems import nmpc_euler as nmpc_euler
 from problems import nmpc_lie as nmpc_lie
 from problems.base import FORMULATIONS as FORMULATIONS
 from problems.base import Formulation as Formulation
-from problems.base import StageModel as StageModel
 from problems.base import get as get
 from problems.base import names as names
 from problems.base import register as register
-from problems.base import with_input_lag as with_input_lag
 
-__all__ = ["FORMULATIONS", "Formulation", "StageModel", "get", "names", "register",
-           "with_input_lag", "gmpc", "nmpc_euler", "nmpc_lie"]
+__all__ = ["FORMULATIONS", "Formulation", "get", "names", "register",
+           "gmpc", "nmpc_euler", "nmpc_lie"]

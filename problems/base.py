@@ -40,8 +40,7 @@ if TYPE_CHECKING:
     from gmpc.references import Reference
     from gmpc.spec import Spec
 
-__all__ = ["StageModel", "OCP", "Formulation", "register", "get", "names", "FORMULATIONS",
-           "integrate", "with_input_lag"]
+__all__ = ["Formulation", "register", "get", "names", "FORMULATIONS", "integrate"]
 
 
 def integrate(

@@ -27,8 +27,9 @@ import casadi as ca
 import numpy as np
 
 from gmpc.lie import _ops, se2
+from gmpc.ocp import StageModel
 from gmpc.references import C
-from problems.base import Formulation, StageModel, integrate, register
+from problems.base import Formulation, integrate, register
 
 if TYPE_CHECKING:
     from gmpc.references import Reference

@@ -22,7 +22,8 @@ import casadi as ca
 import numpy as np
 
 from gmpc.lie import se2
-from problems.base import Formulation, StageModel, integrate, register
+from gmpc.ocp import StageModel
+from problems.base import Formulation, integrate, register
 
 if TYPE_CHECKING:
     from gmpc.references import Reference

@@ -11,8 +11,9 @@ from __future__ import annotations
 import casadi as ca
 
 from gmpc.lie import se2
+from gmpc.ocp import StageModel
 from gmpc.references import C
-from problems.base import StageModel, register
+from problems.base import register
 from problems.gmpc import GMPC
 
 __all__ = ["LieNMPC"]

@@ -40,9 +40,10 @@ import numpy as np
 
 import problems
 from gmpc.lie import se2
+from gmpc.ocp import StageModel
 from gmpc.references import C, Reference
 from gmpc.spec import Spec
-from problems.base import Formulation, StageModel, register
+from problems.base import Formulation, register
 
 NAME = "gmpc_tutorial"
 
