@@ -22,8 +22,10 @@ import argparse
 import sys
 from typing import Any
 
-from analysis.experiment import list_experiments, load_experiment, run_experiment, study_runner
-from analysis.sweep import parse_assignment, parse_grid, parse_values, sweep_experiment
+from analysis.grid import parse_assignment, parse_grid, parse_values
+from analysis.runner import run_experiment
+from analysis.schema import list_experiments, load_experiment, study_runner
+from analysis.sweep import sweep_experiment
 from gmpc.budget import lift_limits
 from gmpc.errors import ValidationError, check_output
 

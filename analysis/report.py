@@ -12,7 +12,7 @@ import pandas as pd
 from analysis.tables import markdown_table
 
 if TYPE_CHECKING:
-    from analysis.experiment import Experiment
+    from analysis.schema import Experiment
 
 __all__ = ["report_markdown", "write_report"]
 

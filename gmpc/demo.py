@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from analysis.experiment import ExperimentResult, run_experiment
+from analysis.runner import ExperimentResult, run_experiment
 
 __all__ = ["main", "run", "DEMO_EXPERIMENTS"]
 

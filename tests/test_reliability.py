@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from analysis import experiment as ex
+from analysis import schema
 from analysis.tables import load_tables, run_table
 from gmpc import MPC, KinematicPlant, Spec, closed_loop, fsio, references
 from gmpc.cli import main
@@ -501,7 +502,7 @@ def test_a_run_made_by_other_code_is_redone_not_reused(tmp_path, monkeypatch):
     assert stored["code"]["version"] == __import__("gmpc").__version__
     again = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     assert (again.executed, again.reused) == (0, 1)
-    monkeypatch.setattr(ex, "code_fingerprint",
+    monkeypatch.setattr(schema, "code_fingerprint",
                         lambda *a: {"version": "9.9.9", "sources": "changed"})
     changed = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     assert (changed.executed, changed.reused) == (1, 0)
