@@ -8,42 +8,24 @@
   output folder's lock.
 
 This module re-exports their public names (``from analysis.experiment import
-run_experiment``).
+run_experiment``); each is documented once, in the module that defines it.
 """
 
 from __future__ import annotations
 
-from analysis.runner import REUSABLE_SOLVERS, ExperimentResult, execute, run_experiment
-from analysis.schema import (
-    EXPERIMENTS_DIR,
-    Experiment,
-    ReportConfig,
-    RunTask,
-    Variant,
-    build_reference,
-    code_fingerprint,
-    evaluate_claims,
-    list_experiments,
-    load_experiment,
-    study_runner,
-)
-from analysis.store import LOCK_FILE
-
-__all__ = [
-    "EXPERIMENTS_DIR",
-    "LOCK_FILE",
-    "REUSABLE_SOLVERS",
-    "Experiment",
-    "ReportConfig",
-    "Variant",
-    "RunTask",
-    "ExperimentResult",
-    "list_experiments",
-    "load_experiment",
-    "build_reference",
-    "execute",
-    "run_experiment",
-    "evaluate_claims",
-    "code_fingerprint",
-    "study_runner",
-]
+from analysis.runner import REUSABLE_SOLVERS as REUSABLE_SOLVERS
+from analysis.runner import ExperimentResult as ExperimentResult
+from analysis.runner import execute as execute
+from analysis.runner import run_experiment as run_experiment
+from analysis.schema import EXPERIMENTS_DIR as EXPERIMENTS_DIR
+from analysis.schema import Experiment as Experiment
+from analysis.schema import ReportConfig as ReportConfig
+from analysis.schema import RunTask as RunTask
+from analysis.schema import Variant as Variant
+from analysis.schema import build_reference as build_reference
+from analysis.schema import code_fingerprint as code_fingerprint
+from analysis.schema import evaluate_claims as evaluate_claims
+from analysis.schema import list_experiments as list_experiments
+from analysis.schema import load_experiment as load_experiment
+from analysis.schema import study_runner as study_runner
+from analysis.store import LOCK_FILE as LOCK_FILE
