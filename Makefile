@@ -1,23 +1,32 @@
 # The README quickstart: `make demo` and `make test`. Only python3 is needed beforehand.
+#
+# Installs go through .ci/install.sh: uv (bootstrapped with pip into .venv-tools; pip is the
+# fallback, GMPC_INSTALLER=pip forces it) installs the project editable, every version pinned
+# by constraints/lock.txt (refresh with `make lock`), so a clean clone gets the same packages.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
+LOCK   := constraints/lock.txt
+FLOORS := constraints/floors.txt
+INSTALL := bash .ci/install.sh
+UV     := .venv-tools/bin/uv
 STAMP  := $(VENV)/.installed
 DEVSTAMP := $(VENV)/.installed-dev
+# what `make test` installs: every extra, the test and lint tools, the docs builder
+ALL    := .[all,dev,docs]
+# the extras `make lock` resolves (everything; the lock then pins any subset)
+LOCK_EXTRAS := --extra all --extra dev --extra docs
+PYTEST := -m pytest -q -m "not slow"
 
-.PHONY: demo test test-slow lint bench docs sysdeps clean
+.PHONY: demo test test-slow test-core test-min test-py lint bench docs lock sysdeps clean
 
-$(VENV)/bin/python:
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+$(STAMP): pyproject.toml $(LOCK)
+	@$(INSTALL) $(VENV) $(PYTHON) $(LOCK) '.[all]'
+	@touch $@
 
-$(STAMP): pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install --quiet -e .
-	touch $@
-
-$(DEVSTAMP): pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install --quiet -e '.[dev,docs]'
-	touch $@ $(STAMP)
+$(DEVSTAMP): pyproject.toml $(LOCK)
+	@$(INSTALL) $(VENV) $(PYTHON) $(LOCK) '$(ALL)'
+	@touch $@ $(STAMP)
 
 demo: $(STAMP)
 	$(PY) -m gmpc.demo
@@ -26,13 +35,17 @@ demo: $(STAMP)
 # render tests skip with a message naming MUJOCO_GL and the package.
 sysdeps:
 	@if ! ldconfig -p 2>/dev/null | grep -q libEGL.so.1; then \
+	  echo "[sysdeps] installing libegl1 libgl1-mesa-dri (MuJoCo offscreen rendering)"; \
 	  (command -v apt-get >/dev/null && (apt-get update -qq && \
 	   apt-get install -y -qq libegl1 libgl1-mesa-dri >/dev/null) || \
 	   echo "note: could not install libegl1; MuJoCo rendering will be unavailable"); fi
 
+# CI (.ci/run) runs this: lint (ruff, mypy, import contracts), the fast tests, the docs.
 test: $(DEVSTAMP) sysdeps
-	$(PY) -m pytest -q -m "not slow"
-	@if [ -f docs/conf.py ]; then $(MAKE) --no-print-directory docs; fi
+	@$(MAKE) --no-print-directory lint
+	@echo "[test] pytest (not slow)"
+	$(PY) $(PYTEST)
+	@if [ -f docs/conf.py ]; then echo "[test] docs"; $(MAKE) --no-print-directory docs; fi
 
 docs: $(DEVSTAMP)
 	MUJOCO_GL=egl $(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
@@ -40,12 +53,45 @@ docs: $(DEVSTAMP)
 test-slow: $(DEVSTAMP)
 	$(PY) -m pytest -q -m slow
 
+# The core without any extra (no dm-control/MuJoCo, dask, pyarrow) in its own venv: the
+# tests of the extras skip, naming the extra.
+test-core: pyproject.toml $(LOCK)
+	@$(INSTALL) .venv-core $(PYTHON) $(LOCK) '.[dev]'
+	.venv-core/bin/python $(PYTEST)
+
+# Exactly the lower bounds of pyproject.toml (constraints/floors.txt) in .venv-min.
+test-min: pyproject.toml $(FLOORS)
+	@$(INSTALL) .venv-min $(PYTHON) $(FLOORS) '.[all,dev]'
+	.venv-min/bin/python $(PYTEST)
+
+# The fast tests under another interpreter, e.g. `make test-py PY=python3.12` (.venv-python3.12).
+# Without dm-control on Python >= 3.13 (labmaze has no wheel there): the MuJoCo tests skip.
+# PY may be a path (e.g. PY=/root/.pyenv/versions/3.13.0/bin/python3.13).
+test-py:
+	@if [ "$(PY)" = "$(VENV)/bin/python" ]; then echo "usage: make test-py PY=python3.12"; exit 2; fi
+	@extras=$$($(PY) -c 'import sys; print("dask,parquet,dev" if sys.version_info >= (3, 13) else "all,dev")') && \
+	  $(INSTALL) .venv-$(notdir $(PY)) $(PY) $(LOCK) ".[$$extras]"
+	.venv-$(notdir $(PY))/bin/python $(PYTEST)
+
 lint: $(DEVSTAMP)
+	@echo "[lint] ruff"
 	$(VENV)/bin/ruff check gmpc problems dm_tasks analysis tests benchmarks docs/examples docs/conf.py
+	@echo "[lint] mypy"
 	$(VENV)/bin/mypy gmpc problems dm_tasks analysis
+	@if grep -q '^\[tool\.importlinter\]' pyproject.toml; then \
+	  echo "[lint] import contracts"; $(VENV)/bin/lint-imports; fi
 
 bench: $(STAMP)
 	$(PY) -m gmpc.cli bench --out benchmarks/results.json
 
+# Refresh the pins: the lock (newest releases, for Python 3.11-3.13) and the floors (every
+# direct dependency at its lower bound, for Python 3.11).
+lock:
+	@$(INSTALL) --uv
+	$(UV) pip compile --quiet pyproject.toml $(LOCK_EXTRAS) --universal --python-version 3.11 \
+	  --upgrade -o $(LOCK)
+	$(UV) pip compile --quiet pyproject.toml --extra all --extra dev --python-version 3.11 \
+	  --resolution lowest-direct --upgrade -o $(FLOORS)
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) .venv-core .venv-min .venv-python3* .venv-tools build *.egg-info

@@ -69,7 +69,10 @@ def _print_result(res: Any) -> None:
     if res.failed:
         for _, r in res.runs[res.runs["status"] != "ok"].iterrows():
             print(f"failed run {r['run_id']}: {r['error']}")
-    print(f"tables: {res.out / 'runs.parquet'}, {res.out / 'steps.parquet'}, "
+    from analysis.tables import table_format
+
+    ext = table_format()
+    print(f"tables: {res.out / f'runs.{ext}'}, {res.out / f'steps.{ext}'}, "
           f"{res.out / 'summary.csv'}")
     if res.figures:
         print(f"figures: {res.out / 'figures'}/ ({', '.join(res.figures)})")

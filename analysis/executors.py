@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
-from gmpc.errors import ValidationError, check_positive, unknown_name
+from gmpc.errors import ValidationError, check_positive, require_extra, unknown_name
 
 __all__ = ["Executor", "InProcessExecutor", "ProcessExecutor", "DaskExecutor", "EXECUTORS",
            "make_executor", "default_workers"]
@@ -146,11 +146,9 @@ class DaskExecutor(Executor):
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
                  processes: bool = True, threads_per_worker: int = 1) -> None:
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError as exc:  # pragma: no cover - a declared dependency
-            raise ValidationError("executor", f"dask.distributed is not importable: {exc}; "
-                                              "pip install 'dask[distributed]'") from exc
+        require_extra("dask", "executor 'dask'")
+        from distributed import Client, LocalCluster
+
         self.scheduler = scheduler
         self._cluster = None
         if scheduler:

@@ -108,8 +108,9 @@ from analysis.tables import (
     step_table,
     summarize,
     summary_markdown,
+    write_table,
 )
-from gmpc.errors import ValidationError, check_positive, unknown_name
+from gmpc.errors import ValidationError, check_positive, require_extra, unknown_name
 from gmpc.record import RunRecord
 from gmpc.references import Reference
 
@@ -986,7 +987,8 @@ def run_experiment(
 
     Layout of ``out``: ``runs/<run_id>/`` (``steps.csv``, ``summary.json``, ``meta.json``,
     ``task.json``; ``error.json`` for a run that raised), ``runs.parquet`` (one row per
-    run), ``steps.parquet`` (one row per step), ``summary.csv``, ``summary.md``,
+    run), ``steps.parquet`` (one row per step; both ``.csv`` without pyarrow, see
+    :func:`~analysis.tables.write_table`), ``summary.csv``, ``summary.md``,
     ``figures/<kind>.png|svg``, ``report.md``, ``experiment.json`` (the configuration
     as run).
 
@@ -1023,6 +1025,8 @@ def run_experiment(
     if quick:
         exp = exp.quick_version()
     tasks = exp.tasks(plant)
+    if any(t.plant["kind"] == "mujoco" for t in tasks):
+        require_extra("mujoco", "plant 'mujoco'")
     out = Path(out)
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -1061,8 +1065,8 @@ def run_experiment(
     by_label = summary if list(rep.group_by) == ["label"] else summarize(runs, by=["label"])
     claims = evaluate_claims(rep.claims, by_label)
     summary_md = summary_markdown(summary, rep.metrics)
-    _clean_for_parquet(runs).to_parquet(out / "runs.parquet", index=False)
-    _clean_for_parquet(steps).to_parquet(out / "steps.parquet", index=False)
+    write_table(_clean_for_parquet(runs), out / "runs")
+    write_table(_clean_for_parquet(steps), out / "steps")
     summary.to_csv(out / "summary.csv", index=False)
     (out / "summary.md").write_text(f"# {exp.title}\n\n{summary_md}")
     (out / "experiment.json").write_text(json.dumps(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
-from analysis.tables import markdown_table
+from analysis.tables import markdown_table, table_format
 
 if TYPE_CHECKING:
     from analysis.experiment import Experiment
@@ -105,10 +105,11 @@ def report_markdown(out: str | Path, exp: Experiment, runs: pd.DataFrame, summar
             svg = os.path.relpath(files[1], out) if len(files) > 1 else png
             lines += [f"### {_FIGURE_TITLES.get(kind, kind)}", "",
                       f"![{kind}]({png})", "", f"([SVG]({svg}))", ""]
+    ext = table_format()
     lines += [
         "## Files", "",
-        "- `runs.parquet`: one row per run (descriptors, metrics, status, error)",
-        "- `steps.parquet`: one row per control step of every run",
+        f"- `runs.{ext}`: one row per run (descriptors, metrics, status, error)",
+        f"- `steps.{ext}`: one row per control step of every run",
         "- `summary.csv`, `summary.md`: the summary above (csv: every metric's mean and std)",
         "- `runs/<run_id>/`: `steps.csv`, `summary.json`, `meta.json`, `task.json` "
         "(`error.json` for a failed run); rerunning the experiment reuses finished runs",

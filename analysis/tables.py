@@ -24,6 +24,7 @@ Example:
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -34,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import metrics as mt
-from gmpc.errors import ValidationError
+from gmpc.errors import MissingExtraError, ValidationError, require_extra
 from gmpc.record import RunRecord
 
 __all__ = [
@@ -57,7 +58,13 @@ __all__ = [
     "summary_markdown",
     "markdown_table",
     "deterministic",
+    "table_format",
+    "write_table",
+    "read_table",
 ]
+
+_log = logging.getLogger(__name__)
+_warned_csv = False
 
 #: Columns naming what a run is; the first columns of both tables.
 DESCRIPTOR_COLUMNS = (
@@ -504,3 +511,64 @@ def deterministic(df: pd.DataFrame) -> pd.DataFrame:
     """
     drop = [c for c in df.columns if any(c == t or c.startswith(t + "_") for t in TIMING_COLUMNS)]
     return df.drop(columns=drop)
+
+
+def table_format() -> str:
+    """File format of the run and step tables: ``"parquet"``, or ``"csv"`` without pyarrow.
+
+    Parquet needs the ``parquet`` extra (``pip install 'gmpc[parquet]'``); without it the
+    tables are CSV files with every float written exactly (17 significant digits).
+    """
+    try:
+        require_extra("parquet", "Parquet tables")
+    except MissingExtraError:
+        return "csv"
+    return "parquet"
+
+
+def write_table(df: pd.DataFrame, stem: str | Path) -> Path:
+    """Write ``df`` to ``<stem>.parquet``, or ``<stem>.csv`` without pyarrow.
+
+    The file of the other format, left by an earlier run, is removed. Without pyarrow one
+    warning per process names the ``parquet`` extra.
+
+    Args:
+        df: The table.
+        stem: Path without the suffix, e.g. ``out / "runs"``.
+
+    Returns:
+        The path written.
+
+    """
+    global _warned_csv
+    stem = Path(stem)
+    fmt = table_format()
+    path = stem.with_name(f"{stem.name}.{fmt}")
+    stem.with_name(f"{stem.name}.{'csv' if fmt == 'parquet' else 'parquet'}").unlink(
+        missing_ok=True)
+    if fmt == "parquet":
+        df.to_parquet(path, index=False)
+    else:
+        if not _warned_csv:
+            _warned_csv = True
+            _log.warning("pyarrow is not installed: tables are written as CSV "
+                         "(pip install 'gmpc[parquet]' for Parquet)")
+        df.to_csv(path, index=False, float_format="%.17g")
+    return path
+
+
+def read_table(stem: str | Path) -> pd.DataFrame:
+    """Read a table written by :func:`write_table` (``<stem>.parquet`` or ``<stem>.csv``).
+
+    Raises:
+        ValidationError: Neither file exists.
+
+    """
+    stem = Path(stem)
+    parquet, csv = (stem.with_name(f"{stem.name}.{ext}") for ext in ("parquet", "csv"))
+    if parquet.is_file():
+        require_extra("parquet", f"reading {parquet}")
+        return pd.read_parquet(parquet)
+    if csv.is_file():
+        return pd.read_csv(csv, float_precision="round_trip")
+    raise ValidationError("table", f"neither {parquet} nor {csv} exists")

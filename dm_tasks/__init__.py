@@ -28,6 +28,10 @@ no rendering (the physics works; :mod:`dm_tasks.render` raises a clear error).
 import os as _os
 import warnings as _warnings
 
+from gmpc.errors import require_extra as _require_extra
+
+_require_extra("mujoco", "dm_tasks (the MuJoCo robots)")
+
 if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
     _os.environ["MUJOCO_GL"] = "egl"
 

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from analysis.experiment import ExperimentResult, run_experiment
+from analysis.tables import table_format
 
 __all__ = ["main", "run", "DEMO_EXPERIMENTS"]
 
@@ -57,7 +58,8 @@ def _print(res: ExperimentResult) -> None:
               f"{c['lhs_value']:.3g} {c['op']} {c['rhs_value']:.3g}")
     print(f"  figures: {res.out / 'figures'}/ ({', '.join(f'{k}.png' for k in res.figures)})")
     print(f"  report:  {res.report}")
-    print(f"  tables:  {res.out / 'runs.parquet'} (per run), {res.out / 'steps.parquet'} "
+    ext = table_format()
+    print(f"  tables:  {res.out / f'runs.{ext}'} (per run), {res.out / f'steps.{ext}'} "
           f"(per step), {res.out / 'summary.csv'}")
 
 

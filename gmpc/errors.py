@@ -7,6 +7,7 @@ allowed, in one line, so the CLI can print it and exit with status 2.
 from __future__ import annotations
 
 import difflib
+import importlib.util
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -19,6 +20,9 @@ __all__ = [
     "UnknownNameError",
     "NotConvexError",
     "SolverError",
+    "MissingExtraError",
+    "EXTRAS",
+    "require_extra",
     "check_finite",
     "check_shape",
     "check_positive",
@@ -56,6 +60,47 @@ class NotConvexError(ValidationError):
 
 class SolverError(GMPCError):
     """A solver failed in a way the caller asked to be fatal (``strict``)."""
+
+
+class MissingExtraError(ValidationError, ImportError):
+    """A feature needs an optional dependency group (a pip extra) that is not installed.
+
+    Also an :class:`ImportError`, so ``pytest.importorskip`` of a module that needs the
+    extra skips with this message.
+    """
+
+    def __init__(self, extra: str, feature: str, module: str) -> None:
+        self.extra, self.module = extra, module
+        super().__init__(feature, f"needs the {extra!r} extra ({module} is not installed): "
+                                  f"pip install 'gmpc[{extra}]'")
+
+
+#: The optional dependency groups of ``pyproject.toml``: extra -> modules it provides.
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "mujoco": ("mujoco", "dm_control"),
+    "dask": ("dask", "distributed"),
+    "parquet": ("pyarrow",),
+}
+
+
+def require_extra(extra: str, feature: str) -> None:
+    """Check that the modules of an extra are installed (found, not imported).
+
+    Args:
+        extra: A key of :data:`EXTRAS` (``"mujoco"``, ``"dask"``, ``"parquet"``).
+        feature: What needs it, for the message (e.g. ``"executor 'dask'"``).
+
+    Raises:
+        MissingExtraError: A module of the extra is not installed.
+        UnknownNameError: ``extra`` is not one of :data:`EXTRAS`.
+
+    """
+    if extra not in EXTRAS:
+        raise unknown_name("extra", extra, EXTRAS)
+    for module in EXTRAS[extra]:
+        # None also where sys.modules[module] is None (how tests hide a package)
+        if importlib.util.find_spec(module) is None:
+            raise MissingExtraError(extra, feature, module)
 
 
 def unknown_name(field: str, name: str, valid: Iterable[str]) -> UnknownNameError:

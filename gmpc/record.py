@@ -153,7 +153,7 @@ class RunRecord:
         floats = [c for c in STEP_COLUMNS
                   if c not in ("k", "status", "fallback", "saturated", "iterations")]
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
-        df = pd.read_csv(path / "steps.csv", keep_default_na=False,
+        df = pd.read_csv(path / "steps.csv", keep_default_na=False, float_precision="round_trip",
                          na_values={c: ["", "nan", "NaN"] for c in floats},
                          dtype={"status": str, "fallback": str})
         meta = json.loads((path / "meta.json").read_text())

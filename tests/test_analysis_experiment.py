@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from analysis import experiment as ex
-from analysis.tables import deterministic
+from analysis.tables import deterministic, read_table, table_format
 from gmpc.cli import main as gmpc_main
 from gmpc.errors import ValidationError
 
@@ -150,7 +150,7 @@ def test_resume_reuses_only_unchanged_runs(tmp_path):
     exp = ex.Experiment.from_dict(small())
     first = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     assert (first.executed, first.reused, first.failed) == (4, 0, 0)
-    stored = pd.read_parquet(tmp_path / "runs.parquet")
+    stored = read_table(tmp_path / "runs")
     assert list(stored["run_id"]) == list(first.runs["run_id"])
     np.testing.assert_array_equal(stored["e_p_rmse"], first.runs["e_p_rmse"])
     second = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
@@ -206,11 +206,12 @@ figures = ["paths", "errors"]
     text = capsys.readouterr().out
     assert "tiny: 2 runs (2 executed, 0 reused, 0 failed)" in text
     assert "| GMPC | gmpc/improved | daqp | 1 |" in text
-    for f in ("runs.parquet", "steps.parquet", "summary.csv", "summary.md", "report.md",
+    ext = table_format()
+    for f in (f"runs.{ext}", f"steps.{ext}", "summary.csv", "summary.md", "report.md",
               "experiment.json", "figures/paths.png", "figures/errors.svg",
               "runs/gmpc__s003/steps.csv", "runs/dfl__s003/task.json"):
         assert (out / f).is_file(), f
-    steps = pd.read_parquet(out / "steps.parquet")
+    steps = read_table(out / "steps")
     assert len(steps) == 2 * 50 and set(steps["seed"]) == {3}
     summary = pd.read_csv(out / "summary.csv")
     assert list(summary["label"]) == ["GMPC", "DFL"]
@@ -261,7 +262,7 @@ def test_interrupted_experiment_resumes_without_duplicates_or_losses(tmp_path):
     shutil.copytree(victim, half)
     (half / "steps.csv").write_text("t,x\n0.0,")
     shutil.rmtree(victim)
-    for f in ("runs.parquet", "summary.csv", "summary.md"):
+    for f in (f"runs.{table_format()}", "summary.csv", "summary.md"):
         (out / f).unlink(missing_ok=True)
     again = ex.run_experiment(exp, out, progress=False, figures=False)
     assert (again.executed, again.reused, again.failed) == (1, len(runs) - 1, 0)

@@ -2,11 +2,11 @@
 
 import math
 
-import pandas as pd
 import pytest
 
 from analysis import sweep
 from analysis.experiment import Experiment
+from analysis.tables import read_table
 from gmpc.cli import main as gmpc_main
 from gmpc.errors import ValidationError
 
@@ -115,7 +115,7 @@ solver = "daqp"
     assert gmpc_main(argv) == 0
     text = capsys.readouterr().out
     assert "base-sweep" not in text and "8 runs (8 executed, 0 reused, 0 failed)" in text
-    runs = pd.read_parquet(out / "runs.parquet")
+    runs = read_table(out / "runs")
     assert len(runs) == 8 and sorted(set(runs["seed"])) == [1, 4]
     assert set(runs["integrator"]) == {"zoh"} and sorted(set(runs["horizon"])) == [2, 6]
     assert (out / "figures" / "ablation.png").is_file()

@@ -19,6 +19,7 @@ both give the same solutions to solver tolerance.
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
@@ -34,6 +35,9 @@ from gmpc.status import Status, from_cvxpy
 from problems.base import StageModel
 
 __all__ = ["CvxpyProblem"]
+
+_log = logging.getLogger(__name__)
+_warned: set[str] = set()  # fast-path failures already logged (one warning per kind)
 
 _SOLVER_NAMES = {"clarabel": "CLARABEL", "osqp": "OSQP", "scs": "SCS"}
 _DEFAULT_OPTS: dict[str, dict[str, Any]] = {
@@ -172,6 +176,12 @@ class CvxpyProblem(CompiledProblem):
                 self.fast_reason = ""
             except (FastPathUnavailableError, cp.error.SolverError) as exc:
                 self.fast_reason = str(exc)
+            except Exception as exc:  # CVXPY internals it reads changed: use the generic path
+                self.fast_reason = (f"fast path failed on cvxpy {cp.__version__}: "
+                                    f"{type(exc).__name__}: {exc}")
+                if type(exc).__name__ not in _warned:
+                    _warned.add(type(exc).__name__)
+                    _log.warning("%s; using CVXPY's generic path", self.fast_reason)
         self.fast = self._fast is not None
         self.build_time_s = time.perf_counter() - t0
 
