@@ -36,7 +36,7 @@ import pandas as pd
 
 from analysis import metrics as mt
 from gmpc.errors import MissingExtraError, ValidationError, require_extra
-from gmpc.record import RunRecord
+from gmpc.record import EXACT_FLOATS, RunRecord
 
 __all__ = [
     "RunFailure",
@@ -570,5 +570,5 @@ def read_table(stem: str | Path) -> pd.DataFrame:
         require_extra("parquet", f"reading {parquet}")
         return pd.read_parquet(parquet)
     if csv.is_file():
-        return pd.read_csv(csv, float_precision="round_trip")
+        return pd.read_csv(csv, **EXACT_FLOATS)
     raise ValidationError("table", f"neither {parquet} nor {csv} exists")

@@ -62,10 +62,10 @@ class SolverError(GMPCError):
     """A solver failed in a way the caller asked to be fatal (``strict``)."""
 
 
-class MissingExtraError(ValidationError, ImportError):
+class MissingExtraError(ValidationError, ModuleNotFoundError):
     """A feature needs an optional dependency group (a pip extra) that is not installed.
 
-    Also an :class:`ImportError`, so ``pytest.importorskip`` of a module that needs the
+    Also a :class:`ModuleNotFoundError`, so ``pytest.importorskip`` of a module that needs the
     extra skips with this message.
     """
 

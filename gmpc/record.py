@@ -16,6 +16,12 @@ from analysis import metrics
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
+#: ``pandas.read_csv`` arguments that read back every float written with ``%.17g``
+#: bit-identical: pandas 3 does by default (and deprecates the argument), pandas 2 needs
+#: the round-trip parser.
+EXACT_FLOATS: dict[str, Any] = (
+    {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"})
+
 #: Per-step columns of :meth:`RunRecord.to_frame` / ``steps.csv``.
 STEP_COLUMNS = (
     "k", "t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega",
@@ -153,7 +159,7 @@ class RunRecord:
         floats = [c for c in STEP_COLUMNS
                   if c not in ("k", "status", "fallback", "saturated", "iterations")]
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
-        df = pd.read_csv(path / "steps.csv", keep_default_na=False, float_precision="round_trip",
+        df = pd.read_csv(path / "steps.csv", keep_default_na=False, **EXACT_FLOATS,
                          na_values={c: ["", "nan", "NaN"] for c in floats},
                          dtype={"status": str, "fallback": str})
         meta = json.loads((path / "meta.json").read_text())

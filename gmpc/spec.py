@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 
 import problems
 from gmpc.backends.registry import default_solver, default_transcription, solvers_for
@@ -234,14 +235,22 @@ class Spec:
         return cls(**data)
 
     def to_toml(self) -> str:
-        """TOML text of :meth:`to_dict` (solver options as a ``[solver_options]`` table)."""
+        """TOML text of :meth:`to_dict` (solver options as a ``[solver_options]`` table).
+
+        Written by ``tomli_w``: any string (newlines, quotes, backslashes) in a key or value
+        reads back unchanged with :meth:`from_toml`.
+
+        Raises:
+            ValidationError: A solver option has no TOML form (e.g. ``None``).
+
+        """
         d = self.to_dict()
-        opts = d.pop("solver_options", {})
-        lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
-        if opts:
-            lines += ["", "[solver_options]"] + [f'"{k}" = {_toml_value(v)}'
-                                                 for k, v in opts.items()]
-        return "\n".join(lines) + "\n"
+        if not d.get("solver_options"):
+            d.pop("solver_options", None)
+        try:
+            return tomli_w.dumps(_plain(d))
+        except (TypeError, ValueError) as exc:
+            raise ValidationError("solver_options", f"cannot write as TOML: {exc}") from exc
 
     @classmethod
     def from_toml(cls, text_or_path: str | Path) -> Spec:
@@ -256,18 +265,15 @@ class Spec:
         return cls.from_dict(data)
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+def _plain(v: Any) -> Any:
+    """``v`` with NumPy scalars and arrays and tuples turned into Python values and lists."""
     if isinstance(v, dict):
-        return "{" + ", ".join(f'"{k}" = {_toml_value(x)}' for k, x in v.items()) + "}"
-    raise ValidationError("toml", f"cannot write value {v!r}")
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
 
 
 #: Named presets: preset -> formulation (or "*") -> spec fields.

@@ -43,8 +43,9 @@ def reference_tables(tmp_path_factory):
 
 @pytest.mark.parametrize(("name", "kwargs"), [
     ("process", {"workers": 2}),
-    ("dask", {"workers": 2, "executor_options": {"processes": False}}),
-    ("dask", {"workers": 2}),
+    pytest.param("dask", {"workers": 2, "executor_options": {"processes": False}},
+                 marks=pytest.mark.extra("dask")),
+    pytest.param("dask", {"workers": 2}, marks=pytest.mark.extra("dask")),
 ], ids=["process-pool", "dask-localcluster-threads", "dask-localcluster-processes"])
 def test_executors_give_identical_tables(name, kwargs, reference_tables, tmp_path):
     res = run_experiment(Experiment.from_dict(MIXED), tmp_path, executor=name,
@@ -97,6 +98,7 @@ def test_make_executor_validates():
     assert executors.default_workers() >= 1
 
 
+@pytest.mark.extra("dask")
 def test_dask_scheduler_address(reference_tables, tmp_path):
     from distributed import LocalCluster
 

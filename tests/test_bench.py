@@ -21,6 +21,7 @@ def quick():
     return run(quick=True, steps=20, progress=False)
 
 
+@pytest.mark.extra("mujoco")  # the closed-loop timings on MuJoCo
 def test_records_hold_every_key_and_consistent_statistics(quick):
     m = quick["machine"]
     assert {"cpu", "cores", "python", "packages"} <= set(m)
@@ -36,6 +37,7 @@ def test_records_hold_every_key_and_consistent_statistics(quick):
     assert daqp and daqp[0]["fused"] is True and daqp[0]["transcription"] == "condensed"
 
 
+@pytest.mark.extra("mujoco")  # the closed-loop timings on MuJoCo
 def test_markdown_names_the_machine_and_the_speedup(quick):
     md = to_markdown(quick)
     assert md.startswith("Machine: ")
@@ -54,6 +56,7 @@ def test_horizon_scaling_ratio_and_verdict():
     assert out["b"]["ratio"] == pytest.approx(6.0) and not out["b"]["linear"]
 
 
+@pytest.mark.extra("mujoco")  # the closed-loop timings on MuJoCo
 def test_cli_bench_writes_json_and_markdown(tmp_path, monkeypatch, capsys, quick):
     import gmpc.bench as bench
 

@@ -5,19 +5,22 @@ from __future__ import annotations
 import dataclasses
 import xml.etree.ElementTree as ET
 
-import dm_env
 import numpy as np
 import pytest
 
-import dm_tasks
-from analysis.metrics import heading_error, position_error
-from dm_tasks import models, render
-from gmpc.errors import UnknownNameError, ValidationError
-from gmpc.lie import se2
-from gmpc.plants import KinematicPlant, Plant
-from gmpc.plants.mujoco import MujocoPlant
-from gmpc.references import circle, from_inputs
-from gmpc.robots import SCOUT_MINI, TURTLEBOT3, Robot
+# without the 'mujoco' extra: skip this module with the message naming it
+dm_tasks = pytest.importorskip("dm_tasks")
+
+import dm_env  # noqa: E402
+
+from analysis.metrics import heading_error, position_error  # noqa: E402
+from dm_tasks import models, render  # noqa: E402
+from gmpc.errors import UnknownNameError, ValidationError  # noqa: E402
+from gmpc.lie import se2  # noqa: E402
+from gmpc.plants import KinematicPlant, Plant  # noqa: E402
+from gmpc.plants.mujoco import MujocoPlant  # noqa: E402
+from gmpc.references import circle, from_inputs  # noqa: E402
+from gmpc.robots import SCOUT_MINI, TURTLEBOT3, Robot  # noqa: E402
 
 #: Effective-track factor measured for the Scout mini model (see dm_tasks.models).
 SCOUT_TRACK_SCALE = 1.9

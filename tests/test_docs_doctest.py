@@ -76,7 +76,9 @@ def test_examples_actually_run(name: str) -> None:
     assert result.attempted > 0 and result.failed == 0, report
 
 
-@pytest.mark.parametrize("page", PAGES, ids=[str(p.relative_to(ROOT)) for p in PAGES])
+@pytest.mark.parametrize("page", [  # a page whose examples use dm_tasks needs the mujoco extra
+    pytest.param(p, marks=pytest.mark.extra("mujoco") if "dm_tasks" in p.read_text() else ())
+    for p in PAGES], ids=[str(p.relative_to(ROOT)) for p in PAGES])
 def test_page_examples(page: Path) -> None:
     text = page.read_text(encoding="utf-8")
     test = doctest.DocTestParser().get_doctest(text, {}, page.name, str(page), 0)

@@ -10,6 +10,9 @@ from gmpc.cli import main
 from gmpc.plants import MujocoPlant
 from gmpc.references import butterfly, circle
 
+# without the 'mujoco' extra: skip this module with the message naming it
+pytest.importorskip("dm_tasks")
+
 
 def test_gmpc_tracks_the_circle_on_mujoco_turtlebot():
     ref = circle(0.15, 0.2, 0.02, 1000)  # 20 s

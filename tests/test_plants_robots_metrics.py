@@ -109,6 +109,7 @@ def test_an_input_exactly_on_its_limit_counts_as_saturated():
     np.testing.assert_allclose(clipped, hi)
 
 
+@pytest.mark.extra("mujoco")  # dm_tasks.identify
 def test_mean_delay_recovers_the_lag_of_the_discrete_first_order_model():
     from dm_tasks.identify import mean_delay
 
