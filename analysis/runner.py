@@ -39,12 +39,11 @@ from analysis.tables import (
     step_table,
     summarize,
     summary_markdown,
+    table_format,
+    write_table,
 )
 from gmpc.controllers import make_controller
-from gmpc.errors import (
-    check_output,
-    unknown_name,
-)
+from gmpc.errors import check_output, require_extra, unknown_name
 from gmpc.fsio import OutputLock, dumps, publish_files
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant
@@ -198,7 +197,8 @@ def run_experiment(
 
     Layout of ``out``: ``runs/<run_id>/`` (``steps.csv``, ``summary.json``, ``meta.json``,
     ``task.json``; ``error.json`` for a run that raised), ``runs.parquet`` (one row per
-    run), ``steps.parquet`` (one row per step), ``summary.csv``, ``summary.md``,
+    run), ``steps.parquet`` (one row per step; both ``.csv`` without pyarrow, see
+    :func:`~analysis.tables.write_table`), ``summary.csv``, ``summary.md``,
     ``figures/<kind>.png|svg``, ``report.md``, ``experiment.json`` (the configuration
     as run).
 
@@ -233,6 +233,8 @@ def run_experiment(
     if overrides:  # explicit options win over --quick
         exp = exp.with_overrides(overrides)
     tasks = exp.tasks(plant)
+    if any(t.plant["kind"] == "mujoco" for t in tasks):
+        require_extra("mujoco", "plant 'mujoco'")
     out.mkdir(parents=True, exist_ok=True)
     with OutputLock(out / LOCK_FILE, "out"):
         return _run_locked(exp, tasks, out, t0, executor=executor, workers=workers,
@@ -312,9 +314,10 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
         path.write_text(report_markdown(path.parent, exp, runs, summary_md, claims, staged,
                                         info), encoding="utf-8")
 
+    fmt = table_format()  # parquet, or exact CSV without the parquet extra
     files: dict[str, Any] = {
-        "runs.parquet": lambda p: clean_for_parquet(runs).to_parquet(p, index=False),
-        "steps.parquet": lambda p: clean_for_parquet(steps).to_parquet(p, index=False),
+        f"runs.{fmt}": lambda p: write_table(clean_for_parquet(runs), p.with_suffix("")),
+        f"steps.{fmt}": lambda p: write_table(clean_for_parquet(steps), p.with_suffix("")),
         "summary.csv": lambda p: summary.to_csv(p, index=False),
         "summary.md": f"# {exp.title}\n\n{summary_md}",
         "experiment.json": dumps({"experiment": exp.to_dict(), "source": exp.source,
