@@ -26,6 +26,7 @@ from analysis.grid import parse_assignment, parse_grid, parse_values
 from analysis.runner import run_experiment
 from analysis.schema import list_experiments, load_experiment, study_runner
 from analysis.sweep import sweep_experiment
+from analysis.tables import table_format
 from gmpc.budget import lift_limits
 from gmpc.errors import ValidationError, check_output
 
@@ -85,8 +86,6 @@ def _print_result(res: Any) -> None:
     if res.failed:
         for _, r in res.runs[res.runs["status"] != "ok"].iterrows():
             print(f"failed run {r['run_id']}: {r['error']}")
-    from analysis.tables import table_format
-
     ext = table_format()
     print(f"tables: {res.out / f'runs.{ext}'}, {res.out / f'steps.{ext}'}, "
           f"{res.out / 'summary.csv'}")

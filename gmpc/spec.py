@@ -93,7 +93,7 @@ def _solver_options(value: Any) -> dict[str, Any]:
         elif isinstance(v, (list, tuple)):
             for i, x in enumerate(v):
                 check(f"{path}[{i}]", x)
-        elif not isinstance(v, _OPTION_SCALARS) or (isinstance(v, float) and not np.isfinite(v)):
+        elif not isinstance(v, _OPTION_SCALARS) or (isinstance(v, float) and np.isnan(v)):
             raise ValidationError(path, f"expected a number, string, boolean, list or table, "
                                         f"got {v!r}")
 

@@ -21,7 +21,9 @@ ODD = st.text(alphabet=st.sampled_from('\n\r\t"\'\\ =[]{}#.ab\u00e9\u03bc\U0001f
               max_size=12) | st.text(max_size=12)
 SCALARS = (ODD | st.booleans() | st.integers(-2**63, 2**63 - 1)
            | st.floats(allow_nan=False) | st.lists(st.integers(-5, 5), max_size=3))
-OPTIONS = st.dictionaries(ODD, SCALARS | st.dictionaries(ODD, SCALARS, max_size=3), max_size=5)
+# option names are non-empty strings (Spec validation refuses an empty one)
+KEYS = ODD.filter(bool)
+OPTIONS = st.dictionaries(KEYS, SCALARS | st.dictionaries(KEYS, SCALARS, max_size=3), max_size=5)
 
 
 @settings(max_examples=200, deadline=None)
@@ -36,7 +38,7 @@ def test_solver_options_with_any_strings_and_keys_round_trip(options):
 
 
 def test_round_trip_of_newlines_quotes_and_backslashes_is_exact():
-    opts = {'print_level"\n': 'a\\b"c\nd', "a.b": {"c\\": "\t"}, "": "", "inf": math.inf}
+    opts = {'print_level"\n': 'a\\b"c\nd', "a.b": {"c\\": "\t"}, " ": "", "inf": math.inf}
     spec = Spec(Q=(1.0, 2.5, 1e-300), solver_options=opts, robot="turtlebot3")
     text = spec.to_toml()
     assert Spec.from_toml(text) == spec
@@ -44,8 +46,9 @@ def test_round_trip_of_newlines_quotes_and_backslashes_is_exact():
 
 
 def test_an_option_toml_cannot_hold_is_one_validation_error():
-    with pytest.raises(ValidationError, match="solver_options: cannot write as TOML"):
-        Spec(solver_options={"max_iter": None}).to_toml()
+    # None has no TOML form: refused when the spec is made, naming the option
+    with pytest.raises(ValidationError, match="solver_options.max_iter"):
+        Spec(solver_options={"max_iter": None})
 
 
 def _pins(path: Path) -> dict[str, set[str]]:
