@@ -2,6 +2,8 @@
 
 * :class:`~gmpc.backends.casadi_backend.CasadiProblem` — CasADi qpsol/nlpsol (multiple
   shooting or condensed; the fused one-call step for QP solvers);
+* :class:`~gmpc.backends.rti.RTIProblem` — the fused SQP real-time iteration of any OCP
+  (solver ``rti``);
 * :class:`~gmpc.backends.cvxpy_backend.CvxpyProblem` — CVXPY, convex QPs only;
 * :class:`~gmpc.backends.opti_rebuild.OptiRebuildProblem` — the official code's
   rebuild-every-step pattern, for comparisons.
@@ -22,11 +24,12 @@ from gmpc.backends.cvxpy_backend import CvxpyProblem
 from gmpc.backends.opti_rebuild import OptiRebuildProblem
 from gmpc.backends.registry import BACKENDS as BACKENDS
 from gmpc.backends.registry import solvers_for as solvers_for
+from gmpc.backends.rti import RTIProblem
 from gmpc.errors import unknown_name
 from gmpc.ocp import OCP
 
 __all__ = ["compile_ocp", "CompiledProblem", "SolveResult", "BACKENDS", "solvers_for",
-           "CasadiProblem", "CvxpyProblem", "OptiRebuildProblem"]
+           "CasadiProblem", "CvxpyProblem", "OptiRebuildProblem", "RTIProblem"]
 
 
 def compile_ocp(ocp: OCP, backend: str, solver: str, options: dict[str, Any] | None = None,
@@ -48,6 +51,8 @@ def compile_ocp(ocp: OCP, backend: str, solver: str, options: dict[str, Any] | N
 
     """
     opts = dict(options or {})
+    if backend == "casadi" and solver == "rti":
+        return RTIProblem(ocp, solver, opts, transcription=transcription)
     if backend == "casadi":
         return CasadiProblem(ocp, solver, opts, transcription=transcription)
     if backend == "cvxpy":

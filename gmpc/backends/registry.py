@@ -22,8 +22,10 @@ __all__ = [
 CASADI_QP_SOLVERS = ("qpoases", "osqp", "daqp", "piqp", "proxqp", "hpipm", "highs")
 #: CasADi NLP plugins (also usable on a QP). ``sqp_rti`` is the SQP real-time iteration:
 #: ``sqpmethod`` limited to one QP per control step, warm-started from the shifted
-#: previous primal-dual solution.
-CASADI_NLP_SOLVERS = ("ipopt", "sqpmethod", "fatrop", "sqp_rti")
+#: previous primal-dual solution. ``rti`` is the fused Gauss-Newton real-time iteration
+#: (:mod:`gmpc.backends.rti`): one compiled call per step (linearize along the shifted
+#: plan, condense, one QP, by default DAQP).
+CASADI_NLP_SOLVERS = ("ipopt", "sqpmethod", "fatrop", "sqp_rti", "rti")
 #: CVXPY solvers (convex formulations only).
 CVXPY_SOLVERS = ("clarabel", "osqp", "scs")
 

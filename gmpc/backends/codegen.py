@@ -1,0 +1,108 @@
+"""CasADi functions generated as C, compiled once with the system compiler, cached.
+
+:func:`compiled` turns CasADi functions (e.g. the fused RTI step with its QP solve) into
+C (``casadi.CodeGenerator``), compiles the file into a shared library with the system C
+compiler (``$CC``, else ``cc``) and loads the functions back (``casadi.external``). The
+library is cached under ``$GMPC_CACHE`` (default ``~/.cache/gmpc``) in ``codegen/``, named
+by the SHA-256 of the generated source, the compiler command and the CasADi version, so
+one problem is compiled once per machine; a build, a test or a benchmark that compiles
+the same problem again only loads it.
+
+Without a compiler, or when generation or compilation fails (a plugin without code
+generation, e.g.), it prints one line to stderr saying so and returns ``None``: the
+caller keeps the interpreted functions, which compute the same numbers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["compiled", "cache_dir", "CFLAGS"]
+
+#: Compiler flags of the generated code.
+CFLAGS = ("-O2", "-fPIC", "-shared")
+
+_NOTICED: set[str] = set()
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are kept (``$GMPC_CACHE/codegen``, default ``~/.cache/gmpc``)."""
+    root = os.environ.get("GMPC_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                        "gmpc")
+    return Path(root) / "codegen"
+
+
+def _notice(message: str) -> None:
+    """One line to stderr, once per message and process."""
+    if message not in _NOTICED:
+        _NOTICED.add(message)
+        print(f"gmpc: {message}; using the interpreted CasADi function", file=sys.stderr)
+
+
+def _casadi_dir() -> Path:
+    return Path(ca.__file__).resolve().parent
+
+
+def compiled(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
+    """The functions compiled to C and loaded, or ``None`` (with a one-line notice).
+
+    Args:
+        functions: CasADi functions with distinct names (generated into one library).
+
+    Returns:
+        ``casadi.external`` functions with the same names and signatures, in order.
+
+    """
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    if cc is None:
+        _notice("no C compiler found (set CC)")
+        return None
+    names = [f.name() for f in functions]
+    base = "gmpc_" + hashlib.sha1("|".join(names).encode()).hexdigest()[:10]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            cg = ca.CodeGenerator(f"{base}.c", {"with_header": False})
+            for f in functions:
+                cg.add(f)
+            cg.generate(tmp + os.sep)
+            source = Path(tmp, f"{base}.c").read_text()
+    except RuntimeError as exc:
+        _notice(f"no C code generation for {names[0]!r} ({str(exc).splitlines()[0][:80]})")
+        return None
+    cdir = _casadi_dir()
+    cmd = [cc, *CFLAGS, f"-I{cdir / 'include'}"]
+    libs: list[str] = []
+    if "daqp/api.h" in source:  # the QP solver the generated code calls
+        libs += [f"-L{cdir}", "-ldaqp", f"-Wl,-rpath,{cdir}"]
+    libs.append("-lm")
+    key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), ca.__version__]).encode())
+    lib = cache_dir() / f"{base}_{key.hexdigest()[:20]}.so"
+    if not lib.exists():
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            src = Path(tmp, f"{base}.c")
+            src.write_text(source)
+            out = Path(tmp, "lib.so")
+            proc = subprocess.run([*cmd, str(src), "-o", str(out), *libs], capture_output=True,
+                                  text=True, check=False)
+            if proc.returncode != 0:
+                first = (proc.stderr.strip().splitlines() or ["?"])[0][:100]
+                _notice(f"compiling {names[0]!r} failed ({first})")
+                return None
+            tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
+            shutil.copyfile(out, tmp_lib)
+            os.replace(tmp_lib, lib)  # atomic: concurrent builds never load a partial file
+    try:
+        return [ca.external(n, str(lib)) for n in names]
+    except RuntimeError as exc:
+        _notice(f"loading {lib.name} failed ({str(exc).splitlines()[0][:80]})")
+        return None

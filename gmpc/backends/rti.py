@@ -1,0 +1,519 @@
+r"""Fused SQP real-time iteration (RTI) for any nonlinear OCP: one compiled call per step.
+
+An RTI step linearizes the OCP along a guess trajectory ``(x̄, ū)`` — the previous
+solution shifted by one stage — and solves the resulting QP once (a Gauss–Newton SQP
+step with full step length). Every cost term of an :class:`~gmpc.ocp.OCP` is a residual
+``r(x, u, p)ᵀ W r(x, u, p)``, so linearizing the residuals,
+
+.. math::
+
+    r(x, u, p) \approx \bar r + J_x (x - x̄) + J_u (u - ū), \qquad
+    x_{k+1} = f(x̄_k, ū_k, p_k) + A_k (x_k - x̄_k) + B_k (u_k - ū_k),
+
+gives the Gauss–Newton Hessian ``Jᵀ W J`` (positive semidefinite: any QP solver, DAQP
+included, takes it) and affine constraints ``lb ≤ ḡ + G_x (x - x̄) + G_u (u - ū) ≤ ub``.
+
+That linearized problem is itself an OCP (:func:`linearized_ocp`): the same states,
+inputs and terms, affine in ``(x, u)``, with the stage parameters extended by the
+linearization point, ``p' = [p; x̄; ū]``. It is compiled once by the CasADi backend like
+any convex OCP — condensed by the cost-to-go recursion of
+:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default), multiple shooting
+for HPIPM and PIQP on long horizons. The guess's first state is the measured ``x_init``
+(the first stage is linearized exactly where the robot is), the others come from the
+shifted previous plan; the new plan is the QP's solution and its states are those of
+the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
+step).
+
+One control step is ONE buffered CasADi call (:class:`RTIStep`): pose → ``x_init`` → shift
+of the previous trajectory → linearization → condensed QP data → QP solve → new
+trajectory, optionally repeated ``iterations`` times (an SQP with that many full steps).
+Optionally the call is generated as C and compiled once (:mod:`gmpc.backends.codegen`).
+
+Options (``solver_options`` of the spec, solver ``rti``):
+
+* ``qpsol`` — the QP solver (``daqp`` by default; any CasADi QP plugin);
+* ``qpsol_options`` — its options (merged over the library's defaults);
+* ``iterations`` — SQP iterations per control step (default 1: the real-time iteration);
+* ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
+  failure; default 10: the plan the iteration then tracks starts near the optimum);
+* ``codegen`` — generate and compile C for the fused step (default ``False``; cached by a
+  hash of the problem, see :mod:`gmpc.backends.codegen`);
+* ``solver_stats`` — read the QP solver's statistics (its time, iterations) after every
+  step (default ``False``: about 8 us per step; a failed solve is always reported).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from gmpc.backends.base import ColdGuess, CompiledProblem, SolveResult
+from gmpc.backends.buffers import bind
+from gmpc.backends.casadi_backend import (
+    CasadiProblem,
+    _find_memory,
+    _solver_time,
+    quiet_stdout,
+)
+from gmpc.backends.registry import CASADI_QP_SOLVERS
+from gmpc.errors import ValidationError, unknown_name
+from gmpc.ocp import (
+    OCP,
+    PathConstraint,
+    StageCost,
+    StageModel,
+    TerminalConstraint,
+    TerminalCost,
+)
+from gmpc.status import Status, from_casadi
+
+__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS"]
+
+#: Options of the ``rti`` solver and their defaults.
+RTI_OPTIONS: dict[str, Any] = {"qpsol": "daqp", "qpsol_options": {}, "iterations": 1,
+                               "cold_iterations": 10, "codegen": False,
+                               "solver_stats": False}
+
+
+def linearized_ocp(ocp: OCP) -> OCP:
+    """The OCP linearized along a trajectory that enters as stage parameters.
+
+    The model's parameters become ``p' = [p; x̄; ū]`` (``np + nx + nu``); the dynamics,
+    every cost residual and every constraint expression ``e(x, u, p)`` are replaced by
+    their first-order expansion at ``(x̄, ū)``: ``e(x̄, ū, p) + ∂e/∂x (x - x̄) + ∂e/∂u (u - ū)``.
+    The result is affine in ``(x, u)`` (a convex QP; its quadratic cost is the
+    Gauss–Newton model of the original one) and has the same terms in the same order.
+
+    Args:
+        ocp: Any OCP.
+
+    Returns:
+        The linearized OCP (``convex_declared=True``).
+
+    """
+    m = ocp.model
+    xb, ub = ca.SX.sym("x_bar", m.nx), ca.SX.sym("u_bar", m.nu)
+    z, zb = ca.vertcat(m.x, m.u), ca.vertcat(xb, ub)
+
+    def lin(e: ca.SX) -> ca.SX:
+        J = ca.jacobian(e, z)
+        e0, J0 = ca.substitute([e, J], [z], [zb])
+        return e0 + ca.mtimes(J0, z - zb)
+
+    model = StageModel(x=m.x, u=m.u, p=ca.vertcat(m.p, xb, ub), f=lin(m.f), r_x=lin(m.r_x),
+                       r_u=lin(m.r_u), state_names=m.state_names,
+                       param_names=m.param_names + tuple(f"{n}_bar" for n in m.state_names)
+                       + tuple(f"u{i}_bar" for i in range(m.nu)))
+    costs = [dataclasses.replace(t, residual=lin(t.residual))
+             if isinstance(t, (StageCost, TerminalCost)) else t for t in ocp.costs]
+    cons = [dataclasses.replace(c, expr=lin(c.expr))
+            if isinstance(c, (PathConstraint, TerminalConstraint)) else c
+            for c in ocp.constraints]
+    return dataclasses.replace(ocp, model=model, costs=tuple(costs), constraints=tuple(cons),
+                               name=f"{ocp.name}_rti", convex_declared=True)
+
+
+def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
+    """Validated ``rti`` options merged over :data:`RTI_OPTIONS`."""
+    unknown = sorted(set(options) - set(RTI_OPTIONS))
+    if unknown:
+        raise unknown_name("solver_options (solver 'rti')", unknown[0], RTI_OPTIONS)
+    opts = {**RTI_OPTIONS, **options}
+    if opts["qpsol"] not in CASADI_QP_SOLVERS:
+        raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), CASADI_QP_SOLVERS)
+    for key in ("iterations", "cold_iterations"):
+        it = opts[key]
+        if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
+            raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
+                                                           f"iterations per step), got {it!r}")
+    if not isinstance(opts["qpsol_options"], dict):
+        raise ValidationError("solver_options.qpsol_options", "must be a dict of options of "
+                                                              f"{opts['qpsol']!r}")
+    return opts
+
+
+class RTIProblem(CompiledProblem):
+    """An OCP compiled once for the SQP real-time iteration (solver name ``rti``).
+
+    Args:
+        ocp: Any OCP (nonlinear or not).
+        solver: ``"rti"``.
+        options: See the module docstring (``qpsol``, ``qpsol_options``, ``iterations``,
+            ``codegen``, ``solver_stats``).
+        transcription: Of the QP: ``condensed`` (default for dense solvers) or
+            ``multiple`` (default for HPIPM); ``None`` = the QP solver's default.
+
+    Attributes:
+        qp: The compiled linearized QP (:class:`~gmpc.backends.casadi_backend.CasadiProblem`
+            of :func:`linearized_ocp`), parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
+        iterations: SQP iterations per control step.
+
+    """
+
+    backend = "casadi"
+
+    def __init__(self, ocp: OCP, solver: str, options: dict[str, Any], *,
+                 transcription: str | None = None) -> None:
+        t0 = time.perf_counter()
+        super().__init__(ocp, solver, options)
+        opts = _rti_options(self.options)
+        self.iterations = int(opts["iterations"])
+        self.cold_iterations = int(opts["cold_iterations"])
+        self.codegen = bool(opts["codegen"])
+        self.solver_stats = bool(opts["solver_stats"])
+        self.qpsol = str(opts["qpsol"])
+        self.lin = linearized_ocp(ocp)
+        self.qp = CasadiProblem(self.lin, self.qpsol, dict(opts["qpsol_options"]),
+                                transcription=transcription)
+        self.transcription = self.qp.transcription
+        self._step: RTIStep | None = None
+        self.build_time_s = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ step by step
+    def linearization_params(self, x_init: np.ndarray, params: np.ndarray, x_bar: np.ndarray,
+                             u_bar: np.ndarray) -> np.ndarray:
+        """Stage parameters ``p'_k = [p_k; x̄_k; ū_k]`` ``(N + 1, np + nx + nu)``.
+
+        ``x̄_0`` is replaced by ``x_init`` and ``ū_N`` is zero (stage N has no input).
+        """
+        N = self.horizon
+        out = np.zeros((N + 1, self.np + self.nx + self.nu))
+        out[:, :self.np] = params
+        out[:, self.np:self.np + self.nx] = x_bar
+        out[0, self.np:self.np + self.nx] = x_init
+        out[:N, self.np + self.nx:] = u_bar
+        return out
+
+    def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
+              u_prev: np.ndarray | None = None) -> SolveResult:
+        """RTI from the guess (already shifted): linearize, build the QP, solve, repeat.
+
+        Without a guess the linearization point is ``x̄ = x_init`` at every stage and
+        ``ū = 0``.
+        """
+        t0 = time.perf_counter()
+        N = self.horizon
+        x_init = np.asarray(x_init, dtype=float)
+        if guess is None:
+            x_bar, u_bar = np.tile(x_init, (N + 1, 1)), np.zeros((N, self.nu))
+        else:
+            x_bar, u_bar = np.asarray(guess.x, dtype=float), np.asarray(guess.u, dtype=float)
+        res: SolveResult | None = None
+        cold = guess is None or guess.status is Status.NOT_SOLVED
+        for _ in range(self.cold_iterations if cold else self.iterations):
+            pl = self.linearization_params(x_init, params, x_bar, u_bar)
+            qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
+            res = self.qp.solve(x_init, pl, qp_guess, u_prev)
+            if not res.status.ok:
+                break
+            x_bar, u_bar = res.x, res.u
+        assert res is not None
+        res.status = _rti_status(res.status)
+        res.wall_time_s = time.perf_counter() - t0
+        return res
+
+    def reset(self) -> None:
+        """Forget the warm start (and the QP solver's own state)."""
+        super().reset()
+        self.qp.reset()
+        if self._step is not None:
+            self._step.reset()
+            self.__dict__.pop("_step_status", None)
+
+    # ------------------------------------------------------------------ the fused step
+    def bind_initial_state(self, initial_state: Callable[[Any, Any], Any],
+                           fuse: bool = True) -> None:
+        """Set the pose map and, when ``fuse``, build the one-call step (:class:`RTIStep`)."""
+        super().bind_initial_state(initial_state, fuse)
+        self._step = None
+        if fuse:
+            try:
+                self._step = RTIStep(self, initial_state)
+            except (TypeError, ValueError, AttributeError, NotImplementedError):
+                self._step = None  # not traceable with CasADi symbols: step by step
+
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`step` is one compiled call."""
+        return self._step is not None
+
+    @property
+    def fused_step(self) -> RTIStep | None:
+        """The fused step (``None`` when unfused)."""
+        return self._step
+
+    def step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray, *,
+             extra: np.ndarray, u_prev: np.ndarray | None, warm: bool,
+             cold_guess: ColdGuess) -> Status:
+        """One control step (see :meth:`CompiledProblem.step`), one call when fused."""
+        fs = self._step
+        if fs is None:
+            return super().step(pose, ref_pose_inv, params, extra=extra, u_prev=u_prev,
+                                warm=warm, cold_guess=cold_guess)
+        t0 = time.perf_counter()
+        if warm:
+            fs.shift_guess()
+        else:
+            fs.set_guess(*cold_guess(fs.x_init(pose, ref_pose_inv)))
+        if extra.size:
+            fs.extra[:] = extra
+        status = fs.solve(pose, ref_pose_inv, params, u_prev)
+        self._step_wall = time.perf_counter() - t0
+        self._step_status = status
+        return status
+
+    @property
+    def plan(self) -> np.ndarray:
+        """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view)."""
+        return self._step.u if self._step is not None else super().plan
+
+    @property
+    def step_stats(self) -> tuple[str, float, int]:
+        """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
+        fs = self._step
+        if fs is None:
+            return super().step_stats
+        return fs.native_status, fs.solver_time_s, fs.qp_iterations
+
+    def last_result(self, status: Status | None = None) -> SolveResult | None:
+        """The last step's solve (copies for the fused step)."""
+        fs = self._step
+        if fs is None:
+            return super().last_result(status)
+        if not hasattr(self, "_step_status"):
+            return None
+        return fs.result(status if status is not None else self._step_status, self._step_wall)
+
+
+def _rti_status(qp_status: Status) -> Status:
+    """An RTI step's status from its QP's: a solved QP is a usable, unconverged iterate."""
+    return Status.OPTIMAL_INACCURATE if qp_status is Status.OPTIMAL else qp_status
+
+
+class RTIStep:
+    """One RTI control step of an :class:`RTIProblem` as a single buffered CasADi call.
+
+    ``(pose, ref_inv, params, z0, shift, [u_prev], [extra]) -> (z, w, cost)`` with the
+    trajectory ``z = [x_0..x_N, u_0..u_{N-1}]`` (stage-major): ``x_init`` from the pose
+    (the formulation's own formula, traced), the guess ``z0`` shifted by one stage when
+    ``shift = 1`` (last stage repeated), the linearized QP's data and solve, and the new
+    trajectory, ``iterations`` times. Equal to :meth:`RTIProblem.solve` on the same data
+    (tests pin it to 1e-9).
+
+    The QP plugin runs with ``error_on_fail``: a failed solve raises inside the call (or,
+    compiled to C, returns a nonzero code) and only then are its statistics read for the
+    shared status; a successful step reads none unless ``solver_stats`` is set.
+
+    Args:
+        problem: The compiled RTI problem.
+        initial_state: ``x_init = initial_state(pose, ref_pose_inv)``, traceable with
+            CasADi symbols.
+
+    """
+
+    def __init__(self, problem: RTIProblem, initial_state: Callable[[Any, Any], Any]) -> None:
+        self.problem = P = problem
+        qp = P.qp
+        N, nx, nu, npar = P.horizon, P.nx, P.nu, P.np
+        X, Ri = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
+        x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
+        self._initial_state = x_init_fn
+        n_extra = nx - x_init_fn.numel_out(0)
+        if n_extra < 0:
+            raise ValueError(f"initial_state gives {x_init_fn.numel_out(0)} states, the "
+                             f"problem has {nx}")
+        pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
+        par = ca.MX.sym("params", (N + 1) * npar)
+        nz = (N + 1) * nx + N * nu
+        z0, shift = ca.MX.sym("z0", nz), ca.MX.sym("shift")
+        u_prev = ca.MX.sym("u_prev", nu if P.ocp.needs_u_prev else 0)
+        extra = ca.MX.sym("extra", n_extra)
+        x_init = x_init_fn(ca.reshape(pose, 3, 3).T, ca.reshape(ref_inv, 3, 3).T)
+        if n_extra:
+            x_init = ca.vertcat(x_init, extra)
+        Xg = ca.reshape(z0[:(N + 1) * nx], nx, N + 1)
+        Ug = ca.reshape(z0[(N + 1) * nx:], nu, N)
+        Xs = shift * ca.horzcat(Xg[:, 1:], Xg[:, N]) + (1 - shift) * Xg
+        Us = shift * ca.horzcat(Ug[:, 1:], Ug[:, N - 1]) + (1 - shift) * Ug
+        Pm = ca.reshape(par, npar, N + 1)
+        core, condensed = qp.nw_core, qp.transcription == "condensed"
+        n_slack = qp.nw - core
+        lbx, ubx = qp._in["lbx"], qp._in["ubx"]
+        lbg, ubg = qp._in["lbg"], qp._in["ubg"]
+        ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
+
+        def make(S: ca.Function, iterations: int, tag: str) -> ca.Function:
+            X, U = Xs, Us
+            w: Any = None
+            cost: Any = None
+            for _ in range(iterations):
+                Xl = ca.horzcat(x_init, X[:, 1:])
+                Pext = ca.vertcat(Pm, Xl, ca.horzcat(U, ca.MX.zeros(nu, 1)))
+                p = ca.vertcat(x_init, ca.vec(Pext), u_prev)
+                if condensed:
+                    w0 = ca.vertcat(ca.vec(U), ca.MX.zeros(n_slack, 1))
+                else:
+                    w0 = ca.vertcat(ca.vec(ca.vertcat(Xl[:, :N], U)), Xl[:, N],
+                                    ca.MX.zeros(n_slack, 1))
+                sol = S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                w, cost = sol["x"], sol["f"]
+                if condensed:
+                    U = ca.reshape(w[:core], nu, N)
+                    X = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
+                else:
+                    full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
+                    X, U = full[:nx, :], full[nx:, :N]
+            z = ca.vertcat(ca.vec(X), ca.vec(U))
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost],
+                               ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"],
+                               ["z", "w", "cost"])
+
+        self._make = make
+        self.compiled = False
+        self.codegen_notice = ""
+        # preallocated buffers
+        self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
+        self.params = np.zeros((N + 1) * npar)
+        self.z0, self.shift = np.zeros(nz), np.zeros(1)
+        self.u_prev, self.extra = np.zeros(u_prev.numel()), np.zeros(n_extra)
+        self.z, self.w, self._cost = np.zeros(nz), np.zeros(qp.nw), np.zeros(1)
+        self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
+        self.u = self.z[(N + 1) * nx:].reshape(N, nu)
+        self._x0 = self.z0[:(N + 1) * nx].reshape(N + 1, nx)
+        self._u0 = self.z0[(N + 1) * nx:].reshape(N, nu)
+        self._build()
+        self.solver_time_s, self.qp_iterations, self.native_status = float("nan"), -1, ""
+
+    def _build(self) -> None:
+        """Build the warm and cold step functions (C when asked and possible), bind them."""
+        P = self.problem
+        with quiet_stdout():  # one solver object each: their statistics stay apart
+            S, self._stats_warm = _failing_solver(P.qp, f"{P.ocp.name}_rti")
+            self.F_interpreted = self._make(S, P.iterations, "step")
+            S, self._stats_cold = _failing_solver(P.qp, f"{P.ocp.name}_rti_cold")
+            self.F_cold_interpreted = self._make(S, P.cold_iterations, "cold")
+        F, Fc = self.F_interpreted, self.F_cold_interpreted
+        self.compiled = False
+        if P.codegen:
+            from gmpc.backends.codegen import compiled
+
+            Fs = compiled([F, Fc])
+            if Fs is not None:
+                (F, Fc), self.compiled = Fs, True
+        self.F, self.F_cold = F, Fc
+        args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
+                self.extra]
+        outs = [self.z, self.w, self._cost]
+        with quiet_stdout():
+            self._buf_warm, self._eval_warm = bind(F, args, outs)
+            self._buf_cold, self._eval_cold = bind(Fc, args, outs)
+        self._mems = {"warm": -1, "cold": -1}
+        self._use("cold")
+
+    def _use(self, which: str) -> None:
+        """Make the warm or the cold step function the one :meth:`solve` evaluates."""
+        self._which = which
+        if which == "warm":
+            self._buf, self._eval, self.S = self._buf_warm, self._eval_warm, self._stats_warm
+        else:
+            self._buf, self._eval, self.S = self._buf_cold, self._eval_cold, self._stats_cold
+        self._mem = self._mems[which]
+
+    @property
+    def cost(self) -> float:
+        """Objective of the last QP (the Gauss–Newton model at the new iterate)."""
+        return float(self._cost[0])
+
+    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
+        """The traced initial-state map evaluated numerically (without :attr:`extra`)."""
+        return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()
+
+    def reset(self) -> None:
+        """Forget the trajectory; stateful QP plugins get a fresh solver object."""
+        self.z0[:] = 0.0
+        self.z[:] = 0.0
+        if self.problem.qpsol in CasadiProblem.STATEFUL and max(self._mems.values()) >= 0:
+            self._build()
+
+    def set_guess(self, u: np.ndarray, x: np.ndarray) -> None:
+        """The linearization trajectory: inputs ``(N, nu)``, states ``(N + 1, nx)``."""
+        self._u0[:] = u
+        self._x0[:] = x
+        self.shift[0] = 0.0
+        self._use("cold")
+
+    def shift_guess(self) -> None:
+        """Linearize along the last solution shifted by one stage (done inside the call)."""
+        self.z0[:] = self.z
+        self.shift[0] = 1.0
+        self._use("warm")
+
+    def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+              u_prev: np.ndarray | None = None) -> Status:
+        """Run the step from the current guess; returns the shared status."""
+        self.pose[:] = pose.ravel()
+        self.ref_inv[:] = ref_pose_inv.ravel()
+        self.params[:] = params.ravel()
+        if self.u_prev.size:
+            self.u_prev[:] = self.problem._u_prev(u_prev)
+        try:
+            if self._mem < 0:
+                with quiet_stdout():
+                    self._eval()
+                self._mem = 0 if self.compiled else _find_memory(self.S)
+                self._mems[self._which] = self._mem
+            else:
+                self._eval()
+        except RuntimeError as exc:  # the QP failed (error_on_fail) or a plugin raised
+            return self._failed(str(exc))
+        if self.compiled and self._buf.ret() != 0:
+            return self._failed("the compiled QP solve returned failure")
+        if self.problem.solver_stats and not self.compiled:
+            stats = self.S.stats(self._mem)
+            self.solver_time_s = _solver_time(stats)
+            self.qp_iterations = int(stats.get("iter_count", stats.get("n_iter", -1)) or -1)
+            self.native_status = str(stats.get("return_status", ""))
+        if not math.isfinite(self._cost[0]):  # a NaN anywhere in the step reaches it
+            return Status.NUMERICAL_ERROR
+        return Status.OPTIMAL_INACCURATE
+
+    def _failed(self, message: str) -> Status:
+        """Status of a failed call: the QP solver's own, from its statistics."""
+        self.z[:] = np.nan
+        self.solver_time_s, self.qp_iterations = float("nan"), -1
+        status = Status.ERROR
+        self.native_status = message[:200]
+        if not self.compiled:
+            try:
+                if self._mem < 0:
+                    self._mem = self._mems[self._which] = _find_memory(self.S)
+                stats = self.S.stats(self._mem)
+            except RuntimeError:
+                return status
+            self.native_status = str(stats.get("return_status", "")) or self.native_status
+            status = from_casadi(stats)
+            if status.ok:  # the plugin reported success but the call failed later
+                status = Status.ERROR
+        return status
+
+    def result(self, status: Status, wall_time_s: float = 0.0) -> SolveResult:
+        """The last step as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
+        return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
+                           self.solver_time_s, self.qp_iterations, self.native_status,
+                           slack=self.problem.qp.slacks(self.w))
+
+
+def _failing_solver(qp: CasadiProblem, name: str) -> tuple[ca.Function, ca.Function]:
+    """A fresh solver of the QP with ``error_on_fail`` set (failures raise in the call)."""
+    saved = qp._opts
+    qp._opts = {**saved, "error_on_fail": True}
+    try:
+        return qp._new_solver(name)
+    finally:
+        qp._opts = saved
