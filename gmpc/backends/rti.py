@@ -214,7 +214,7 @@ class RTIProblem(CompiledProblem):
                 break
             x_bar, u_bar = res.x, res.u
         assert res is not None
-        res.status = _rti_status(res.status)
+        res.status = _rti_status(res.status, res.native_status)
         res.wall_time_s = time.perf_counter() - t0
         return res
 
@@ -291,9 +291,23 @@ class RTIProblem(CompiledProblem):
         return fs.result(status if status is not None else self._step_status, self._step_wall)
 
 
-def _rti_status(qp_status: Status) -> Status:
-    """An RTI step's status from its QP's: a solved QP is a usable, unconverged iterate."""
-    return Status.OPTIMAL_INACCURATE if qp_status is Status.OPTIMAL else qp_status
+#: DAQP's exit flags (its ``return_status`` is the integer flag) as shared statuses.
+DAQP_EXIT = {"-1": Status.INFEASIBLE, "-2": Status.NUMERICAL_ERROR,
+             "-3": Status.NUMERICAL_ERROR, "-4": Status.MAX_ITER, "-5": Status.NUMERICAL_ERROR,
+             "-6": Status.NUMERICAL_ERROR}
+
+
+def _rti_status(qp_status: Status, native: str = "") -> Status:
+    """An RTI step's status from its QP's: a solved QP is a usable, unconverged iterate.
+
+    A failure DAQP reports by its exit flag (``-1`` infeasible, ``-4`` iteration limit,
+    ...) is mapped to the matching shared status.
+    """
+    if qp_status is Status.OPTIMAL:
+        return Status.OPTIMAL_INACCURATE
+    if not qp_status.ok:
+        return DAQP_EXIT.get(native, qp_status)
+    return qp_status
 
 
 class RTIStep:
@@ -497,7 +511,7 @@ class RTIStep:
             except RuntimeError:
                 return status
             self.native_status = str(stats.get("return_status", "")) or self.native_status
-            status = from_casadi(stats)
+            status = _rti_status(from_casadi(stats), self.native_status)
             if status.ok:  # the plugin reported success but the call failed later
                 status = Status.ERROR
         return status

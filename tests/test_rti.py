@@ -1,0 +1,208 @@
+"""The fused real-time iteration (solver ``rti``, issue 14) against its definitions."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import problems
+from gmpc import MPC, KinematicPlant, Spec, closed_loop
+from gmpc.backends import codegen
+from gmpc.backends.rti import RTIProblem
+from gmpc.compile import compile_problem, ocp_of
+from gmpc.errors import ValidationError
+from gmpc.lie import se2
+from gmpc.ocp import PathConstraint
+from gmpc.references import butterfly, circle
+
+REF = butterfly(0.2, 0.02, 400)
+NONLINEAR = ["nmpc_lie", "nmpc_euler"]
+
+
+def reference_rti_step(ocp, x_init, params, x_bar, u_bar):
+    """One Gauss-Newton SQP step written out with CasADi: linearize, build the QP, solve.
+
+    Multiple shooting over ``w = [x_0..x_N, u_0..u_{N-1}]`` with ``x_0 = x_init``, the
+    dynamics linearized at ``(x̄_k, ū_k)`` (``x̄_0 = x_init``), the Gauss-Newton cost of
+    every residual term and the input box; solved by qpOASES.
+    """
+    m, N = ocp.model, ocp.horizon
+    x_bar = np.array(x_bar, dtype=float)
+    x_bar[0] = x_init
+    fns = m.functions()
+    z = ca.vertcat(m.x, m.u)
+    f_jac = ca.Function("fj", [m.x, m.u, m.p], [m.f, ca.jacobian(m.f, z)])
+    xs = [ca.SX.sym(f"x{k}", m.nx) for k in range(N + 1)]
+    us = [ca.SX.sym(f"u{k}", m.nu) for k in range(N)]
+    J, g = 0, [xs[0] - x_init]
+    for k in range(N):
+        fb, Fz = f_jac(x_bar[k], u_bar[k], params[k])
+        dz = ca.vertcat(xs[k] - x_bar[k], us[k] - u_bar[k])
+        g.append(xs[k + 1] - (fb + ca.mtimes(Fz, dz)))
+    for t in ocp.costs:
+        r = ca.Function("r", [m.x, m.u, m.p], [t.residual, ca.jacobian(t.residual, z)])
+        if type(t).__name__ == "StageCost":
+            W = ocp.stage_weight(t)
+            for k in range(N):
+                rb, Rz = r(x_bar[k], u_bar[k], params[k])
+                lin = rb + ca.mtimes(Rz, ca.vertcat(xs[k] - x_bar[k], us[k] - u_bar[k]))
+                J += ca.bilin(ca.DM(W), lin, lin)
+        else:  # terminal
+            rb, Rz = r(x_bar[N], np.zeros(m.nu), params[N])
+            lin = rb + ca.mtimes(Rz[:, :m.nx], xs[N] - x_bar[N])
+            J += ca.bilin(ca.DM(t.weight), lin, lin)
+    w = ca.vertcat(*xs, *us)
+    lo, hi = ocp.input_box
+    lbx = np.concatenate([np.full((N + 1) * m.nx, -np.inf), np.tile(lo, N)])
+    ubx = np.concatenate([np.full((N + 1) * m.nx, np.inf), np.tile(hi, N)])
+    S = ca.qpsol("ref", "qpoases", {"x": w, "f": J, "g": ca.vertcat(*g)},
+                 {"printLevel": "none", "print_time": False})
+    sol = np.asarray(S(lbx=lbx, ubx=ubx, lbg=0, ubg=0)["x"]).ravel()
+    del fns
+    return (sol[(N + 1) * m.nx:].reshape(N, m.nu), sol[:(N + 1) * m.nx].reshape(N + 1, m.nx))
+
+
+def _controller(form: str, **opts):
+    spec = Spec(formulation=form, solver="rti", solver_options={"cold_iterations": 1, **opts})
+    return MPC(spec, REF)
+
+
+def _pose(k: int, off) -> np.ndarray:
+    return REF.poses[k] @ se2.from_xytheta(np.asarray(off, dtype=float))
+
+
+# pinned cases: (step, pose offset from the reference) — the last one saturates the inputs
+CASES = [(0, (0.03, -0.04, 0.5)), (120, (0.0, 0.01, -0.05)), (250, (-0.3, 0.2, 1.2))]
+
+
+@pytest.mark.parametrize("form", NONLINEAR)
+@pytest.mark.parametrize("k, off", CASES, ids=["start", "near", "far"])
+def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off):
+    ctrl = _controller(form)
+    P = ctrl.problem
+    assert isinstance(P, RTIProblem) and ctrl.fused
+    f = problems.get(form)
+    N = P.horizon
+    params = f.reference_params(REF)[k:k + N + 1]
+    pose = _pose(k, off)
+    x0 = f.initial_state(pose, REF.poses[k])
+    rng = np.random.default_rng(k)
+    u_bar = REF.u_d[k:k + N] + rng.normal(0, 0.05, (N, 2))
+    x_bar = f.initial_guess(x0, params) + rng.normal(0, 0.02, (N + 1, 3))
+    # cold step from the given trajectory
+    st = P.step(pose, se2.inverse(REF.poses[k]), params, extra=np.zeros(0), u_prev=None,
+                warm=False, cold_guess=lambda _x: (u_bar, x_bar))
+    assert st.ok
+    u_ref, x_ref = reference_rti_step(P.ocp, x0, params, x_bar, u_bar)
+    np.testing.assert_allclose(P.plan, u_ref, atol=1e-9)
+    np.testing.assert_allclose(P.last_result().x, x_ref, atol=1e-9)
+    # warm step: linearized along the plan just computed, shifted by one stage
+    u1, x1 = P.plan.copy(), P.last_result().x.copy()
+    pose2 = pose @ se2.exp(np.array([u1[0, 0], 0.0, u1[0, 1]]) * REF.dt)
+    params2 = f.reference_params(REF)[k + 1:k + N + 2]
+    P.step(pose2, se2.inverse(REF.poses[k + 1]), params2, extra=np.zeros(0), u_prev=None,
+           warm=True, cold_guess=lambda _x: (u_bar, x_bar))
+    xs = np.vstack([x1[1:], x1[-1:]])
+    us = np.vstack([u1[1:], u1[-1:]])
+    u_ref2, x_ref2 = reference_rti_step(P.ocp, f.initial_state(pose2, REF.poses[k + 1]),
+                                        params2, xs, us)
+    np.testing.assert_allclose(P.plan, u_ref2, atol=1e-9)
+    np.testing.assert_allclose(P.last_result().x, x_ref2, atol=1e-9)
+
+
+@pytest.mark.parametrize("form", NONLINEAR)
+def test_fused_rti_closed_loop_equals_the_step_by_step_rti(form):
+    spec = Spec(formulation=form, solver="rti", solver_options={"iterations": 2})
+    runs = []
+    for fused in (True, False):
+        ctrl = MPC(spec, REF, fused=fused)
+        assert ctrl.fused is fused
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=150,
+                                start=(0.03, -0.04, 0.5)))
+    a, b = runs
+    np.testing.assert_allclose(a.u, b.u, atol=1e-9)
+    np.testing.assert_allclose(a.pose, b.pose, atol=1e-9)
+    assert list(a.status) == list(b.status) == ["optimal_inaccurate"] * 150
+
+
+def test_rti_converges_to_the_nlp_solution_with_enough_iterations():
+    f = problems.get("nmpc_lie")
+    P = compile_problem(Spec(formulation="nmpc_lie", solver="rti",
+                             solver_options={"cold_iterations": 30}))
+    Q = compile_problem(Spec(formulation="nmpc_lie", solver="ipopt"))
+    params = f.reference_params(REF)[100:111]
+    x0 = f.initial_state(_pose(100, (0.03, -0.02, 0.3)), REF.poses[100])
+    a, b = P.solve(x0, params), Q.solve(x0, params)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+
+
+@pytest.mark.parametrize("form", NONLINEAR)
+def test_c_compiled_step_equals_the_interpreted_one(form):
+    # compiled once per machine (cache in ~/.cache/gmpc), loaded afterwards
+    spec = Spec(formulation=form, solver="rti")
+    runs, ctrls = [], []
+    for cg in (True, False):
+        ctrl = MPC(dataclasses.replace(spec, solver_options={"codegen": cg}), REF)
+        ctrls.append(ctrl)
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=200,
+                                start=(0.03, -0.04, 0.5)))
+    assert ctrls[0].problem.fused_step.compiled and not ctrls[1].problem.fused_step.compiled
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(ctrls[0].last_result.x, ctrls[1].last_result.x, atol=1e-12)
+
+
+def test_without_a_compiler_the_interpreted_step_runs_with_a_notice(monkeypatch, capsys):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    codegen._NOTICED.clear()
+    ctrl = MPC(Spec(formulation="nmpc_euler", solver="rti", solver_options={"codegen": True}),
+               REF)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no C compiler" in err
+    assert not ctrl.problem.fused_step.compiled
+    ref = MPC(Spec(formulation="nmpc_euler", solver="rti"), REF)
+    pose = _pose(10, (0.02, 0.0, 0.1))
+    np.testing.assert_array_equal(ctrl(10, pose), ref(10, pose))
+
+
+def _lateral_limited(form: str):
+    """An OCP whose hard lateral-error bound at stage 1 is infeasible for the first steps."""
+    spec = Spec(formulation=form, solver="rti").resolved()
+    ocp = ocp_of(spec)
+    m = ocp.model
+    lateral = m.x[1] if form == "nmpc_lie" else m.x[1] - m.p[1]
+    return spec, ocp.add(PathConstraint("lateral", lateral, lb=-0.03, ub=0.03,
+                                        stages=(1,)))
+
+
+@pytest.mark.parametrize("form", NONLINEAR)
+def test_a_failed_qp_in_the_fused_step_is_reported_and_falls_back(form):
+    spec, ocp = _lateral_limited(form)
+    ref = circle(0.15, 0.2, 0.02, 80)
+    recs = []
+    for fused in (True, False):
+        ctrl = MPC(spec, ref, ocp=ocp, fused=fused)
+        recs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref,
+                                start=(0.0, -0.035, 0.5)))
+    fast, slow = recs
+    assert fast.status[0] == "infeasible"  # DAQP's own verdict, through the shared Status
+    assert list(fast.status) == list(slow.status)
+    assert list(fast.fallback) == list(slow.fallback)
+    assert fast.fallback[0] == "reference"
+    np.testing.assert_allclose(fast.u[0], ref.u_d[0])
+    assert (fast.status == "optimal_inaccurate").any()  # and it recovers once feasible
+    np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
+
+
+@pytest.mark.parametrize("options, field", [
+    ({"iterations": 0}, "solver_options.iterations"),
+    ({"qpsol": "ipopt"}, "solver_options.qpsol"),
+    ({"warp": 9}, "solver_options"),
+])
+def test_bad_rti_options_are_one_validation_error(options, field):
+    with pytest.raises(ValidationError, match=f"^{field}"):
+        compile_problem(Spec(formulation="nmpc_lie", solver="rti", solver_options=options))
