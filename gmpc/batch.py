@@ -25,6 +25,7 @@ import problems
 from gmpc import metrics
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import CasadiProblem, quiet_stdout
+from gmpc.backends.rti import RTIProblem
 from gmpc.compile import compile_problem
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import ValidationError, check_positive
@@ -84,9 +85,10 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         The :class:`BatchResult`.
     """
     r = spec.resolved()
-    if r.backend != "casadi" or not spec.is_convex:
+    if r.backend != "casadi" or not (spec.is_convex or r.solver == "rti"):
         raise ValidationError("spec", "batch_closed_loop needs a convex spec on the casadi "
-                                      f"backend, got {r.formulation}/{r.backend}")
+                                      "backend, or the solver 'rti', got "
+                                      f"{r.formulation}/{r.backend}/{r.solver}")
     if r.input_lag > 0:
         raise ValidationError("input_lag", "batch_closed_loop runs lag-free models only; "
                                            "use closed_loop for a spec with an input lag")
@@ -101,6 +103,8 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     form = problems.get(r.formulation)
     P = compile_problem(r)
     P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))
+    if isinstance(P, RTIProblem):
+        return _batch_rti(P, form, r, reference, poses, T, threads)
     fs = P.fused_step if isinstance(P, CasadiProblem) else None
     if fs is None or not isinstance(P, CasadiProblem):
         raise ValidationError("solver", f"{r.solver!r} has no fused QP step; use a CasADi QP "
@@ -148,6 +152,84 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         # warm start: the shifted plan (as FusedStep.shift_guess)
         w0_in[:, :core - block] = w_out[:, block:core]
         w0_in[:, core - block:core] = w_out[:, core - block:core]
+        u = np.clip(u, robot.u_min, robot.u_max)
+        u_log[:, k] = u
+        zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt
+        poses = poses @ se2.exp(zeta)
+    wall = time.perf_counter() - t0
+    ref_xyt = reference.xytheta[:T]
+    return BatchResult(
+        pose=pose_log, u=u_log, e_p=metrics.position_error(pose_log, ref_xyt[None]),
+        e_R=metrics.heading_error(pose_log, ref_xyt[None]), failed=failed, wall_s=wall,
+        dt=reference.dt)
+
+
+def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: np.ndarray,
+               T: int, threads: int) -> BatchResult:
+    """:func:`batch_closed_loop` of the fused real-time iteration (solver ``rti``).
+
+    The warm and the cold step of :class:`~gmpc.backends.rti.RTIStep` mapped over the
+    batch; each run's trajectory is shifted inside the call (``shift = 1``) as in
+    :class:`~gmpc.controllers.MPC`. A run whose step fails the a-posteriori check gets
+    the reference input and is restarted cold at its next step.
+    """
+    fs = P.fused_step
+    if fs is None:
+        raise ValidationError("solver", "the rti step could not be fused for this formulation")
+    if P.ocp.needs_u_prev:
+        raise ValidationError("spec", "batch_closed_loop runs OCPs without input-rate terms")
+    B = len(poses)
+    robot = get_robot(r.robot)
+    N, nx, nu = r.horizon, P.nx, P.nu
+    ref = ReferenceWindows(form, reference, N)
+    warm_fn, cold_fn = fs.batch_functions()
+    Fw, Fc = warm_fn.map(B, "thread", threads), cold_fn.map(B, "thread", threads)
+    ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
+    outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]
+    pose_in, ref_in, par_in, z0_in, shift_in = ins[:5]
+    z_out = outs[0]
+    # one bound buffer at a time: two live buffers of mapped (threaded) functions that
+    # share inner functions crashed CasADi 3.8 here; a cold step (rare) rebinds
+    bound: dict[str, Any] = {}
+
+    def evaluate(which: str) -> None:
+        if which not in bound:
+            bound.clear()
+            with quiet_stdout():
+                bound[which] = bind(Fw if which == "warm" else Fc, ins, outs)
+        bound[which][1]()
+    lo, hi = P.u_min, P.u_max
+    iu = (N + 1) * nx  # u_0 in the trajectory z = [x_0..x_N, u_0..u_{N-1}]
+    pose_log = np.empty((B, T, 3))
+    u_log = np.empty((B, T, 2))
+    failed = np.zeros((B, T), dtype=bool)
+    cold = np.ones(B, dtype=bool)
+    t0 = time.perf_counter()
+    for k in range(T):
+        pose_log[:, k] = se2.to_xytheta(poses)
+        pose_in[:] = poses.reshape(B, 9)
+        ref_in[:] = ref.ref_inv[k].ravel()
+        window = ref.params[k:k + N + 1]
+        par_in[:] = window.ravel()
+        if cold.any():  # the first step (and runs after a failure): cold guess, cold step
+            for b in np.flatnonzero(cold):
+                x0 = fs.x_init(poses[b], ref.ref_inv[k])
+                z0_in[b, :iu] = form.initial_guess(x0, window).ravel()
+                z0_in[b, iu:] = ref.u_d[k:k + N].ravel()
+                shift_in[b] = 0.0
+            with quiet_stdout():
+                evaluate("cold" if cold.all() else "warm")
+        else:
+            evaluate("warm")
+        z = z_out
+        u = z[:, iu:iu + nu].copy()
+        bad = ~np.all(np.isfinite(z), axis=1)
+        bad |= np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=1)
+        u[bad] = ref.u_d[k]
+        failed[:, k] = bad
+        cold = bad
+        z0_in[:] = z
+        shift_in[:] = 1.0
         u = np.clip(u, robot.u_min, robot.u_max)
         u_log[:, k] = u
         zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt

@@ -430,6 +430,19 @@ class RTIStep:
         self._mems = {"warm": -1, "cold": -1}
         self._use("cold")
 
+    def batch_functions(self) -> tuple[ca.Function, ca.Function]:
+        """Warm and cold step functions whose QP does not raise on a failure, for mapping.
+
+        A mapped call (:func:`gmpc.batch.batch_closed_loop`) cannot stop at one failed
+        instance; its results are checked a posteriori instead.
+        """
+        P = self.problem
+        with quiet_stdout():
+            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
+            warm = self._make(S, P.iterations, "batch")
+            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
+            return warm, self._make(S, P.cold_iterations, "batch_cold")
+
     def _use(self, which: str) -> None:
         """Make the warm or the cold step function the one :meth:`solve` evaluates."""
         self._which = which
