@@ -104,6 +104,7 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
         "formulation": r.formulation, "scheme": r.scheme,
         "backend": "casadi" if mode == "official" else r.backend, "solver": r.solver,
         "transcription": _transcription(ctrl), "fused": ctrl.fused,
+        "compiled": bool(getattr(getattr(ctrl.problem, "fused_step", None), "compiled", False)),
         "mode": mode, "horizon": r.horizon, "build_s": build, "first_call_s": first,
         "median_s": float(np.median(w)), "p95_s": float(np.percentile(w, 95)),
         "max_s": float(w.max()), "solver_median_s": float(np.nanmedian(solver))
@@ -152,6 +153,9 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     if not quick:  # the QP through the NLP solvers (they accept it): what generality costs
         out += [(Spec(solver=s), "built_once") for s in nlp]
     out += [(Spec(formulation="nmpc_lie", solver=s), "built_once") for s in nlp]
+    # the fused real-time iteration (issue 14), interpreted and compiled to C
+    out += [(Spec(formulation=f, solver="rti", solver_options={"codegen": cg}), "built_once")
+            for f in ("nmpc_lie", "nmpc_euler") for cg in (False, True)]
     out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
             for s in nlp]
     out += [(Spec.preset("official", formulation="gmpc"), "official"),
@@ -217,7 +221,8 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
     # The official mode runs at N = 10 (the paper's horizon); the NLPs run up to N = 20:
     # at N = 50 the SQP with dense qpOASES takes seconds per step on hard steps.
     jobs = [(s, m, n) for n in horizons for s, m in _combos(quick)
-            if not (m == "official" and n != 10) and (s.is_convex or n <= 20)]
+            if not (m == "official" and n != 10)
+            and (s.is_convex or n <= 20 or s.solver == "rti")]
     it: Any = jobs
     if progress:
         from tqdm.auto import tqdm
