@@ -182,7 +182,7 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
     robot = get_robot(r.robot)
     N, nx, nu = r.horizon, P.nx, P.nu
     ref = ReferenceWindows(form, reference, N)
-    warm_fn, cold_fn = fs.batch_functions()
+    warm_fn, cold_fn, is_c = fs.batch_functions()
     Fw, Fc = warm_fn.map(B, "thread", threads), cold_fn.map(B, "thread", threads)
     ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
     outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]
@@ -197,7 +197,14 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
             bound.clear()
             with quiet_stdout():
                 bound[which] = bind(Fw if which == "warm" else Fc, ins, outs)
-        bound[which][1]()
+        buf, ev = bound[which]
+        ev()
+        if is_c and buf.ret() != 0:  # a QP failed: the map stopped; run each instance
+            one = warm_fn if which == "warm" else cold_fn
+            for b in range(B):
+                _, ev_b = bind(one, [a[b] for a in ins], [o[b] for o in outs])
+                ev_b()
+            bound.clear()
     lo, hi = P.u_min, P.u_max
     iu = (N + 1) * nx  # u_0 in the trajectory z = [x_0..x_N, u_0..u_{N-1}]
     pose_log = np.empty((B, T, 3))

@@ -206,3 +206,22 @@ def test_a_failed_qp_in_the_fused_step_is_reported_and_falls_back(form):
 def test_bad_rti_options_are_one_validation_error(options, field):
     with pytest.raises(ValidationError, match=f"^{field}"):
         compile_problem(Spec(formulation="nmpc_lie", solver="rti", solver_options=options))
+
+
+@pytest.mark.parametrize("codegen_on", [False, True], ids=["interpreted", "C"])
+def test_batch_rti_equals_one_by_one_closed_loops(codegen_on):
+    from gmpc.batch import batch_closed_loop
+
+    spec = Spec(formulation="nmpc_lie", solver="rti", solver_options={"codegen": codegen_on})
+    ref = circle(0.15, 0.2, 0.02, 150)
+    rng = np.random.default_rng(3)
+    starts = np.stack([rng.uniform(-0.2, 0, 4), rng.uniform(-0.2, 0, 4),
+                       rng.uniform(-np.pi / 6, 0, 4)], 1)
+    res = batch_closed_loop(spec, ref, starts)
+    ctrl = MPC(spec, ref)
+    for i, s in enumerate(starts):
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
+        np.testing.assert_allclose(res.u[i], rec.u, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(res.pose[i], rec.pose, atol=1e-12, rtol=0)
+    assert not res.failed.any()
+

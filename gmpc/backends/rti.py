@@ -430,18 +430,28 @@ class RTIStep:
         self._mems = {"warm": -1, "cold": -1}
         self._use("cold")
 
-    def batch_functions(self) -> tuple[ca.Function, ca.Function]:
+    def batch_functions(self) -> tuple[ca.Function, ca.Function, bool]:
         """Warm and cold step functions whose QP does not raise on a failure, for mapping.
 
         A mapped call (:func:`gmpc.batch.batch_closed_loop`) cannot stop at one failed
-        instance; its results are checked a posteriori instead.
+        instance; its results are checked a posteriori instead. Compiled to C when the
+        problem asks for it (the C step returns a nonzero code on a failed QP, so a
+        failing batch step is re-run instance by instance). Returns ``(warm, cold,
+        compiled)``.
         """
         P = self.problem
         with quiet_stdout():
             S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
             warm = self._make(S, P.iterations, "batch")
             S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
-            return warm, self._make(S, P.cold_iterations, "batch_cold")
+            cold = self._make(S, P.cold_iterations, "batch_cold")
+        if P.codegen:
+            from gmpc.backends.codegen import compiled
+
+            fns = compiled([warm, cold])
+            if fns is not None:
+                return fns[0], fns[1], True
+        return warm, cold, False
 
     def _use(self, which: str) -> None:
         """Make the warm or the cold step function the one :meth:`solve` evaluates."""
