@@ -84,7 +84,8 @@ def compiled(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
     if "daqp/api.h" in source:  # the QP solver the generated code calls
         libs += [f"-L{cdir}", "-ldaqp", f"-Wl,-rpath,{cdir}"]
     libs.append("-lm")
-    key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), ca.__version__]).encode())
+    version = str(getattr(ca, "__version__", "?"))
+    key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), version]).encode())
     lib = cache_dir() / f"{base}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
         lib.parent.mkdir(parents=True, exist_ok=True)
