@@ -183,7 +183,10 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
     N, nx, nu = r.horizon, P.nx, P.nu
     ref = ReferenceWindows(form, reference, N)
     warm_fn, cold_fn, is_c = fs.batch_functions()
-    Fw, Fc = warm_fn.map(B, "thread", threads), cold_fn.map(B, "thread", threads)
+    if is_c:  # the generated code's memory checkout is not thread-safe: one thread
+        Fw, Fc = warm_fn.map(B, "serial"), cold_fn.map(B, "serial")
+    else:
+        Fw, Fc = warm_fn.map(B, "thread", threads), cold_fn.map(B, "thread", threads)
     ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
     outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]
     pose_in, ref_in, par_in, z0_in, shift_in = ins[:5]
@@ -198,13 +201,17 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
             with quiet_stdout():
                 bound[which] = bind(Fw if which == "warm" else Fc, ins, outs)
         buf, ev = bound[which]
+        z_out[:] = np.nan  # an instance the call did not finish stays NaN
         ev()
-        if is_c and buf.ret() != 0:  # a QP failed: the map stopped; run each instance
+        if is_c and buf.ret() != 0:
+            # the C map stops at a failed QP (and its return code is not reliable for
+            # the instances it finished): re-run the unfinished ones one by one
             one = warm_fn if which == "warm" else cold_fn
-            for b in range(B):
+            for b in np.flatnonzero(~np.all(np.isfinite(z_out), axis=1)):
                 _, ev_b = bind(one, [a[b] for a in ins], [o[b] for o in outs])
                 ev_b()
             bound.clear()
+
     lo, hi = P.u_min, P.u_max
     iu = (N + 1) * nx  # u_0 in the trajectory z = [x_0..x_N, u_0..u_{N-1}]
     pose_log = np.empty((B, T, 3))
