@@ -1,9 +1,11 @@
 """Batch Monte Carlo: many independent closed loops stepped together.
 
-:func:`batch_closed_loop` runs ``B`` closed loops of one convex spec on the same reference
-from ``B`` start poses. Per control step it makes ONE call of the compiled CasADi QP mapped
-over the batch (``Function.map``, threads) and ONE batched numpy update of all plants, so
-the per-step Python overhead is paid once for the batch instead of once per run.
+:func:`batch_closed_loop` runs ``B`` closed loops of one convex spec (or of any formulation
+with the fused real-time iteration, solver ``rti``, :mod:`gmpc.backends.rti`) on the same
+reference from ``B`` start poses. Per control step it makes ONE call of the compiled
+CasADi step mapped over the batch (``Function.map``, threads; serial for the step
+compiled to C) and ONE batched numpy update of all plants, so the per-step Python
+overhead is paid once for the batch instead of once per run.
 
 What differs from :func:`gmpc.closed_loop`: a mapped CasADi function does not expose the
 per-instance solver statistics, so each solution is checked a posteriori — finite and

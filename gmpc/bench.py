@@ -156,6 +156,7 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     # the fused real-time iteration (issue 14), interpreted and compiled to C
     out += [(Spec(formulation=f, solver="rti", solver_options={"codegen": cg}), "built_once")
             for f in ("nmpc_lie", "nmpc_euler") for cg in (False, True)]
+    out += [(Spec(solver="rti", solver_options={"codegen": True}), "built_once")]
     out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
             for s in nlp]
     out += [(Spec.preset("official", formulation="gmpc"), "official"),

@@ -35,7 +35,8 @@ Options (``solver_options`` of the spec, solver ``rti``):
 * ``qpsol_options`` — its options (merged over the library's defaults);
 * ``iterations`` — SQP iterations per control step (default 1: the real-time iteration);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
-  failure; default 10: the plan the iteration then tracks starts near the optimum);
+  failure; default 3: the first plan starts closer to the optimum, and the first call
+  stays within a few milliseconds at N = 50);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; cached by a
   hash of the problem, see :mod:`gmpc.backends.codegen`);
 * ``solver_stats`` — read the QP solver's statistics (its time, iterations) after every
@@ -77,7 +78,7 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS"]
 
 #: Options of the ``rti`` solver and their defaults.
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "daqp", "qpsol_options": {}, "iterations": 1,
-                               "cold_iterations": 10, "codegen": False,
+                               "cold_iterations": 3, "codegen": False,
                                "solver_stats": False}
 
 
