@@ -18,6 +18,7 @@ one-by-one closed loops (tested to 1e-6).
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -185,27 +186,42 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
     N, nx, nu = r.horizon, P.nx, P.nu
     ref = ReferenceWindows(form, reference, N)
     warm_fn, cold_fn, is_c = fs.batch_functions()
-    if is_c:  # the generated code's memory checkout is not thread-safe: one thread
-        Fw, Fc = warm_fn.map(B, "serial"), cold_fn.map(B, "serial")
-    else:
-        Fw, Fc = warm_fn.map(B, "thread", threads), cold_fn.map(B, "thread", threads)
+    # Interpreted: one map over the batch with CasADi's threads. Compiled to C: the
+    # generated code's memory checkout is not thread-safe, so the batch is cut into
+    # ``threads`` chunks, each a serial map with its own buffer (its own memory), run in
+    # Python threads (the call releases the GIL).
+    n_chunks = max(1, min(threads, B)) if is_c else 1
+    cuts = np.linspace(0, B, n_chunks + 1).astype(int)
+    chunks = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+    def mapped(fn: Any, n: int) -> Any:
+        return fn.map(n, "serial") if is_c else fn.map(n, "thread", threads)
+
+    maps = {"warm": [mapped(warm_fn, b - a) for a, b in chunks],
+            "cold": [mapped(cold_fn, b - a) for a, b in chunks]}
+    Fw = maps["warm"][0]
     ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
     outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]
     pose_in, ref_in, par_in, z0_in, shift_in = ins[:5]
     z_out = outs[0]
-    # one bound buffer at a time: two live buffers of mapped (threaded) functions that
-    # share inner functions crashed CasADi 3.8 here; a cold step (rare) rebinds
-    bound: dict[str, Any] = {}
+    # one set of bound buffers at a time: two live buffers of threaded maps that share
+    # inner functions crashed CasADi 3.8 here; a cold step (rare) rebinds
+    bound: dict[str, list[Any]] = {}
+    pool = ThreadPoolExecutor(n_chunks - 1) if n_chunks > 1 else None
 
     def evaluate(which: str) -> None:
         if which not in bound:
             bound.clear()
             with quiet_stdout():
-                bound[which] = bind(Fw if which == "warm" else Fc, ins, outs)
-        buf, ev = bound[which]
+                bound[which] = [bind(F, [x[a:b] for x in ins], [o[a:b] for o in outs])
+                                for F, (a, b) in zip(maps[which], chunks, strict=True)]
+        bufs = bound[which]
         z_out[:] = np.nan  # an instance the call did not finish stays NaN
-        ev()
-        if is_c and buf.ret() != 0:
+        futures = [pool.submit(ev) for _, ev in bufs[1:]] if pool is not None else []
+        bufs[0][1]()
+        for fut in futures:
+            fut.result()
+        if is_c and any(buf.ret() != 0 for buf, _ in bufs):
             # the C map stops at a failed QP (and its return code is not reliable for
             # the instances it finished): re-run the unfinished ones one by one
             one = warm_fn if which == "warm" else cold_fn
@@ -251,6 +267,8 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt
         poses = poses @ se2.exp(zeta)
     wall = time.perf_counter() - t0
+    if pool is not None:
+        pool.shutdown()
     ref_xyt = reference.xytheta[:T]
     return BatchResult(
         pose=pose_log, u=u_log, e_p=metrics.position_error(pose_log, ref_xyt[None]),
