@@ -61,9 +61,10 @@ def test_every_qp_solver_and_backend_agree_on_gmpc(backend, solver, case, refere
 @pytest.mark.parametrize("formulation", ["nmpc_lie", "nmpc_euler"])
 @pytest.mark.parametrize("case", list(CASES))
 def test_nlp_solvers_agree(formulation, case):
-    # sqp_rti stops after one QP by design; it is checked in closed loop (test_fast_paths)
+    # the real-time iterations stop after one QP (rti: a few on a cold start) by design;
+    # they are checked in closed loop (test_fast_paths, test_rti)
     sols = {s: first_input(Spec(formulation=formulation, solver=s), case).u[0]
-            for s in CASADI_NLP_SOLVERS if s != "sqp_rti"}
+            for s in CASADI_NLP_SOLVERS if s not in ("sqp_rti", "rti")}
     for s, u in sols.items():
         np.testing.assert_allclose(u, sols["ipopt"], atol=1e-5, err_msg=s)
 

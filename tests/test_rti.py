@@ -225,3 +225,17 @@ def test_batch_rti_equals_one_by_one_closed_loops(codegen_on):
         np.testing.assert_allclose(res.pose[i], rec.pose, atol=1e-12, rtol=0)
     assert not res.failed.any()
 
+
+
+def test_injected_failures_of_the_rti_problem_use_the_controller_fallback():
+    from gmpc.testing import FailingProblem
+
+    ref = circle(0.15, 0.2, 0.02, 60)
+    spec = Spec(formulation="nmpc_lie", solver="rti")
+    mpc = MPC(spec, ref, problem=FailingProblem(compile_problem(spec), fail_on=range(20, 40)))
+    rec = closed_loop(mpc, KinematicPlant("turtlebot3"), ref, start=(-0.06, -0.06, 0.0))
+    assert list(rec.fallback[20:29]) == ["shifted"] * 9
+    assert list(rec.fallback[29:40]) == ["reference"] * 11
+    assert set(rec.status[20:40]) == {"max_iter"}
+    assert set(rec.status[:20]) | set(rec.status[40:]) == {"optimal_inaccurate"}
+    np.testing.assert_allclose(rec.u[29:40], ref.u_d[29:40])
