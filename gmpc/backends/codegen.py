@@ -8,9 +8,10 @@ by the SHA-256 of the generated source, the compiler command and the CasADi vers
 one problem is compiled once per machine; a build, a test or a benchmark that compiles
 the same problem again only loads it.
 
-Without a compiler, or when generation or compilation fails (a plugin without code
-generation, e.g.), it prints one line to stderr saying so and returns ``None``: the
-caller keeps the interpreted functions, which compute the same numbers.
+Without a compiler, when generation or compilation fails (a plugin without code
+generation, e.g.) or when the source is too large to pay (:data:`MAX_SOURCE_BYTES`), it
+prints one line to stderr saying so and returns ``None``: the caller keeps the
+interpreted functions, which compute the same numbers.
 """
 
 from __future__ import annotations
@@ -26,10 +27,15 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compiled", "cache_dir", "CFLAGS"]
+__all__ = ["compiled", "cache_dir", "CFLAGS", "MAX_SOURCE_BYTES"]
 
 #: Compiler flags of the generated code.
 CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Largest generated source that is compiled (bytes). The nmpc_lie RTI step is ~3 MB at
+#: N = 50 (the dense condensed QP grows with N²): ``cc -O2`` takes about 2 minutes on it,
+#: ``-O1`` longer still, and ``-O0`` code ran slower than the interpreted function; at
+#: that size the compiled call does not pay.
+MAX_SOURCE_BYTES = 1_000_000
 
 _NOTICED: set[str] = set()
 
@@ -77,6 +83,10 @@ def compiled(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
             source = Path(tmp, f"{base}.c").read_text()
     except RuntimeError as exc:
         _notice(f"no C code generation for {names[0]!r} ({str(exc).splitlines()[0][:80]})")
+        return None
+    if len(source) > MAX_SOURCE_BYTES:
+        _notice(f"{len(source) / 1e6:.1f} MB of C for {names[0]!r} (more than "
+                f"{MAX_SOURCE_BYTES / 1e6:.0f} MB): not compiled, it would not pay")
         return None
     cdir = _casadi_dir()
     cmd = [cc, *CFLAGS, f"-I{cdir / 'include'}"]

@@ -35,10 +35,10 @@ Options (``solver_options`` of the spec, solver ``rti``):
 * ``qpsol_options`` — its options (merged over the library's defaults);
 * ``iterations`` — SQP iterations per control step (default 1: the real-time iteration);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
-  failure; default 3: the first plan starts closer to the optimum, and the first call
-  stays within a few milliseconds at N = 50);
-* ``codegen`` — generate and compile C for the fused step (default ``False``; cached by a
-  hash of the problem, see :mod:`gmpc.backends.codegen`);
+  failure; default 3: the first plan starts closer to the optimum at three QPs' cost);
+* ``codegen`` — generate and compile C for the fused step (default ``False``; the first
+  compilation takes seconds at N = 10 and about a minute at N = 20, larger steps are
+  not compiled; cached by a hash of the problem, see :mod:`gmpc.backends.codegen`);
 * ``solver_stats`` — read the QP solver's statistics (its time, iterations) after every
   step (default ``False``: about 8 us per step; a failed solve is always reported).
 """
