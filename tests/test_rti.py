@@ -239,3 +239,18 @@ def test_injected_failures_of_the_rti_problem_use_the_controller_fallback():
     assert set(rec.status[20:40]) == {"max_iter"}
     assert set(rec.status[:20]) | set(rec.status[40:]) == {"optimal_inaccurate"}
     np.testing.assert_allclose(rec.u[29:40], ref.u_d[29:40])
+
+
+def test_rti_closed_loop_tracks_like_the_converged_nlp_on_fig5():
+    ref = circle(0.15, 0.15, 0.02, 1650)  # the paper's Fig. 5 case
+    kw = dict(start=(-0.06, -0.06, 0.0))
+    full = closed_loop(MPC(Spec(formulation="nmpc_lie", solver="ipopt"), ref),
+                       KinematicPlant("turtlebot3"), ref, **kw).summary()
+    gaps = {}
+    for it in (1, 2):
+        spec = Spec(formulation="nmpc_lie", solver="rti", solver_options={"iterations": it})
+        s = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, **kw).summary()
+        assert s["failures"] == 0
+        gaps[it] = abs(s["e_p_rmse"] - full["e_p_rmse"])
+    # measured 1.4e-4 m with one Gauss-Newton iteration per step, 2.2e-5 m with two
+    assert gaps[1] < 2e-4 and gaps[2] < 1e-4
