@@ -490,7 +490,8 @@ class RTIStep:
         """Linearize along the last solution shifted by one stage (done inside the call)."""
         self.z0[:] = self.z
         self.shift[0] = 1.0
-        self._use("warm")
+        if self._which != "warm":
+            self._use("warm")
 
     def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
               u_prev: np.ndarray | None = None) -> Status:
@@ -500,6 +501,8 @@ class RTIStep:
         self.params[:] = params.ravel()
         if self.u_prev.size:
             self.u_prev[:] = self.problem._u_prev(u_prev)
+        z = self.z
+        z[-1] = math.nan  # written only by a finished call (every z depends on the QP)
         try:
             if self._mem < 0:
                 with quiet_stdout():
@@ -510,7 +513,7 @@ class RTIStep:
                 self._eval()
         except RuntimeError as exc:  # the QP failed (error_on_fail) or a plugin raised
             return self._failed(str(exc))
-        if self.compiled and self._buf.ret() != 0:
+        if self.compiled and z[-1] != z[-1] and self._buf.ret() != 0:  # NaN: check the code
             return self._failed("the compiled QP solve returned failure")
         if self.problem.solver_stats and not self.compiled:
             stats = self.S.stats(self._mem)
