@@ -188,17 +188,18 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
     warm_fn, cold_fn, is_c = fs.batch_functions()
     # Interpreted: one map over the batch with CasADi's threads. Compiled to C: the
     # generated code's memory checkout is not thread-safe, so the batch is cut into
-    # ``threads`` chunks, each a serial map with its own buffer (its own memory), run in
+    # ``threads`` chunks, each a serial map of its own copy of the library, run in
     # Python threads (the call releases the GIL).
     n_chunks = max(1, min(threads, B)) if is_c else 1
     cuts = np.linspace(0, B, n_chunks + 1).astype(int)
     chunks = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    fns = [(warm_fn, cold_fn)] + [fs.batch_functions(i)[:2] for i in range(1, n_chunks)]
 
     def mapped(fn: Any, n: int) -> Any:
         return fn.map(n, "serial") if is_c else fn.map(n, "thread", threads)
 
-    maps = {"warm": [mapped(warm_fn, b - a) for a, b in chunks],
-            "cold": [mapped(cold_fn, b - a) for a, b in chunks]}
+    maps = {"warm": [mapped(f[0], b - a) for f, (a, b) in zip(fns, chunks, strict=True)],
+            "cold": [mapped(f[1], b - a) for f, (a, b) in zip(fns, chunks, strict=True)]}
     Fw = maps["warm"][0]
     ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
     outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]

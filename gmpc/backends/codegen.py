@@ -58,11 +58,15 @@ def _casadi_dir() -> Path:
     return Path(ca.__file__).resolve().parent
 
 
-def compiled(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
+def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Function] | None:
     """The functions compiled to C and loaded, or ``None`` (with a one-line notice).
 
     Args:
         functions: CasADi functions with distinct names (generated into one library).
+        instance: Load copy number ``instance`` of the library (a separate file, so a
+            separate set of the generated code's static memory): the generated memory
+            checkout is not thread-safe, so threads that call at the same time each need
+            their own instance.
 
     Returns:
         ``casadi.external`` functions with the same names and signatures, in order.
@@ -112,6 +116,13 @@ def compiled(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
             tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
             shutil.copyfile(out, tmp_lib)
             os.replace(tmp_lib, lib)  # atomic: concurrent builds never load a partial file
+    if instance:
+        copy = lib.with_name(f"{lib.stem}.{instance}.so")
+        if not copy.exists():
+            tmp_copy = copy.with_suffix(f".{os.getpid()}.tmp")
+            shutil.copyfile(lib, tmp_copy)
+            os.replace(tmp_copy, copy)
+        lib = copy
     try:
         return [ca.external(n, str(lib)) for n in names]
     except RuntimeError as exc:

@@ -431,14 +431,15 @@ class RTIStep:
         self._mems = {"warm": -1, "cold": -1}
         self._use("cold")
 
-    def batch_functions(self) -> tuple[ca.Function, ca.Function, bool]:
+    def batch_functions(self, instance: int = 0) -> tuple[ca.Function, ca.Function, bool]:
         """Warm and cold step functions whose QP does not raise on a failure, for mapping.
 
         A mapped call (:func:`gmpc.batch.batch_closed_loop`) cannot stop at one failed
         instance; its results are checked a posteriori instead. Compiled to C when the
         problem asks for it (the C step returns a nonzero code on a failed QP, so a
-        failing batch step is re-run instance by instance). Returns ``(warm, cold,
-        compiled)``.
+        failing batch step is re-run instance by instance; ``instance`` picks a separate
+        copy of the library, one per calling thread, see
+        :func:`gmpc.backends.codegen.compiled`). Returns ``(warm, cold, compiled)``.
         """
         P = self.problem
         with quiet_stdout():
@@ -449,7 +450,7 @@ class RTIStep:
         if P.codegen:
             from gmpc.backends.codegen import compiled
 
-            fns = compiled([warm, cold])
+            fns = compiled([warm, cold], instance)
             if fns is not None:
                 return fns[0], fns[1], True
         return warm, cold, False
