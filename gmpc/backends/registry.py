@@ -64,7 +64,8 @@ def available_solvers() -> dict[str, list[str]]:
     return {
         "casadi (QP)": [s for s in CASADI_QP_SOLVERS if ca.has_conic(s)],
         "casadi (NLP)": [s for s in CASADI_NLP_SOLVERS
-                         if ca.has_nlpsol("sqpmethod" if s == "sqp_rti" else s)],
+                         if (ca.has_conic("daqp") if s == "rti"  # a QP per step, fused
+                             else ca.has_nlpsol("sqpmethod" if s == "sqp_rti" else s))],
         "cvxpy": [s for s in CVXPY_SOLVERS if s in installed],
     }
 

@@ -62,6 +62,7 @@ from gmpc.backends.casadi_backend import (
     _solver_time,
     quiet_stdout,
 )
+from gmpc.backends.codegen import compiled
 from gmpc.backends.registry import CASADI_QP_SOLVERS
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.ocp import (
@@ -416,7 +417,6 @@ class RTIStep:
         F, Fc = self.F_interpreted, self.F_cold_interpreted
         self.compiled = False
         if P.codegen:
-            from gmpc.backends.codegen import compiled
 
             Fs = compiled([F, Fc])
             if Fs is not None:
@@ -448,7 +448,6 @@ class RTIStep:
             S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
             cold = self._make(S, P.cold_iterations, "batch_cold")
         if P.codegen:
-            from gmpc.backends.codegen import compiled
 
             fns = compiled([warm, cold], instance)
             if fns is not None:
