@@ -170,6 +170,11 @@ class RTIProblem(CompiledProblem):
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
         self.qpsol = str(opts["qpsol"])
+        if transcription == "multiple" and "qpsol" not in self.options:
+            # the multiple-shooting QP's Hessian is only semidefinite in the states (a zero
+            # state weight, e.g. the official NMPC's heading), which DAQP cannot take: the
+            # sparse interior point PIQP is the default there
+            self.qpsol = "piqp"
         self.lin = linearized_ocp(ocp)
         self.qp = CasadiProblem(self.lin, self.qpsol, dict(opts["qpsol_options"]),
                                 transcription=transcription)
