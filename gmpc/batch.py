@@ -98,6 +98,9 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         raise ValidationError("steps", f"{T} exceeds the reference length {reference.steps}")
     # the same compiled problem and fused step as MPC: the formulation's initial state,
     # the QP data and the solve in one function, here mapped over the batch
+    if r.constraints:
+        raise ValidationError("constraints", "batch_closed_loop runs specs without "
+                                             "constraints; use closed_loop")
     form = problems.get(r.formulation)
     P = compile_problem(r)
     P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))

@@ -2,7 +2,8 @@
 
 * ``e_p = ||p - p_d||₂`` (m), position error;
 * ``e_R = |Log(R_dᵀ R)|`` (rad), the Riemannian distance on SO(2) (DESIGN.md);
-* convergence time, control effort and total variation (smoothness) of the inputs.
+* convergence time, control effort and total variation (smoothness) of the inputs;
+* clearance to circular (moving) obstacles and the lateral offset from the reference.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 from gmpc.errors import ValidationError, check_positive
 
 __all__ = ["position_error", "heading_error", "rmse", "steady_state", "max_error",
-           "time_to_converge", "control_effort", "total_variation"]
+           "time_to_converge", "control_effort", "total_variation", "clearance",
+           "lateral_offset"]
 
 
 def _coords(a: Any, name: str) -> np.ndarray:
@@ -96,3 +98,44 @@ def control_effort(u: Any, dt: float, axis: int = -1) -> np.ndarray:
 def total_variation(u: Any, axis: int = -1) -> np.ndarray:
     """``Σ_k |u_{k+1} - u_k|`` along ``axis`` (units of u); 0 for one sample."""
     return np.sum(np.abs(np.diff(np.asarray(u, dtype=float), axis=axis)), axis=axis)
+
+
+def clearance(xy: Any, t: Any, centres: Any, velocities: Any, radii: Any) -> np.ndarray:
+    """Clearance ``‖p_k - c_j(t_k)‖ - r_j`` (m) to circular obstacles; < 0 is a collision.
+
+    Obstacle ``j`` moves with constant velocity: ``c_j(t) = c_j + v_j t``.
+
+    Args:
+        xy: Positions ``(T, 2)`` (m).
+        t: Times ``(T,)`` (s).
+        centres: Centres at ``t = 0`` ``(M, 2)`` (m).
+        velocities: Velocities ``(M, 2)`` (m/s).
+        radii: Radii ``(M,)`` (m).
+
+    Returns:
+        ``(T, M)`` clearances (m).
+
+    Example:
+        >>> clearance([[0.0, 0.0], [1.0, 0.0]], [0.0, 1.0], [[1.0, 0.0]], [[0.5, 0.0]], [0.25])
+        array([[0.75],
+               [0.25]])
+
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    t = np.asarray(t, dtype=float).reshape(-1)
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    v = np.asarray(velocities, dtype=float).reshape(-1, 2)
+    r = np.asarray(radii, dtype=float).reshape(-1)
+    pos = c[None, :, :] + t[:, None, None] * v[None, :, :]  # (T, M, 2)
+    return np.hypot(xy[:, None, 0] - pos[..., 0], xy[:, None, 1] - pos[..., 1]) - r[None, :]
+
+
+def lateral_offset(pose: Any, pose_ref: Any) -> np.ndarray:
+    """Signed lateral offset (m) of ``p`` from ``p_d`` in the reference's body frame.
+
+    ``e_y = -sin θ_d (x - x_d) + cos θ_d (y - y_d)`` (left of the reference is positive);
+    same inputs as :func:`position_error`.
+    """
+    a, b = _coords(pose, "pose"), _coords(pose_ref, "pose_ref")
+    return (-np.sin(b[..., 2]) * (a[..., 0] - b[..., 0])
+            + np.cos(b[..., 2]) * (a[..., 1] - b[..., 1]))

@@ -35,6 +35,7 @@ from gmpc.errors import (
     unknown_name,
 )
 from gmpc.robots import get_robot
+from problems import constraints as constraint_decls
 
 __all__ = ["Spec", "PRESETS"]
 
@@ -100,6 +101,9 @@ class Spec:
             two more states, :func:`gmpc.lag.with_input_lag`); 0 = no lag. For the
             MuJoCo robots' wheel servos :func:`dm_tasks.identify.input_lag` measures it
             (0.057 s Turtlebot 3, 0.039 s Scout mini).
+        constraints: Constraints beyond the input box (:mod:`problems.constraints`):
+            declarations or tables with a ``kind`` — ``rate_limit``, ``rate_cost``,
+            ``corridor``, ``obstacle``, ``cbf`` — each hard or soft; ``()`` = none.
 
     """
 
@@ -121,6 +125,7 @@ class Spec:
     warm_start: bool = True
     transcription: str | None = None
     input_lag: float = 0.0
+    constraints: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("Q", "R", "Qf", "u_min", "u_max"):
@@ -153,6 +158,8 @@ class Spec:
         if self.transcription not in (None, "multiple", "condensed"):
             raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
         object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
+        object.__setattr__(self, "constraints", constraint_decls.parse(self.constraints))
+        constraint_decls.check_formulation(self.constraints, form)
         for flag in ("scale_by_dt", "warm_start"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
@@ -219,9 +226,11 @@ class Spec:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None:
+            if v is None or (f.name == "constraints" and not v):
                 continue
-            if isinstance(v, tuple):
+            if f.name == "constraints":
+                v = constraint_decls.to_dicts(v)
+            elif isinstance(v, tuple):
                 v = [list(r) if isinstance(r, tuple) else r for r in v]
             out[f.name] = v
         return out

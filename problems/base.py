@@ -35,6 +35,7 @@ import numpy as np
 from gmpc.errors import GMPCError, unknown_name
 from gmpc.lag import with_input_lag
 from gmpc.ocp import OCP, StageModel, is_zero
+from problems import constraints
 
 if TYPE_CHECKING:
     from gmpc.references import Reference
@@ -114,6 +115,9 @@ class Formulation(ABC):
     summary: ClassVar[str] = ""
     #: Preferred CasADi solver when the spec names none (``None`` = the backend default).
     default_solver: ClassVar[str | None] = None
+    #: Kinds of ``spec.constraints`` it can express (:mod:`problems.constraints`); the
+    #: geometric ones (corridor, obstacle, cbf) need :meth:`relative_pose`.
+    constraint_kinds: ClassVar[tuple[str, ...]] = ("rate_limit", "rate_cost")
 
     @abstractmethod
     def model(self, spec: Spec) -> StageModel:
@@ -125,17 +129,58 @@ class Formulation(ABC):
         The default is the library's tracking problem (:meth:`gmpc.ocp.OCP.tracking`):
         state, input and terminal residual costs with the spec's weights and the input
         box, on :meth:`model`, with the spec's input lag put into the model
-        (:func:`gmpc.lag.with_input_lag`). A formulation that wants more terms overrides
-        this and appends them with :meth:`gmpc.ocp.OCP.add`.
+        (:func:`gmpc.lag.with_input_lag`), and the terms of ``spec.constraints``
+        (:func:`problems.constraints.add_terms`; their data appended to the stage
+        parameters). A formulation that wants more terms overrides this and appends them
+        with :meth:`gmpc.ocp.OCP.add`.
         """
         Q, R, Qf = spec.weights(unscaled=True)
         model = self.model(spec)
+        assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
+        layout = constraints.Layout(spec.constraints, model.np, model.nx, self.convex)
+        model = constraints.extend_model(model, layout)
         if spec.input_lag > 0:
             model = with_input_lag(model, spec.input_lag, spec.dt)
-        assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
-        return OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
-                            scale_by_dt=spec.scale_by_dt, name=spec.formulation,
-                            convex_declared=self.convex)
+        ocp = OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
+                           scale_by_dt=spec.scale_by_dt, name=spec.formulation,
+                           convex_declared=self.convex)
+        return constraints.add_terms(self, ocp, layout) if spec.constraints else ocp
+
+    def constraint_layout(self, spec: Spec) -> constraints.Layout:
+        """Where ``spec.constraints``' data sit in the stage parameters (after this
+        formulation's own, :class:`problems.constraints.Layout`)."""
+        base = self.model(spec)
+        return constraints.Layout(spec.constraints, base.np, base.nx, self.convex)
+
+    def stage_params(self, spec: Spec, reference: Reference) -> np.ndarray:
+        """Every stage parameter of ``spec``'s OCP for every reference step, ``(K + 1, np)``.
+
+        :meth:`reference_params` followed by the constraint columns
+        (:func:`problems.constraints.stage_params`; none without constraints).
+        """
+        own = self.reference_params(reference)
+        if not spec.constraints:
+            return own
+        return np.hstack([own, constraints.stage_params(self.constraint_layout(spec),
+                                                        reference)])
+
+    def param_update(self, spec: Spec) -> constraints.LinearizationUpdate | None:
+        """The per-step update of the linearization points, or ``None`` when none is needed."""
+        layout = self.constraint_layout(spec) if spec.constraints else None
+        if layout is None or not layout.linearize:
+            return None
+        return constraints.LinearizationUpdate(layout)
+
+    def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """The robot's pose relative to the reference, ``(t (2), φ)``, from the state.
+
+        ``p = p_d + R_d t`` and ``φ`` is the heading error; ``ref`` is the stage's
+        ``(x_d, y_d, cos θ_d, sin θ_d)``. Needed for corridor and obstacle constraints.
+
+        Raises:
+            GMPCError: The formulation does not give its geometry.
+        """
+        raise GMPCError(f"formulation {self.name!r} has no relative_pose()")
 
     @staticmethod
     def scheme_and_integrator(spec: Spec) -> tuple[str, str]:

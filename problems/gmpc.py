@@ -61,6 +61,11 @@ class GMPC(Formulation):
     default_Q = (20000.0, 20000.0, 2000.0)
     default_R = (0.3, 0.3)
     summary = "convex error-state MPC on se(2) (paper eqs. 16-18)"
+    constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+
+    def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """``Ψ = Exp(ψ)``: ``t = V(ψ_θ) ψ_ρ``, ``φ = ψ_θ`` (the reference pose is not needed)."""
+        return se2.exp(x)[:2, 2], x[2]
 
     def model(self, spec: Spec) -> StageModel:  # noqa: D102
         psi, u, p = ca.SX.sym("psi", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)

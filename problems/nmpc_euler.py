@@ -54,6 +54,15 @@ class EulerNMPC(Formulation):
     default_Q = (200.0, 200.0, 0.0)
     default_R = (0.8, 0.8)
     summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
+    constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+
+    def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """``t = R_dᵀ (p - p_d)``, ``φ = wrap(θ - θ_d)``."""
+        c, s = ref[2], ref[3]
+        dx, dy = x[0] - ref[0], x[1] - ref[1]
+        t = ca.vertcat(c * dx + s * dy, -s * dx + c * dy)
+        phi = ca.atan2(c * ca.sin(x[2]) - s * ca.cos(x[2]), c * ca.cos(x[2]) + s * ca.sin(x[2]))
+        return t, phi
 
     def model(self, spec: Spec) -> StageModel:  # noqa: D102
         q, u, p = ca.SX.sym("q", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)

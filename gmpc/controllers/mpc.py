@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 import problems
+from problems import constraints
 from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
@@ -85,7 +86,9 @@ class MPC:
         self.build_time_s = self.problem.build_time_s
         self.name = f"{self.spec.formulation}/{self.spec.scheme}"
         N = self.spec.horizon
-        windows = ReferenceWindows(self.formulation, reference, N)
+        windows = ReferenceWindows(self.formulation, reference, N, self.spec)
+        # convex formulations linearize geometric constraints about the previous plan
+        self._param_update = self.formulation.param_update(self.spec)
         self._params, self._u_d, self._ref_inv = windows.params, windows.u_d, windows.ref_inv
         self._lo, self._hi = lo, hi
         # input-lag model: the applied input is a state the pose does not give; it is
@@ -134,6 +137,13 @@ class MPC:
             pose = check_shape("pose", pose, (3, 3))
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
+        if self.spec.constraints:
+            if k == 0:  # the start pose is known now
+                constraints.check_start(self.spec.constraints, pose[:2, 2])
+            if self._param_update is not None:
+                ok = self._status is not None and self._status.ok
+                last = self.problem.last_result() if ok else None
+                params = self._param_update(params, None if last is None else last.x)
         extra = self._lag.value if self._lag is not None else self._no_extra
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
                                    u_prev=self._u_last, warm=self._warm,

@@ -6,6 +6,7 @@ import numpy as np
 
 from gmpc.lie import se2
 from gmpc.references import Reference
+from gmpc.spec import Spec
 from problems.base import Formulation
 
 __all__ = ["ReferenceWindows"]
@@ -21,6 +22,8 @@ class ReferenceWindows:
         formulation: The formulation whose stage parameters are needed.
         reference: The reference.
         horizon: N.
+        spec: The (resolved) spec, whose constraints add stage parameters
+            (:meth:`problems.base.Formulation.stage_params`); ``None`` = the reference's only.
 
     Attributes:
         params: ``(K + 1 + N, np)`` stage parameters.
@@ -28,9 +31,11 @@ class ReferenceWindows:
         ref_inv: ``(K, 3, 3)`` inverses of the reference poses.
     """
 
-    def __init__(self, formulation: Formulation, reference: Reference, horizon: int) -> None:
+    def __init__(self, formulation: Formulation, reference: Reference, horizon: int,
+                 spec: Spec | None = None) -> None:
         N = horizon
-        params = formulation.reference_params(reference)  # (K + 1, np)
+        params = (formulation.reference_params(reference) if spec is None  # (K + 1, np)
+                  else formulation.stage_params(spec, reference))
         self.params = np.vstack([params, np.repeat(params[-1:], N, axis=0)])
         self.u_d = np.vstack([reference.u_d, np.repeat(reference.u_d[-1:], N, axis=0)])
         self.ref_inv = se2.inverse(reference.poses)

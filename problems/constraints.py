@@ -1,0 +1,586 @@
+r"""Constraints declared in a spec, turned into OCP terms for each formulation.
+
+A spec's ``constraints`` field holds small frozen declarations (or dicts/TOML tables with a
+``kind`` key):
+
+==============  ==============================================================  ==========
+kind            what                                                            convex QP
+==============  ==============================================================  ==========
+``rate_limit``  ``|u_k - u_{k-1}| ≤ Δu_max dt`` (``Δu_max`` per input, units/s)  yes
+``rate_cost``   ``Δu_kᵀ W Δu_k``                                                 yes
+``corridor``    ``|e_y| ≤ w`` (lateral offset from the reference, m), optionally  GMPC: affine
+                ``|e_θ| ≤ θ_max``
+``obstacle``    ``‖p - c(t)‖ ≥ r + m`` (circle, centre moving with velocity v)    GMPC: affine
+``cbf``         ``h(x_{k+1}) ≥ (1 - γ) h(x_k)``, ``h = ‖p - c‖ - r - m``           GMPC: affine
+==============  ==============================================================  ==========
+
+Each but ``rate_cost`` is hard or soft (``soft = true`` for the default exact L1 penalty,
+or ``soft = {l1 = ..., l2 = ...}``).
+
+**Geometry of a formulation.** A formulation that can express corridors and obstacles
+gives the robot's pose relative to the reference, ``(t, φ)`` with ``p = p_d + R_d t`` and
+``φ`` the heading error (:meth:`problems.base.Formulation.relative_pose`). For GMPC and the
+Lie-group NMPC ``Ψ = X_d⁻¹X = Exp(ψ)``, so ``t = V(ψ_θ) ψ_ρ`` and ``φ = ψ_θ``; for the Euler
+NMPC ``t = R_dᵀ(p - p_d)``.
+
+**Exact vs affine.** An NLP formulation gets the exact expressions (obstacle:
+``‖p - c‖² ≥ (r + m)²``). A convex formulation (GMPC) gets their first-order expansion
+about a linearization point ``x̄_k``, a stage parameter the controller fills each step
+with the shifted previous prediction (the reference, ``x̄ = 0``, on a cold start):
+for an obstacle, with ``p̄ = p(x̄)``, ``P̄ = ∂p/∂x(x̄)`` and the unit normal
+``n̄ = (p̄ - c)/‖p̄ - c‖``,
+
+.. math::
+
+    \bar n^T \big(\bar p + \bar P (x - \bar x) - c\big) \ge r + m,
+
+affine in the state, so each step stays a convex QP. Since ``n̄ᵀ(p - c) ≤ ‖p - c‖`` for
+any unit ``n̄``, the half-plane in ``p`` is inside the free space; the only approximation is
+``p(x) ≈ p̄ + P̄(x - x̄)``, whose error is bounded in :func:`position_linearization_bound`
+(derivation: docs, theory page "Constraints").
+
+**Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
+own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
+centres at each stage's time, and (GMPC) the linearization point; a CBF also reads the
+next stage's block. Nothing is rebuilt per step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from gmpc import metrics
+from gmpc.errors import ValidationError, unknown_name
+from gmpc.ocp import (
+    OCP,
+    InputRateConstraint,
+    InputRateCost,
+    PathConstraint,
+    Soft,
+    StageModel,
+)
+
+if TYPE_CHECKING:
+    from gmpc.references import Reference
+    from problems.base import Formulation
+
+__all__ = ["RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration", "KINDS",
+           "parse", "to_dicts", "check_formulation", "check_start", "obstacles_of",
+           "Layout", "extend_model", "add_terms", "stage_params", "LinearizationUpdate",
+           "position_linearization_bound"]
+
+
+def _soft(field: str, value: Any) -> Soft | None:
+    if value is None or value is False:
+        return None
+    if value is True:
+        return Soft()
+    if isinstance(value, Soft):
+        return value
+    if isinstance(value, dict):
+        bad = sorted(set(value) - {"l1", "l2"})
+        if bad:
+            raise ValidationError(f"{field}.soft", f"unknown keys {bad}; valid: l1, l2")
+        return Soft(**value)
+    raise ValidationError(f"{field}.soft", f"must be true/false or {{l1, l2}}, got {value!r}")
+
+
+def _pair(field: str, value: Any) -> tuple[float, float]:
+    try:
+        a = np.broadcast_to(np.asarray(value, dtype=float), (2,))
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(field, f"expected 2 numbers, got {value!r}") from exc
+    if not np.all(np.isfinite(a)):
+        raise ValidationError(field, f"must be finite, got {a.tolist()}")
+    return float(a[0]), float(a[1])
+
+
+def _number(field: str, value: Any, *, low: float = 0.0, strict: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    v = float(value) if ok else math.nan
+    if not (math.isfinite(v) and (v > low if strict else v >= low)):
+        rel = ">" if strict else ">="
+        raise ValidationError(field, f"must be a finite number {rel} {low:g}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class RateLimit:
+    """Input-rate limit ``|u_k - u_{k-1}| ≤ max_rate dt`` (``u_{-1}``: the last applied input).
+
+    Attributes:
+        max_rate: ``(Δμ_max, Δω_max)`` in m/s² and rad/s² (> 0; ``inf`` = no limit).
+        soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
+    """
+
+    max_rate: tuple[float, float]
+    soft: Soft | None = None
+    kind = "rate_limit"
+
+    def __post_init__(self) -> None:
+        try:
+            r = np.broadcast_to(np.asarray(self.max_rate, dtype=float), (2,))
+        except (TypeError, ValueError) as exc:
+            raise ValidationError("constraints.rate_limit.max_rate",
+                                  f"expected 2 numbers, got {self.max_rate!r}") from exc
+        if np.any(~(r > 0)):
+            raise ValidationError("constraints.rate_limit.max_rate",
+                                  f"must be > 0 per input (units/s), got {r.tolist()}")
+        object.__setattr__(self, "max_rate", (float(r[0]), float(r[1])))
+
+
+@dataclass(frozen=True)
+class RateCost:
+    """Input-rate cost ``Δu_kᵀ W Δu_k`` (``W`` diagonal ``(w_μ, w_ω)``, >= 0)."""
+
+    weight: tuple[float, float]
+    kind = "rate_cost"
+
+    def __post_init__(self) -> None:
+        w = _pair("constraints.rate_cost.weight", self.weight)
+        if min(w) < 0:
+            raise ValidationError("constraints.rate_cost.weight", f"must be >= 0, got {list(w)}")
+        object.__setattr__(self, "weight", w)
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """A corridor around the reference path: ``|e_y| ≤ half_width`` (and ``|e_θ| ≤ heading``).
+
+    ``e_y`` is the robot's lateral offset in the reference pose's body frame (m), ``e_θ``
+    the heading error (rad).
+
+    Attributes:
+        half_width: Half width ``w`` (m), >= 0.
+        heading: Heading bound (rad), >= 0, or ``None`` for none.
+        soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
+    """
+
+    half_width: float
+    heading: float | None = None
+    soft: Soft | None = None
+    kind = "corridor"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "half_width",
+                           _number("constraints.corridor.half_width", self.half_width))
+        if self.heading is not None:
+            object.__setattr__(self, "heading",
+                               _number("constraints.corridor.heading", self.heading))
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A circular obstacle ``‖p - c(t)‖ ≥ radius + margin``, ``c(t) = centre + velocity t``.
+
+    With ``gamma`` it is the discrete-time control barrier function condition
+    ``h(x_{k+1}) ≥ (1 - γ) h(x_k)`` with ``h = ‖p - c‖ - radius - margin`` (kind ``cbf``).
+
+    Attributes:
+        centre: ``(x, y)`` at ``t = 0`` (m, world frame).
+        radius: Radius (m), > 0.
+        margin: Safety margin (m), >= 0.
+        velocity: ``(v_x, v_y)`` (m/s); zero = static.
+        gamma: CBF decay rate in ``(0, 1]``, or ``None`` for the distance constraint.
+        soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
+    """
+
+    centre: tuple[float, float]
+    radius: float
+    margin: float = 0.0
+    velocity: tuple[float, float] = (0.0, 0.0)
+    gamma: float | None = None
+    soft: Soft | None = None
+
+    @property
+    def kind(self) -> str:
+        """``obstacle`` or ``cbf``."""
+        return "obstacle" if self.gamma is None else "cbf"
+
+    def __post_init__(self) -> None:
+        f = f"constraints.{self.kind}"
+        object.__setattr__(self, "centre", _pair(f"{f}.centre", self.centre))
+        object.__setattr__(self, "velocity", _pair(f"{f}.velocity", self.velocity))
+        object.__setattr__(self, "radius", _number(f"{f}.radius", self.radius, strict=True))
+        object.__setattr__(self, "margin", _number(f"{f}.margin", self.margin))
+        if self.gamma is not None:
+            g = _number(f"{f}.gamma", self.gamma, strict=True)
+            if g > 1:
+                raise ValidationError(f"{f}.gamma", f"must be in (0, 1], got {g}")
+            object.__setattr__(self, "gamma", g)
+
+    @property
+    def keep_out(self) -> float:
+        """``radius + margin`` (m)."""
+        return self.radius + self.margin
+
+    def centre_at(self, t: Any) -> np.ndarray:
+        """Centre ``(..., 2)`` at times ``t`` (s)."""
+        t = np.asarray(t, dtype=float)
+        return np.asarray(self.centre) + t[..., None] * np.asarray(self.velocity)
+
+
+Declaration = RateLimit | RateCost | Corridor | Obstacle
+#: Declaration kinds and their TOML keys (besides ``kind``).
+KINDS: dict[str, tuple[type, tuple[str, ...]]] = {
+    "rate_limit": (RateLimit, ("max_rate", "soft")),
+    "rate_cost": (RateCost, ("weight",)),
+    "corridor": (Corridor, ("half_width", "heading", "soft")),
+    "obstacle": (Obstacle, ("centre", "radius", "margin", "velocity", "soft")),
+    "cbf": (Obstacle, ("centre", "radius", "margin", "velocity", "gamma", "soft")),
+}
+
+
+def _from_dict(i: int, d: dict[str, Any]) -> Declaration:
+    field = f"constraints[{i}]"
+    kind = d.get("kind")
+    if kind not in KINDS:
+        raise unknown_name(f"{field}.kind", str(kind), KINDS)
+    cls, keys = KINDS[kind]
+    bad = sorted(set(d) - set(keys) - {"kind"})
+    if bad:
+        raise ValidationError(field, f"unknown keys {bad} for kind {kind!r}; valid: "
+                                     f"{', '.join(keys)}")
+    args = {k: v for k, v in d.items() if k != "kind"}
+    if "soft" in args:
+        args["soft"] = _soft(f"{field}", args["soft"])
+    if kind == "cbf" and "gamma" not in args:
+        raise ValidationError(f"{field}.gamma", "a cbf needs gamma in (0, 1]")
+    missing = [k for k in keys if k in ("max_rate", "weight", "half_width", "centre", "radius")
+               and k not in args]
+    if missing:
+        raise ValidationError(field, f"kind {kind!r} needs {', '.join(missing)}")
+    decl: Declaration = cls(**args)
+    return decl
+
+
+def parse(value: Any) -> tuple[Declaration, ...]:
+    """Declarations from a sequence of declarations and/or dicts with a ``kind`` key.
+
+    Raises:
+        ValidationError: An unknown kind or key, a bad value (naming the field), more
+            than one ``rate_limit``, ``rate_cost`` or ``corridor``.
+
+    Example:
+        >>> parse([{"kind": "obstacle", "centre": [1, 0], "radius": 0.1}])[0].keep_out
+        0.1
+
+    """
+    if value is None:
+        return ()
+    if isinstance(value, (dict, str)) or not isinstance(value, Sequence):
+        raise ValidationError("constraints", f"expected a list of constraint tables, got "
+                                             f"{type(value).__name__}")
+    out: list[Declaration] = []
+    for i, d in enumerate(value):
+        if isinstance(d, (RateLimit, RateCost, Corridor, Obstacle)):
+            out.append(d)
+        elif isinstance(d, dict):
+            out.append(_from_dict(i, d))
+        else:
+            raise ValidationError(f"constraints[{i}]", f"expected a table with a kind "
+                                                       f"({', '.join(KINDS)}), got {d!r}")
+    for kind in ("rate_limit", "rate_cost", "corridor"):
+        if sum(d.kind == kind for d in out) > 1:
+            raise ValidationError("constraints", f"at most one {kind!r}")
+    return tuple(out)
+
+
+def to_dicts(decls: Sequence[Declaration]) -> list[dict[str, Any]]:
+    """Plain-data tables (TOML-writable) of declarations; :func:`parse` inverts it."""
+    out = []
+    for d in decls:
+        row: dict[str, Any] = {"kind": d.kind}
+        for k in KINDS[d.kind][1]:
+            v = getattr(d, k)
+            if v is None:
+                continue
+            if isinstance(v, Soft):
+                v = {"l1": v.l1, "l2": v.l2}
+            elif isinstance(v, tuple):
+                v = list(v)
+            row[k] = v
+        out.append(row)
+    return out
+
+
+def obstacles_of(decls: Sequence[Declaration]) -> list[Obstacle]:
+    """The obstacles (both kinds) among declarations, in order."""
+    return [d for d in decls if isinstance(d, Obstacle)]
+
+
+def check_formulation(decls: Sequence[Declaration], formulation: Formulation) -> None:
+    """Raise one :class:`ValidationError` if ``formulation`` cannot express a declaration."""
+    for i, d in enumerate(decls):
+        if d.kind not in formulation.constraint_kinds:
+            raise ValidationError(
+                f"constraints[{i}].kind", f"formulation {formulation.name!r} cannot express "
+                f"{d.kind!r}; it takes {', '.join(formulation.constraint_kinds)}")
+
+
+def check_start(decls: Sequence[Declaration], xy: Any, t: float = 0.0) -> None:
+    """Raise if the start position ``xy`` (m) is inside an obstacle (radius + margin)."""
+    for i, d in enumerate(decls):
+        if isinstance(d, Obstacle):
+            c = float(metrics.clearance([xy], [t], [d.centre], [d.velocity], [d.keep_out])[0, 0])
+            if c < 0:
+                raise ValidationError(
+                    f"constraints[{i}].centre", f"obstacle at {list(d.centre)} (radius + "
+                    f"margin {d.keep_out} m) overlaps the start position {list(map(float, xy))} "
+                    f"by {-c:.4g} m; move the obstacle or the start")
+
+
+# ---------------------------------------------------------------------------- layout
+class Layout:
+    """Where the constraint data sit in the stage-parameter vector.
+
+    The block of one stage is ``[x_d, y_d, cos θ_d, sin θ_d]``, then ``[w, θ_max]`` for a
+    corridor, then ``[c_x, c_y]`` per obstacle, then the linearization point ``x̄`` (``nx``)
+    when the formulation is convex; a CBF appends the block of the next stage. The
+    columns follow the formulation's own ``np`` parameters.
+
+    Args:
+        decls: The declarations.
+        np0: The formulation's own stage-parameter count.
+        nx: Its state dimension (without input-lag states).
+        linearize: Whether geometric constraints are linearized (a convex formulation).
+    """
+
+    def __init__(self, decls: Sequence[Declaration], np0: int, nx: int, linearize: bool) -> None:
+        self.decls = tuple(decls)
+        self.np0, self.nx = np0, nx
+        self.corridor = next((d for d in decls if isinstance(d, Corridor)), None)
+        self.obstacles = obstacles_of(decls)
+        self.geometric = self.corridor is not None or bool(self.obstacles)
+        self.linearize = linearize and self.geometric
+        self.cbf = any(o.gamma is not None for o in self.obstacles)
+        size = 0
+        if self.geometric:
+            size = 4 + (2 if self.corridor else 0) + 2 * len(self.obstacles)
+            size += nx if self.linearize else 0
+        self.block = size
+        self.size = size * (2 if self.cbf else 1)
+
+    def offsets(self, next_stage: bool = False) -> dict[str, Any]:
+        """Column offsets (in the full stage-parameter vector) of each datum."""
+        o = self.np0 + (self.block if next_stage else 0)
+        out: dict[str, Any] = {"ref": o}
+        o += 4
+        if self.corridor:
+            out["corridor"] = o
+            o += 2
+        out["obstacles"] = [o + 2 * j for j in range(len(self.obstacles))]
+        o += 2 * len(self.obstacles)
+        out["xbar"] = o if self.linearize else None
+        return out
+
+
+def extend_model(model: StageModel, layout: Layout) -> StageModel:
+    """The stage model with the constraint parameters appended to ``p``."""
+    if not layout.size:
+        return model
+    extra = ca.SX.sym("pc", layout.size)
+    names = tuple(f"constraint_{i}" for i in range(layout.size))
+    return dataclasses.replace(model, p=ca.vertcat(model.p, extra),
+                               param_names=model.param_names + names)
+
+
+class _Stage:
+    """Symbolic geometric data of one stage block (reference pose, bounds, centres, x̄)."""
+
+    def __init__(self, p: ca.SX, layout: Layout, next_stage: bool) -> None:
+        o = layout.offsets(next_stage)
+        r = o["ref"]
+        self.ref = p[r:r + 4]
+        self.corridor = p[o["corridor"]:o["corridor"] + 2] if "corridor" in o else None
+        self.centres = [p[j:j + 2] for j in o["obstacles"]]
+        self.xbar = p[o["xbar"]:o["xbar"] + layout.nx] if o["xbar"] is not None else None
+
+
+def _world(formulation: Formulation, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(p (2), t_y, φ)``: world position, lateral offset and heading error of ``x``."""
+    t, phi = formulation.relative_pose(x, ref)
+    c, s = ref[2], ref[3]
+    p = ca.vertcat(ref[0] + c * t[0] - s * t[1], ref[1] + s * t[0] + c * t[1])
+    return p, t[1], phi
+
+
+def _linear(expr: ca.SX, x: ca.SX, xbar: ca.SX) -> ca.SX:
+    """First-order expansion of ``expr(x)`` about ``x = x̄`` (a parameter), affine in ``x``."""
+    J = ca.jacobian(expr, x)
+    at = ca.substitute([expr, J], [x], [xbar])
+    return at[0] + ca.mtimes(at[1], x - xbar)
+
+
+def _h_obstacle(formulation: Formulation, x: ca.SX, st: _Stage, j: int, keep_out: float,
+                layout: Layout) -> ca.SX:
+    """Barrier ``h = ‖p - c‖ - r - m`` (exact) or its half-plane form about ``x̄`` (affine)."""
+    p, _, _ = _world(formulation, x, st.ref)
+    c = st.centres[j]
+    if not layout.linearize:
+        d = p - c
+        return ca.sqrt(ca.dot(d, d) + 1e-12) - keep_out
+    assert st.xbar is not None
+    d = st.ref[:2] - c  # the normal points from the centre to the reference position
+    dist = ca.sqrt(ca.dot(d, d))
+    left = ca.vertcat(-st.ref[3], st.ref[2])  # left of the reference heading
+    n = ca.if_else(dist > 1e-9, d / ca.fmax(dist, 1e-9), left)
+    return ca.dot(n, _linear(p, x, st.xbar) - c) - keep_out
+
+
+def add_terms(formulation: Formulation, ocp: OCP, layout: Layout) -> OCP:
+    """The OCP with the declared terms appended (rate terms, corridor, obstacles, CBFs).
+
+    Args:
+        formulation: The formulation (its :meth:`relative_pose` gives the geometry).
+        ocp: Its OCP, on a model extended by :func:`extend_model` (input-lag states may
+            follow the formulation's state).
+        layout: The parameter layout.
+
+    Returns:
+        The OCP with the new terms; term names are ``rate_limit``, ``rate_cost``,
+        ``corridor``, ``corridor_heading``, ``obstacle_j`` / ``cbf_j`` (``j`` the index
+        among the obstacles).
+
+    """
+    m = ocp.model
+    x = m.x[:layout.nx]
+    terms: list[Any] = []
+    here = _Stage(m.p, layout, False) if layout.geometric else None
+    for d in layout.decls:
+        if isinstance(d, RateLimit):
+            terms.append(InputRateConstraint(d.max_rate, name="rate_limit", soft=d.soft))
+        elif isinstance(d, RateCost):
+            terms.append(InputRateCost(np.diag(d.weight), name="rate_cost"))
+        elif isinstance(d, Corridor):
+            assert here is not None and here.corridor is not None
+            _, ty, phi = _world(formulation, x, here.ref)
+            if layout.linearize:
+                assert here.xbar is not None
+                ty, phi = _linear(ty, x, here.xbar), _linear(phi, x, here.xbar)
+            w, hmax = here.corridor[0], here.corridor[1]
+            terms.append(PathConstraint("corridor", ca.vertcat(w - ty, w + ty), lb=0.0,
+                                        ub=np.inf, soft=d.soft))
+            if d.heading is not None:
+                terms.append(PathConstraint("corridor_heading", ca.vertcat(hmax - phi,
+                                                                           hmax + phi),
+                                            lb=0.0, ub=np.inf, soft=d.soft))
+    assert here is not None or not layout.obstacles
+    for j, ob in enumerate(layout.obstacles):
+        assert here is not None
+        h = _h_obstacle(formulation, x, here, j, ob.keep_out, layout)
+        if ob.gamma is None:
+            if not layout.linearize:  # exact, smooth form ‖p - c‖² ≥ (r + m)²
+                p, _, _ = _world(formulation, x, here.ref)
+                dd = p - here.centres[j]
+                h = ca.dot(dd, dd) - ob.keep_out ** 2
+            terms.append(PathConstraint(f"obstacle_{j}", h, lb=0.0, ub=np.inf, soft=ob.soft))
+        else:
+            nxt = _Stage(m.p, layout, True)
+            x_next = m.f[:layout.nx]
+            h_next = ca.substitute(_h_obstacle(formulation, x, nxt, j, ob.keep_out, layout),
+                                   x, x_next)
+            terms.append(PathConstraint(f"cbf_{j}", h_next - (1.0 - ob.gamma) * h, lb=0.0,
+                                        ub=np.inf, stages=tuple(range(ocp.horizon)),
+                                        soft=ob.soft))
+    return ocp.add(*terms)
+
+
+def stage_params(layout: Layout, reference: Reference) -> np.ndarray:
+    """The constraint columns of the stage parameters, ``(K + 1, layout.size)``.
+
+    Row ``k`` holds the data of time ``t_k = k dt``: the reference pose, the corridor
+    bounds, the obstacle centres ``c + v t_k`` and a zero linearization point (the
+    reference; the controller overwrites it each step, :class:`LinearizationUpdate`).
+    """
+    q = reference.xytheta
+    K1 = q.shape[0]
+    if not layout.size:
+        return np.zeros((K1, 0))
+    t = np.arange(K1) * reference.dt
+    cols = [q[:, :2], np.cos(q[:, 2:3]), np.sin(q[:, 2:3])]
+    if layout.corridor is not None:
+        hmax = layout.corridor.heading if layout.corridor.heading is not None else 1e3
+        cols.append(np.tile([layout.corridor.half_width, hmax], (K1, 1)))
+    cols += [ob.centre_at(t) for ob in layout.obstacles]
+    if layout.linearize:
+        cols.append(np.zeros((K1, layout.nx)))
+    block = np.hstack(cols)
+    if layout.cbf:
+        block = np.hstack([block, np.vstack([block[1:], block[-1:]])])
+    return block
+
+
+class LinearizationUpdate:
+    """Writes the linearization points ``x̄_k`` of a window from the previous prediction.
+
+    ``x̄_k = x_{k+1}`` of the last successful plan (shifted; the last state repeated),
+    or the reference (``x̄ = 0``) when there is none. The next-stage copy a CBF reads is
+    shifted once more.
+
+    Args:
+        layout: The parameter layout (``layout.linearize`` must be true).
+    """
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        a = layout.offsets()["xbar"]
+        self.cols = slice(a, a + layout.nx)
+        b = layout.offsets(True)["xbar"] if layout.cbf else None
+        self.next_cols = slice(b, b + layout.nx) if b is not None else None
+
+    def __call__(self, params: np.ndarray, x_pred: np.ndarray | None) -> np.ndarray:
+        """A copy of the window ``params`` ``(N + 1, np)`` with ``x̄`` filled.
+
+        Args:
+            params: The stage parameters of the window.
+            x_pred: The last successful predicted states ``(N + 1, nx')`` (``nx' >= nx``)
+                or ``None`` (cold: the reference).
+        """
+        out = params.copy()
+        if x_pred is None:
+            out[:, self.cols] = 0.0
+        else:
+            nx = self.layout.nx
+            out[:-1, self.cols] = x_pred[1:, :nx]
+            out[-1, self.cols] = x_pred[-1, :nx]
+        if self.next_cols is not None:
+            out[:-1, self.next_cols] = out[1:, self.cols]
+            out[-1, self.next_cols] = out[-1, self.cols]
+        return out
+
+
+def position_linearization_bound(psi: Any, psi_bar: Any) -> float:
+    r"""Bound on ``‖t(ψ) - t̄ - T̄(ψ - ψ̄)‖`` (m), ``t(ψ) = V(ψ_θ) ψ_ρ`` (SE(2) Log's translation).
+
+    ``t(ψ)`` is the translation of ``Exp(ψ)``; in complex form ``t = ρ ∫₀¹ e^{isφ} ds``, so
+    ``|∂²t/∂φ²| ≤ |ρ|/3``, ``|∂²t/∂φ∂ρ| ≤ 1/2`` and ``∂²t/∂ρ² = 0``. Taylor's theorem on the
+    segment from ``ψ̄`` to ``ψ`` gives
+
+    .. math::
+
+        \|t(\psi) - \bar t - \bar T (\psi - \bar\psi)\|
+        \le \tfrac{1}{6} \max(|\rho|, |\bar\rho|)\, \delta\phi^2
+        + \tfrac{1}{2} |\delta\phi|\, \|\delta\rho\|.
+
+    Args:
+        psi: ``(3,)`` state.
+        psi_bar: ``(3,)`` linearization point.
+
+    Example:
+        >>> round(position_linearization_bound([0.1, 0.0, 0.4], [0.0, 0.0, 0.0]), 4)
+        0.0227
+
+    """
+    a, b = np.asarray(psi, dtype=float), np.asarray(psi_bar, dtype=float)
+    dphi = abs(a[2] - b[2])
+    drho = float(np.linalg.norm(a[:2] - b[:2]))
+    rho = max(float(np.linalg.norm(a[:2])), float(np.linalg.norm(b[:2])))
+    return rho * dphi ** 2 / 6.0 + 0.5 * dphi * drho
