@@ -1,0 +1,265 @@
+"""Spec-declared constraints (problems.constraints): validation, backends, closed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import problems
+from gmpc import MPC, KinematicPlant, Spec, closed_loop, metrics
+from gmpc.backends import compile_ocp
+from gmpc.compile import ocp_of
+from gmpc.errors import ValidationError
+from gmpc.lie import se2
+from gmpc.references import circle
+from gmpc.status import Status
+from problems import constraints as pc
+
+REF = circle(0.15, 0.2, 0.02, 400)
+Q = REF.xytheta
+
+
+def on_path(k: int, left: float) -> list[float]:
+    """A point ``left`` metres left of the reference position at step k."""
+    th = Q[k, 2]
+    return (Q[k, :2] + left * np.array([-np.sin(th), np.cos(th)])).tolist()
+
+
+# an obstacle 1.2 s ahead on the path (the reference passes 1.5 cm right of its centre)
+OBST = {"kind": "obstacle", "centre": on_path(60, 0.015), "radius": 0.05, "margin": 0.005}
+# one the pinned problem's horizon reaches
+NEAR = {"kind": "obstacle", "centre": on_path(20, 0.035), "radius": 0.04, "margin": 0.005}
+ALL = ({"kind": "rate_limit", "max_rate": [3.0, 20.0]}, {"kind": "rate_cost", "weight": [2, 1]},
+       {"kind": "corridor", "half_width": 0.05, "heading": 0.6}, NEAR,
+       {"kind": "cbf", "centre": on_path(10, 0.1), "radius": 0.06, "gamma": 0.4,
+        "soft": {"l1": 1e4, "l2": 10.0}})
+
+
+# ---------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("entry, field", [
+    ({"kind": "obstacle", "centre": [1, 0], "radius": -0.1}, "constraints.obstacle.radius"),
+    ({"kind": "obstacle", "centre": [1, 0], "radius": 0.1, "margin": -1},
+     "constraints.obstacle.margin"),
+    ({"kind": "rate_limit", "max_rate": [0.0, 1.0]}, "constraints.rate_limit.max_rate"),
+    ({"kind": "rate_limit", "max_rate": [1.0, -2.0]}, "constraints.rate_limit.max_rate"),
+    ({"kind": "corridor", "half_width": -0.01}, "constraints.corridor.half_width"),
+    ({"kind": "corridor", "half_width": 0.1, "heading": -1}, "constraints.corridor.heading"),
+    ({"kind": "cbf", "centre": [1, 0], "radius": 0.1, "gamma": 1.5}, "constraints.cbf.gamma"),
+    ({"kind": "cbf", "centre": [1, 0], "radius": 0.1}, "constraints[0].gamma"),
+    ({"kind": "wall", "x": 1}, "constraints[0].kind"),
+    ({"kind": "obstacle", "centre": [1, 0], "radius": 0.1, "colour": "red"}, "constraints[0]"),
+    ({"kind": "obstacle", "radius": 0.1}, "constraints[0]"),
+    ({"kind": "obstacle", "centre": [1, np.nan], "radius": 0.1},
+     "constraints.obstacle.centre"),
+    ({"kind": "corridor", "half_width": 0.1, "soft": "yes"}, "constraints[0].soft"),
+])
+def test_bad_entries_name_the_field(entry, field):
+    with pytest.raises(ValidationError) as exc:
+        Spec(constraints=(entry,))
+    assert exc.value.field == field
+
+
+def test_duplicates_and_non_lists_are_refused():
+    with pytest.raises(ValidationError, match="at most one 'corridor'"):
+        Spec(constraints=({"kind": "corridor", "half_width": 0.1},) * 2)
+    with pytest.raises(ValidationError) as exc:
+        Spec(constraints={"kind": "corridor"})  # type: ignore[arg-type]
+    assert exc.value.field == "constraints"
+
+
+def test_a_formulation_without_geometry_refuses_obstacles(monkeypatch):
+    class Plain(problems.get("gmpc").__class__):
+        name = "plain_test"
+        constraint_kinds = ("rate_limit", "rate_cost")
+
+    monkeypatch.setitem(problems.base.FORMULATIONS, "plain_test", Plain())
+    Spec(formulation="plain_test", constraints=({"kind": "rate_limit", "max_rate": 1.0},))
+    with pytest.raises(ValidationError) as exc:
+        Spec(formulation="plain_test", constraints=(OBST,))
+    assert exc.value.field == "constraints[0].kind" and "plain_test" in str(exc.value)
+
+
+def test_an_obstacle_over_the_start_is_refused_at_the_first_step():
+    spec = Spec(constraints=({"kind": "obstacle", "centre": [0.0, 0.0], "radius": 0.05},))
+    mpc = MPC(spec, REF)
+    with pytest.raises(ValidationError) as exc:
+        mpc(0, se2.from_xytheta(np.array([0.02, 0.0, 0.0])))
+    assert exc.value.field == "constraints[0].centre"
+
+
+def test_toml_and_dict_round_trip():
+    spec = Spec(constraints=ALL)
+    assert Spec.from_toml(spec.to_toml()) == spec
+    assert Spec.from_dict(spec.to_dict()) == spec
+    assert [d.kind for d in spec.constraints] == ["rate_limit", "rate_cost", "corridor",
+                                                  "obstacle", "cbf"]
+    assert "constraints" not in Spec().to_dict()  # the default writes nothing new
+
+
+# ---------------------------------------------------------------------------- the OCP
+def test_gmpc_stays_a_qp_and_the_nmpcs_get_the_exact_constraint():
+    for form, qp in (("gmpc", True), ("nmpc_euler", False), ("nmpc_lie", False)):
+        ocp = ocp_of(Spec(formulation=form, constraints=ALL))
+        names = ocp.term_names()
+        assert {"rate_limit", "rate_cost", "corridor", "corridor_heading", "obstacle_0",
+                "cbf_1"} <= set(names)
+        assert (ocp.nonlinearity() is None) == qp, form
+
+
+def window(spec: Spec, k: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(x_init, params)`` of step k from 3 cm behind and 1 cm right of the path."""
+    r = spec.resolved()
+    form = problems.get(r.formulation)
+    X = REF.poses[k] @ se2.from_xytheta(np.array([-0.03, -0.01, 0.05]))
+    params = form.stage_params(r, REF)[k:k + r.horizon + 1]
+    return form.initial_state(X, REF.poses[k]), params
+
+
+PINNED = Spec(horizon=15, constraints=ALL)
+U_PREV = np.array([0.15, 0.2])
+
+
+@pytest.fixture(scope="module")
+def pinned_solutions():
+    x0, params = window(PINNED)
+    ocp = ocp_of(PINNED)
+    out = {}
+    for key, (be, solver, tr) in {"condensed": ("casadi", "daqp", "condensed"),
+                                  "multiple": ("casadi", "piqp", "multiple"),
+                                  "cvxpy": ("cvxpy", "clarabel", None)}.items():
+        res = compile_ocp(ocp, be, solver, {}, tr).solve(x0, params, None, U_PREV)
+        assert res.status.ok, (key, res.status, res.native_status)
+        out[key] = res
+    return out
+
+
+@pytest.mark.parametrize("key", ["multiple", "cvxpy"])
+def test_backends_agree_on_a_pinned_problem(pinned_solutions, key):
+    ref = pinned_solutions["condensed"].u
+    assert np.max(np.abs(pinned_solutions[key].u - ref)) < 1e-6
+    # the constraints are active: without them the plan differs by much more
+    x0, params = window(PINNED)
+    free = compile_ocp(ocp_of(dataclasses.replace(PINNED, constraints=())), "casadi", "daqp",
+                       {}, "condensed").solve(x0, params[:, :5], None, U_PREV)
+    assert np.max(np.abs(free.u - ref)) > 1e-3
+
+
+def test_the_pinned_solution_satisfies_its_constraints(pinned_solutions):
+    res = pinned_solutions["condensed"]
+    du = np.diff(np.vstack([U_PREV, res.u]), axis=0) / 0.02
+    assert np.all(np.abs(du) <= np.array([3.0, 20.0]) + 1e-6)
+    assert np.all(np.abs(res.x[1:, 2]) <= 0.6 + 1e-6)  # corridor heading (ψ_θ, exact)
+    assert np.all(res.slack["cbf_1"] >= -1e-9)
+
+
+def test_the_fused_step_equals_the_step_by_step_path():
+    poses = [REF.poses[k] @ se2.from_xytheta(np.array([-0.02, -0.01, 0.05])) for k in range(4)]
+    plans = []
+    for fused in (True, False):
+        mpc = MPC(PINNED, REF, fused=fused)
+        assert mpc.fused == fused
+        plans.append(np.array([mpc(k, X) for k, X in enumerate(poses)]))
+    assert np.max(np.abs(plans[0] - plans[1])) < 1e-6
+
+
+def test_linearization_points_follow_the_previous_plan():
+    r = PINNED.resolved()
+    upd = problems.get("gmpc").param_update(r)
+    assert upd is not None
+    _, params = window(PINNED)
+    x_pred = np.arange(3.0 * (r.horizon + 1)).reshape(-1, 3)
+    out = upd(params, x_pred)
+    assert np.array_equal(out[:-1, upd.cols], x_pred[1:])
+    assert np.array_equal(out[-1, upd.cols], x_pred[-1])
+    assert upd.next_cols is not None
+    assert np.array_equal(out[:-1, upd.next_cols], out[1:, upd.cols])
+    assert np.array_equal(upd(params, None)[:, upd.cols], np.zeros((r.horizon + 1, 3)))
+    assert problems.get("nmpc_euler").param_update(
+        Spec(formulation="nmpc_euler", constraints=ALL).resolved()) is None
+
+
+def test_the_position_linearization_bound_holds():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        bar = rng.uniform([-0.2, -0.2, -1.0], [0.2, 0.2, 1.0])
+        psi = bar + rng.normal(0, [0.05, 0.05, 0.3])
+        t = se2.exp(psi)[:2, 2]
+        h, J = 1e-6, np.zeros((2, 3))
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = h
+            J[:, i] = (se2.exp(bar + e)[:2, 2] - se2.exp(bar - e)[:2, 2]) / (2 * h)
+        err = np.linalg.norm(t - se2.exp(bar)[:2, 2] - J @ (psi - bar))
+        assert err <= pc.position_linearization_bound(psi, bar) + 1e-9
+
+
+# ---------------------------------------------------------------------------- closed loop
+def run(spec: Spec, steps: int = 150, start=(-0.02, -0.02, 0.0)):
+    mpc = MPC(spec, REF)
+    return closed_loop(mpc, KinematicPlant("turtlebot3"), REF, steps=steps, start=start)
+
+
+@pytest.mark.parametrize("backend, solver, transcription, fused", [
+    ("casadi", "daqp", "condensed", True), ("casadi", "daqp", "condensed", False),
+    ("casadi", "piqp", "multiple", False), ("cvxpy", "clarabel", None, False)])
+def test_rate_limit_and_heading_corridor_hold_in_closed_loop(backend, solver, transcription,
+                                                            fused):
+    cons = ({"kind": "rate_limit", "max_rate": [0.8, 6.0]},
+            {"kind": "corridor", "half_width": 0.1, "heading": 0.15})
+    spec = Spec(backend=backend, solver=solver, transcription=transcription, constraints=cons)
+    mpc = MPC(spec, REF, fused=fused)
+    rec = closed_loop(mpc, KinematicPlant("turtlebot3"), REF, start=(-0.02, -0.02, 0.1))
+    assert rec.failures == 0
+    du = np.abs(np.diff(np.vstack([np.zeros(2), rec.u]), axis=0)) / REF.dt
+    assert np.all(du <= np.array([0.8, 6.0]) + 1e-6)
+    assert np.max(du[:, 0]) > 0.8 - 1e-6  # the limit is active (the start is from rest)
+    assert np.all(rec.e_R[1:] <= 0.15 + 1e-6)
+    assert rec.summary()["e_p_ss"] < 1e-3
+
+
+@pytest.mark.parametrize("formulation, extra", [
+    ("gmpc", {}), ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)}),
+    ("nmpc_lie", {"solver": "ipopt"})])
+def test_an_obstacle_on_the_path_is_avoided(formulation, extra):
+    spec = Spec(formulation=formulation, horizon=20, constraints=(OBST,), **extra)
+    rec = run(spec, steps=120)
+    ob = pc.parse([OBST])[0]
+    cl = metrics.clearance(rec.pose[:, :2], rec.t, [ob.centre], [ob.velocity], [ob.radius])
+    assert cl.min() >= 0.0  # no collision in the plant
+    free = run(dataclasses.replace(spec, constraints=()), steps=120)
+    cl_free = metrics.clearance(free.pose[:, :2], free.t, [ob.centre], [ob.velocity],
+                                [ob.radius])
+    assert cl_free.min() < 0.0  # unconstrained, the robot drives through it
+
+
+def test_exact_hard_obstacle_holds_to_solver_tolerance():
+    """Euler NMPC with exact arcs: the prediction is the plant, so the constraint holds."""
+    spec = Spec(formulation="nmpc_euler", integrator="zoh", horizon=20,
+                Q=(200.0, 200.0, 20.0), constraints=(OBST,), solver_options={
+                    "ipopt": {"bound_relax_factor": 0.0, "tol": 1e-10}})
+    rec = run(spec, steps=100)
+    ob = pc.parse([OBST])[0]
+    cl = metrics.clearance(rec.pose[:, :2], rec.t, [ob.centre], [ob.velocity], [ob.keep_out])
+    ok = rec.fallback == ""
+    assert ok.all()
+    assert cl.min() >= -1e-6
+    assert cl.min() < 1e-3  # active
+
+
+def test_infeasible_hard_is_reported_and_falls_back_and_soft_never_fails():
+    hard = Spec(constraints=({"kind": "corridor", "half_width": 0.0, "heading": 0.0},))
+    rec = run(hard, steps=20, start=(-0.02, -0.05, 0.2))
+    assert rec.failures == 20
+    assert set(rec.status) <= {Status.INFEASIBLE.value, Status.ERROR.value}
+    assert set(rec.fallback) <= {"shifted", "reference"}
+    soft = Spec(constraints=({"kind": "corridor", "half_width": 0.0, "heading": 0.0,
+                              "soft": True},))
+    mpc = MPC(soft, REF)
+    rec = closed_loop(mpc, KinematicPlant("turtlebot3"), REF, steps=20,
+                      start=(-0.02, -0.05, 0.2))
+    assert rec.failures == 0
+    assert mpc.last_result is not None
+    slack = mpc.last_result.slack["corridor"]
+    assert slack.max() > 1e-4 and np.all(slack >= -1e-9)
