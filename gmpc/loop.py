@@ -60,6 +60,8 @@ def closed_loop(
     saturated = np.zeros(T, dtype=bool)
     solve_t, solver_t = np.empty(T), np.empty(T)
     iters = np.empty(T, dtype=int)
+    slack = np.zeros(T)
+    soft = False
     start_pose = plant.pose.copy()
     it = range(T)
     if progress:
@@ -75,6 +77,11 @@ def closed_loop(
         u_cmd[k], u[k], saturated[k] = cmd, plant.applied, plant.saturated
         status[k], fallback[k] = info.status.value, info.fallback
         solve_t[k], solver_t[k], iters[k] = info.wall_time_s, info.solver_time_s, info.iterations
+        res = getattr(controller, "last_result", None)
+        if res is not None and res.slack:
+            soft = True
+            slack[k] = max((float(np.max(s)) for s in res.slack.values() if s.size),
+                           default=0.0) if res.status.ok else np.nan
     describe = getattr(controller, "describe", None)
     info_meta = describe() if callable(describe) else {"controller": controller.name}
     record_meta = {
@@ -94,4 +101,5 @@ def closed_loop(
         u=u, u_cmd=u_cmd, u_ref=reference.u_d[:T].copy(), status=status.astype(str),
         fallback=fallback.astype(str), saturated=saturated, solve_time_s=solve_t,
         solver_time_s=solver_t, iterations=iters, meta=record_meta,
+        slack=slack if soft else None,
     )

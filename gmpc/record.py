@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from gmpc import metrics
+from problems import constraints as constraint_decls
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
@@ -66,6 +67,8 @@ class RunRecord:
     solver_time_s: np.ndarray
     iterations: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    #: Largest slack of a soft constraint per step (``(T,)``), or ``None`` (no soft terms).
+    slack: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -113,10 +116,75 @@ class RunRecord:
             "saturation_fraction": float(np.mean(self.saturated)),
             "build_time_s": float(self.meta.get("build_time_s", 0.0)),
             "steps": self.steps,
+            **self.constraint_summary(),
         }
 
+    @property
+    def constraints(self) -> tuple[Any, ...]:
+        """The declared constraints of the run's spec (:mod:`problems.constraints`)."""
+        spec = self.meta.get("spec") or {}
+        return constraint_decls.parse(spec.get("constraints", ())) if isinstance(spec, dict) \
+            else ()
+
+    def constraint_report(self) -> dict[str, np.ndarray] | None:
+        """The declared constraints measured on the plant's poses, or ``None`` (none declared).
+
+        See :func:`problems.constraints.evaluate` (clearance per obstacle, violation,
+        rate-limit activity).
+        """
+        decls = self.constraints
+        if not decls:
+            return None
+        return constraint_decls.evaluate(decls, self.t, self.pose, self.pose_ref, self.u,
+                                         self.dt)
+
+    def constraint_summary(self) -> dict[str, Any]:
+        """Constraint metrics of the run (empty when none are declared).
+
+        ``clearance_min`` (m, over obstacles and steps; < 0 = collision),
+        ``clearance_min_per_obstacle``, ``collision_steps``, ``constraint_violation_max``
+        and ``constraint_violation_count`` (steps over 1e-6), ``slack_max``,
+        ``rate_limit_active_fraction`` and ``rate_limit_violation_max`` (units/s).
+        """
+        rep = self.constraint_report()
+        if rep is None:
+            return {}
+        cl = rep["clearance"]
+        out: dict[str, Any] = {}
+        if cl.shape[1]:
+            out["clearance_min"] = float(cl.min())
+            out["clearance_min_per_obstacle"] = [float(v) for v in cl.min(axis=0)]
+            out["collision_steps"] = int(np.sum(np.any(cl < 0, axis=1)))
+        out["constraint_violation_max"] = float(rep["violation"].max())
+        out["constraint_violation_count"] = int(np.sum(rep["violation"] > 1e-6))
+        out["slack_max"] = float(np.nanmax(self.slack)) if self.slack is not None and \
+            self.slack.size else 0.0
+        out["rate_limit_active_fraction"] = float(np.mean(rep["rate_active"]))
+        out["rate_limit_violation_max"] = float(rep["rate_violation"].max())
+        return out
+
     def to_frame(self) -> pd.DataFrame:
-        """Tidy per-step DataFrame with :data:`STEP_COLUMNS`."""
+        """Tidy per-step DataFrame with :data:`STEP_COLUMNS`.
+
+        With declared constraints it also has ``clearance_j`` (m, per obstacle),
+        ``clearance`` (their minimum), ``violation``, ``rate_limit_active`` and, with soft
+        terms, ``slack``.
+        """
+        df = self._frame()
+        rep = self.constraint_report()
+        if rep is not None:
+            cl = rep["clearance"]
+            for j in range(cl.shape[1]):
+                df[f"clearance_{j}"] = cl[:, j]
+            if cl.shape[1]:
+                df["clearance"] = cl.min(axis=1)
+            df["violation"] = rep["violation"]
+            df["rate_limit_active"] = rep["rate_active"]
+        if self.slack is not None:
+            df["slack"] = self.slack
+        return df
+
+    def _frame(self) -> pd.DataFrame:
         return pd.DataFrame({
             "k": np.arange(self.steps), "t": self.t,
             "x": self.pose[:, 0], "y": self.pose[:, 1], "theta": self.pose[:, 2],
@@ -154,7 +222,7 @@ class RunRecord:
                   if c not in ("k", "status", "fallback", "saturated", "iterations")]
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
         df = pd.read_csv(path / "steps.csv", keep_default_na=False,
-                         na_values={c: ["", "nan", "NaN"] for c in floats},
+                         na_values={c: ["", "nan", "NaN"] for c in floats + ["slack"]},
                          dtype={"status": str, "fallback": str})
         meta = json.loads((path / "meta.json").read_text())
 
@@ -171,4 +239,5 @@ class RunRecord:
             solve_time_s=df["solve_time_s"].to_numpy(float),
             solver_time_s=df["solver_time_s"].to_numpy(float),
             iterations=df["iterations"].to_numpy(int), meta=meta,
+            slack=df["slack"].to_numpy(float) if "slack" in df else None,
         )

@@ -147,8 +147,7 @@ class Formulation(ABC):
         return constraints.add_terms(self, ocp, layout) if spec.constraints else ocp
 
     def constraint_layout(self, spec: Spec) -> constraints.Layout:
-        """Where ``spec.constraints``' data sit in the stage parameters (after this
-        formulation's own, :class:`problems.constraints.Layout`)."""
+        """Where ``spec.constraints``' data sit in the stage parameters (after its own)."""
         base = self.model(spec)
         return constraints.Layout(spec.constraints, base.np, base.nx, self.convex)
 

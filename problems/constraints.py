@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 
 __all__ = ["RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration", "KINDS",
            "parse", "to_dicts", "check_formulation", "check_start", "obstacles_of",
-           "Layout", "extend_model", "add_terms", "stage_params", "LinearizationUpdate",
+           "Layout", "extend_model", "add_terms", "stage_params", "LinearizationUpdate", "evaluate",
            "position_linearization_bound"]
 
 
@@ -584,3 +584,51 @@ def position_linearization_bound(psi: Any, psi_bar: Any) -> float:
     drho = float(np.linalg.norm(a[:2] - b[:2]))
     rho = max(float(np.linalg.norm(a[:2])), float(np.linalg.norm(b[:2])))
     return rho * dphi ** 2 / 6.0 + 0.5 * dphi * drho
+
+
+def evaluate(decls: Sequence[Declaration], t: Any, pose: Any, pose_ref: Any, u: Any,
+             dt: float, u_prev0: Any = (0.0, 0.0)) -> dict[str, np.ndarray]:
+    """The declared constraints measured on a run (the plant's poses, not the prediction).
+
+    Args:
+        decls: The declarations.
+        t: Times ``(T,)`` (s).
+        pose: Measured ``(x, y, θ)`` ``(T, 3)``.
+        pose_ref: Reference ``(T, 3)``.
+        u: Applied inputs ``(T, 2)``.
+        dt: Step (s).
+        u_prev0: The input before the first step (the robot starts at rest).
+
+    Returns:
+        ``clearance`` ``(T, M)`` (m, distance minus radius, < 0 = collision, one column per
+        obstacle), ``violation`` ``(T,)`` the largest violation of an obstacle (radius +
+        margin, m), corridor (m) or heading bound (rad), ``rate_active`` ``(T,)`` whether a
+        rate limit is reached (within 1e-6 relative) and ``rate_violation`` ``(T,)`` its
+        excess (units/s).
+    """
+    pose = np.asarray(pose, dtype=float)
+    T = pose.shape[0]
+    obs = obstacles_of(decls)
+    if obs:
+        cl = metrics.clearance(pose[:, :2], t, [o.centre for o in obs],
+                               [o.velocity for o in obs], [o.radius for o in obs])
+    else:
+        cl = np.zeros((T, 0))
+    viol = np.zeros(T)
+    for j, o in enumerate(obs):
+        viol = np.maximum(viol, o.margin - cl[:, j])
+    for d in decls:
+        if isinstance(d, Corridor):
+            viol = np.maximum(viol, np.abs(metrics.lateral_offset(pose, pose_ref))
+                              - d.half_width)
+            if d.heading is not None:
+                viol = np.maximum(viol, metrics.heading_error(pose, pose_ref) - d.heading)
+    active, rviol = np.zeros(T, dtype=bool), np.zeros(T)
+    for d in decls:
+        if isinstance(d, RateLimit):
+            rate = np.abs(np.diff(np.vstack([np.asarray(u_prev0, float), u]), axis=0)) / dt
+            lim = np.asarray(d.max_rate)
+            active = np.any(rate >= lim * (1 - 1e-6), axis=1)
+            rviol = np.max(np.maximum(rate - lim, 0.0), axis=1)
+    return {"clearance": cl, "violation": np.maximum(viol, 0.0), "rate_active": active,
+            "rate_violation": rviol}

@@ -263,3 +263,36 @@ def test_infeasible_hard_is_reported_and_falls_back_and_soft_never_fails():
     assert mpc.last_result is not None
     slack = mpc.last_result.slack["corridor"]
     assert slack.max() > 1e-4 and np.all(slack >= -1e-9)
+
+
+# ---------------------------------------------------------------------------- records
+def test_records_and_the_plant_report_clearance_and_constraint_metrics(tmp_path):
+    cons = ({"kind": "rate_limit", "max_rate": [5.0, 60.0]}, OBST,
+            {"kind": "corridor", "half_width": 0.0, "soft": {"l1": 1e3}})
+    spec = Spec(horizon=20, constraints=cons)
+    plant = KinematicPlant("turtlebot3", obstacles=spec.constraints)
+    mpc = MPC(spec, REF)
+    rec = closed_loop(mpc, plant, REF, steps=120, start=(-0.02, -0.02, 0.0))
+    ob = pc.parse([OBST])[0]
+    # the plant's clearance at the end equals the metric on the final pose
+    final = metrics.clearance([rec.meta["final_pose"][:2]], [120 * REF.dt], [ob.centre],
+                              [ob.velocity], [ob.radius])[0]
+    assert np.allclose(plant.clearance, final, atol=1e-12)
+    s = rec.summary()
+    cl = rec.to_frame()["clearance_0"].to_numpy()
+    assert s["clearance_min"] == pytest.approx(cl.min()) and s["clearance_min"] >= 0
+    assert s["collision_steps"] == 0
+    assert 0 < s["rate_limit_active_fraction"] < 1
+    # a solved step respects the rate limit from the last applied input; only fallbacks
+    # (infeasible steps: the rate limit and the obstacle conflict) may exceed it
+    rep = rec.constraint_report()
+    assert rep is not None
+    solved = rec.fallback == ""
+    assert rep["rate_violation"][solved].max() <= 1e-6
+    assert s["rate_limit_violation_max"] == rep["rate_violation"].max()
+    # the zero-width soft corridor is violated: reported, with its slack
+    assert s["constraint_violation_count"] > 0 and s["constraint_violation_max"] > 1e-3
+    assert s["slack_max"] > 1e-3
+    back = type(rec).load(rec.save(tmp_path / "run"))
+    assert np.array_equal(back.slack, rec.slack)
+    assert back.summary()["clearance_min"] == s["clearance_min"]

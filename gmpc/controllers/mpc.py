@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 import problems
-from problems import constraints
 from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
@@ -20,6 +19,7 @@ from gmpc.ocp import OCP
 from gmpc.references import Reference
 from gmpc.spec import Spec
 from gmpc.status import Status
+from problems import constraints
 
 __all__ = ["MPC"]
 
@@ -142,8 +142,8 @@ class MPC:
                 constraints.check_start(self.spec.constraints, pose[:2, 2])
             if self._param_update is not None:
                 ok = self._status is not None and self._status.ok
-                last = self.problem.last_result() if ok else None
-                params = self._param_update(params, None if last is None else last.x)
+                prev = self.problem.last_result() if ok else None
+                params = self._param_update(params, None if prev is None else prev.x)
         extra = self._lag.value if self._lag is not None else self._no_extra
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
                                    u_prev=self._u_last, warm=self._warm,

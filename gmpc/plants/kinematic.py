@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from gmpc import metrics
 from gmpc.errors import (
     ValidationError,
     check_finite,
@@ -18,6 +19,7 @@ from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot, get_robot
+from problems import constraints as constraint_decls
 
 __all__ = ["KinematicPlant"]
 
@@ -42,6 +44,9 @@ class KinematicPlant:
         seed: Seed of the noise generator.
         input_lag: Time constant (s) of a first-order input lag (>= 0; 0 = none); the
             robot starts at rest.
+        obstacles: Circular obstacles (:class:`problems.constraints.Obstacle`, or a spec's
+            ``constraints``, whose obstacles are taken); the plant reports its geometric
+            :attr:`clearance` to them (it does not stop the robot).
 
     """
 
@@ -54,6 +59,7 @@ class KinematicPlant:
         delay: int = 0,
         seed: int | None = 0,
         input_lag: float = 0.0,
+        obstacles: Any = (),
     ) -> None:
         self.robot = get_robot(robot)
         self.dt = check_positive("dt", self.robot.dt if dt is None else dt)
@@ -69,6 +75,7 @@ class KinematicPlant:
         self.delay = int(delay)
         self.input_lag = check_time_constant("input_lag", input_lag)
         self.seed = seed
+        self.obstacles = constraint_decls.obstacles_of(constraint_decls.parse(obstacles))
         self.reset(start)
 
     def reset(self, start: Any) -> np.ndarray:
@@ -79,7 +86,15 @@ class KinematicPlant:
         self.saturated = False
         self._queue: deque[np.ndarray] = deque([np.zeros(2)] * self.delay)
         self._rng = np.random.default_rng(self.seed)
+        self.time = 0.0
         return self.pose
+
+    @property
+    def clearance(self) -> np.ndarray:
+        """Clearance ``‖p - c_j(t)‖ - r_j`` (m) to each obstacle now, ``(M,)``; < 0 = collision."""
+        obs = self.obstacles
+        return metrics.clearance([self.pose[:2, 2]], [self.time], [o.centre for o in obs],
+                                 [o.velocity for o in obs], [o.radius for o in obs])[0]
 
     def step(self, u: Any) -> np.ndarray:
         """Apply ``u = (μ, ω)`` (m/s, rad/s) for ``dt`` and return the new pose (3x3)."""
@@ -97,4 +112,5 @@ class KinematicPlant:
         if self.noise_std is not None:
             zeta = zeta + self._rng.normal(0.0, 1.0, 3) * self.noise_std
         self.pose = self.pose @ se2.exp(zeta * self.dt)
+        self.time += self.dt
         return self.pose
