@@ -583,7 +583,7 @@ def position_linearization_bound(psi: Any, psi_bar: Any) -> float:
     dphi = abs(a[2] - b[2])
     drho = float(np.linalg.norm(a[:2] - b[:2]))
     rho = max(float(np.linalg.norm(a[:2])), float(np.linalg.norm(b[:2])))
-    return rho * dphi ** 2 / 6.0 + 0.5 * dphi * drho
+    return float(rho * dphi ** 2 / 6.0 + 0.5 * dphi * drho)
 
 
 def evaluate(decls: Sequence[Declaration], t: Any, pose: Any, pose_ref: Any, u: Any,

@@ -294,5 +294,5 @@ def test_records_and_the_plant_report_clearance_and_constraint_metrics(tmp_path)
     assert s["constraint_violation_count"] > 0 and s["constraint_violation_max"] > 1e-3
     assert s["slack_max"] > 1e-3
     back = type(rec).load(rec.save(tmp_path / "run"))
-    assert np.array_equal(back.slack, rec.slack)
+    assert np.array_equal(back.slack, rec.slack, equal_nan=True)
     assert back.summary()["clearance_min"] == s["clearance_min"]
