@@ -36,7 +36,8 @@ from gmpc.plants import KinematicPlant
 from gmpc.references import Reference, circle
 from gmpc.spec import Spec
 
-__all__ = ["machine_info", "bench_one", "run", "to_markdown", "register", "closed_loop_wall"]
+__all__ = ["machine_info", "bench_one", "run", "to_markdown", "register", "closed_loop_wall",
+           "constrained_specs", "constrained_rows"]
 
 RESULT_KEYS = ("formulation", "scheme", "backend", "solver", "mode", "horizon", "build_s",
                "first_call_s", "median_s", "p95_s", "max_s", "solver_median_s", "steps")
@@ -93,10 +94,12 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     ctrl(0, poses[0])
     first = time.perf_counter() - t1
     t_end = time.perf_counter() + max_seconds
+    failures = int(not ctrl.info.status.ok)
     for k in range(1, len(poses)):
         ctrl(k, poses[k])
         walls.append(ctrl.info.wall_time_s)
         solver.append(ctrl.info.solver_time_s)
+        failures += int(not ctrl.info.status.ok)
         if time.perf_counter() > t_end and len(walls) >= 20:
             break
     w = np.array(walls)
@@ -108,6 +111,7 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
         "median_s": float(np.median(w)), "p95_s": float(np.percentile(w, 95)),
         "max_s": float(w.max()), "solver_median_s": float(np.nanmedian(solver))
         if np.any(np.isfinite(solver)) else float("nan"), "steps": len(w),
+        "failures": failures,
     }
 
 
@@ -157,6 +161,60 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     out += [(Spec.preset("official", formulation="gmpc"), "official"),
             (Spec.preset("official", formulation="nmpc_euler"), "official")]
     return out
+
+
+def constrained_specs(ref: Reference) -> dict[str, Spec]:
+    """The constrained benchmark: rate limits, a corridor and two obstacles on the path.
+
+    Obstacles of radius 4 cm (margin 5 mm) 3 cm left and right of the reference at
+    t = 2 s and 4 s, rate limits ``(2 m/s², 20 rad/s²)``, corridor half width 15 cm; GMPC
+    (affine, fused DAQP) and both NMPCs (exact constraint, SQP-RTI), N = 10.
+    """
+    q = ref.xytheta
+
+    def on_path(k: int, left: float) -> list[float]:
+        return (q[k, :2] + left * np.array([-np.sin(q[k, 2]), np.cos(q[k, 2])])).tolist()
+
+    cons = ({"kind": "rate_limit", "max_rate": [2.0, 20.0]},
+            {"kind": "corridor", "half_width": 0.15},
+            {"kind": "obstacle", "centre": on_path(100, 0.03), "radius": 0.04, "margin": 0.005},
+            {"kind": "obstacle", "centre": on_path(200, -0.03), "radius": 0.04,
+             "margin": 0.005})
+    return {"gmpc": Spec(constraints=cons),
+            "nmpc_euler": Spec(formulation="nmpc_euler", solver="sqp_rti", constraints=cons),
+            "nmpc_lie": Spec(formulation="nmpc_lie", solver="sqp_rti", constraints=cons)}
+
+
+def constrained_rows(steps: int = 300) -> list[dict[str, Any]]:
+    """Per-step times of :func:`constrained_specs`, each in its own closed loop.
+
+    Replaying another controller's poses would break the rate limits' continuity (the
+    last applied input is the controller's own), so each controller runs its own closed
+    loop on the kinematic plant from ``(-0.06, -0.06, 0)`` (mode ``constrained``); the
+    row also counts failed solves (``failures``) and the plant's minimum clearance (m).
+    """
+    ref = circle(0.15, 0.15, 0.02, steps + 60)
+    rows = []
+    for spec in constrained_specs(ref).values():
+        r = spec.resolved()
+        t0 = time.perf_counter()
+        ctrl = MPC(r, ref)
+        build = time.perf_counter() - t0
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=steps,
+                          start=(-0.06, -0.06, 0.0))
+        w = rec.solve_time_s[1:]
+        rows.append({
+            "formulation": r.formulation, "scheme": r.scheme, "backend": r.backend,
+            "solver": r.solver, "transcription": _transcription(ctrl), "fused": ctrl.fused,
+            "mode": "constrained", "horizon": r.horizon, "build_s": build,
+            "first_call_s": float(rec.solve_time_s[0]), "median_s": float(np.median(w)),
+            "p95_s": float(np.percentile(w, 95)), "max_s": float(w.max()),
+            "solver_median_s": float(np.nanmedian(rec.solver_time_s))
+            if np.any(np.isfinite(rec.solver_time_s)) else float("nan"),
+            "steps": len(w), "failures": rec.failures,
+            "clearance_min_m": rec.summary()["clearance_min"],
+        })
+    return rows
 
 
 def closed_loop_wall(steps: int = 1000, repeats: int = 3) -> float:
@@ -230,6 +288,7 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
         spec_n = dataclasses.replace(spec, horizon=n)
         nsteps = min(len(poses), 40) if mode == "official" else len(poses)
         results.append(bench_one(spec_n, ref, poses[:nsteps], mode))
+    results += constrained_rows(120 if quick else 300)
     extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3),
              "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
              "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini"),

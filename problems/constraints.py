@@ -28,7 +28,7 @@ NMPC ``t = R_dᵀ(p - p_d)``.
 about a linearization point ``x̄_k``, a stage parameter the controller fills each step
 with the shifted previous prediction (the reference, ``x̄ = 0``, on a cold start):
 for an obstacle, with ``p̄ = p(x̄)``, ``P̄ = ∂p/∂x(x̄)`` and the unit normal
-``n̄ = (p̄ - c)/‖p̄ - c‖``,
+``n̄ = (p̄ - c)/‖p̄ - c‖`` (or ``(p_d - c)/‖p_d - c‖``, :attr:`Obstacle.normal`),
 
 .. math::
 
@@ -71,7 +71,7 @@ if TYPE_CHECKING:
     from gmpc.references import Reference
     from problems.base import Formulation
 
-__all__ = ["RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration", "KINDS",
+__all__ = ["RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration", "KINDS", "NORMALS",
            "parse", "to_dicts", "check_formulation", "check_start", "obstacles_of",
            "Layout", "extend_model", "add_terms", "stage_params", "LinearizationUpdate", "evaluate",
            "position_linearization_bound"]
@@ -190,6 +190,12 @@ class Obstacle:
         velocity: ``(v_x, v_y)`` (m/s); zero = static.
         gamma: CBF decay rate in ``(0, 1]``, or ``None`` for the distance constraint.
         soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
+        normal: Convex formulations only — where the half-plane's normal comes from:
+            ``prediction`` (from the centre to the predicted position; the tightest
+            half-plane, but a robot heading straight at the centre can stall in front
+            of it) or ``reference`` (to the reference position: the half-planes turn with
+            the reference and sweep the robot round on the reference's side, but are
+            conservative while the reference is deep inside the obstacle).
     """
 
     centre: tuple[float, float]
@@ -198,6 +204,7 @@ class Obstacle:
     velocity: tuple[float, float] = (0.0, 0.0)
     gamma: float | None = None
     soft: Soft | None = None
+    normal: str = "prediction"
 
     @property
     def kind(self) -> str:
@@ -215,6 +222,8 @@ class Obstacle:
             if g > 1:
                 raise ValidationError(f"{f}.gamma", f"must be in (0, 1], got {g}")
             object.__setattr__(self, "gamma", g)
+        if self.normal not in NORMALS:
+            raise unknown_name(f"{f}.normal", str(self.normal), NORMALS)
 
     @property
     def keep_out(self) -> float:
@@ -227,14 +236,16 @@ class Obstacle:
         return np.asarray(self.centre) + t[..., None] * np.asarray(self.velocity)
 
 
+#: Sources of an obstacle half-plane's normal (:attr:`Obstacle.normal`).
+NORMALS = ("prediction", "reference")
 Declaration = RateLimit | RateCost | Corridor | Obstacle
 #: Declaration kinds and their TOML keys (besides ``kind``).
 KINDS: dict[str, tuple[type, tuple[str, ...]]] = {
     "rate_limit": (RateLimit, ("max_rate", "soft")),
     "rate_cost": (RateCost, ("weight",)),
     "corridor": (Corridor, ("half_width", "heading", "soft")),
-    "obstacle": (Obstacle, ("centre", "radius", "margin", "velocity", "soft")),
-    "cbf": (Obstacle, ("centre", "radius", "margin", "velocity", "gamma", "soft")),
+    "obstacle": (Obstacle, ("centre", "radius", "margin", "velocity", "soft", "normal")),
+    "cbf": (Obstacle, ("centre", "radius", "margin", "velocity", "gamma", "soft", "normal")),
 }
 
 
@@ -419,16 +430,18 @@ def _linear(expr: ca.SX, x: ca.SX, xbar: ca.SX) -> ca.SX:
     return at[0] + ca.mtimes(at[1], x - xbar)
 
 
-def _h_obstacle(formulation: Formulation, x: ca.SX, st: _Stage, j: int, keep_out: float,
+def _h_obstacle(formulation: Formulation, x: ca.SX, st: _Stage, j: int, ob: Obstacle,
                 layout: Layout) -> ca.SX:
     """Barrier ``h = ‖p - c‖ - r - m`` (exact) or its half-plane form about ``x̄`` (affine)."""
     p, _, _ = _world(formulation, x, st.ref)
     c = st.centres[j]
+    keep_out = ob.keep_out
     if not layout.linearize:
         d = p - c
         return ca.sqrt(ca.dot(d, d) + 1e-12) - keep_out
     assert st.xbar is not None
-    d = st.ref[:2] - c  # the normal points from the centre to the reference position
+    # the normal points from the centre to the predicted or the reference position
+    d = (ca.substitute(p, x, st.xbar) if ob.normal == "prediction" else st.ref[:2]) - c
     dist = ca.sqrt(ca.dot(d, d))
     left = ca.vertcat(-st.ref[3], st.ref[2])  # left of the reference heading
     n = ca.if_else(dist > 1e-9, d / ca.fmax(dist, 1e-9), left)
@@ -475,7 +488,7 @@ def add_terms(formulation: Formulation, ocp: OCP, layout: Layout) -> OCP:
     assert here is not None or not layout.obstacles
     for j, ob in enumerate(layout.obstacles):
         assert here is not None
-        h = _h_obstacle(formulation, x, here, j, ob.keep_out, layout)
+        h = _h_obstacle(formulation, x, here, j, ob, layout)
         if ob.gamma is None:
             if not layout.linearize:  # exact, smooth form ‖p - c‖² ≥ (r + m)²
                 p, _, _ = _world(formulation, x, here.ref)
@@ -485,7 +498,7 @@ def add_terms(formulation: Formulation, ocp: OCP, layout: Layout) -> OCP:
         else:
             nxt = _Stage(m.p, layout, True)
             x_next = m.f[:layout.nx]
-            h_next = ca.substitute(_h_obstacle(formulation, x, nxt, j, ob.keep_out, layout),
+            h_next = ca.substitute(_h_obstacle(formulation, x, nxt, j, ob, layout),
                                    x, x_next)
             terms.append(PathConstraint(f"cbf_{j}", h_next - (1.0 - ob.gamma) * h, lb=0.0,
                                         ub=np.inf, stages=tuple(range(ocp.horizon)),

@@ -54,6 +54,8 @@ ALL = ({"kind": "rate_limit", "max_rate": [3.0, 20.0]}, {"kind": "rate_cost", "w
     ({"kind": "obstacle", "centre": [1, np.nan], "radius": 0.1},
      "constraints.obstacle.centre"),
     ({"kind": "corridor", "half_width": 0.1, "soft": "yes"}, "constraints[0].soft"),
+    ({"kind": "obstacle", "centre": [1, 0], "radius": 0.1, "normal": "up"},
+     "constraints.obstacle.normal"),
 ])
 def test_bad_entries_name_the_field(entry, field):
     with pytest.raises(ValidationError) as exc:
@@ -220,10 +222,13 @@ def test_rate_limit_and_heading_corridor_hold_in_closed_loop(backend, solver, tr
 
 
 @pytest.mark.parametrize("formulation, extra", [
-    ("gmpc", {}), ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)}),
+    ("gmpc", {}), ("gmpc", {"normal": "reference"}),
+    ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)}),
     ("nmpc_lie", {"solver": "ipopt"})])
 def test_an_obstacle_on_the_path_is_avoided(formulation, extra):
-    spec = Spec(formulation=formulation, horizon=20, constraints=(OBST,), **extra)
+    extra = dict(extra)
+    obst = {**OBST, "normal": extra.pop("normal", "prediction")}
+    spec = Spec(formulation=formulation, horizon=20, constraints=(obst,), **extra)
     rec = run(spec, steps=120)
     ob = pc.parse([OBST])[0]
     cl = metrics.clearance(rec.pose[:, :2], rec.t, [ob.centre], [ob.velocity], [ob.radius])
