@@ -146,7 +146,7 @@ REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
 }
 PLANT_KINDS = ("kinematic", "mujoco")
-KINEMATIC_KEYS = ("twist_noise_std", "delay")
+KINEMATIC_KEYS = ("twist_noise_std", "delay", "obstacles")
 MUJOCO_KEYS = ("model_params",)
 START_KEYS = ("pose", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
@@ -375,7 +375,8 @@ def _plant(task: RunTask, ref: Reference) -> Any:
 
         return KinematicPlant(task.robot, dt=ref.dt, start=task.start,
                               twist_noise_std=opts.get("twist_noise_std"),
-                              delay=int(opts.get("delay", 0)), seed=task.seed)
+                              delay=int(opts.get("delay", 0)), seed=task.seed,
+                              obstacles=opts.get("obstacles", ()))
     from dm_tasks.models import PARAMS
     from dm_tasks.plant import MujocoPlant
 
@@ -515,6 +516,11 @@ class Experiment:
         if "delay" in kin and (isinstance(kin["delay"], bool) or not isinstance(
                 kin["delay"], int) or kin["delay"] < 0):
             raise ValidationError("plant.kinematic.delay", "must be an integer >= 0")
+        if "obstacles" in kin:
+            from problems.constraints import obstacles_of, parse
+
+            if len(obstacles_of(parse(kin["obstacles"]))) != len(kin["obstacles"]):
+                raise ValidationError("plant.kinematic.obstacles", "only obstacle entries")
         if "twist_noise_std" in kin:
             std = np.broadcast_to(np.asarray(kin["twist_noise_std"], float), (3,))
             if np.any(~np.isfinite(std)) or np.any(std < 0):
@@ -688,6 +694,9 @@ class Experiment:
             if c["op"] not in CLAIM_OPS:
                 raise unknown_name(f"{where}.op", c["op"], CLAIM_OPS)
             for side in ("lhs", "rhs"):
+                if side == "rhs" and isinstance(c[side], (int, float)) \
+                        and not isinstance(c[side], bool):
+                    continue  # a claim against a number, e.g. clearance_min >= 0
                 if c[side] not in labels:
                     raise unknown_name(f"{where}.{side}", c[side], labels)
             claims.append(dict(c))
@@ -946,7 +955,10 @@ def evaluate_claims(claims: Sequence[Mapping[str, Any]], by_label: pd.DataFrame
     for c in claims:
         col = f"{c['metric']}_mean"
         a = float(means[col].get(c["lhs"], math.nan)) if col in means else math.nan
-        b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
+        if isinstance(c["rhs"], (int, float)) and not isinstance(c["rhs"], bool):
+            b = float(c["rhs"])  # a claim against a number
+        else:
+            b = float(means[col].get(c["rhs"], math.nan)) if col in means else math.nan
         holds = bool(ops[c["op"]](a, b)) if not (math.isnan(a) or math.isnan(b)) else False
         out.append({**c, "text": c.get("text") or f"{c['lhs']} {c['op']} {c['rhs']} on "
                     f"{c['metric']}", "lhs_value": a, "rhs_value": b, "holds": holds})

@@ -80,6 +80,10 @@ METRIC_COLUMNS = (
     "saturation_fraction", "failures",
     "controller_time_median_s", "controller_time_p95_s", "controller_time_max_s",
     "build_time_s",
+) + (
+    # declared constraints measured in the plant (NaN for a run without them)
+    "clearance_min", "collision_steps", "constraint_violation_max",
+    "constraint_violation_count", "slack_max", "rate_limit_active_fraction",
 )
 #: Per-run columns of :func:`run_table`.
 RUN_COLUMNS = DESCRIPTOR_COLUMNS + ("status", "error") + METRIC_COLUMNS
@@ -116,6 +120,12 @@ METRIC_INFO: dict[str, tuple[str, float]] = {
     "controller_time_p95_s": ("ctrl p95 [ms]", 1e3),
     "controller_time_max_s": ("ctrl max [ms]", 1e3),
     "build_time_s": ("build [ms]", 1e3),
+    "clearance_min": ("min clearance [m]", 1.0),
+    "collision_steps": ("collision steps", 1.0),
+    "constraint_violation_max": ("max violation", 1.0),
+    "constraint_violation_count": ("violating steps", 1.0),
+    "slack_max": ("max slack", 1.0),
+    "rate_limit_active_fraction": ("rate limit active", 1.0),
 }
 
 _PLANT_KINDS = {"KinematicPlant": "kinematic", "MujocoPlant": "mujoco"}
@@ -321,6 +331,9 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
         "controller_time_p95_s": base["solve_time_p95_s"],
         "controller_time_max_s": base["solve_time_max_s"],
         "build_time_s": base["build_time_s"],
+        **{k: float(base.get(k, math.nan)) for k in (
+            "clearance_min", "collision_steps", "constraint_violation_max",
+            "constraint_violation_count", "slack_max", "rate_limit_active_fraction")},
     }
 
 

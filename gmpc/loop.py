@@ -12,6 +12,7 @@ from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
 from gmpc.references import Reference
+from problems import constraints as constraint_decls
 
 __all__ = ["closed_loop"]
 
@@ -82,6 +83,7 @@ def closed_loop(
             soft = True
             slack[k] = max((float(np.max(s)) for s in res.slack.values() if s.size),
                            default=0.0) if res.status.ok else np.nan
+    obstacles = getattr(plant, "obstacles", ())  # a plant that reports clearance
     describe = getattr(controller, "describe", None)
     info_meta = describe() if callable(describe) else {"controller": controller.name}
     record_meta = {
@@ -94,6 +96,7 @@ def closed_loop(
         "start": se2.to_xytheta(start_pose).tolist(),
         "final_pose": se2.to_xytheta(plant.pose).tolist(),
         "build_time_s": float(getattr(controller, "build_time_s", 0.0)),
+        **({"obstacles": constraint_decls.to_dicts(obstacles)} if obstacles else {}),
         **(meta or {}),
     }
     return RunRecord(

@@ -121,10 +121,19 @@ class RunRecord:
 
     @property
     def constraints(self) -> tuple[Any, ...]:
-        """The declared constraints of the run's spec (:mod:`problems.constraints`)."""
+        """The declared constraints of the run (:mod:`problems.constraints`).
+
+        The spec's, with its obstacles replaced by the plant's when the plant had some
+        (``meta["obstacles"]``: a feedback law or an unconstrained MPC is then measured
+        against the same obstacles).
+        """
         spec = self.meta.get("spec") or {}
-        return constraint_decls.parse(spec.get("constraints", ())) if isinstance(spec, dict) \
+        own = constraint_decls.parse(spec.get("constraints", ())) if isinstance(spec, dict) \
             else ()
+        plant = constraint_decls.parse(self.meta.get("obstacles", ()))
+        if not plant:
+            return own
+        return tuple(d for d in own if d.kind not in ("obstacle", "cbf")) + plant
 
     def constraint_report(self) -> dict[str, np.ndarray] | None:
         """The declared constraints measured on the plant's poses, or ``None`` (none declared).
