@@ -1090,7 +1090,8 @@ def run_experiment(
         axes = rep.ablation_axes or tuple(exp.sweep) or ("label",)
         figs = experiment_figures(steps, runs, out / "figures", kinds, exp.title,
                                   ablation_axes=axes, ablation_metrics=rep.ablation_metrics,
-                                  ablation_hue=rep.ablation_hue, log_errors=rep.log_errors)
+                                  ablation_hue=rep.ablation_hue, log_errors=rep.log_errors,
+                                  obstacles=tasks[0].plant.get("obstacles", ()))
     n_failed = int((runs["status"] != "ok").sum())
     wall = time.perf_counter() - t0
     report = write_report(out, exp, runs, summary_md, claims, figs, info={

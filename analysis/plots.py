@@ -55,7 +55,8 @@ __all__ = [
 ]
 
 #: Figure kinds :func:`experiment_figures` knows.
-FIGURE_KINDS = ("paths", "errors", "inputs", "controller_time", "ablation")
+FIGURE_KINDS = ("paths", "errors", "inputs", "controller_time", "ablation", "obstacles",
+                "clearance")
 
 _SIGNALS = {
     "e_p": ("$e_p$ [m]", None),
@@ -374,6 +375,74 @@ def figure_paths(steps: pd.DataFrame, title: str = "", **kwargs: Any) -> Figure:
     return fig
 
 
+def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
+    """Circular obstacles at time ``t`` (s): the disc (grey) and radius + margin (dashed).
+
+    Args:
+        ax: Axes to draw into.
+        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables).
+        t: Time of the drawn positions (moving obstacles).
+
+    Returns:
+        ``ax``.
+    """
+    from matplotlib.patches import Circle
+
+    from problems.constraints import obstacles_of, parse
+
+    for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
+        c = ob.centre_at(t)
+        ax.add_patch(Circle((c[0], c[1]), ob.radius, color="0.5", alpha=0.6, zorder=2,
+                            label="obstacle" if j == 0 else None))
+        if ob.margin > 0:
+            ax.add_patch(Circle((c[0], c[1]), ob.keep_out, fill=False, ls="--", lw=0.8,
+                                color="0.3", zorder=2))
+    return ax
+
+
+def figure_obstacles(steps: pd.DataFrame, obstacles: Sequence[Any], title: str = "",
+                     **kwargs: Any) -> Figure:
+    """Paths with the obstacles: the whole run, and a close-up of each obstacle."""
+    from problems.constraints import obstacles_of, parse
+
+    obs = obstacles_of(parse(list(obstacles)))
+    fig, ax = new_figure(1, 1 + len(obs), size=(5.0, 4.5))
+    plot_paths(ax[0, 0], steps, **kwargs)
+    plot_obstacles(ax[0, 0], obs)
+    for j, ob in enumerate(obs):
+        a = ax[0, 1 + j]
+        plot_paths(a, steps, starts=False, **kwargs)
+        plot_obstacles(a, obs)
+        w = 4 * ob.keep_out
+        a.set_xlim(ob.centre[0] - w, ob.centre[0] + w)
+        a.set_ylim(ob.centre[1] - w, ob.centre[1] + w)
+        a.set_title(f"obstacle {j}", fontsize="small")
+        a.legend().remove()
+    _title(fig, title, 100)
+    return fig
+
+
+def figure_clearance(steps: pd.DataFrame, title: str = "", hue: str = "label") -> Figure:
+    """Clearance to the nearest obstacle over time (m; below 0 = collision)."""
+    _need(steps, ["t", "clearance", hue], "steps")
+    fig, ax = new_figure(size=(7.0, 4.0))
+    a = ax[0, 0]
+    groups = _order(steps, hue, None)
+    colors = palette(groups)
+    for g in groups:
+        for j, (_, r) in enumerate(steps[steps[hue] == g].groupby("run_id", sort=False)):
+            a.plot(r["t"], r["clearance"], color=colors[g], lw=1.2,
+                   label=str(g) if j == 0 else None)
+    a.axhline(0.0, color="k", lw=0.8)
+    a.set_xlabel("t [s]")
+    a.set_ylabel("clearance [m]")
+    a.set_ylim(-0.05, 0.25)
+    a.legend(fontsize="small")
+    a.grid(alpha=0.3)
+    _title(fig, title, 80)
+    return fig
+
+
 def figure_errors(steps: pd.DataFrame, title: str = "", log: bool = False,
                   **kwargs: Any) -> Figure:
     """``e_p(t)`` and ``e_R(t)`` (:func:`plot_errors`) side by side."""
@@ -424,8 +493,8 @@ def experiment_figures(steps: pd.DataFrame, runs: pd.DataFrame, out: str | Path,
                        kinds: Sequence[str] = FIGURE_KINDS[:4], title: str = "",
                        ablation_axes: Sequence[str] = (),
                        ablation_metrics: Sequence[str] = ("e_p_rmse",),
-                       ablation_hue: str | None = None, log_errors: bool = False
-                       ) -> dict[str, list[Path]]:
+                       ablation_hue: str | None = None, log_errors: bool = False,
+                       obstacles: Sequence[Any] = ()) -> dict[str, list[Path]]:
     """Draw and save the standard figures of an experiment into ``out``.
 
     Args:
@@ -438,6 +507,8 @@ def experiment_figures(steps: pd.DataFrame, runs: pd.DataFrame, out: str | Path,
         ablation_metrics: Metrics of the ablation figure (one row each).
         ablation_hue: Grouping of the ablation bars.
         log_errors: Logarithmic error axes.
+        obstacles: The plant's obstacles (``obstacles`` figure; ``clearance`` reads the
+            steps' ``clearance`` column).
 
     Returns:
         Kind -> written files (PNG, SVG).
@@ -462,6 +533,12 @@ def experiment_figures(steps: pd.DataFrame, runs: pd.DataFrame, out: str | Path,
                 fig = figure_inputs(steps, f"{title}: inputs")
             elif kind == "controller_time":
                 fig = figure_controller_time(steps, f"{title}: controller time")
+            elif kind == "obstacles":
+                fig = figure_obstacles(steps, obstacles, f"{title}: paths and obstacles")
+            elif kind == "clearance":
+                if "clearance" not in steps:
+                    continue
+                fig = figure_clearance(steps, f"{title}: clearance")
             else:
                 if not (runs["status"] == "ok").any():
                     continue
