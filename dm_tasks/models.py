@@ -87,6 +87,7 @@ Timing: physics timestep 2 ms (:data:`TIMESTEP`); a 50 Hz control period is 10 s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.robots import Robot
@@ -254,12 +255,44 @@ def _indent(text: str, n: int) -> str:
     return "\n".join(" " * n + line for line in text.splitlines())
 
 
-def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
+#: Height (m) of the obstacle cylinders.
+OBSTACLE_HEIGHT = 0.3
+
+
+def obstacle_xml(obstacles: Any) -> str:
+    """Static cylinder geoms ``obstacle_j`` for circular obstacles (world frame).
+
+    They collide with the robot's tyres and caster (``conaffinity`` 1) but not with the
+    floor; :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the contacts.
+
+    Args:
+        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables);
+            static only.
+
+    Raises:
+        ValidationError: A moving obstacle (velocity not zero).
+    """
+    from problems.constraints import obstacles_of, parse
+
+    out = []
+    for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
+        if any(ob.velocity):
+            raise ValidationError(f"obstacles[{j}].velocity", "MuJoCo obstacles are static; "
+                                                              f"got {list(ob.velocity)}")
+        h = 0.5 * OBSTACLE_HEIGHT
+        out.append(f'<geom name="obstacle_{j}" type="cylinder" '
+                   f'pos="{_f(ob.centre[0], ob.centre[1], h)}" size="{_f(ob.radius, h)}" '
+                   f'rgba=".75 .35 .2 1" contype="0" conaffinity="1" condim="3"/>')
+    return "\n".join(out)
+
+
+def model_xml(robot: Robot, params: ModelParams | None = None, obstacles: Any = ()) -> str:
     """Write the MJCF model of a wheeled robot on a ground plane.
 
     Args:
         robot: A robot with wheels (``drive`` differential or skid_steer), mass > 0.
         params: Physical parameters; default :func:`params_for` ``(robot)``.
+        obstacles: Static circular obstacles, cylinders in the world (:func:`obstacle_xml`).
 
     Returns:
         The MJCF XML string (every element named).
@@ -344,6 +377,7 @@ def model_xml(robot: Robot, params: ModelParams | None = None) -> str:
     <geom name="floor" type="plane" size="50 50 0.1" material="grid" condim="3"
           friction="{fric}" solimp="{solimp}" contype="0" conaffinity="1"/>
     <camera name="top" pos="0 0 {_f(8 * extent + 1)}" mode="fixed"/>
+{_indent(obstacle_xml(obstacles), 4)}
     <body name="base" pos="0 0 {_f(r)}">
       <freejoint name="root"/>
       <camera name="chase" pos="{_f(-6 * extent, 0, 3 * extent)}" xyaxes="0 -1 0 .45 0 .9"

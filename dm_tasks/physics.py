@@ -46,9 +46,13 @@ class Physics(mujoco.Physics):
     robot: Robot
 
     @classmethod
-    def from_robot(cls, robot: Robot, params: ModelParams | None = None) -> Physics:
-        """Compile the MJCF of :func:`dm_tasks.models.model_xml` for ``robot``."""
-        physics = cls.from_xml_string(model_xml(robot, params))
+    def from_robot(cls, robot: Robot, params: ModelParams | None = None,
+                   obstacles: Any = ()) -> Physics:
+        """Compile the MJCF of :func:`dm_tasks.models.model_xml` for ``robot``.
+
+        ``obstacles`` (static circles) become cylinder geoms ``obstacle_j``.
+        """
+        physics = cls.from_xml_string(model_xml(robot, params, obstacles))
         physics.robot = robot
         return physics
 
@@ -63,8 +67,21 @@ class Physics(mujoco.Physics):
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._obstacle_geoms = np.array(
+            [g for g in range(m.ngeom)
+             if (mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle_")],
+            dtype=int)
 
     # ------------------------------------------------------------------ accessors
+    def obstacle_contacts(self) -> int:
+        """Active contacts between the robot and the obstacle cylinders (0 = no collision)."""
+        d = self.data
+        n = int(d.ncon)
+        if n == 0 or not self._obstacle_geoms.size:
+            return 0
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        return int(np.sum(np.isin(g1, self._obstacle_geoms) | np.isin(g2, self._obstacle_geoms)))
+
     def planar_pose(self) -> np.ndarray:
         """Return the base pose ``(x, y, θ)`` (m, m, rad), θ in (-π, π], shape ``(3,)``."""
         pos = self.data.xpos[self._base]

@@ -39,7 +39,8 @@ class MujocoPlant:
             Not allowed with an environment.
         start: Initial pose ``(x, y, θ)`` or 3x3; default the reference's start pose.
         **load_kwargs: With a robot: more :func:`dm_tasks.load` arguments (e.g.
-            ``model_params``).
+            ``model_params``, ``obstacles``: cylinders whose contacts with the robot are
+            counted in :attr:`contacts` (at the last step) and :attr:`contact_steps`).
 
     Attributes:
         robot: The robot (limits, geometry).
@@ -83,6 +84,9 @@ class MujocoPlant:
         self.robot: Robot = self.task.robot
         self.dt: float = float(env.control_timestep())
         self._n_sub = int(round(self.dt / self.physics.timestep()))
+        from problems.constraints import obstacles_of, parse
+
+        self.obstacles = obstacles_of(parse(list(load_kwargs.get("obstacles", ()))))
         self.reset(self.task.reference.poses[0] if start is None else start)
 
     def reset(self, start: Any) -> np.ndarray:
@@ -94,6 +98,8 @@ class MujocoPlant:
         with self.physics.reset_context():
             self.physics.set_planar_pose(pose)
         self.task.reset_flags()
+        self.contacts = 0
+        self.contact_steps = 0
         self.applied = np.zeros(2)
         self.saturated = False
         self.pose = self.physics.pose_matrix()
@@ -110,12 +116,28 @@ class MujocoPlant:
         if u.shape != (2,):
             raise ValidationError("u", f"expected shape (2,), got {u.shape}")
         self.task.before_step(u, self.physics)
-        self.physics.step(self._n_sub)
+        if self.obstacles:
+            self.contacts = 0
+            for _ in range(self._n_sub):  # contacts at any physics substep of the period
+                self.physics.step(1)
+                self.contacts = max(self.contacts, self.physics.obstacle_contacts())
+            self.contact_steps += int(self.contacts > 0)
+        else:
+            self.physics.step(self._n_sub)
         self.task.after_step(self.physics)
         self.applied = self.task.last_applied.copy()
         self.saturated = self.task.last_saturated
         self.pose = self.physics.pose_matrix()
         return self.pose
+
+    @property
+    def clearance(self) -> np.ndarray:
+        """Geometric clearance ``‖p - c_j‖ - r_j`` (m) of the base's origin to each obstacle."""
+        from gmpc import metrics
+
+        obs = self.obstacles
+        return metrics.clearance([self.pose[:2, 2]], [self.time], [o.centre for o in obs],
+                                 [o.velocity for o in obs], [o.radius for o in obs])[0]
 
     @property
     def twist(self) -> np.ndarray:

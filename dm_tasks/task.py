@@ -174,6 +174,8 @@ class TrackTrajectory(base.Task):
         obs["reference_lookahead"] = ref.xytheta[look].copy()
         obs["tracking_error"] = self.tracking_error(physics)
         obs["saturated"] = np.array([float(self.last_saturated)])
+        if physics._obstacle_geoms.size:  # a model with obstacles
+            obs["obstacle_contacts"] = np.array([float(physics.obstacle_contacts())])
         return obs
 
     def get_reward(self, physics: Physics) -> float:

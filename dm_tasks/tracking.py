@@ -74,6 +74,7 @@ def load(
     reference_kwargs: Mapping[str, Any] | None = None,
     model_params: ModelParams | None = None,
     environment_kwargs: Mapping[str, Any] | None = None,
+    obstacles: Any = (),
     **task_kwargs: Any,
 ) -> control.Environment:
     """Load a tracking task.
@@ -87,6 +88,9 @@ def load(
         model_params: Physical model parameters; default per robot.
         environment_kwargs: Extra ``control.Environment`` arguments (e.g.
             ``flat_observation=True``).
+        obstacles: Static circular obstacles (:class:`problems.constraints.Obstacle` or
+            tables): cylinder geoms in the world; the observation then has
+            ``obstacle_contacts``.
         **task_kwargs: :class:`~dm_tasks.task.TrackTrajectory` arguments: ``random``,
             ``start_offset``, ``n_lookahead``, ``position_margin``, ``heading_margin``.
 
@@ -113,7 +117,7 @@ def load(
             "reference.dt",
             f"{reference.dt} s is not a positive multiple of the physics timestep {TIMESTEP} s",
         )
-    physics = Physics.from_robot(robot, model_params)
+    physics = Physics.from_robot(robot, model_params, obstacles)
     task = TrackTrajectory(reference, robot, **task_kwargs)
     return control.Environment(
         physics,

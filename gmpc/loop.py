@@ -97,6 +97,8 @@ def closed_loop(
         "final_pose": se2.to_xytheta(plant.pose).tolist(),
         "build_time_s": float(getattr(controller, "build_time_s", 0.0)),
         **({"obstacles": constraint_decls.to_dicts(obstacles)} if obstacles else {}),
+        **({"contact_steps": int(plant.contact_steps)} if hasattr(plant, "contact_steps")
+           and obstacles else {}),
         **(meta or {}),
     }
     return RunRecord(

@@ -170,6 +170,8 @@ class RunRecord:
             self.slack.size else 0.0
         out["rate_limit_active_fraction"] = float(np.mean(rep["rate_active"]))
         out["rate_limit_violation_max"] = float(rep["rate_violation"].max())
+        if "contact_steps" in self.meta:  # MuJoCo: steps with a contact with an obstacle
+            out["contact_steps"] = int(self.meta["contact_steps"])
         return out
 
     def to_frame(self) -> pd.DataFrame:

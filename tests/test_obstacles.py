@@ -1,0 +1,77 @@
+"""Obstacles on the plants (MuJoCo cylinders and contacts), the experiment and its figures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.experiment import evaluate_claims, load_experiment
+from analysis.plots import figure_clearance, figure_obstacles
+from dm_tasks.plant import MujocoPlant
+from dm_tasks.tracking import load
+from gmpc import MPC, Spec, closed_loop
+from gmpc.errors import ValidationError
+from gmpc.references import circle
+
+REF = circle(0.15, 0.2, 0.02, 350)
+
+
+def _left_of_path(k: int, d: float) -> list[float]:
+    th = REF.xytheta[k, 2]
+    return (REF.xytheta[k, :2] + d * np.array([-np.sin(th), np.cos(th)])).tolist()
+
+
+# a 3 cm post 11 cm left of the path at t = 5 s: the Turtlebot's left tyre (9 cm out)
+# hits it when tracking the path; the MPCs keep the base 13 cm away (radius + 10 cm margin)
+POST = {"kind": "obstacle", "centre": _left_of_path(250, 0.11), "radius": 0.03}
+KEEP_OUT = {**POST, "margin": 0.1, "normal": "reference"}
+
+
+def test_mujoco_obstacles_are_cylinders_with_counted_contacts():
+    env = load("turtlebot3", REF, obstacles=[POST])
+    names = [env.physics.model.id2name(g, "geom") for g in range(env.physics.model.ngeom)]
+    assert "obstacle_0" in names
+    ts = env.reset()
+    assert ts.observation["obstacle_contacts"].tolist() == [0.0]
+    free = closed_loop(MPC(Spec(), REF), MujocoPlant("turtlebot3", REF, obstacles=[POST]), REF,
+                       start=(0.0, 0.0, 0.0))
+    assert free.summary()["contact_steps"] > 10  # unconstrained, the tyre hits the post
+    with pytest.raises(ValidationError) as exc:
+        load("turtlebot3", REF, obstacles=[{**POST, "velocity": [0.1, 0.0]}])
+    assert exc.value.field == "obstacles[0].velocity"
+
+
+@pytest.mark.parametrize("formulation, extra", [
+    ("gmpc", {}), ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)})])
+def test_no_contact_on_mujoco_with_the_obstacle_constraint(formulation, extra):
+    spec = Spec(formulation=formulation, horizon=30, constraints=(KEEP_OUT,), **extra)
+    plant = MujocoPlant("turtlebot3", REF, obstacles=[POST])
+    rec = closed_loop(MPC(spec, REF), plant, REF, start=(0.0, 0.0, 0.0))
+    s = rec.summary()
+    assert s["contact_steps"] == 0 and plant.contact_steps == 0
+    assert s["clearance_min"] > 0.09  # the base stays a tyre's distance from the post
+    assert np.allclose(plant.clearance, rec.to_frame()["clearance_0"].iloc[-1], atol=0.01)
+
+
+def test_the_obstacles_experiment_loads_and_claims_take_numbers():
+    exp = load_experiment("obstacles")
+    assert exp.labels == ["GMPC", "GMPC CBF", "NMPC Euler", "NMPC Lie", "FBC"]
+    table = pd.DataFrame({"label": ["A", "B"], "clearance_min_mean": [0.01, -0.02]})
+    out = evaluate_claims([{"metric": "clearance_min", "lhs": "A", "op": ">=", "rhs": 0.0},
+                           {"metric": "clearance_min", "lhs": "B", "op": ">=", "rhs": 0.0}],
+                          table)
+    assert [c["holds"] for c in out] == [True, False]
+    assert out[1]["rhs_value"] == 0.0
+
+
+def test_obstacle_figures_draw_the_obstacles_and_the_clearance():
+    t = np.arange(50) * 0.02
+    steps = pd.DataFrame({"run_id": "r", "label": "GMPC", "reference": "circle",
+                          "k": np.arange(50), "t": t, "x": 0.1 * t, "y": 0 * t,
+                          "x_ref": 0.1 * t, "y_ref": 0 * t, "clearance": 0.2 - 0.1 * t})
+    fig = figure_obstacles(steps, [POST, KEEP_OUT], "test")
+    ax = fig.axes[0]
+    assert len(fig.axes) == 3 and len(ax.patches) == 3  # two discs, one margin ring
+    fig2 = figure_clearance(steps, "test")
+    assert np.allclose(fig2.axes[0].lines[0].get_ydata(), steps["clearance"])
