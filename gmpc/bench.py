@@ -193,7 +193,7 @@ def constrained_rows(steps: int = 300) -> list[dict[str, Any]]:
     loop on the kinematic plant from ``(-0.06, -0.06, 0)`` (mode ``constrained``); the
     row also counts failed solves (``failures``) and the plant's minimum clearance (m).
     """
-    ref = circle(0.15, 0.15, 0.02, steps + 60)
+    ref = circle(0.15, 0.15, 0.02, max(steps, 300) + 60)  # the obstacles sit at 2 s and 4 s
     rows = []
     for spec in constrained_specs(ref).values():
         r = spec.resolved()
