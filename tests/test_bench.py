@@ -27,11 +27,15 @@ def test_records_hold_every_key_and_consistent_statistics(quick):
     assert m["packages"]["casadi"] and m["packages"]["cvxpy"]
     for r in quick["results"]:
         assert KEYS <= set(r)
-        assert r["mode"] in ("built_once", "official")
+        assert r["mode"] in ("built_once", "official", "constrained")
         assert 0 < r["median_s"] <= r["max_s"] and r["p95_s"] <= r["max_s"]
         assert r["steps"] >= 19 and r["build_s"] > 0 and r["first_call_s"] > 0
     modes = {(r["formulation"], r["mode"]) for r in quick["results"]}
     assert {("gmpc", "official"), ("nmpc_euler", "official"), ("gmpc", "built_once")} <= modes
+    cons = [r for r in quick["results"] if r["mode"] == "constrained"]
+    assert [(r["formulation"], r["solver"]) for r in cons] == [
+        ("gmpc", "daqp"), ("nmpc_euler", "sqp_rti"), ("nmpc_lie", "sqp_rti")]
+    assert cons[0]["fused"] is True and all(r["failures"] >= 0 for r in cons)
     daqp = [r for r in quick["results"] if r["solver"] == "daqp" and r["mode"] == "built_once"]
     assert daqp and daqp[0]["fused"] is True and daqp[0]["transcription"] == "condensed"
 
