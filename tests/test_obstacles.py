@@ -54,8 +54,9 @@ def test_no_contact_on_mujoco_with_the_obstacle_constraint(formulation, extra):
     assert np.allclose(plant.clearance, rec.to_frame()["clearance_0"].iloc[-1], atol=0.01)
 
 
-def test_the_obstacles_experiment_loads_and_claims_take_numbers():
-    exp = load_experiment("obstacles")
+@pytest.mark.parametrize("name", ["obstacles", "obstacles_butterfly"])
+def test_the_obstacles_experiments_load_and_claims_take_numbers(name):
+    exp = load_experiment(name)
     assert exp.labels == ["GMPC", "GMPC CBF", "NMPC Euler", "NMPC Lie", "FBC"]
     table = pd.DataFrame({"label": ["A", "B"], "clearance_min_mean": [0.01, -0.02]})
     out = evaluate_claims([{"metric": "clearance_min", "lhs": "A", "op": ">=", "rhs": 0.0},
