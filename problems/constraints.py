@@ -3,16 +3,14 @@ r"""Constraints declared in a spec, turned into OCP terms for each formulation.
 A spec's ``constraints`` field holds small frozen declarations (or dicts/TOML tables with a
 ``kind`` key):
 
-==============  ==============================================================  ==========
-kind            what                                                            convex QP
-==============  ==============================================================  ==========
-``rate_limit``  ``|u_k - u_{k-1}| ≤ Δu_max dt`` (``Δu_max`` per input, units/s)  yes
-``rate_cost``   ``Δu_kᵀ W Δu_k``                                                 yes
-``corridor``    ``|e_y| ≤ w`` (lateral offset from the reference, m), optionally  GMPC: affine
-                ``|e_θ| ≤ θ_max``
-``obstacle``    ``‖p - c(t)‖ ≥ r + m`` (circle, centre moving with velocity v)    GMPC: affine
-``cbf``         ``h(x_{k+1}) ≥ (1 - γ) h(x_k)``, ``h = ‖p - c‖ - r - m``           GMPC: affine
-==============  ==============================================================  ==========
+* ``rate_limit`` — ``|u_k - u_{k-1}| ≤ Δu_max dt`` (``Δu_max`` per input, units/s); a
+  convex QP stays one;
+* ``rate_cost`` — ``Δu_kᵀ W Δu_k``; QP;
+* ``corridor`` — ``|e_y| ≤ w`` (lateral offset from the reference, m), optionally
+  ``|e_θ| ≤ θ_max``; affine for GMPC;
+* ``obstacle`` — ``‖p - c(t)‖ ≥ r + m`` (a circle, its centre moving with velocity ``v``);
+  affine for GMPC;
+* ``cbf`` — ``h(x_{k+1}) ≥ (1 - γ) h(x_k)`` with ``h = ‖p - c‖ - r - m``; affine for GMPC.
 
 Each but ``rate_cost`` is hard or soft (``soft = true`` for the default exact L1 penalty,
 or ``soft = {l1 = ..., l2 = ...}``).
@@ -51,7 +49,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, ClassVar, Protocol
 
 import casadi as ca
 import numpy as np
@@ -66,15 +64,23 @@ from gmpc.ocp import (
     Soft,
     StageModel,
 )
+from gmpc.references import Reference
 
-if TYPE_CHECKING:
-    from gmpc.references import Reference
-    from problems.base import Formulation
 
-__all__ = ["RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration", "KINDS", "NORMALS",
-           "parse", "to_dicts", "check_formulation", "check_start", "obstacles_of",
-           "Layout", "extend_model", "add_terms", "stage_params", "LinearizationUpdate", "evaluate",
-           "position_linearization_bound"]
+class Geometry(Protocol):
+    """What this module needs of a formulation (:class:`problems.base.Formulation` has it)."""
+
+    name: ClassVar[str]
+    constraint_kinds: ClassVar[tuple[str, ...]]
+
+    def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """``(t (2), φ)``: the pose relative to the reference ``(x_d, y_d, cos θ_d, sin θ_d)``."""
+        ...
+
+__all__ = ["Geometry", "RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration",
+           "KINDS", "NORMALS", "parse", "to_dicts", "check_formulation", "check_start",
+           "obstacles_of", "Layout", "extend_model", "add_terms", "stage_params",
+           "LinearizationUpdate", "evaluate", "position_linearization_bound"]
 
 
 def _soft(field: str, value: Any) -> Soft | None:
@@ -327,7 +333,7 @@ def obstacles_of(decls: Sequence[Declaration]) -> list[Obstacle]:
     return [d for d in decls if isinstance(d, Obstacle)]
 
 
-def check_formulation(decls: Sequence[Declaration], formulation: Formulation) -> None:
+def check_formulation(decls: Sequence[Declaration], formulation: Geometry) -> None:
     """Raise one :class:`ValidationError` if ``formulation`` cannot express a declaration."""
     for i, d in enumerate(decls):
         if d.kind not in formulation.constraint_kinds:
@@ -415,7 +421,7 @@ class _Stage:
         self.xbar = p[o["xbar"]:o["xbar"] + layout.nx] if o["xbar"] is not None else None
 
 
-def _world(formulation: Formulation, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+def _world(formulation: Geometry, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """``(p (2), t_y, φ)``: world position, lateral offset and heading error of ``x``."""
     t, phi = formulation.relative_pose(x, ref)
     c, s = ref[2], ref[3]
@@ -430,7 +436,7 @@ def _linear(expr: ca.SX, x: ca.SX, xbar: ca.SX) -> ca.SX:
     return at[0] + ca.mtimes(at[1], x - xbar)
 
 
-def _h_obstacle(formulation: Formulation, x: ca.SX, st: _Stage, j: int, ob: Obstacle,
+def _h_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacle,
                 layout: Layout) -> ca.SX:
     """Barrier ``h = ‖p - c‖ - r - m`` (exact) or its half-plane form about ``x̄`` (affine)."""
     p, _, _ = _world(formulation, x, st.ref)
@@ -448,7 +454,7 @@ def _h_obstacle(formulation: Formulation, x: ca.SX, st: _Stage, j: int, ob: Obst
     return ca.dot(n, _linear(p, x, st.xbar) - c) - keep_out
 
 
-def add_terms(formulation: Formulation, ocp: OCP, layout: Layout) -> OCP:
+def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
     """The OCP with the declared terms appended (rate terms, corridor, obstacles, CBFs).
 
     Args:
