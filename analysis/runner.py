@@ -94,7 +94,8 @@ def _plant(task: RunTask, ref: Reference) -> Any:
                               twist_noise_std=opts.get("twist_noise_std"),
                               delay=int(opts.get("delay", 0)), seed=task.seed,
                               gain=opts.get("gain", (1.0, 1.0)),
-                              input_lag=float(opts.get("input_lag", 0.0)))
+                              input_lag=float(opts.get("input_lag", 0.0)),
+                              obstacles=opts.get("obstacles", ()))
     from dm_tasks.models import PARAMS
     from dm_tasks.plant import MujocoPlant
 
@@ -305,7 +306,7 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
         staged.update(experiment_figures(
             steps, runs, path, kinds, exp.title, ablation_axes=axes,
             ablation_metrics=rep.ablation_metrics, ablation_hue=rep.ablation_hue,
-            log_errors=rep.log_errors))
+            log_errors=rep.log_errors, obstacles=tasks[0].plant.get("obstacles", ())))
 
     def write_report(path: Path) -> None:
         info = {"plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,

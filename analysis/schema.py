@@ -118,6 +118,8 @@ from gmpc.lie import se2
 from gmpc.references import Reference, circle
 from gmpc.robots import get_robot
 from gmpc.spec import PRESETS, Spec
+from problems.constraints import obstacles_of
+from problems.constraints import parse as parse_constraints
 
 __all__ = ["EXPERIMENTS_DIR", "Experiment", "Variant", "RunTask", "ReportConfig",
            "list_experiments", "load_experiment", "build_reference", "evaluate_claims",
@@ -134,7 +136,7 @@ REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
     "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
 }
 PLANT_KINDS = ("kinematic", "mujoco")
-KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag")
+KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag", "obstacles")
 MUJOCO_KEYS = ("model_params",)
 START_KEYS = ("pose", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
@@ -539,6 +541,9 @@ class Experiment:
         if "delay" in kin and (isinstance(kin["delay"], bool) or not isinstance(
                 kin["delay"], int) or kin["delay"] < 0):
             raise ValidationError("plant.kinematic.delay", "must be an integer >= 0")
+        if "obstacles" in kin:
+            if len(obstacles_of(parse_constraints(kin["obstacles"]))) != len(kin["obstacles"]):
+                raise ValidationError("plant.kinematic.obstacles", "only obstacle entries")
         if "twist_noise_std" in kin:
             std = check_numbers("plant.kinematic.twist_noise_std", kin["twist_noise_std"])
             if std.shape not in ((), (1,), (3,)) or np.any(std < 0):

@@ -14,7 +14,7 @@ import mujoco as mj
 import numpy as np
 from dm_control import mujoco
 
-from dm_tasks.models import ModelParams, model_xml
+from dm_tasks.models import ModelParams, model_xml, obstacle_xml
 from dm_tasks.official import OfficialParams, is_official, official_model_xml
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
@@ -48,13 +48,13 @@ class Physics(mujoco.Physics):
     robot: Robot
 
     @classmethod
-    def from_robot(
-        cls, robot: Robot, params: ModelParams | OfficialParams | None = None
-    ) -> Physics:
+    def from_robot(cls, robot: Robot, params: ModelParams | OfficialParams | None = None,
+                   obstacles: Any = ()) -> Physics:
         """Compile the MJCF for ``robot``.
 
         :func:`dm_tasks.official.official_model_xml` for the paper's simulated robots
-        (``official_*``), :func:`dm_tasks.models.model_xml` otherwise.
+        (``official_*``), :func:`dm_tasks.models.model_xml` otherwise; ``obstacles`` (static
+        circles) become cylinder geoms ``obstacle_j`` in either.
 
         Raises:
             ValidationError: ``params`` of the wrong kind for this robot.
@@ -64,10 +64,12 @@ class Physics(mujoco.Physics):
             if params is not None and not isinstance(params, OfficialParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes OfficialParams")
             xml = official_model_xml(robot, params)
+            if obstacles:
+                xml = xml.replace("</worldbody>", obstacle_xml(obstacles) + "</worldbody>", 1)
         else:
             if params is not None and not isinstance(params, ModelParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes ModelParams")
-            xml = model_xml(robot, params)
+            xml = model_xml(robot, params, obstacles)
         physics = cls.from_xml_string(xml)
         physics.robot = robot
         return physics
@@ -84,8 +86,21 @@ class Physics(mujoco.Physics):
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._obstacle_geoms = np.array(
+            [g for g in range(m.ngeom)
+             if (mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle_")],
+            dtype=int)
 
     # ------------------------------------------------------------------ accessors
+    def obstacle_contacts(self) -> int:
+        """Active contacts between the robot and the obstacle cylinders (0 = no collision)."""
+        d = self.data
+        n = int(d.ncon)
+        if n == 0 or not self._obstacle_geoms.size:
+            return 0
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        return int(np.sum(np.isin(g1, self._obstacle_geoms) | np.isin(g2, self._obstacle_geoms)))
+
     def planar_pose(self) -> np.ndarray:
         """Return the base pose ``(x, y, θ)`` (m, m, rad), θ in (-π, π], shape ``(3,)``."""
         pos = self.data.xpos[self._base]

@@ -76,6 +76,7 @@ def load(
     reference_kwargs: Mapping[str, Any] | None = None,
     model_params: ModelParams | OfficialParams | None = None,
     environment_kwargs: Mapping[str, Any] | None = None,
+    obstacles: Any = (),
     **task_kwargs: Any,
 ) -> control.Environment:
     """Load a tracking task.
@@ -90,6 +91,9 @@ def load(
         model_params: Physical model parameters; default per robot.
         environment_kwargs: Extra ``control.Environment`` arguments (e.g.
             ``flat_observation=True``).
+        obstacles: Static circular obstacles (:class:`problems.constraints.Obstacle` or
+            tables): cylinder geoms in the world; the observation then has
+            ``obstacle_contacts``.
         **task_kwargs: :class:`~dm_tasks.task.TrackTrajectory` arguments: ``random``,
             ``start_offset``, ``n_lookahead``, ``position_margin``, ``heading_margin``.
 
@@ -110,7 +114,7 @@ def load(
         raise ValidationError("reference_kwargs", "only allowed with a reference name")
     if not isinstance(reference, Reference):
         raise ValidationError("reference", f"expected a Reference or a name, got {reference!r}")
-    physics = Physics.from_robot(robot, model_params)
+    physics = Physics.from_robot(robot, model_params, obstacles)
     timestep = float(physics.timestep())  # TIMESTEP, or the official models' own
     n_sub = reference.dt / timestep
     if abs(n_sub - round(n_sub)) > 1e-8 or round(n_sub) < 1:

@@ -18,6 +18,7 @@ from gmpc.ocp import OCP
 from gmpc.references import Reference
 from gmpc.spec import Spec
 from gmpc.status import Status
+from problems import constraints
 
 __all__ = ["MPC"]
 
@@ -84,7 +85,9 @@ class MPC:
         self.build_time_s = self.problem.build_time_s
         self.name = f"{self.spec.formulation}/{self.spec.scheme}"
         N = self.spec.horizon
-        windows = ReferenceWindows(self.formulation, reference, N)
+        windows = ReferenceWindows(self.formulation, reference, N, self.spec)
+        # convex formulations linearize geometric constraints about the previous plan
+        self._param_update = self.formulation.param_update(self.spec)
         self._params, self._u_d, self._ref_inv = windows.params, windows.u_d, windows.ref_inv
         self._lo, self._hi = lo, hi
         # input-lag model: the applied input is a state the pose does not give; it is
@@ -138,6 +141,13 @@ class MPC:
         pose = check_se2("pose", pose)  # finite, 3x3, in SE(2); about 1 µs
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
+        if self.spec.constraints:
+            if k == 0:  # the start pose is known now
+                constraints.check_start(self.spec.constraints, pose[:2, 2])
+            if self._param_update is not None:
+                ok = self._status is not None and self._status.ok
+                prev = self.problem.last_result() if ok else None
+                params = self._param_update(params, None if prev is None else prev.x)
         extra = self._lag.value if self._lag is not None else self._no_extra
         self._k = k
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
