@@ -111,6 +111,7 @@ class CompiledProblem(ABC):
     def reset(self) -> None:
         """Forget warm-start state kept between solves (called by ``MPC.reset``)."""
         self._last = None
+        self._fused_last = None
 
     @abstractmethod
     def solve(self, x_init: np.ndarray, params: np.ndarray, guess: SolveResult | None = None,
@@ -134,9 +135,21 @@ class CompiledProblem(ABC):
         self._initial_state = initial_state
 
     @property
+    def fused_step(self) -> Any:
+        """The fused step of this problem, or ``None`` (step by step).
+
+        A fused step is one compiled call per control step with the interface of
+        :class:`~gmpc.backends.casadi_backend.FusedStep`: ``x_init``, ``set_guess``,
+        ``shift_guess``, ``extra``, ``solve(pose, ref_pose_inv, params, u_prev)``, ``u``,
+        ``native_status``, ``solver_time_s``, ``iterations`` and ``result(status, wall)``.
+        Backends that fuse override this; :meth:`step` then takes the fused path.
+        """
+        return None
+
+    @property
     def fused(self) -> bool:
         """Whether :meth:`step` is one compiled call."""
-        return False
+        return self.fused_step is not None
 
     def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
         """``x_init`` of the bound map (without the states the pose does not give)."""
@@ -164,6 +177,17 @@ class CompiledProblem(ABC):
 
         """
         t0 = time.perf_counter()
+        fs = self.fused_step
+        if fs is not None:  # one compiled call: guess, initial state, QP data, solve
+            if warm:
+                fs.shift_guess()
+            else:
+                fs.set_guess(*cold_guess(fs.x_init(pose, ref_pose_inv)))
+            if extra.size:
+                fs.extra[:] = extra
+            status: Status = fs.solve(pose, ref_pose_inv, params, u_prev)
+            self._fused_last = (status, time.perf_counter() - t0)
+            return status
         x0 = self.x_init(pose, ref_pose_inv)
         last = self._last
         if warm and last is not None:
@@ -181,18 +205,36 @@ class CompiledProblem(ABC):
     @property
     def plan(self) -> np.ndarray:
         """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view; valid until the next)."""
+        fs = self.fused_step
+        if fs is not None:
+            return np.asarray(fs.u)
         assert self._last is not None
         return self._last.u
 
     @property
     def step_stats(self) -> tuple[str, float, int]:
         """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
+        fs = self.fused_step
+        if fs is not None:
+            return str(fs.native_status), float(fs.solver_time_s), int(fs.iterations)
         r = self._last
         assert r is not None
         return r.native_status, r.solver_time_s, r.iterations
 
+    _fused_last: tuple[Status, float] | None = None
+
     def last_result(self, status: Status | None = None) -> SolveResult | None:
-        """The last step's solve (its status overridden by ``status`` when given)."""
+        """The last step's solve (its status overridden by ``status`` when given).
+
+        For a fused step the arrays are copies of its buffers.
+        """
+        fs = self.fused_step
+        if fs is not None:
+            if self._fused_last is None:
+                return None
+            st, wall = self._fused_last
+            res: SolveResult = fs.result(status if status is not None else st, wall)
+            return res
         if self._last is None:
             return None
         if status is not None:

@@ -22,7 +22,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from gmpc.backends.base import ColdGuess, CompiledProblem, SolveResult, unsupported
+from gmpc.backends.base import CompiledProblem, SolveResult, unsupported
 from gmpc.backends.buffers import bind
 from gmpc.backends.condensing import _slack_maker, condensed_qp, rollout
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
@@ -326,7 +326,6 @@ class CasadiProblem(CompiledProblem):
             self._bind()
         if self._fused is not None:
             self._fused.reset()
-            self.__dict__.pop("_fused_status", None)
 
     def _find_memory(self) -> int:
         """The memory slot the buffer evaluates in (where its stats live)."""
@@ -353,54 +352,9 @@ class CasadiProblem(CompiledProblem):
     _fused: FusedStep | None = None
 
     @property
-    def fused(self) -> bool:
-        """Whether :meth:`step` is one compiled call (:class:`FusedStep`)."""
-        return self._fused is not None
-
-    @property
     def fused_step(self) -> FusedStep | None:
         """The fused step bound by :meth:`bind_initial_state` (``None`` when unfused)."""
         return self._fused
-
-    def step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray, *,
-             extra: np.ndarray, u_prev: np.ndarray | None, warm: bool,
-             cold_guess: ColdGuess) -> Status:
-        """One control step (see :meth:`CompiledProblem.step`), fused where available."""
-        fs = self._fused
-        if fs is None:
-            return super().step(pose, ref_pose_inv, params, extra=extra, u_prev=u_prev,
-                                warm=warm, cold_guess=cold_guess)
-        if warm:
-            fs.shift_guess()
-        else:
-            fs.set_guess(*cold_guess(fs.x_init(pose, ref_pose_inv)))
-        if extra.size:
-            fs.extra[:] = extra
-        status = fs.solve(pose, ref_pose_inv, params, u_prev)
-        self._fused_status = status
-        return status
-
-    @property
-    def plan(self) -> np.ndarray:
-        """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view)."""
-        return self._fused.u if self._fused is not None else super().plan
-
-    @property
-    def step_stats(self) -> tuple[str, float, int]:
-        """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
-        fs = self._fused
-        if fs is None:
-            return super().step_stats
-        return fs.native_status, fs.solver_time_s, fs.iterations
-
-    def last_result(self, status: Status | None = None) -> SolveResult | None:
-        """The last step's solve (copies for the fused step)."""
-        fs = self._fused
-        if fs is None:
-            return super().last_result(status)
-        if not hasattr(self, "_fused_status"):
-            return None
-        return fs.result(status if status is not None else self._fused_status)
 
     #: Constraint violation below which a stalled NLP iterate counts as feasible.
     FEASIBILITY_TOL = 1e-6

@@ -54,7 +54,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from gmpc.backends.base import ColdGuess, CompiledProblem, SolveResult
+from gmpc.backends.base import CompiledProblem, SolveResult
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import (
     CasadiProblem,
@@ -231,7 +231,6 @@ class RTIProblem(CompiledProblem):
         self.qp.reset()
         if self._step is not None:
             self._step.reset()
-            self.__dict__.pop("_step_status", None)
 
     # ------------------------------------------------------------------ the fused step
     def bind_initial_state(self, initial_state: Callable[[Any, Any], Any],
@@ -246,56 +245,9 @@ class RTIProblem(CompiledProblem):
                 self._step = None  # not traceable with CasADi symbols: step by step
 
     @property
-    def fused(self) -> bool:
-        """Whether :meth:`step` is one compiled call."""
-        return self._step is not None
-
-    @property
     def fused_step(self) -> RTIStep | None:
         """The fused step (``None`` when unfused)."""
         return self._step
-
-    def step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray, *,
-             extra: np.ndarray, u_prev: np.ndarray | None, warm: bool,
-             cold_guess: ColdGuess) -> Status:
-        """One control step (see :meth:`CompiledProblem.step`), one call when fused."""
-        fs = self._step
-        if fs is None:
-            return super().step(pose, ref_pose_inv, params, extra=extra, u_prev=u_prev,
-                                warm=warm, cold_guess=cold_guess)
-        t0 = time.perf_counter()
-        if warm:
-            fs.shift_guess()
-        else:
-            fs.set_guess(*cold_guess(fs.x_init(pose, ref_pose_inv)))
-        if extra.size:
-            fs.extra[:] = extra
-        status = fs.solve(pose, ref_pose_inv, params, u_prev)
-        self._step_wall = time.perf_counter() - t0
-        self._step_status = status
-        return status
-
-    @property
-    def plan(self) -> np.ndarray:
-        """Inputs ``(N, nu)`` planned by the last :meth:`step` (a view)."""
-        return self._step.u if self._step is not None else super().plan
-
-    @property
-    def step_stats(self) -> tuple[str, float, int]:
-        """``(native status, solver time (s), iterations)`` of the last :meth:`step`."""
-        fs = self._step
-        if fs is None:
-            return super().step_stats
-        return fs.native_status, fs.solver_time_s, fs.qp_iterations
-
-    def last_result(self, status: Status | None = None) -> SolveResult | None:
-        """The last step's solve (copies for the fused step)."""
-        fs = self._step
-        if fs is None:
-            return super().last_result(status)
-        if not hasattr(self, "_step_status"):
-            return None
-        return fs.result(status if status is not None else self._step_status, self._step_wall)
 
 
 #: DAQP's exit flags (its ``return_status`` is the integer flag) as shared statuses.
@@ -547,6 +499,11 @@ class RTIStep:
             if status.ok:  # the plugin reported success but the call failed later
                 status = Status.ERROR
         return status
+
+    @property
+    def iterations(self) -> int:
+        """QP iterations of the last step (-1 where unknown)."""
+        return self.qp_iterations
 
     def result(self, status: Status, wall_time_s: float = 0.0) -> SolveResult:
         """The last step as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
