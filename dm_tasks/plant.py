@@ -17,11 +17,10 @@ import numpy as np
 from dm_tasks.physics import Physics
 from dm_tasks.task import TrackTrajectory
 from dm_tasks.tracking import load
-from gmpc import metrics
 from gmpc.errors import ValidationError, check_finite
 from gmpc.references import Reference, as_pose, pose_regulation
 from gmpc.robots import Robot, get_robot
-from problems.constraints import obstacles_of, parse
+from problems.constraints import clearance_now, obstacles_of, parse
 
 if TYPE_CHECKING:
     from dm_control.rl.control import Environment
@@ -134,9 +133,7 @@ class MujocoPlant:
     @property
     def clearance(self) -> np.ndarray:
         """Geometric clearance ``‖p - c_j‖ - r_j`` (m) of the base's origin to each obstacle."""
-        obs = self.obstacles
-        return metrics.clearance([self.pose[:2, 2]], [self.time], [o.centre for o in obs],
-                                 [o.velocity for o in obs], [o.radius for o in obs])[0]
+        return clearance_now(self.pose, self.time, self.obstacles)
 
     @property
     def twist(self) -> np.ndarray:

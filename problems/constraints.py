@@ -333,6 +333,15 @@ def obstacles_of(decls: Sequence[Declaration]) -> list[Obstacle]:
     return [d for d in decls if isinstance(d, Obstacle)]
 
 
+def clearance_now(pose: np.ndarray, t: float, obstacles: Sequence[Obstacle]) -> np.ndarray:
+    """Clearance ``‖p - c_j(t)‖ - r_j`` (m) of a pose ``(3, 3)`` to each obstacle, ``(M,)``.
+
+    Negative is a collision; what the plants report after every step.
+    """
+    return metrics.clearance([pose[:2, 2]], [t], [o.centre for o in obstacles],
+                             [o.velocity for o in obstacles], [o.radius for o in obstacles])[0]
+
+
 def check_formulation(decls: Sequence[Declaration], formulation: Geometry) -> None:
     """Raise one :class:`ValidationError` if ``formulation`` cannot express a declaration."""
     for i, d in enumerate(decls):

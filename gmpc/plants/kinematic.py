@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from gmpc import metrics
 from gmpc.errors import (
     ValidationError,
     check_finite,
@@ -20,6 +19,7 @@ from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot, get_robot
 from problems import constraints as constraint_decls
+from problems.constraints import clearance_now
 
 __all__ = ["KinematicPlant"]
 
@@ -101,9 +101,7 @@ class KinematicPlant:
     @property
     def clearance(self) -> np.ndarray:
         """Clearance ``‖p - c_j(t)‖ - r_j`` (m) to each obstacle now, ``(M,)``; < 0 = collision."""
-        obs = self.obstacles
-        return metrics.clearance([self.pose[:2, 2]], [self.time], [o.centre for o in obs],
-                                 [o.velocity for o in obs], [o.radius for o in obs])[0]
+        return clearance_now(self.pose, self.time, self.obstacles)
 
     def step(self, u: Any) -> np.ndarray:
         """Apply ``u = (μ, ω)`` (m/s, rad/s) for ``dt`` and return the new pose (3x3)."""
