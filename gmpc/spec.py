@@ -45,14 +45,34 @@ __all__ = ["Spec", "PRESETS"]
 Weight = tuple[float, ...] | tuple[tuple[float, ...], ...]
 
 
+#: Size n of each weight field (an n x n matrix).
+_WEIGHT_SIZES = {"Q": 3, "R": 2, "Qf": 3}
+
+
 def _as_weight(name: str, value: Any, n: int) -> np.ndarray:
-    """A weight given as a length-n diagonal or an n x n matrix, checked PSD."""
+    """A weight as an n x n matrix, checked symmetric PSD.
+
+    Args:
+        name: Field name for errors.
+        value: A scalar ``s`` (the weight ``s I``), a length-n diagonal or an n x n matrix.
+        n: Size of the weight.
+
+    Returns:
+        The weight, shape (n, n).
+
+    Raises:
+        ValidationError: Any other shape, non-numbers, or a non-symmetric or indefinite
+            matrix, naming ``name``.
+
+    """
     W = check_numbers(name, value)
+    if W.ndim == 0:
+        W = np.full(n, float(W))
     if W.shape == (n,):
         W = np.diag(W)
     if W.shape != (n, n):
-        raise ValidationError(name, f"expected {n} diagonal entries or a {n}x{n} matrix, "
-                                    f"got shape {W.shape}")
+        raise ValidationError(name, f"expected a scalar (a multiple of I), {n} diagonal "
+                                    f"entries or a {n}x{n} matrix, got shape {W.shape}")
     if not np.allclose(W, W.T, atol=1e-12):
         raise ValidationError(name, "must be symmetric")
     if np.linalg.eigvalsh(W).min() < -1e-9 * max(1.0, np.abs(W).max()):
@@ -70,6 +90,20 @@ def _tuple(name: str, value: Any) -> Any:
     if arr.ndim == 2:
         return tuple(tuple(float(v) for v in row) for row in arr)
     raise ValidationError(name, f"expected a list or a matrix of numbers, got shape {arr.shape}")
+
+
+def _weight_field(name: str, value: Any) -> Any:
+    """A weight field as stored, checked by :func:`_as_weight`.
+
+    ``None`` stays ``None``; a scalar ``s`` becomes the diagonal ``(s,) * n``; a diagonal or
+    a matrix becomes float tuples.
+    """
+    if value is None:
+        return None
+    n = _WEIGHT_SIZES[name]
+    W = check_numbers(name, value)
+    _as_weight(name, W, n)
+    return _tuple(name, np.full(n, float(W)) if W.ndim == 0 else W)
 
 
 _OPTION_SCALARS = (bool, int, float, str)
@@ -118,9 +152,11 @@ class Spec:
         integrator: ``euler`` (paper), ``zoh`` (exact), ``rk4``; ``None`` = default.
         horizon: Prediction horizon N (steps), >= 1; paper T = 10.
         dt: Step (s), > 0.
-        Q: State weight, 3 diagonal entries or 3x3 PSD; ``None`` = formulation default.
-        R: Input weight, 2 diagonal entries or 2x2 PSD; ``None`` = formulation default.
-        Qf: Terminal weight; ``None`` = ``100 Q`` (official code).
+        Q: State weight: a scalar ``s`` (``s I``, stored as the diagonal), 3 diagonal
+            entries or a 3x3 PSD matrix; ``None`` = formulation default.
+        R: Input weight: a scalar, 2 diagonal entries or a 2x2 PSD matrix; ``None`` =
+            formulation default.
+        Qf: Terminal weight, as ``Q``; ``None`` = ``100 Q`` (official code).
         scale_by_dt: Use ``Q dt``, ``R dt`` as stage weights (paper Remark 1); the
             official code does not.
         robot: Robot whose limits are the default bounds.
@@ -172,7 +208,9 @@ class Spec:
             v = getattr(self, name)
             if not (isinstance(v, str) and v) and not (v is None and name in _OPTIONAL_STR_FIELDS):
                 raise ValidationError(name, f"expected a name (a non-empty string), got {v!r}")
-        for name in ("Q", "R", "Qf", "u_min", "u_max"):
+        for name in _WEIGHT_SIZES:
+            object.__setattr__(self, name, _weight_field(name, getattr(self, name)))
+        for name in ("u_min", "u_max"):
             object.__setattr__(self, name, _tuple(name, getattr(self, name)))
         object.__setattr__(self, "solver_options", _solver_options(self.solver_options))
         form = problems.get(self.formulation)
@@ -185,10 +223,10 @@ class Spec:
         check_horizon("horizon", check_positive("horizon", self.horizon, integer=True))
         check_positive("dt", self.dt)
         robot = get_robot(self.robot)
-        _as_weight("Q", self.Q if self.Q is not None else form.default_Q, 3)
-        _as_weight("R", self.R if self.R is not None else form.default_R, 2)
-        if self.Qf is not None:
-            _as_weight("Qf", self.Qf, 3)
+        if self.Q is None:
+            _as_weight("Q", form.default_Q, 3)
+        if self.R is None:
+            _as_weight("R", form.default_R, 2)
         lo = check_numbers("u_min", self.u_min if self.u_min is not None else robot.u_min)
         hi = check_numbers("u_max", self.u_max if self.u_max is not None else robot.u_max)
         if lo.shape != (2,) or hi.shape != (2,):

@@ -127,3 +127,38 @@ solver = "daqp"
     assert "8 runs (0 executed, 8 reused, 0 failed)" in capsys.readouterr().out
     assert gmpc_main(["sweep", str(toml), "--out", str(out), "--grid", "horizn=2"]) == 2
     assert "Did you mean 'horizon'" in capsys.readouterr().err
+
+
+def test_scalar_weights_sweep_like_their_diagonal(tmp_path, capsys):
+    """``--grid R=0.3,...`` (a scalar is ``0.3 I``) and ``R = 0.3`` in the experiment TOML run
+    the same closed loop as the diagonal ``[0.3, 0.3]``; a bad weight is one clear error."""
+    assert sweep.parse_grid(["R=0.3,3"]) == {"R": [0.3, 3]}
+    toml = tmp_path / "base.toml"
+    toml.write_text("""
+seeds = 1
+[reference]
+kind = "circle"
+duration = 0.6
+[[controllers]]
+label = "GMPC"
+controller = "gmpc"
+solver = "daqp"
+R = 0.3
+""")
+    out = tmp_path / "out"
+    argv = ["sweep", str(toml), "--out", str(out), "--grid", "R=0.3,[0.3,0.3],3",
+            "--no-progress"]
+    assert gmpc_main(argv) == 0
+    capsys.readouterr()
+    runs = read_table(out / "runs")
+    assert len(runs) == 3
+    e = runs["e_p_rmse"].to_numpy()
+    assert e[0] == e[1] and e[0] != e[2] and e[0] > 0
+    bare = tmp_path / "bare"
+    assert gmpc_main(["sweep", str(toml), "--out", str(bare), "--grid", "horizon=10",
+                      "--no-progress"]) == 0  # the TOML's scalar R = 0.3, not swept
+    assert read_table(bare / "runs")["e_p_rmse"].iloc[0] == e[0]
+    assert gmpc_main(["sweep", str(toml), "--out", str(tmp_path / "bad"),
+                      "--grid", "R=1,-1", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "R" in err and "positive semidefinite" in err

@@ -133,3 +133,34 @@ def test_input_lag_round_trips_and_enlarges_the_state():
     spec = Spec(input_lag=0.1)
     assert Spec.from_dict(spec.to_dict()) == spec
     assert compile_problem(spec).nx == 5 and compile_problem(Spec()).nx == 3
+
+
+def test_scalar_weights_are_multiples_of_identity_everywhere():
+    """A scalar weight ``s`` is ``s I``: stored as the diagonal, same TOML, same controller."""
+    scalar = Spec(formulation="gmpc", Q=2000.0, R=0.3, Qf=5)
+    diag = Spec(formulation="gmpc", Q=(2000.0,) * 3, R=(0.3, 0.3), Qf=(5.0,) * 3)
+    assert scalar == diag and scalar.R == (0.3, 0.3) and scalar.Qf == (5.0, 5.0, 5.0)
+    Qk, Rk, Qf = scalar.weights()
+    np.testing.assert_array_equal(Rk, 0.3 * np.eye(2))
+    np.testing.assert_array_equal(Qk, 2000.0 * np.eye(3))
+    np.testing.assert_array_equal(Qf, 5.0 * np.eye(3))
+    from_toml = Spec.from_toml("R = 30.0\nQ = 7\n")
+    assert from_toml.R == (30.0, 30.0) and from_toml.Q == (7.0, 7.0, 7.0)
+    assert Spec.from_toml(from_toml.to_toml()) == from_toml
+    matrix = Spec(R=[[0.3, 0.0], [0.0, 0.3]])
+    np.testing.assert_array_equal(matrix.weights()[1], Rk)
+
+
+@pytest.mark.parametrize("kwargs, field, text", [
+    ({"R": -0.3}, "R", "positive semidefinite"),
+    ({"Q": (1.0, 2.0)}, "Q", "a scalar (a multiple of I), 3 diagonal entries or a 3x3"),
+    ({"Qf": [[[1.0]]]}, "Qf", "got shape (1, 1, 1)"),
+    ({"R": "0.3"}, "R", "expected numbers"),
+    ({"R": True}, "R", "expected numbers"),
+    ({"R": [[1.0, 2.0], [3.0, 4.0]]}, "R", "symmetric"),
+])
+def test_bad_weights_raise_one_clear_error_naming_the_field(kwargs, field, text):
+    with pytest.raises(ValidationError) as info:
+        Spec(**kwargs)
+    assert info.value.field == field and text in str(info.value)
+    assert "\n" not in str(info.value)
