@@ -27,6 +27,7 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax 3 shipped on PyPI, copied into _static: no CDN
     "sphinx.ext.doctest",
     "sphinx.ext.viewcode",
     "sphinx_gallery.gen_gallery",
@@ -105,6 +106,9 @@ numfig_secnum_depth = 1
 math_numfig = True
 math_number_all = False
 math_eqref_format = "({number})"
+# Math renders offline (an air-gapped PC, a CI artefact): MathJax is loaded from the built
+# site's own _static/mathjax (copied there by sphinx-mathjax-offline), never from a CDN.
+mathjax_path = "mathjax/tex-chtml.js"
 mathjax3_config = {
     "tex": {
         "macros": {
