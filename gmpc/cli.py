@@ -49,9 +49,25 @@ def _floats(text: str, n: int, field: str) -> tuple[float, ...]:
     return vals
 
 
+def _weight(text: str, field: str) -> float | tuple[float, ...]:
+    """A weight option: one number ``s`` (the weight ``s I``) or the comma-separated diagonal.
+
+    The size and the sign are checked by :class:`~gmpc.spec.Spec`.
+    """
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise ValidationError(field, f"expected a number or comma-separated diagonal entries, "
+                                     f"got {text!r}") from exc
+    return vals[0] if len(vals) == 1 else vals
+
+
+#: Weight options of ``gmpc run`` (``--Q`` sets the Spec field ``Q``, ...).
+_WEIGHTS = ("Q", "R", "Qf")
+
 #: ``gmpc run`` options that only an MPC takes (a feedback law rejects them).
 _MPC_ONLY = ("scheme", "preset", "integrator", "horizon", "backend", "solver", "input_lag",
-             "strict", "time_budget")
+             "strict", "time_budget", *_WEIGHTS)
 
 
 def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
@@ -88,6 +104,9 @@ def build_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
         for name in ("scheme", "integrator", "horizon", "backend", "solver", "input_lag"):
             if getattr(args, name) is not None:
                 fields[name] = getattr(args, name)
+        for name in _WEIGHTS:
+            if getattr(args, name) is not None:
+                fields[name] = _weight(getattr(args, name), f"--{name}")
         if args.preset:
             spec = Spec.preset(args.preset, formulation=args.formulation, **fields)
         else:
@@ -163,15 +182,22 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gmpc", description="Geometric MPC for wheeled robots on SE(2).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="one closed loop; writes steps.csv and summary.json")
-    r.add_argument("--formulation", required=True, choices=controller_names())
+    gmpc_form = problems.get("gmpc")
+    r.add_argument("--formulation", default="gmpc", choices=controller_names(),
+                   help="controller: an MPC formulation or a feedback law (default: "
+                        "%(default)s; valid: %(choices)s)")
     r.add_argument("--scheme")
     r.add_argument("--preset", choices=["official", "paper"])
     r.add_argument("--integrator")
     r.add_argument("--horizon", type=int)
-    r.add_argument("--robot", default="turtlebot3", choices=sorted(ROBOTS))
-    r.add_argument("--reference", default="circle", choices=["circle", "butterfly"])
-    r.add_argument("--mu", type=float, default=0.15, help="circle linear velocity (m/s)")
-    r.add_argument("--omega", type=float, default=0.2, help="circle angular velocity (rad/s)")
+    r.add_argument("--robot", default="turtlebot3", choices=sorted(ROBOTS),
+                   help="robot model (default: %(default)s)")
+    r.add_argument("--reference", default="circle", choices=["circle", "butterfly"],
+                   help="reference trajectory (default: %(default)s)")
+    r.add_argument("--mu", type=float, default=0.15,
+                   help="circle linear velocity (m/s; default: %(default)s)")
+    r.add_argument("--omega", type=float, default=0.2,
+                   help="circle angular velocity (rad/s; default: %(default)s)")
     r.add_argument("--scale", type=float, help="butterfly scale (m)")
     r.add_argument("--x0", help="start pose X,Y,THETA (m, m, rad); default 0,0,0 on the "
                                 "circle, the reference's first pose on the butterfly")
@@ -180,12 +206,23 @@ def _parser() -> argparse.ArgumentParser:
                         "inputs lagged one sample)")
     r.add_argument("--steps", type=int)
     r.add_argument("--dt", type=float)
+    r.add_argument("--Q", metavar="S|QX,QY,QTHETA",
+                   help="state weight: one number s (s I) or the 3 diagonal entries; default: "
+                        "the formulation's (gmpc: "
+                        f"{','.join(f'{v:g}' for v in gmpc_form.default_Q)})")
+    r.add_argument("--R", metavar="S|RMU,ROMEGA",
+                   help="input weight: one number s (s I) or the 2 diagonal entries; default: "
+                        "the formulation's (gmpc: "
+                        f"{','.join(f'{v:g}' for v in gmpc_form.default_R)})")
+    r.add_argument("--Qf", metavar="S|QX,QY,QTHETA",
+                   help="terminal weight, as --Q; default: 100 Q")
     r.add_argument("--backend")
     r.add_argument("--solver")
     r.add_argument("--input-lag", type=float, dest="input_lag",
                    help="time constant (s) of an input lag put into the MPC model "
                         "(MuJoCo wheel servos: 0.057 Turtlebot 3, 0.039 Scout mini)")
-    r.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"])
+    r.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
+                   help="simulated robot (default: %(default)s)")
     r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
     r.add_argument("--time-budget", type=float, help="per-step wall-time budget (s)")
     r.add_argument("--progress", action="store_true", help="show a progress bar")

@@ -77,3 +77,40 @@ def test_cli_run_with_an_input_lag_model(tmp_path, capsys):
     assert code == 0
     meta = (tmp_path / "lag" / "meta.json").read_text()
     assert '"input_lag": 0.1' in meta
+
+
+def test_run_weights_scalar_or_diagonal_and_gmpc_by_default(tmp_path, capsys):
+    """``--R 0.3`` is ``0.3 I``: the same closed loop as ``--R 0.3,0.3``; no --formulation is
+    GMPC; the weights land in the recorded spec."""
+    base = ["run", "--steps", "60", "--x0", "-0.06,-0.06,0"]
+    assert main([*base, "--R", "0.3", "--Q", "2000", "--out", str(tmp_path / "s")]) == 0
+    assert main([*base, "--formulation", "gmpc", "--R", "0.3,0.3", "--Q", "2000,2000,2000",
+                 "--out", str(tmp_path / "d")]) == 0
+    assert main([*base, "--R", "3", "--Q", "2000", "--out", str(tmp_path / "r3")]) == 0
+    capsys.readouterr()
+    s, d, r3 = (json.loads((tmp_path / n / "summary.json").read_text()) for n in ("s", "d", "r3"))
+    assert s["spec"]["formulation"] == "gmpc"
+    assert s["spec"]["R"] == [0.3, 0.3] and s["spec"]["Q"] == [2000.0] * 3
+    np.testing.assert_array_equal(s["spec"]["Qf"], 2e5 * np.eye(3))  # default 100 Q
+    cols = ["x", "y", "theta", "mu", "omega"]
+    steps = {n: pd.read_csv(tmp_path / n / "steps.csv")[cols] for n in ("s", "d", "r3")}
+    pd.testing.assert_frame_equal(steps["s"], steps["d"])
+    assert s["e_p_rmse"] == d["e_p_rmse"] != r3["e_p_rmse"]
+    help_text = subprocess.run([sys.executable, "-m", "gmpc.cli", "run", "--help"],
+                               capture_output=True, text=True).stdout
+    assert "default: gmpc" in help_text and "gmpc: 0.3,0.3" in help_text
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--Q", "1,x,1"], "--Q: expected a number or comma-separated diagonal entries"),
+    (["--R", "1,2,3"], "R: expected a scalar (a multiple of I), 2 diagonal entries"),
+    (["--Qf", "-1"], "Qf: must be positive semidefinite"),
+    (["--formulation", "fbc", "--R", "1"], "--R"),
+])
+def test_bad_weights_exit_2_with_one_line(tmp_path, args, text):
+    proc = subprocess.run([sys.executable, "-m", "gmpc.cli", "run", *args, "--steps", "5",
+                           "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x").exists()
