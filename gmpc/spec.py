@@ -42,7 +42,8 @@ from problems import constraints as constraint_decls
 
 __all__ = ["Spec", "PRESETS"]
 
-Weight = tuple[float, ...] | tuple[tuple[float, ...], ...]
+#: A weight as given: a scalar s (s I), the diagonal, or the matrix (stored as tuples).
+Weight = float | tuple[float, ...] | tuple[tuple[float, ...], ...]
 
 
 #: Size n of each weight field (an n x n matrix).
