@@ -57,6 +57,8 @@ def test_the_checker_finds_cdn_scripts_and_stylesheets():
 
 
 def test_conf_loads_mathjax_from_the_site_itself():
+    pytest.importorskip("sphinx", reason="the docs builder is the 'docs' extra: "
+                                         "pip install -e '.[docs]'")
     conf = runpy.run_path(str(DOCS / "conf.py"))
     assert "sphinx-mathjax-offline" in conf["extensions"]
     assert conf["mathjax_path"] == "mathjax/tex-chtml.js" and not _remote(conf["mathjax_path"])
