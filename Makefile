@@ -45,7 +45,9 @@ test: $(DEVSTAMP) sysdeps
 	@$(MAKE) --no-print-directory lint
 	@echo "[test] pytest (not slow)"
 	$(PY) $(PYTEST)
-	@if [ -f docs/conf.py ]; then echo "[test] docs"; $(MAKE) --no-print-directory docs; fi
+	@if [ -f docs/conf.py ]; then echo "[test] docs"; $(MAKE) --no-print-directory docs && \
+	  echo "[test] the built docs load nothing from another host" && \
+	  $(PY) -m pytest -q -p no:cacheprovider tests/test_docs_offline.py; fi
 
 docs: $(DEVSTAMP)
 	MUJOCO_GL=egl $(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
