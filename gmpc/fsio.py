@@ -191,6 +191,18 @@ def write_file(path: str | Path, data: str | bytes) -> Path:
     return path
 
 
+def _write_files(target: Path, files: Mapping[str, Any]) -> None:
+    """Write ``files`` (name -> text, bytes or ``writer(path)``) into the directory ``target``."""
+    for name, data in files.items():
+        path = target / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if callable(data):
+            _step(f"write {name}")
+            data(path)
+        else:
+            _write(path, data)
+
+
 def write_folder(folder: str | Path, files: Mapping[str, str | bytes | Callable[[Path], Any]]
                  ) -> Path:
     """Write ``folder`` as a whole (see the module docstring); returns its path.
@@ -215,14 +227,7 @@ def write_folder(folder: str | Path, files: Mapping[str, str | bytes | Callable[
     tmp = folder.parent / f".{folder.name}.tmp-{token[:12]}"
     try:
         tmp.mkdir()
-        for name, data in files.items():
-            path = tmp / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if callable(data):
-                _step(f"write {name}")
-                data(path)
-            else:
-                _write(path, data)
+        _write_files(tmp, files)
         _write(tmp / MANIFEST, dumps(_manifest(tmp, token)))
         _step("rename")
         if folder.exists() or folder.is_symlink():
@@ -264,14 +269,7 @@ def publish_files(folder: str | Path, files: Mapping[str, str | bytes | Callable
     stage = folder / f".stage-{token[:12]}"
     try:
         stage.mkdir()
-        for name, data in files.items():
-            path = stage / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if callable(data):
-                _step(f"write {name}")
-                data(path)
-            else:
-                _write(path, data)
+        _write_files(stage, files)
         man = _manifest(stage, token)
         _write(stage / f".{manifest}", dumps(man))
         _step("unpublish")
