@@ -1,10 +1,12 @@
-"""``gmpc experiment`` and ``gmpc sweep``, added to the ``gmpc`` command.
+"""``gmpc experiment``, ``gmpc sweep``, ``gmpc plot`` and ``gmpc animate``, added to ``gmpc``.
 
 :func:`register` is called from :mod:`gmpc.cli`; heavy imports happen in the handlers.
 ``--out`` is checked before any work; a second process on the same ``--out`` stops with
 one line naming the first (:class:`gmpc.fsio.OutputLock`). ``--quick`` applies the
 experiment's ``[quick]`` table and explicit options (``--seeds``) then win over it. The
-exit status is 0, 2 for a user error, or 1 with the count when runs failed.
+exit status is 0, 2 for a user error, or 1 with the count when runs failed. Long work
+(experiments, sweeps, animations) shows a progress bar on stderr by default when stdout
+is a terminal (``--progress`` / ``--no-progress`` force it on or off).
 
 Examples::
 
@@ -14,15 +16,22 @@ Examples::
     gmpc sweep fig5 --out out/h --grid horizon=5:20:5 --grid integrator=euler,rk4 --seeds 2
     gmpc sweep fig6 --out out/s --grid backend/solver=casadi/daqp,cvxpy/clarabel
         --controllers GMPC --executor dask --workers 2    (one line)
+    gmpc plot out/run_a out/run_b --out out/figs
+    gmpc plot out/fig6 --group-by label --out out/fig6_figs
+    gmpc animate out/run_a --out out/run_a.gif --every 5
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+from pathlib import Path
 from typing import Any
 
+from analysis.animate import FORMATS, animate_run
 from analysis.grid import parse_assignment, parse_grid, parse_values
+from analysis.plots import RUN_FIGURE_KINDS, run_figures
 from analysis.runner import run_experiment
 from analysis.schema import list_experiments, load_experiment, study_runner
 from analysis.sweep import sweep_experiment
@@ -62,10 +71,23 @@ def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
                                    "(wins over --quick)")
     p.add_argument("--no-resume", action="store_true", help="redo finished runs")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _progress_options(p)
     p.add_argument("--no-limits", action="store_true",
                    help="lift the caps on run length, horizon, grid size and total work "
                         "(gmpc.budget)")
+
+
+def _progress_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", default=None,
+                   help="show a progress bar on stderr (default: when stdout is a terminal)")
+    g.add_argument("--no-progress", action="store_false", dest="progress",
+                   help="no progress bar")
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """``--progress`` / ``--no-progress``, else whether stdout is a terminal."""
+    return sys.stdout.isatty() if args.progress is None else bool(args.progress)
 
 
 def _executor(args: argparse.Namespace) -> str:
@@ -127,7 +149,7 @@ def _experiment(args: argparse.Namespace) -> int:
     seeds = _seeds(args.seeds)
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
-                         resume=not args.no_resume, progress=not args.no_progress,
+                         resume=not args.no_resume, progress=_progress(args),
                          figures=not args.no_figures,
                          overrides={"seeds": seeds} if seeds is not None else None)
     _print_result(res)
@@ -149,14 +171,56 @@ def _sweep(args: argparse.Namespace) -> int:
                            controllers=controllers)
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
-                         resume=not args.no_resume, progress=not args.no_progress,
+                         resume=not args.no_resume, progress=_progress(args),
                          figures=not args.no_figures)
     _print_result(res)
     return _status(res)
 
 
+def _positive(kind: type) -> Any:
+    """An argparse type: a number of ``kind`` > 0 (one-line error otherwise)."""
+    def parse(text: str) -> Any:
+        try:
+            v = kind(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got "
+                                             f"{text!r}") from exc
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return v
+    return parse
+
+
+def _plot(args: argparse.Namespace) -> int:
+    out = check_output("--out", args.out)  # before any work
+    kinds = RUN_FIGURE_KINDS if not args.figures else tuple(
+        k.strip() for k in args.figures.split(",") if k.strip())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        written = run_figures(args.run_dirs, out, group_by=args.group_by, kinds=kinds,
+                              title=args.title or "",
+                              log_errors={"auto": None, "on": True, "off": False}[args.log])
+    for w in caught:
+        print(f"gmpc: warning: {w.message}", file=sys.stderr)
+    for kind, files in written.items():
+        print(f"{kind}: {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _animate(args: argparse.Namespace) -> int:
+    out = check_output("--out", args.out, kind="file")  # before any work
+    if Path(args.out).suffix.lower() not in FORMATS:
+        raise ValidationError("--out", f"unknown format {Path(args.out).suffix or '(none)'!r}; "
+                                       f"valid: {', '.join(FORMATS)}")
+    path = animate_run(args.run_dir, out, fps=args.fps, every=args.every, frames=args.frames,
+                       predictions=not args.no_predictions, dpi=args.dpi,
+                       progress=_progress(args))
+    print(f"animation: {path}")
+    return 0
+
+
 def register(subparsers: Any) -> None:
-    """Add the ``experiment`` and ``sweep`` subcommands to ``gmpc``'s subparsers."""
+    """Add ``experiment``, ``sweep``, ``plot`` and ``animate`` to ``gmpc``'s subparsers."""
     e = subparsers.add_parser(
         "experiment", help="run a paper experiment (experiments/*.toml): tables, figures, "
                            "report")
@@ -177,3 +241,41 @@ def register(subparsers: Any) -> None:
                                          "sweep (default: every MPC controller)")
     _common(s)
     s.set_defaults(func=_sweep)
+    p = subparsers.add_parser(
+        "plot", help="figures of run folders: paths, errors, inputs with limits, controller "
+                     "time, predicted horizons")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                   help="run folders (gmpc run --out, an experiment's runs/<id>) or experiment "
+                        "folders")
+    p.add_argument("--out", required=True, help="output folder for <kind>.png and .svg")
+    p.add_argument("--group-by", metavar="FIELD",
+                   help="pool the runs by a step-table column (label, controller, horizon, "
+                        "solver, ...; median and 10-90 %% band); default: one series per run "
+                        "folder, labelled by its name")
+    p.add_argument("--figures", metavar="KINDS",
+                   help=f"comma-separated subset of {', '.join(RUN_FIGURE_KINDS)} "
+                        "(default: all; predictions only for runs that recorded them)")
+    p.add_argument("--log", choices=["auto", "on", "off"], default="auto",
+                   help="logarithmic error axes, floored at 1e-8 (default: %(default)s = when "
+                        "an error spans more than three decades)")
+    p.add_argument("--title", help="figure title (default: none)")
+    p.set_defaults(func=_plot)
+    a = subparsers.add_parser(
+        "animate", help="animation of a run: robot, reference, path and predicted horizon "
+                        "(GIF, or MP4 with imageio-ffmpeg)")
+    a.add_argument("run_dir", metavar="RUN_DIR", help="a run folder")
+    a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
+                   help="output file; the suffix picks the format (MP4 needs the 'video' "
+                        "extra: pip install 'gmpc[video]')")
+    a.add_argument("--fps", type=_positive(int), default=25,
+                   help="frames per second (default: %(default)s)")
+    a.add_argument("--every", type=_positive(int),
+                   help="draw every K-th control step (default: real time at --fps)")
+    a.add_argument("--frames", type=_positive(int),
+                   help="at most N frames spread over the run (wins over --every)")
+    a.add_argument("--dpi", type=_positive(int), default=100,
+                   help="resolution of the 3.5 in square frame (default: %(default)s)")
+    a.add_argument("--no-predictions", action="store_true",
+                   help="do not draw the recorded predicted horizons")
+    _progress_options(a)
+    a.set_defaults(func=_animate)

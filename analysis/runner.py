@@ -22,7 +22,7 @@ from typing import Any
 import pandas as pd
 
 from analysis.executors import EXECUTORS, Executor, make_executor
-from analysis.plots import experiment_figures
+from analysis.plots import experiment_figures, input_limits
 from analysis.report import report_markdown
 from analysis.schema import (
     Experiment,
@@ -306,7 +306,8 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
         staged.update(experiment_figures(
             steps, runs, path, kinds, exp.title, ablation_axes=axes,
             ablation_metrics=rep.ablation_metrics, ablation_hue=rep.ablation_hue,
-            log_errors=rep.log_errors, obstacles=tasks[0].plant.get("obstacles", ())))
+            log_errors=rep.log_errors, obstacles=tasks[0].plant.get("obstacles", ()),
+            limits=input_limits(items)))
 
     def write_report(path: Path) -> None:
         info = {"plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
