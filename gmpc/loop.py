@@ -8,6 +8,7 @@ import numpy as np
 
 from gmpc.controllers.base import Controller
 from gmpc.errors import ValidationError, check_positive
+from gmpc.horizons import PredictionRecorder, horizon_of
 from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
@@ -25,6 +26,7 @@ def closed_loop(
     start: Any = None,
     progress: bool = False,
     meta: dict[str, Any] | None = None,
+    predictions: bool | None = None,
 ) -> RunRecord:
     """Run ``controller`` on ``plant`` along ``reference``.
 
@@ -40,6 +42,11 @@ def closed_loop(
         start: Start pose ``(x, y, θ)`` or 3x3, or ``None`` to keep the plant's pose.
         progress: Show a tqdm progress bar.
         meta: Extra metadata stored on the record.
+        predictions: Keep every step's plan and predicted poses
+            (:attr:`RunRecord.predictions <gmpc.record.RunRecord.predictions>`,
+            :mod:`gmpc.horizons`); ``None`` = the controller spec's
+            ``record_predictions`` (off for a controller without a spec). A controller
+            without a horizon (a feedback law) gives NaN rows with N = 0.
 
     Returns:
         The :class:`~gmpc.record.RunRecord`.
@@ -65,6 +72,11 @@ def closed_loop(
     slack = np.zeros(T)
     soft = False
     start_pose = plant.pose.copy()
+    if predictions is None:
+        predictions = bool(getattr(getattr(controller, "spec", None), "record_predictions",
+                                   False))
+    recorder = PredictionRecorder(T, horizon_of(controller)) if predictions else None
+    predict = getattr(controller, "prediction", None) if predictions else None
     it = range(T)
     if progress:
         from tqdm.auto import tqdm
@@ -79,6 +91,8 @@ def closed_loop(
         u_cmd[k], u[k], saturated[k] = cmd, plant.applied, plant.saturated
         status[k], fallback[k] = info.status.value, info.fallback
         solve_t[k], solver_t[k], iters[k] = info.wall_time_s, info.solver_time_s, info.iterations
+        if recorder is not None and callable(predict):
+            recorder.record(k, predict())
         res = getattr(controller, "last_result", None)
         if res is not None and res.slack:
             soft = True
@@ -102,10 +116,12 @@ def closed_loop(
            and obstacles else {}),
         **(meta or {}),
     }
+    t = np.arange(T) * reference.dt
     return RunRecord(
-        t=np.arange(T) * reference.dt, pose=pose, pose_ref=reference.xytheta[:T].copy(),
+        t=t, pose=pose, pose_ref=reference.xytheta[:T].copy(),
         u=u, u_cmd=u_cmd, u_ref=reference.u_d[:T].copy(), status=status.astype(str),
         fallback=fallback.astype(str), saturated=saturated, solve_time_s=solve_t,
         solver_time_s=solver_t, iterations=iters, meta=record_meta,
         slack=slack if soft else None,
+        predictions=None if recorder is None else recorder.result(t, status.astype(str)),
     )

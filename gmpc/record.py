@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,8 @@ import pandas as pd
 
 from gmpc import metrics
 from gmpc.fsio import dumps, verify_manifest, write_folder
+from gmpc.horizons import FILE as PREDICTIONS_FILE
+from gmpc.horizons import Predictions
 from problems import constraints as constraint_decls
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
@@ -64,6 +67,9 @@ class RunRecord:
     meta: dict[str, Any] = field(default_factory=dict)
     #: Largest slack of a soft constraint per step (``(T,)``), or ``None`` (no soft terms).
     slack: np.ndarray | None = None
+    #: Every step's plan and predicted poses (:mod:`gmpc.horizons`), or ``None`` (not
+    #: recorded; ``Spec(record_predictions=True)`` records them).
+    predictions: Predictions | None = None
 
     @property
     def steps(self) -> int:
@@ -222,18 +228,20 @@ class RunRecord:
         })
 
     # ------------------------------------------------------------------ persistence
-    def save(self, out: str | Path, extra: dict[str, str] | None = None) -> Path:
+    def save(self, out: str | Path, extra: Mapping[str, str | bytes] | None = None) -> Path:
         """Write the run folder ``out`` as a whole.
 
         Files: ``steps.csv`` (17 significant digits), ``summary.json``, ``meta.json``
-        (strict JSON: a non-finite number is ``null``) and ``manifest.json``. They go
+        (strict JSON: a non-finite number is ``null``), ``predictions.npz`` when
+        :attr:`predictions` were recorded (:mod:`gmpc.horizons`) and ``manifest.json``.
+        They go
         into a hidden temporary sibling that replaces ``out`` in one rename
         (:func:`gmpc.fsio.write_folder`); a failure (a full disk included) leaves the
         previous folder intact and no temporary files.
 
         Args:
             out: The run folder.
-            extra: More files (name -> text) to write into the same folder.
+            extra: More files (name -> text or bytes) to write into the same folder.
 
         """
         summary = dict(self.summary(), spec=self.meta.get("spec"),
@@ -242,12 +250,14 @@ class RunRecord:
             "steps.csv": self.to_frame().to_csv(index=False, float_format="%.17g"),
             "summary.json": dumps(summary),
             "meta.json": dumps(self.meta),
+            **({PREDICTIONS_FILE: self.predictions.to_bytes()}
+               if self.predictions is not None else {}),
             **(extra or {}),
         })
 
     @classmethod
     def load(cls, path: str | Path) -> RunRecord:
-        """Reload a run saved by :meth:`save` (arrays bit-identical).
+        """Reload a run saved by :meth:`save` (arrays bit-identical, predictions included).
 
         Raises:
             gmpc.fsio.TornFolderError: The folder is incomplete or mixes two saves (its
@@ -278,4 +288,6 @@ class RunRecord:
             solver_time_s=df["solver_time_s"].to_numpy(float),
             iterations=df["iterations"].to_numpy(int), meta=meta,
             slack=df["slack"].to_numpy(float) if "slack" in df else None,
+            predictions=(Predictions.from_file(path / PREDICTIONS_FILE)
+                         if (path / PREDICTIONS_FILE).is_file() else None),
         )

@@ -181,6 +181,9 @@ class Spec:
         constraints: Constraints beyond the input box (:mod:`problems.constraints`):
             declarations or tables with a ``kind`` — ``rate_limit``, ``rate_cost``,
             ``corridor``, ``obstacle``, ``cbf`` — each hard or soft; ``()`` = none.
+        record_predictions: Keep every step's planned inputs and predicted poses in the
+            run record (:mod:`gmpc.horizons`; ``predictions.npz`` in the run folder).
+            Recording only: the controller's numbers are the same either way.
 
     """
 
@@ -203,6 +206,7 @@ class Spec:
     transcription: str | None = None
     input_lag: float = 0.0
     constraints: tuple[Any, ...] = ()
+    record_predictions: bool = False
 
     def __post_init__(self) -> None:
         for name in _STR_FIELDS + _OPTIONAL_STR_FIELDS:
@@ -243,7 +247,7 @@ class Spec:
         object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
         object.__setattr__(self, "constraints", constraint_decls.parse(self.constraints))
         constraint_decls.check_formulation(self.constraints, form)
-        for flag in ("scale_by_dt", "warm_start"):
+        for flag in ("scale_by_dt", "warm_start", "record_predictions"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
 
@@ -305,11 +309,16 @@ class Spec:
 
     # ------------------------------------------------------------------ dict / TOML
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data dict (lists for tuples); ``None`` fields are omitted."""
+        """Plain-data dict (lists for tuples).
+
+        ``None`` fields are omitted, and so are the defaults that are off (no
+        ``constraints``, ``record_predictions`` false), so specs written before those
+        fields existed give the same dict.
+        """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None or (f.name == "constraints" and not v):
+            if v is None or (f.name in ("constraints", "record_predictions") and not v):
                 continue
             if f.name == "constraints":
                 v = constraint_decls.to_dicts(v)

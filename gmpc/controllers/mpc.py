@@ -13,6 +13,7 @@ from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
+from gmpc.horizons import StatePoses
 from gmpc.lag import FirstOrderLag
 from gmpc.ocp import OCP
 from gmpc.references import Reference
@@ -184,6 +185,25 @@ class MPC:
         return u
 
     _no_extra = np.zeros(0)
+
+    _state_poses: StatePoses | None = None
+
+    def prediction(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The plan applied at the last call: inputs ``(N, 2)`` and poses ``(N + 1, 3)``.
+
+        The poses ``(x, y, θ)`` are the model's predicted states mapped to the plane
+        (:class:`gmpc.horizons.StatePoses`). ``None`` when the last call fell back (no
+        solution of its own was applied) or before the first call.
+        """
+        if self._status is None or not self._status.ok or self.info.fallback:
+            return None
+        res = self.problem.last_result()
+        if res is None:
+            return None
+        if self._state_poses is None:  # built on first use: runs without it pay nothing
+            self._state_poses = StatePoses(self.formulation, self.reference,
+                                           self.spec.horizon)
+        return np.array(res.u, dtype=float), self._state_poses(self._k, res.x)
 
     def _cold_guess(self, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cold-start guess of the current step: the reference inputs and state guess."""
