@@ -141,7 +141,8 @@ def _run(args: argparse.Namespace) -> int:
     out = check_output("--out", args.out)  # before any work
     with OutputLock(run_lock(out.resolve()), "--out"):
         controller, plant, ref, info = build_run(args)
-        rec = closed_loop(controller, plant, ref, start=info["start"], progress=args.progress)
+        rec = closed_loop(controller, plant, ref, start=info["start"], progress=args.progress,
+                          predictions=args.record_predictions)
         out = rec.save(out)
     s = rec.summary()
     print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
@@ -226,6 +227,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true", help="first solver failure is fatal")
     r.add_argument("--time-budget", type=float, help="per-step wall-time budget (s)")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.add_argument("--record-predictions", action="store_true", dest="record_predictions",
+                   help="keep every step's planned inputs and predicted poses in "
+                        "RUN/predictions.npz (gmpc.horizons; NaN rows for a feedback law "
+                        "or a fallback step); default: off")
     r.add_argument("--no-limits", action="store_true",
                    help="lift the caps on run length and horizon (gmpc.budget)")
     r.add_argument("--out", required=True, help="output folder")
