@@ -6,7 +6,8 @@ up to the step, the robot as a triangle of its footprint pointing along its head
 scale, but at least 3 % and at most 6 % of the view so that it neither vanishes nor hides
 the paths), the
 reference pose at that time, the obstacles, and — when the run recorded its predicted
-horizons (``predictions.npz``, :func:`analysis.plots.load_predictions`) — the horizon
+horizons (``predictions.npz``, :mod:`gmpc.horizons`; ``gmpc run --record-predictions``) —
+the horizon
 the controller planned at that step. Without predictions no horizon is drawn.
 
 It is a :class:`matplotlib.animation.FuncAnimation` written by
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +38,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
 from analysis import style
-from analysis.plots import load_predictions
 from analysis.tables import read_record
 from gmpc.errors import MissingExtraError, ValidationError, check_output
+from gmpc.horizons import Predictions
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
 from problems.constraints import obstacles_of
@@ -126,13 +126,13 @@ def _robot_size(record: RunRecord, extent: float) -> tuple[float, float]:
     return length, width
 
 
-def _prediction_rows(record: RunRecord, pred: Mapping[str, np.ndarray] | None,
+def _prediction_rows(record: RunRecord, pred: Predictions | None,
                      ks: np.ndarray) -> list[np.ndarray | None]:
     """The predicted poses ``(N+1, 3)`` of each drawn step, ``None`` where there is none."""
-    if pred is None:
+    if pred is None or pred.horizon == 0:
         return [None] * len(ks)
-    t_pred = np.asarray(pred["t"], dtype=float)
-    xp = np.asarray(pred["x_pred"], dtype=float)
+    t_pred = np.asarray(pred.t, dtype=float)
+    xp = np.asarray(pred.x_pred, dtype=float)
     out: list[np.ndarray | None] = []
     tol = 1e-6 * max(record.dt, 1e-9)
     for k in ks:
@@ -145,7 +145,7 @@ def _prediction_rows(record: RunRecord, pred: Mapping[str, np.ndarray] | None,
 
 def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
                 every: int | None = None, frames: int | None = None,
-                predictions: Mapping[str, np.ndarray] | None | bool = True,
+                predictions: Predictions | bool = True,
                 dpi: int = 100, progress: bool | None = None, title: str | None = None
                 ) -> Path:
     """Write an animation of a run (top view) to ``out`` (``.gif`` or ``.mp4``).
@@ -156,8 +156,9 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
         fps: Frames per second.
         every: Draw every ``every``-th step (default: real time, see :func:`frame_steps`).
         frames: At most this many frames, spread over the run (wins over ``every``).
-        predictions: ``True``: the folder's ``predictions.npz`` if it has one; ``False``:
-            none; or the arrays themselves (``t``, ``x_pred``).
+        predictions: ``True``: the run's recorded horizons if it has them
+            (``record.predictions``); ``False``: none; or a
+            :class:`~gmpc.horizons.Predictions`.
         dpi: Resolution (the figure is 3.5 in square: 350 px at 100 dpi).
         progress: Progress bar on stderr; default: when stdout is a terminal.
         title: Title; default: the run's controller, robot and reference.
@@ -175,19 +176,17 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
     if path.suffix.lower() not in FORMATS:
         raise ValidationError("out", f"unknown format {path.suffix or '(no suffix)'!r}; "
                                      f"valid: {', '.join(FORMATS)}")
+    if not isinstance(run, RunRecord) and not (Path(run) / "steps.csv").is_file():
+        raise ValidationError("run", f"{str(run)!r} is not a run folder (steps.csv, "
+                                     "meta.json: gmpc run --out, an experiment's runs/<id>)")
     record = run if isinstance(run, RunRecord) else read_record(run)
     ks = frame_steps(record.steps, every, frames, record.dt, fps)
     mp4 = path.suffix.lower() == ".mp4"
     writer: Any = (FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
                    if mp4 else PillowWriter(fps=fps))
     exe = ffmpeg_exe() if mp4 else None  # before any drawing
-    pred: Mapping[str, np.ndarray] | None
-    if predictions is True:
-        pred = None if isinstance(run, RunRecord) else load_predictions(run)
-    elif predictions is False or predictions is None:
-        pred = None
-    else:
-        pred = predictions
+    pred = record.predictions if predictions is True else (
+        None if predictions is False else predictions)
     rows = _prediction_rows(record, pred, ks)
     if progress is None:
         progress = sys.stdout.isatty()
@@ -235,11 +234,11 @@ def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi:
         ax.add_patch(disc)
     (path_line,) = ax.plot([], [], color=c, lw=1.2, label="executed")
     (horizon,) = ax.plot([], [], "-", marker=".", ms=3, color="tab:orange", lw=1.0,
-                         label="predicted horizon")
+                         zorder=6, label="predicted horizon")
     (ref_dot,) = ax.plot([], [], "o", ms=3.5, mfc="none", mec="k", mew=0.8,
                          label="reference pose")
     robot = Polygon(footprint(pose[0], length, width), closed=True, fc=c, ec="k", lw=0.6,
-                    zorder=5)
+                    alpha=0.7, zorder=5)
     ax.add_patch(robot)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top",
                     fontsize=style.FONT_SIZE - 1)

@@ -48,6 +48,7 @@ from matplotlib.ticker import FuncFormatter
 from analysis import style
 from analysis.tables import METRIC_INFO, RunFailure, load_runs, step_table
 from gmpc.errors import ValidationError
+from gmpc.horizons import Predictions
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
 from problems.constraints import obstacles_of, parse
@@ -77,7 +78,6 @@ __all__ = [
     "figure_clearance",
     "figure_predictions",
     "experiment_figures",
-    "load_predictions",
     "load_run_folders",
     "pooled_differences",
     "run_figures",
@@ -377,6 +377,8 @@ def plot_band(ax: Axes, steps: pd.DataFrame, column: str, hue: str = "label",
         wide = sub.pivot_table(index="t", columns="run_id", values=column, aggfunc="first",
                                dropna=False)
         t, v = wide.index.to_numpy(float), wide.to_numpy(float) * scale
+        keep = ~np.all(np.isnan(v), axis=1)  # e.g. the first step of a rate
+        t, v = t[keep], v[keep]
         if floor is not None:
             v = np.maximum(v, floor)
         if v.shape[1] == 1:
@@ -633,16 +635,15 @@ def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
     return ax
 
 
-def plot_predictions(ax: Axes, record: RunRecord, predictions: Mapping[str, np.ndarray],
+def plot_predictions(ax: Axes, record: RunRecord, predictions: Predictions | None = None,
                      at: Sequence[int] | int = 6) -> Axes:
     """The reference, the executed path and the predicted horizons at a few steps.
 
     Args:
         ax: Axes to draw into.
         record: The run.
-        predictions: Its recorded horizons (``t`` ``(K,)``, ``x_pred`` ``(K, N+1, 3)``;
-            see :func:`load_predictions`); rows of NaN are steps
-            without a prediction.
+        predictions: Its recorded horizons (:class:`gmpc.horizons.Predictions`; default
+            ``record.predictions``); steps without a prediction (NaN rows) are skipped.
         at: Steps whose horizon is drawn, or how many, spread evenly over the run.
 
     Returns:
@@ -650,8 +651,12 @@ def plot_predictions(ax: Axes, record: RunRecord, predictions: Mapping[str, np.n
         marked.
 
     """
-    xp = np.asarray(predictions["x_pred"], dtype=float)
-    valid = np.flatnonzero(np.all(np.isfinite(xp[:, :, :2]), axis=(1, 2)))
+    pred = predictions if predictions is not None else record.predictions
+    if pred is None:
+        raise ValidationError("predictions", "the run was recorded without predictions; "
+                                             "rerun it with --record-predictions")
+    xp = np.asarray(pred.x_pred, dtype=float)
+    valid = np.flatnonzero(pred.available)
     if not len(valid):
         raise ValidationError("predictions", "no step has a prediction")
     if isinstance(at, int):
@@ -662,15 +667,16 @@ def plot_predictions(ax: Axes, record: RunRecord, predictions: Mapping[str, np.n
             label="reference")
     ax.plot(record.pose[:, 0], record.pose[:, 1], color="0.55", lw=1.0, label="executed")
     cmap = matplotlib.colormaps["viridis"]
-    t = np.asarray(predictions["t"], dtype=float)
+    t = np.asarray(pred.t, dtype=float)
     span = max(float(t[ks[-1]] - t[ks[0]]), 1e-12)
     for i, k in enumerate(ks):
-        c = cmap(0.9 * float(t[k] - t[ks[0]]) / span)
+        c = cmap(0.8 * float(t[k] - t[ks[0]]) / span)
         ax.plot(xp[k, :, 0], xp[k, :, 1], "-", marker=".", ms=2.5, color=c, lw=1.0,
                 label="predicted horizon" if i == 0 else None)
         ax.plot(xp[k, 0, 0], xp[k, 0, 1], "o", ms=3, color=c)
-        ax.annotate(f"{t[k]:.1f} s", (xp[k, 0, 0], xp[k, 0, 1]), xytext=(3, 3),
-                    textcoords="offset points", fontsize=style.FONT_SIZE - 2, color=c)
+        ax.annotate(f"{t[k]:.1f} s", (xp[k, 0, 0], xp[k, 0, 1]), xytext=(-4, -4),
+                    textcoords="offset points", ha="right", va="top",
+                    fontsize=style.FONT_SIZE - 2, color=c)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -880,7 +886,7 @@ def figure_ablation(runs: pd.DataFrame, axes: Sequence[str],
     return fig
 
 
-def figure_predictions(record: RunRecord, predictions: Mapping[str, np.ndarray],
+def figure_predictions(record: RunRecord, predictions: Predictions | None = None,
                        title: str = "", at: Sequence[int] | int = 6) -> Figure:
     """The predicted horizons of one run at a few steps over its path (a column wide)."""
     with style.rc():
@@ -953,36 +959,6 @@ def experiment_figures(steps: pd.DataFrame, runs: pd.DataFrame, out: str | Path,
 
 
 # ---------------------------------------------------------------------- run folders
-#: File of a run folder with the predicted horizons of every step.
-PREDICTIONS_FILE = "predictions.npz"
-
-
-def load_predictions(run_dir: str | Path) -> dict[str, np.ndarray] | None:
-    """The predicted horizons recorded in a run folder, or ``None`` (none recorded).
-
-    Returns:
-        ``t`` ``(K,)`` (s), ``x_pred`` ``(K, N+1, 3)`` predicted poses ``(x, y, θ)``,
-        ``u_pred`` ``(K, N, 2)`` planned inputs, ``status`` ``(K,)``; rows of NaN where a
-        step has no prediction.
-
-    Raises:
-        ValidationError: The file lacks ``t`` or ``x_pred`` or has the wrong shapes.
-
-    """
-    path = Path(run_dir) / PREDICTIONS_FILE
-    if not path.is_file():
-        return None
-    with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
-    if "t" not in data or "x_pred" not in data:
-        raise ValidationError(str(path), f"needs arrays t and x_pred, has {sorted(data)}")
-    xp = data["x_pred"]
-    if xp.ndim != 3 or xp.shape[2] != 3 or xp.shape[0] != len(data["t"]):
-        raise ValidationError(str(path), f"x_pred must be (K, N+1, 3) with K = len(t) = "
-                                         f"{len(data['t'])}, got {xp.shape}")
-    return data
-
-
 #: Metadata that may differ between the runs of one group (a Monte Carlo's seeds).
 _POOL_FREE = {"run_id", "seed", "start", "final_pose", "build_time_s", "task_hash", "label",
               "variant", "folder", "contact_steps"}
@@ -1125,8 +1101,8 @@ def run_figures(paths: Sequence[str | Path], out: str | Path, group_by: str | No
             fig = figure_controller_time(steps, figure_title(title, "Controller time"), **kw)
         else:
             for rec in records:
-                pred = load_predictions(rec.meta["folder"])
-                if pred is None or not np.isfinite(pred["x_pred"]).any():
+                pred = rec.predictions
+                if pred is None or not pred.available.any():
                     continue
                 name = str(rec.meta["label"]).replace("/", "_").replace(":", "_")
                 fig = figure_predictions(rec, pred, figure_title(

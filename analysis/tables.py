@@ -125,7 +125,7 @@ METRIC_INFO: dict[str, tuple[str, float]] = {
     "effort_omega": ("∫ω² [rad²/s]", 1.0),
     "tv_mu": ("TV μ [m/s]", 1.0),
     "tv_omega": ("TV ω [rad/s]", 1.0),
-    "saturation_fraction": ("saturated", 1.0),
+    "saturation_fraction": ("saturated [% of steps]", 100.0),
     "failures": ("solver failures", 1.0),
     "inaccurate": ("inaccurate solves", 1.0),
     "controller_time_median_s": ("ctrl median [ms]", 1e3),
