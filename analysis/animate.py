@@ -15,7 +15,7 @@ It is a :class:`matplotlib.animation.FuncAnimation` written by
 * ``*.gif``: matplotlib's Pillow writer (no ffmpeg needed);
 * ``*.mp4``: matplotlib's ffmpeg writer with the ffmpeg binary shipped by the PyPI
   package ``imageio-ffmpeg`` (``pip install 'gmpc[video]'``); without it an MP4 fails
-  with one :class:`~gmpc.errors.MissingExtraError` naming the package.
+  with one :class:`~gmpc.errors.MissingExtraError` naming the extra and the package.
 
 MuJoCo runs are drawn the same way (from their recorded poses), not from MuJoCo's
 renderer.
@@ -26,7 +26,6 @@ Example:
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ from matplotlib.patches import Circle, Polygon
 
 from analysis import style
 from analysis.tables import read_record
-from gmpc.errors import MissingExtraError, ValidationError, check_output
+from gmpc.errors import ValidationError, check_output, require_extra
 from gmpc.horizons import Predictions
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
@@ -55,11 +54,11 @@ def ffmpeg_exe() -> str:
     """Path of the ffmpeg binary of the ``imageio-ffmpeg`` package.
 
     Raises:
-        MissingExtraError: ``imageio-ffmpeg`` is not installed (the ``video`` extra).
+        gmpc.errors.MissingExtraError: ``imageio-ffmpeg`` is not installed (the
+            ``video`` extra).
 
     """
-    if importlib.util.find_spec("imageio_ffmpeg") is None:
-        raise MissingExtraError("video", "MP4 output", "imageio-ffmpeg")
+    require_extra("video", "MP4 output")
     import imageio_ffmpeg
 
     return str(imageio_ffmpeg.get_ffmpeg_exe())
@@ -169,7 +168,7 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
     Raises:
         ValidationError: Bad suffix, ``fps``, ``every`` or ``frames``, checked before any
             drawing.
-        MissingExtraError: An MP4 without ``imageio-ffmpeg``.
+        gmpc.errors.MissingExtraError: An MP4 without ``imageio-ffmpeg``.
 
     """
     path = check_output("out", out, kind="file")

@@ -98,6 +98,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "mujoco": ("mujoco", "dm_control"),
     "dask": ("dask", "distributed"),
     "parquet": ("pyarrow",),
+    "video": ("imageio_ffmpeg",),
 }
 
 

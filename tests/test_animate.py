@@ -78,7 +78,7 @@ def test_a_run_without_predictions_animates_without_a_horizon(run_dir, tmp_path)
 
 def test_mp4_through_imageio_ffmpeg(run_dir, tmp_path):
     if importlib.util.find_spec("imageio_ffmpeg") is None:
-        with pytest.raises(MissingExtraError, match="imageio-ffmpeg"):
+        with pytest.raises(MissingExtraError, match="imageio_ffmpeg"):
             animate.animate_run(run_dir, tmp_path / "a.mp4", frames=3)
         assert not (tmp_path / "a.mp4").exists()
         return
@@ -96,7 +96,7 @@ def test_mp4_without_imageio_ffmpeg_is_one_clear_error(run_dir, tmp_path, monkey
                         lambda name, *a: None if name == "imageio_ffmpeg" else real(name, *a))
     assert main(["animate", str(run_dir), "--out", str(tmp_path / "a.mp4")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == ("gmpc: error: MP4 output: needs the 'video' extra (imageio-ffmpeg is not "
+    assert err == ("gmpc: error: MP4 output: needs the 'video' extra (imageio_ffmpeg is not "
                    "installed): pip install 'gmpc[video]'")
     assert not (tmp_path / "a.mp4").exists()
 
