@@ -18,10 +18,13 @@ __all__ = ["report_markdown", "write_report"]
 
 _FIGURE_TITLES = {
     "paths": "XY paths and the reference",
-    "errors": "Tracking errors e_p(t), e_R(t)",
-    "inputs": "Inputs μ(t), ω(t) against the reference, with the robot's limits",
-    "controller_time": "Controller time per step",
-    "ablation": "Ablation",
+    "errors": "Tracking errors e_p(t), e_R(t) (a log axis stops at 1e-8)",
+    "inputs": "Inputs μ(t), ω(t) against the reference, over the run and its first second, "
+              "with the controllers' limits (and rates against declared rate limits)",
+    "controller_time": "Controller time per step (median under each box)",
+    "ablation": "Ablation (mean ± std per factor level, log axis)",
+    "obstacles": "Paths and obstacles, with a close-up of each obstacle",
+    "clearance": "Clearance to the nearest obstacle (below 0 = collision)",
 }
 
 

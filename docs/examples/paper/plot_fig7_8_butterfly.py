@@ -29,7 +29,7 @@ import tomllib
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from analysis import plots, tables
+from analysis import plots, style, tables
 from analysis.experiment import EXPERIMENTS_DIR, Experiment, run_experiment
 from dm_tasks.identify import input_lag
 
@@ -64,13 +64,22 @@ claims = pd.concat([pd.DataFrame(r.claims).assign(experiment=n) for n, r in resu
 claims[["experiment", "text", "lhs_value", "op", "rhs_value", "holds"]]
 
 # %%
+# One figure per robot, its panels split so that none overlays more than three
+# controllers: left the paper's three, right GMPC with the official weights against its
+# two variants. Colours are per controller label (:mod:`analysis.style`, which knows
+# "GMPC + servo lag"); the new label gets one there too, so that a colour means the same
+# controller in every panel.
+style.CONTROLLER_COLORS["GMPC R=30"] = "tab:olive"
+PAPER = ["GMPC", "NMPC", "FBC"]
+VARIANTS = ["GMPC", "GMPC + servo lag", "GMPC R=30"]
 for res in results.values():
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), layout="constrained")
-    plots.plot_paths(axes[0], res.steps)
-    plots.plot_errors(axes[1], res.steps, "e_p", log=True)
-    plots.plot_errors(axes[2], res.steps, "e_R", log=True)
-    plots.plot_inputs(axes[3], res.steps, "mu")
-    axes[3].legend().set_visible(False)
+    fig, axes = plt.subplots(2, 2, figsize=(9, 7.2), layout="constrained")
+    for col, (labels, what) in enumerate([(PAPER, "the paper's controllers"),
+                                          (VARIANTS, "GMPC variants")]):
+        sub = res.steps[res.steps["label"].isin(labels)]
+        plots.plot_paths(axes[0, col], sub, order=labels)
+        plots.plot_errors(axes[1, col], sub, "e_p", order=labels, log=True)
+        axes[0, col].set_title(what)
     fig.suptitle(f"{res.experiment.paper}: {res.experiment.robot} (MuJoCo)")
     plt.show()
 
