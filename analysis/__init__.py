@@ -5,11 +5,15 @@ base layer, :mod:`gmpc.metrics`, so that run records and batches can compute the
 package builds on them:
 
 * :mod:`analysis.tables` — per-step and per-run tables, group summaries (CSV, Markdown);
-* :mod:`analysis.plots` — paths, errors, inputs, controller-time and ablation plots;
+* :mod:`analysis.plots` — paths, errors, inputs, controller-time, ablation and
+  predicted-horizon plots, of experiments or of any run folders (``gmpc plot``);
+* :mod:`analysis.animate` — animations of a run (``gmpc animate``, GIF or MP4);
+* :mod:`analysis.style` — figure sizes, fonts and colours, in one place;
 * :mod:`analysis.experiment` — the paper's experiments as TOML files
   (``experiments/*.toml``): expansion into runs, execution, report;
 * :mod:`analysis.sweep` — grids over spec fields; :mod:`analysis.executors` — in
-  process, process pool or Dask; :mod:`analysis.cli` — ``gmpc experiment`` / ``gmpc sweep``.
+  process, process pool or Dask; :mod:`analysis.cli` — ``gmpc experiment`` / ``gmpc sweep``
+  / ``gmpc plot`` / ``gmpc animate``.
 
 Import the modules explicitly.
 """

@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -198,10 +199,9 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
 def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi: int,
           title: str | None, writer: Any, exe: str | None, path: Path,
           progress: bool) -> Figure:
-    import matplotlib
     from tqdm.auto import tqdm
 
-    pose, ref = record.pose, record.pose_ref
+    pose, ref, e_p = record.pose, record.pose_ref, record.e_p
     pts = np.vstack([pose[:, :2], ref[:, :2]] + [r[:, :2] for r in rows if r is not None])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     extent = float(max(hi - lo)) or 1.0
@@ -253,7 +253,7 @@ def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi:
         for disc, ob in zip(discs, obstacles, strict=True):
             cx, cy = ob.centre_at(record.t[k])
             disc.set_center((float(cx), float(cy)))
-        clock.set_text(f"t = {record.t[k]:.2f} s, e_p = {record.e_p[k] * 100:.2f} cm")
+        clock.set_text(f"t = {record.t[k]:.2f} s, e_p = {e_p[k] * 100:.2f} cm")
         return [path_line, robot, ref_dot, horizon, clock, *discs]
 
     update(len(ks) - 1)
