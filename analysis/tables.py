@@ -35,7 +35,9 @@ import numpy as np
 import pandas as pd
 
 from analysis.decay import decay_rate
+from gmpc import columns
 from gmpc import metrics as mt
+from gmpc.columns import parquet_metadata
 from gmpc.errors import MissingExtraError, ValidationError, require_extra
 from gmpc.fsio import dumps, verify_manifest, write_folder
 from gmpc.record import EXACT_FLOATS, RunRecord
@@ -70,17 +72,10 @@ _log = logging.getLogger(__name__)
 _warned_csv = False
 
 #: Columns naming what a run is; the first columns of both tables.
-DESCRIPTOR_COLUMNS = (
-    "run_id", "experiment", "label", "variant", "controller", "formulation", "scheme",
-    "integrator", "horizon", "dt", "backend", "solver", "robot", "plant", "reference", "seed",
-)
-#: Per-step columns of :func:`step_table` (after the descriptors). ``controller_time_s``
-#: is the controller call's wall time (``RunRecord.solve_time_s``).
-STEP_COLUMNS = DESCRIPTOR_COLUMNS + (
-    "k", "t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "e_p", "e_R",
-    "mu", "omega", "mu_cmd", "omega_cmd", "mu_ref", "omega_ref", "saturated",
-    "controller_time_s", "solver_time_s", "iterations", "status", "fallback",
-)
+DESCRIPTOR_COLUMNS = tuple(columns.DESCRIPTORS)
+#: Per-step columns of :func:`step_table`: the descriptors, then the run record's
+#: (:data:`gmpc.columns.STEP`; ``controller_time_s`` is the controller call's wall time).
+STEP_COLUMNS = DESCRIPTOR_COLUMNS + tuple(columns.STEP)
 #: Per-run metrics of :func:`run_table`.
 METRIC_COLUMNS = (
     "steps", "duration_s",
@@ -314,7 +309,7 @@ def step_table(runs: Iterable[RunItem] | RunItem) -> pd.DataFrame:
         if isinstance(item, RunFailure):
             continue
         desc = _describe(item.meta, i)
-        f = item.to_frame().rename(columns={"solve_time_s": "controller_time_s"})
+        f = item.to_frame()
         for j, (col, val) in enumerate(desc.items()):
             f.insert(j, col, [val] * len(f))
         frames.append(f)
@@ -366,9 +361,8 @@ def run_metrics(record: RunRecord, *, ss_last: float = 2.0, converge_e_p: float 
         "saturation_fraction": base["saturation_fraction"],
         "failures": base["failures"],
         "inaccurate": base["inaccurate"],
-        "controller_time_median_s": base["solve_time_median_s"],
-        "controller_time_p95_s": base["solve_time_p95_s"],
-        "controller_time_max_s": base["solve_time_max_s"],
+        **{k: base[k] for k in ("controller_time_median_s", "controller_time_p95_s",
+                                "controller_time_max_s")},
         "build_time_s": base["build_time_s"],
         **{k: float(base.get(k, math.nan)) for k in (
             "clearance_min", "collision_steps", "constraint_violation_max",
@@ -575,6 +569,9 @@ def table_format() -> str:
 def write_table(df: pd.DataFrame, stem: str | Path) -> Path:
     """Write ``df`` to ``<stem>.parquet``, or ``<stem>.csv`` without pyarrow.
 
+    A parquet file carries :func:`gmpc.columns.parquet_metadata` (schema version, units of
+    its columns, package versions) under the key ``b"gmpc"``.
+
     The file of the other format, left by an earlier run, is removed. Without pyarrow one
     warning per process names the ``parquet`` extra.
 
@@ -593,7 +590,12 @@ def write_table(df: pd.DataFrame, stem: str | Path) -> Path:
     stem.with_name(f"{stem.name}.{'csv' if fmt == 'parquet' else 'parquet'}").unlink(
         missing_ok=True)
     if fmt == "parquet":
-        df.to_parquet(path, index=False)
+        import pyarrow as pa  # the parquet extra, checked by table_format()
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        pq.write_table(table.replace_schema_metadata(
+            {**(table.schema.metadata or {}), **parquet_metadata(list(df.columns))}), path)
     else:
         if not _warned_csv:
             _warned_csv = True

@@ -13,6 +13,9 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering in the tutorials
 
 import gmpc  # noqa: E402  (installed in the venv; no sys.path edits)
+from gmpc import columns  # noqa: E402
+
+rst_epilog = f".. |schema_version| replace:: {columns.SCHEMA_VERSION}\n"
 
 # -- project ---------------------------------------------------------------------------
 project = "gmpc"
@@ -188,6 +191,18 @@ class BenchmarkResults(SphinxDirective):
         return [note]
 
 
+class ColumnSchema(SphinxDirective):
+    """``.. column-schema:: STEP`` renders a table of :mod:`gmpc.columns` (one source)."""
+
+    required_arguments = 1
+
+    def run(self) -> list[nodes.Node]:  # noqa: D102
+        table = getattr(columns, self.arguments[0])
+        self.state_machine.insert_input(columns.schema_table(table).splitlines(),
+                                        self.state_machine.document.current_source or "")
+        return []
+
+
 def _drop_object_base(app, name, obj, options, bases):  # noqa: ANN001
     """``show-inheritance`` without the uninformative ``Bases: object``."""
     if object in bases:
@@ -196,6 +211,7 @@ def _drop_object_base(app, name, obj, options, bases):  # noqa: ANN001
 
 def setup(app):  # noqa: D103
     app.add_directive("benchmark-results", BenchmarkResults)
+    app.add_directive("column-schema", ColumnSchema)
     app.connect("autodoc-process-bases", _drop_object_base)
     return {"parallel_read_safe": True}
 

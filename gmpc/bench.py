@@ -206,12 +206,12 @@ def constrained_rows(steps: int = 300) -> list[dict[str, Any]]:
         build = time.perf_counter() - t0
         rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=steps,
                           start=(-0.06, -0.06, 0.0))
-        w = rec.solve_time_s[1:]
+        w = rec.controller_time_s[1:]
         rows.append({
             "formulation": r.formulation, "scheme": r.scheme, "backend": r.backend,
             "solver": r.solver, "transcription": _transcription(ctrl), "fused": ctrl.fused,
             "mode": "constrained", "horizon": r.horizon, "build_s": build,
-            "first_call_s": float(rec.solve_time_s[0]), "median_s": float(np.median(w)),
+            "first_call_s": float(rec.controller_time_s[0]), "median_s": float(np.median(w)),
             "p95_s": float(np.percentile(w, 95)), "max_s": float(w.max()),
             "solver_median_s": float(np.nanmedian(rec.solver_time_s))
             if np.any(np.isfinite(rec.solver_time_s)) else float("nan"),

@@ -146,8 +146,8 @@ def _run(args: argparse.Namespace) -> int:
     s = rec.summary()
     print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
-          f"e_R RMSE {s['e_R_rmse']:.3e} rad, solve median "
-          f"{s['solve_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
+          f"e_R RMSE {s['e_R_rmse']:.3e} rad, controller median "
+          f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
     return 0
 
 

@@ -105,7 +105,7 @@ def closed_loop(
     return RunRecord(
         t=np.arange(T) * reference.dt, pose=pose, pose_ref=reference.xytheta[:T].copy(),
         u=u, u_cmd=u_cmd, u_ref=reference.u_d[:T].copy(), status=status.astype(str),
-        fallback=fallback.astype(str), saturated=saturated, solve_time_s=solve_t,
+        fallback=fallback.astype(str), saturated=saturated, controller_time_s=solve_t,
         solver_time_s=solver_t, iterations=iters, meta=record_meta,
         slack=slack if soft else None,
     )

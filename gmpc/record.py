@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gmpc import metrics
+from gmpc import columns, metrics
 from gmpc.fsio import dumps, verify_manifest, write_folder
 from problems import constraints as constraint_decls
 
@@ -22,18 +22,10 @@ __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 EXACT_FLOATS: dict[str, Any] = (
     {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"})
 
-#: Per-step columns of :meth:`RunRecord.to_frame` / ``steps.csv``.
-STEP_COLUMNS = (
-    "k", "t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega",
-    "mu_cmd", "omega_cmd", "mu_ref", "omega_ref", "e_p", "e_R", "status", "fallback",
-    "saturated", "solve_time_s", "solver_time_s", "iterations",
-)
-#: Keys of :meth:`RunRecord.summary`.
-SUMMARY_KEYS = (
-    "e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
-    "solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "failures",
-    "inaccurate", "fallbacks", "saturation_fraction", "build_time_s", "steps",
-)
+#: Per-step columns of :meth:`RunRecord.to_frame` / ``steps.csv`` (:data:`gmpc.columns.STEP`).
+STEP_COLUMNS = tuple(columns.STEP)
+#: Keys of :meth:`RunRecord.summary` without declared constraints (:data:`gmpc.columns.SUMMARY`).
+SUMMARY_KEYS = tuple(columns.SUMMARY)
 
 
 @dataclass
@@ -44,7 +36,7 @@ class RunRecord:
     before the control at ``t``, ``pose_ref`` ``(T, 3)``, ``u`` ``(T, 2)`` applied input
     (after saturation), ``u_cmd`` ``(T, 2)`` controller output, ``u_ref`` ``(T, 2)``,
     ``e_p`` (m), ``e_R`` (rad), ``status`` (str), ``fallback`` (str, ``""`` if none),
-    ``saturated`` (bool), ``solve_time_s`` controller wall time, ``solver_time_s``,
+    ``saturated`` (bool), ``controller_time_s`` controller wall time, ``solver_time_s``,
     ``iterations``. ``meta`` holds controller, spec, plant, robot, reference, start, seed,
     build time and the final pose.
     """
@@ -58,7 +50,7 @@ class RunRecord:
     status: np.ndarray
     fallback: np.ndarray
     saturated: np.ndarray
-    solve_time_s: np.ndarray
+    controller_time_s: np.ndarray
     solver_time_s: np.ndarray
     iterations: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
@@ -108,7 +100,7 @@ class RunRecord:
         feedback law's ``ok``).
         """
         e_p, e_R, dt = self.e_p, self.e_R, self.dt
-        st = self.solve_time_s
+        st = self.controller_time_s
         return {
             "e_p_rmse": float(metrics.rmse(e_p)),
             "e_p_ss": float(metrics.steady_state(e_p, dt, ss_last)),
@@ -116,9 +108,9 @@ class RunRecord:
             "e_R_rmse": float(metrics.rmse(e_R)),
             "e_R_ss": float(metrics.steady_state(e_R, dt, ss_last)),
             "e_R_max": float(metrics.max_error(e_R)),
-            "solve_time_median_s": float(np.median(st)),
-            "solve_time_p95_s": float(np.percentile(st, 95)),
-            "solve_time_max_s": float(np.max(st)),
+            "controller_time_median_s": float(np.median(st)),
+            "controller_time_p95_s": float(np.percentile(st, 95)),
+            "controller_time_max_s": float(np.max(st)),
             "failures": self.failures,
             "inaccurate": self.inaccurate,
             "fallbacks": {str(k): int(v) for k, v in
@@ -217,7 +209,7 @@ class RunRecord:
             "mu_ref": self.u_ref[:, 0], "omega_ref": self.u_ref[:, 1],
             "e_p": self.e_p, "e_R": self.e_R, "status": self.status,
             "fallback": self.fallback, "saturated": self.saturated,
-            "solve_time_s": self.solve_time_s, "solver_time_s": self.solver_time_s,
+            "controller_time_s": self.controller_time_s, "solver_time_s": self.solver_time_s,
             "iterations": self.iterations,
         })
 
@@ -237,7 +229,8 @@ class RunRecord:
 
         """
         summary = dict(self.summary(), spec=self.meta.get("spec"),
-                       controller=self.meta.get("controller"))
+                       controller=self.meta.get("controller"),
+                       schema_version=columns.SCHEMA_VERSION)
         return write_folder(out, {
             "steps.csv": self.to_frame().to_csv(index=False, float_format="%.17g"),
             "summary.json": dumps(summary),
@@ -261,7 +254,7 @@ class RunRecord:
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
         df = pd.read_csv(path / "steps.csv", keep_default_na=False, **EXACT_FLOATS,
                          na_values={c: ["", "nan", "NaN"] for c in floats + ["slack"]},
-                         dtype={"status": str, "fallback": str})
+                         dtype={"status": str, "fallback": str}).rename(columns=columns.RENAMED)
         meta = json.loads((path / "meta.json").read_text())
 
         def cols(*names: str) -> np.ndarray:
@@ -274,7 +267,7 @@ class RunRecord:
             status=df["status"].to_numpy(object).astype(str),
             fallback=df["fallback"].to_numpy(object).astype(str),
             saturated=df["saturated"].to_numpy(bool),
-            solve_time_s=df["solve_time_s"].to_numpy(float),
+            controller_time_s=df["controller_time_s"].to_numpy(float),
             solver_time_s=df["solver_time_s"].to_numpy(float),
             iterations=df["iterations"].to_numpy(int), meta=meta,
             slack=df["slack"].to_numpy(float) if "slack" in df else None,

@@ -34,7 +34,7 @@ def synthetic(scale: float = 1.0, label: str = "A", seed: int = 0, run_id: str |
         t=np.arange(T) * DT, pose=pose, pose_ref=pose_ref, u=U.copy(), u_cmd=U * 1.5,
         u_ref=np.tile([0.15, 0.2], (T, 1)), status=np.array(["optimal"] * T),
         fallback=np.array(["", "shifted", "", "", ""]),
-        saturated=np.array([True, False, False, False, False]), solve_time_s=SOLVE.copy(),
+        saturated=np.array([True, False, False, False, False]), controller_time_s=SOLVE.copy(),
         solver_time_s=SOLVE / 2, iterations=np.array([3, 4, 2, 2, 1]),
         meta={"controller": "gmpc/improved", "dt": DT, "robot": "turtlebot3",
               "plant": "KinematicPlant", "reference": "circle", "build_time_s": 0.25,

@@ -11,9 +11,9 @@ import pytest
 from gmpc.cli import main
 
 REQUIRED = ["t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega", "mu_ref",
-            "omega_ref", "e_p", "e_R", "status", "solve_time_s"]
+            "omega_ref", "e_p", "e_R", "status", "controller_time_s"]
 SUMMARY = ["e_p_rmse", "e_p_ss", "e_p_max", "e_R_rmse", "e_R_ss", "e_R_max",
-           "solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "failures",
+           "controller_time_median_s", "controller_time_p95_s", "controller_time_max_s", "failures",
            "build_time_s", "spec"]
 
 

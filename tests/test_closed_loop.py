@@ -70,7 +70,7 @@ def test_record_frame_save_and_reload_bit_identical(tmp_path, records):
     assert list(df.columns) == list(STEP_COLUMNS) and len(df) == 1000
     rec.save(tmp_path / "run")
     back = RunRecord.load(tmp_path / "run")
-    for f in ("t", "pose", "pose_ref", "u", "u_cmd", "u_ref", "solve_time_s", "iterations",
+    for f in ("t", "pose", "pose_ref", "u", "u_cmd", "u_ref", "controller_time_s", "iterations",
               "saturated"):
         np.testing.assert_array_equal(getattr(back, f), getattr(rec, f))
     assert list(back.status) == list(rec.status) and list(back.fallback) == list(rec.fallback)

@@ -251,7 +251,7 @@ def _record(statuses, fallback=None, meta=None):
         u=np.tile([0.15, 0.2], (T, 1)), u_cmd=np.tile([0.15, 0.2], (T, 1)),
         u_ref=ref.u_d.copy(), status=np.array(statuses),
         fallback=np.array(fallback or [""] * T), saturated=np.zeros(T, bool),
-        solve_time_s=np.full(T, 1e-4), solver_time_s=np.full(T, np.nan),
+        controller_time_s=np.full(T, 1e-4), solver_time_s=np.full(T, np.nan),
         iterations=np.arange(T), meta=dict(meta or {"dt": 0.02}))
 
 
@@ -287,13 +287,13 @@ def _strict_loads(text):
 def test_every_json_written_is_strict(tmp_path):
     rec = _record(["optimal"] * 4, meta={"dt": 0.02, "build_time_s": float("inf"),
                                          "x": np.float64("nan"), "n": np.int64(3)})
-    rec.solve_time_s[:] = np.inf  # -> solve_time_* = Infinity before; null now
+    rec.controller_time_s[:] = np.inf  # -> solve_time_* = Infinity before; null now
     out = rec.save(tmp_path / "r")
     for name in ("summary.json", "meta.json", "manifest.json"):
         _strict_loads((out / name).read_text())
     meta = _strict_loads((out / "meta.json").read_text())
     assert meta["build_time_s"] is None and meta["x"] is None and meta["n"] == 3
-    assert _strict_loads((out / "summary.json").read_text())["solve_time_median_s"] is None
+    assert _strict_loads((out / "summary.json").read_text())["controller_time_median_s"] is None
 
 
 # --------------------------------------------------------------------- whole or nothing

@@ -53,7 +53,7 @@ print(f"{mpc.name}: {mpc.spec.backend}/{mpc.spec.solver}, built in {mpc.build_ti
 plant = KinematicPlant("turtlebot3")
 run = closed_loop(mpc, plant, ref, start=(-0.06, -0.06, 0.0))
 summary = run.summary()
-print({k: summary[k] for k in ("e_p_rmse", "e_p_ss", "e_R_ss", "solve_time_median_s",
+print({k: summary[k] for k in ("e_p_rmse", "e_p_ss", "e_R_ss", "controller_time_median_s",
                                "failures")})
 
 # %%
@@ -64,7 +64,7 @@ print({k: summary[k] for k in ("e_p_rmse", "e_p_ss", "e_R_ss", "solve_time_media
 # status and timing.
 
 df = run.to_frame()
-df[["t", "x", "y", "theta", "mu", "omega", "e_p", "e_R", "status", "solve_time_s"]].head()
+df[["t", "x", "y", "theta", "mu", "omega", "e_p", "e_R", "status", "controller_time_s"]].head()
 
 # %%
 # Plots

@@ -33,7 +33,7 @@ for scheme in ("improved", "naive", "naive-code"):
     runs[scheme] = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, start=start)
 
 table = pd.DataFrame({name: r.summary() for name, r in runs.items()}).T
-table[["e_p_rmse", "e_p_ss", "e_R_rmse", "e_R_ss", "solve_time_median_s"]]
+table[["e_p_rmse", "e_p_ss", "e_R_rmse", "e_R_ss", "controller_time_median_s"]]
 
 # %%
 fig, ax = plt.subplots(figsize=(6, 3.4), layout="constrained")

@@ -74,7 +74,7 @@ assert (single["max |u - u_daqp|"] < 1e-4).all()
 # %%
 # Closed loop with each
 # ---------------------
-# Same run, one row per solver; ``solve_time_median_s`` is the controller's wall time per
+# Same run, one row per solver; ``controller_time_median_s`` is the controller's wall time per
 # step including the backend's Python work.
 
 loop_rows = []
@@ -84,8 +84,8 @@ for backend, solver in candidates:
                       start=(-0.06, -0.06, 0.0))
     s = run.summary()
     loop_rows.append({"solver": f"{backend}/{solver}", "e_p_rmse": s["e_p_rmse"],
-                      "median_ms": 1e3 * s["solve_time_median_s"],
-                      "p95_ms": 1e3 * s["solve_time_p95_s"], "failures": s["failures"]})
+                      "median_ms": 1e3 * s["controller_time_median_s"],
+                      "p95_ms": 1e3 * s["controller_time_p95_s"], "failures": s["failures"]})
 loop = pd.DataFrame(loop_rows).set_index("solver")
 loop
 
@@ -121,7 +121,7 @@ for solver in ("sqpmethod", "ipopt"):
                       start=(-0.06, -0.06, 0.0))
     s = run.summary()
     print(f"nmpc_lie/{solver:<9}  e_p RMSE {s['e_p_rmse']:.4f} m, "
-          f"median {1e3 * s['solve_time_median_s']:.2f} ms per step")
+          f"median {1e3 * s['controller_time_median_s']:.2f} ms per step")
 
 # %%
 # Combinations that do not make sense

@@ -131,7 +131,7 @@ runs = {label: closed_loop(make_controller(s.formulation, ref, s), KinematicPlan
                            ref, start=start)
         for label, s in specs.items()}
 pd.DataFrame({label: r.summary() for label, r in runs.items()}).T[
-    ["e_p_rmse", "e_p_ss", "e_R_rmse", "solve_time_median_s"]]
+    ["e_p_rmse", "e_p_ss", "e_R_rmse", "controller_time_median_s"]]
 
 # %%
 # The check
@@ -204,7 +204,7 @@ def largest_jump(run) -> float:
 
 pd.DataFrame({label: {"e_p RMSE [m]": r.summary()["e_p_rmse"], "max |Δω| [rad/s]":
                       largest_jump(r), "max e_R after 1 s [rad]": r.e_R[50:].max(),
-                      "median step [ms]": 1e3 * r.summary()["solve_time_median_s"]}
+                      "median step [ms]": 1e3 * r.summary()["controller_time_median_s"]}
               for label, r in runs2.items()}).T
 
 # %%

@@ -53,7 +53,7 @@ for label, spec in {"GMPC": gmpc, "NMPC (Euler, exact)": nmpc,
     s = runs[label].summary()
     print(f"{label:26s} min clearance {s['clearance_min']:+.4f} m, "
           f"failures {runs[label].failures}, "
-          f"median step {1e3 * s['solve_time_median_s']:.2f} ms")
+          f"median step {1e3 * s['controller_time_median_s']:.2f} ms")
 
 # %%
 # Paths and clearance
