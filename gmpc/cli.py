@@ -25,6 +25,7 @@ from gmpc.controllers import FEEDBACK, controller_names, make_controller
 from gmpc.demo import main as demo_main
 from gmpc.errors import GMPCError, ValidationError, check_output
 from gmpc.fsio import OutputLock
+from gmpc.headline import register as register_headline
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.references import __all__ as refs
@@ -235,6 +236,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
 
     register_bench(sub)
+    register_headline(sub)
     register_analysis(sub)  # experiment / sweep subcommands live beside what they drive
     return p
 

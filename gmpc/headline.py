@@ -1,0 +1,222 @@
+"""Headline numbers of the README and the docs, rendered from the benchmark output.
+
+``gmpc bench`` writes ``benchmarks/results.json``; this module turns it into the Markdown
+blocks the README shows between ``<!-- headline:NAME -->`` and ``<!-- /headline:NAME -->``
+(the docs include the same blocks from the README), so the prose cannot quote a number the
+benchmark did not print. ``gmpc headline`` rewrites the blocks after a new benchmark run;
+``gmpc headline --check`` (and a test) fails when the README is stale.
+
+Blocks: ``bench-table`` (the curated per-step table), ``bench-summary`` (speed-up over the
+official rebuild pattern, closed-loop and batch throughput), ``fig9`` (the paper's Fig. 9
+ratio on this stack).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from gmpc.errors import ValidationError
+
+__all__ = ["BLOCKS", "render", "update", "main_headline", "register"]
+
+#: Rows of the README's benchmark table: (formulation, backend, solver, transcription,
+#: extra key filter, label). A row absent from the results is left out.
+_ROWS: tuple[tuple[str, str, str, str, Mapping[str, Any], str], ...] = (
+    ("gmpc", "casadi", "daqp", "condensed", {}, "casadi / daqp (condensed, fused)"),
+    ("gmpc", "casadi", "piqp", "multiple", {}, "casadi / piqp (multiple shooting)"),
+    ("gmpc", "casadi", "proxqp", "condensed", {}, "casadi / proxqp (condensed)"),
+    ("gmpc", "casadi", "qpoases", "condensed", {}, "casadi / qpoases (condensed)"),
+    ("gmpc", "casadi", "osqp", "condensed", {}, "casadi / osqp (condensed)"),
+    ("gmpc", "casadi", "hpipm", "multiple", {}, "casadi / hpipm (multiple shooting)"),
+    ("gmpc", "casadi", "highs", "condensed", {}, "casadi / highs (condensed)"),
+    ("gmpc", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti (QP via the NLP path)"),
+    ("gmpc", "casadi", "rti", "condensed", {"codegen": True}, "casadi / rti, C"),
+    ("gmpc", "cvxpy", "clarabel", "-", {}, "cvxpy / clarabel"),
+    ("gmpc", "cvxpy", "scs", "-", {}, "cvxpy / scs"),
+    ("gmpc", "cvxpy", "osqp", "-", {}, "cvxpy / osqp"),
+    ("nmpc_lie", "casadi", "rti", "condensed", {"codegen": True},
+     "casadi / **rti**, C (fused Gauss–Newton RTI)"),
+    ("nmpc_lie", "casadi", "rti", "condensed", {"codegen": False}, "casadi / rti, interpreted"),
+    ("nmpc_lie", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti"),
+    ("nmpc_lie", "casadi", "sqpmethod", "multiple", {}, "casadi / sqpmethod"),
+    ("nmpc_lie", "casadi", "fatrop", "multiple", {}, "casadi / fatrop"),
+    ("nmpc_lie", "casadi", "ipopt", "multiple", {}, "casadi / ipopt"),
+    ("nmpc_euler", "casadi", "rti", "condensed", {"codegen": True}, "casadi / **rti**, C"),
+    ("nmpc_euler", "casadi", "rti", "condensed", {"codegen": False},
+     "casadi / rti, interpreted"),
+    ("nmpc_euler", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti"),
+    ("nmpc_euler", "casadi", "ipopt", "multiple", {}, "casadi / ipopt"),
+)
+
+_BEGIN = "<!-- headline:{} -->"
+_END = "<!-- /headline:{} -->"
+
+
+def _ms(v: float | None, digits: int = 3) -> str:
+    if v is None or not math.isfinite(v):
+        return "—"
+    v *= 1e3
+    return f"{v:.{digits}f}" if v < 10 else f"{v:.2f}" if v < 100 else f"{v:.0f}"
+
+
+def _find(results: list[dict[str, Any]], formulation: str, backend: str, solver: str,
+          transcription: str | None, horizon: int, mode: str = "built_once",
+          **extra: Any) -> dict[str, Any] | None:
+    for r in results:
+        if (r["formulation"], r["backend"], r["solver"], r["mode"], r["horizon"]) != (
+                formulation, backend, solver, mode, horizon):
+            continue
+        if transcription is not None and r.get("transcription") != transcription:
+            continue
+        if any(bool(r.get(k, False)) != v for k, v in extra.items()):
+            continue
+        return r
+    return None
+
+
+def _machine(data: Mapping[str, Any]) -> str:
+    m = data.get("machine", {})
+    pk = m.get("packages", {})
+    return (f"Machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores, Python "
+            f"{m.get('python', '?')}, casadi {pk.get('casadi', '?')}, cvxpy "
+            f"{pk.get('cvxpy', '?')}.")
+
+
+def _bench_table(data: Mapping[str, Any]) -> str:
+    res = data["results"]
+    lines = [_machine(data), "",
+             "| controller (N = 10) | backend / solver | median [ms] | p95 [ms] | "
+             "solver [ms] | build [ms] | N = 50 median [ms] |",
+             "|---|---|---|---|---|---|---|"]
+    groups: dict[str, list[tuple[float, str]]] = {}
+    for form, backend, solver, tr, extra, label in _ROWS:
+        r = _find(res, form, backend, solver, tr, 10, **extra)
+        if r is None:
+            continue
+        r50 = _find(res, form, backend, solver, tr, 50, **extra)
+        scheme = r.get("scheme", "")
+        row = (f"| {form}/{scheme} | {label} | {_ms(r['median_s'])} | {_ms(r['p95_s'])} | "
+               f"{_ms(r.get('solver_median_s'))} | {1e3 * r.get('build_s', math.nan):.0f} | "
+               f"{_ms(r50['median_s']) if r50 else '—'} |")
+        groups.setdefault(form, []).append((r["median_s"], row))
+    for rows in groups.values():
+        lines += [row for _, row in sorted(rows, key=lambda x: x[0])]
+    for form, solver, what in (("gmpc", "qpoases", "GMPC"), ("nmpc_euler", "ipopt",
+                                                              "Euler NMPC")):
+        r = _find(res, form, "casadi", solver, None, 10, mode="official")
+        if r is not None:
+            lines.append(f"| {what} **official mode** (Opti rebuilt every step) | casadi / "
+                         f"{solver} | {_ms(r['median_s'])} | {_ms(r['p95_s'])} | — | — | — |")
+    return "\n".join(lines)
+
+
+def _ratio(a: dict[str, Any] | None, b: dict[str, Any] | None) -> float:
+    return b["median_s"] / a["median_s"] if a and b else math.nan
+
+
+def _bench_summary(data: Mapping[str, Any]) -> str:
+    res, extra = data["results"], data.get("extra", {})
+    fused = _find(res, "gmpc", "casadi", "daqp", "condensed", 10)
+    official = _find(res, "gmpc", "casadi", "qpoases", None, 10, mode="official")
+    out = []
+    if fused and official:
+        out.append(f"- GMPC built once (fused DAQP) vs the official rebuild-per-step pattern: "
+                   f"**{_ratio(fused, official):.0f}x** faster per step "
+                   f"({_ms(fused['median_s'])} vs {_ms(official['median_s'])} ms).")
+    if "closed_loop_1000_steps_s" in extra:
+        mj = [f"{name} {extra[key]:.2f} s" for key, name in (
+            ("mujoco_turtlebot3_1000_steps_s", "Turtlebot 3"),
+            ("mujoco_scout_mini_1000_steps_s", "Scout mini")) if key in extra]
+        out.append(f"- GMPC closed loop of 1000 steps (20 s) on the kinematic plant: "
+                   f"{extra['closed_loop_1000_steps_s']:.3f} s wall"
+                   + (f"; on MuJoCo {', '.join(mj)} (physics included)." if mj else "."))
+    mc = extra.get("batch_monte_carlo")
+    if mc:
+        out.append(f"- Batch Monte Carlo ({mc['runs']} Fig. 6 circle runs of 20 s): "
+                   f"{mc['batch_runs_per_s']:.1f} runs/s batched (`gmpc.batch`) vs "
+                   f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
+                   f"({mc['speedup']:.1f}x).")
+    return "\n".join(out)
+
+
+def _fig9(data: Mapping[str, Any]) -> str:
+    res = data["results"]
+    nmpc = _find(res, "nmpc_euler", "casadi", "ipopt", "multiple", 10)
+    q = _find(res, "gmpc", "casadi", "qpoases", "condensed", 10)
+    d = _find(res, "gmpc", "casadi", "daqp", "condensed", 10)
+    og = _find(res, "gmpc", "casadi", "qpoases", None, 10, mode="official")
+    on = _find(res, "nmpc_euler", "casadi", "ipopt", None, 10, mode="official")
+    return (
+        "the paper, rebuilding both problems every step, reports GMPC 1.5x faster than the "
+        "Euler NMPC with IPOPT. In the benchmark on this stack (N = 10, medians), built "
+        f"once, GMPC is {_ratio(q, nmpc):.0f}x (qpOASES, the official preset) to "
+        f"{_ratio(d, nmpc):.0f}x (fused DAQP, the default) faster per step than the Euler "
+        "NMPC with IPOPT; our `official` mode, rebuilding an Opti problem every step as the "
+        f"official code does, gives {_ms(og['median_s'] if og else None)} vs "
+        f"{_ms(on['median_s'] if on else None)} ms, a ratio of {_ratio(og, on):.1f}.")
+
+
+#: Block name -> renderer of ``results.json``'s content.
+BLOCKS: dict[str, Callable[[Mapping[str, Any]], str]] = {
+    "bench-table": _bench_table, "bench-summary": _bench_summary, "fig9": _fig9,
+}
+
+
+def render(results: Mapping[str, Any] | str | Path) -> dict[str, str]:
+    """Every block, rendered from ``results`` (the parsed JSON or its path)."""
+    data = results if isinstance(results, Mapping) else json.loads(Path(results).read_text())
+    return {name: fn(data) for name, fn in BLOCKS.items()}
+
+
+def update(text: str, blocks: Mapping[str, str]) -> str:
+    """``text`` with each ``<!-- headline:NAME -->`` block replaced by ``blocks[NAME]``.
+
+    Raises:
+        ValidationError: A block's markers are missing.
+
+    """
+    for name, body in blocks.items():
+        pat = re.compile(re.escape(_BEGIN.format(name)) + r"\n.*?" + re.escape(
+            _END.format(name)), re.S)
+        if not pat.search(text):
+            raise ValidationError("headline", f"no {_BEGIN.format(name)} ... "
+                                              f"{_END.format(name)} block in the README")
+        text = pat.sub(lambda _m, n=name, b=body: f"{_BEGIN.format(n)}\n{b}\n{_END.format(n)}",
+                       text)
+    return text
+
+
+def main_headline(readme: str | Path = "README.md",
+                  results: str | Path = "benchmarks/results.json", check: bool = False) -> int:
+    """Rewrite (or with ``check``, verify) the README's headline blocks; exit status."""
+    readme, results = Path(readme), Path(results)
+    for p, field in ((readme, "readme"), (results, "results")):
+        if not p.is_file():
+            raise ValidationError(field, f"{p} does not exist")
+    old = readme.read_text(encoding="utf-8")
+    new = update(old, render(results))
+    if check:
+        if new != old:
+            print(f"{readme}: headline numbers differ from {results}; run `gmpc headline`")
+            return 1
+        print(f"{readme}: headline numbers match {results}")
+        return 0
+    readme.write_text(new, encoding="utf-8")
+    print(f"{readme}: {len(BLOCKS)} headline blocks rendered from {results}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``gmpc headline`` to the CLI."""
+    p = subparsers.add_parser("headline", help="render the README's headline numbers from "
+                              "benchmarks/results.json (--check: verify only)")
+    p.add_argument("--readme", default="README.md", help="README to update (default: %(default)s)")
+    p.add_argument("--results", default="benchmarks/results.json",
+                   help="gmpc bench output (default: %(default)s)")
+    p.add_argument("--check", action="store_true", help="only check; status 1 if stale")
+    p.set_defaults(func=lambda a: main_headline(a.readme, a.results, a.check))

@@ -1,0 +1,69 @@
+"""The README's headline numbers are rendered from the benchmark output, never typed."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from gmpc.errors import ValidationError
+from gmpc.headline import BLOCKS, main_headline, render, update
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _row(form, solver, median, mode="built_once", transcription="condensed", horizon=10):
+    return {"formulation": form, "scheme": "s", "backend": "casadi", "solver": solver,
+            "transcription": transcription, "fused": True, "mode": mode, "horizon": horizon,
+            "build_s": 0.02, "first_call_s": 1e-3, "median_s": median, "p95_s": 2 * median,
+            "max_s": 3 * median, "solver_median_s": median / 2, "steps": 100}
+
+
+SYNTHETIC = {"machine": {"cpu": "X", "cores": 2, "python": "3.11", "packages": {}},
+             "results": [_row("gmpc", "daqp", 1e-4), _row("gmpc", "qpoases", 4e-4),
+                         _row("gmpc", "daqp", 5e-4, horizon=50),
+                         _row("nmpc_euler", "ipopt", 4e-3, transcription="multiple"),
+                         _row("gmpc", "qpoases", 0.040, mode="official", transcription="-"),
+                         _row("nmpc_euler", "ipopt", 0.050, mode="official",
+                              transcription="-")],
+             "extra": {"closed_loop_1000_steps_s": 0.2,
+                       "batch_monte_carlo": {"runs": 100, "batch_runs_per_s": 50.0,
+                                             "sequential_runs_per_s": 5.0, "speedup": 10.0}}}
+
+
+def test_blocks_compute_the_ratios_from_the_rows():
+    b = render(SYNTHETIC)
+    assert "GMPC is 10x (qpOASES, the official preset) to 40x (fused DAQP" in b["fig9"]
+    assert "gives 40.00 vs 50.00 ms, a ratio of 1.2" in b["fig9"]
+    assert "**400x** faster per step (0.100 vs 40.00 ms)" in b["bench-summary"]
+    assert "50.0 runs/s batched" in b["bench-summary"]
+    table = b["bench-table"].splitlines()
+    assert table[0] == "Machine: X, 2 cores, Python 3.11, casadi ?, cvxpy ?."
+    # N = 10 rows sorted by median within a formulation, the N = 50 median beside
+    assert table[4].startswith("| gmpc/s | casadi / daqp (condensed, fused) | 0.100 | 0.200 |")
+    assert table[4].endswith("| 20 | 0.500 |")
+    assert table[5].startswith("| gmpc/s | casadi / qpoases (condensed) | 0.400 |")
+
+
+def test_readme_blocks_match_the_committed_benchmark_output(capsys):
+    assert main_headline(ROOT / "README.md", ROOT / "benchmarks" / "results.json",
+                         check=True) == 0, capsys.readouterr().out
+    text = (ROOT / "README.md").read_text()
+    for name in BLOCKS:
+        assert f"<!-- headline:{name} -->" in text
+
+
+def test_stale_or_missing_blocks_are_reported(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(update("\n".join(f"<!-- headline:{n} -->\nold\n<!-- /headline:{n} -->"
+                                       for n in BLOCKS), render(SYNTHETIC)))
+    res = tmp_path / "results.json"
+    res.write_text(json.dumps(SYNTHETIC))
+    assert main_headline(readme, res, check=True) == 0
+    syn2 = json.loads(res.read_text())
+    syn2["results"][0]["median_s"] = 2e-4
+    res.write_text(json.dumps(syn2))
+    assert main_headline(readme, res, check=True) == 1
+    assert "differ" in capsys.readouterr().out
+    assert main_headline(readme, res) == 0 and main_headline(readme, res, check=True) == 0
+    with pytest.raises(ValidationError, match="headline"):
+        update("no markers", {"fig9": "x"})
