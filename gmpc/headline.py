@@ -186,8 +186,8 @@ def update(text: str, blocks: Mapping[str, str]) -> str:
         if not pat.search(text):
             raise ValidationError("headline", f"no {_BEGIN.format(name)} ... "
                                               f"{_END.format(name)} block in the README")
-        text = pat.sub(lambda _m, n=name, b=body: f"{_BEGIN.format(n)}\n{b}\n{_END.format(n)}",
-                       text)
+        block = f"{_BEGIN.format(name)}\n{body}\n{_END.format(name)}"
+        text = pat.sub(block.replace("\\", "\\\\"), text)  # a literal replacement
     return text
 
 
