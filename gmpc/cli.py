@@ -172,9 +172,8 @@ def _list(_: argparse.Namespace) -> int:
     return 0
 
 
-def _demo(_: argparse.Namespace) -> int:
-
-    demo_main()
+def _demo(args: argparse.Namespace) -> int:
+    demo_main(record=args.record)
     return 0
 
 
@@ -233,7 +232,11 @@ def _parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_run)
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
         func=_list)
-    sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
+    d = sub.add_parser("demo", help="the README demo")
+    d.add_argument("--record", metavar="FILE.json", help="also write the summary tables "
+                   "and claims (gmpc headline renders the README's demo tables from "
+                   "benchmarks/demo.json); default: not written")
+    d.set_defaults(func=_demo)
 
     register_bench(sub)
     register_headline(sub)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 from analysis.runner import ExperimentResult, run_experiment
 from analysis.tables import table_format
+from gmpc.fsio import dumps, write_file
+from gmpc.headline import demo_record
 
 __all__ = ["main", "run", "DEMO_EXPERIMENTS"]
 
@@ -63,14 +65,24 @@ def _print(res: ExperimentResult) -> None:
           f"(per step), {res.out / 'summary.csv'}")
 
 
-def main(out: str | Path = "out/demo") -> None:
-    """Run the demo and print the summaries, the claims and where the outputs are."""
+def main(out: str | Path = "out/demo", record: str | Path | None = None) -> None:
+    """Run the demo and print the summaries, the claims and where the outputs are.
+
+    Args:
+        out: Output folder.
+        record: Also write the summary tables and claims to this JSON file (the README's
+            demo tables are rendered from ``benchmarks/demo.json`` by ``gmpc headline``).
+
+    """
     t0 = time.perf_counter()
     print("GMPC demo: the paper's Fig. 5 (linearization comparison) and a reduced Fig. 6 "
           "(Monte Carlo circle, 5 seeds) on the kinematic plant", flush=True)
     results = run(out, progress=sys.stderr.isatty())
     for res in results:
         _print(res)
+    if record is not None:
+        write_file(record, dumps(demo_record(results)))
+        print(f"\nsummaries recorded in {record} (render the README with `gmpc headline`)")
     print(f"\ndone in {time.perf_counter() - t0:.0f} s; full experiments: "
           "gmpc experiment fig6 --out out/fig6 (50 seeds), gmpc experiment --list")
 

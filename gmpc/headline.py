@@ -1,6 +1,7 @@
-"""Headline numbers of the README and the docs, rendered from the benchmark output.
+"""Headline numbers of the README and the docs, rendered from the benchmark and demo outputs.
 
-``gmpc bench`` writes ``benchmarks/results.json``; this module turns it into the Markdown
+``gmpc bench`` writes ``benchmarks/results.json`` and ``gmpc demo --record
+benchmarks/demo.json`` the demo's summary tables and claims; this module turns them into the Markdown
 blocks the README shows between ``<!-- headline:NAME -->`` and ``<!-- /headline:NAME -->``
 (the docs include the same blocks from the README), so the prose cannot quote a number the
 benchmark did not print. ``gmpc headline`` rewrites the blocks after a new benchmark run;
@@ -8,7 +9,8 @@ benchmark did not print. ``gmpc headline`` rewrites the blocks after a new bench
 
 Blocks: ``bench-table`` (the curated per-step table), ``bench-summary`` (speed-up over the
 official rebuild pattern, closed-loop and batch throughput), ``fig9`` (the paper's Fig. 9
-ratio on this stack).
+ratio on this stack) from the benchmark; ``demo-fig5`` and ``demo-fig6`` (the tables and
+claims ``make demo`` prints) from the demo record.
 """
 
 from __future__ import annotations
@@ -20,9 +22,13 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
+from analysis.tables import summary_markdown
 from gmpc.errors import ValidationError
 
-__all__ = ["BLOCKS", "render", "update", "main_headline", "register"]
+__all__ = ["BLOCKS", "DEMO_METRICS", "demo_record", "render", "update", "main_headline",
+           "register"]
 
 #: Rows of the README's benchmark table: (formulation, backend, solver, transcription,
 #: extra key filter, label). A row absent from the results is left out.
@@ -166,11 +172,49 @@ BLOCKS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "bench-table": _bench_table, "bench-summary": _bench_summary, "fig9": _fig9,
 }
 
+#: Demo experiment -> metrics of its README table.
+DEMO_METRICS: dict[str, tuple[str, ...]] = {
+    "fig5": ("e_p_ss", "e_R_ss", "e_p_decay_rate", "controller_time_median_s"),
+    "fig6": ("e_p_rmse", "e_R_rmse", "t_conv_e_p_s", "controller_time_median_s"),
+}
 
-def render(results: Mapping[str, Any] | str | Path) -> dict[str, str]:
-    """Every block, rendered from ``results`` (the parsed JSON or its path)."""
+
+def demo_record(results: Any) -> dict[str, Any]:
+    """What ``gmpc demo --record`` stores of the demo's :class:`ExperimentResult` list.
+
+    Per experiment: the summary table (records of :func:`analysis.tables.summarize`), the
+    checked claims (text, values, ``holds``) and the number of seeds.
+    """
+    return {res.experiment.name: {
+        "seeds": len(res.experiment.seeds),
+        "summary": json.loads(res.summary.to_json(orient="records")),
+        "claims": [{k: c[k] for k in ("text", "lhs_value", "op", "rhs_value", "holds")}
+                   for c in res.claims]} for res in results}
+
+
+def _demo_block(name: str, entry: Mapping[str, Any]) -> str:
+    summary = pd.DataFrame(entry["summary"])
+    for col in summary.columns:  # JSON null -> NaN in the statistics
+        if col.endswith(("_mean", "_std", "_n")):
+            summary[col] = summary[col].astype(float)
+        elif col in ("n_runs", "n_errors"):
+            summary[col] = summary[col].astype(int)
+    table = summary_markdown(summary, DEMO_METRICS[name], by=["label"]).rstrip()
+    claims = [f"- claim {'holds' if c['holds'] else 'FAILS'}: {c['text']} "
+              f"({c['lhs_value']:.4g} {c['op']} {c['rhs_value']:.4g})" for c in entry["claims"]]
+    return "\n".join([table, "", *claims])
+
+
+def render(results: Mapping[str, Any] | str | Path,
+           demo: Mapping[str, Any] | str | Path | None = None) -> dict[str, str]:
+    """Every block, rendered from ``results`` and ``demo`` (parsed JSON or their paths)."""
     data = results if isinstance(results, Mapping) else json.loads(Path(results).read_text())
-    return {name: fn(data) for name, fn in BLOCKS.items()}
+    out = {name: fn(data) for name, fn in BLOCKS.items()}
+    if demo is not None:
+        d = demo if isinstance(demo, Mapping) else json.loads(Path(demo).read_text())
+        out.update({f"demo-{name}": _demo_block(name, d[name]) for name in DEMO_METRICS
+                    if name in d})
+    return out
 
 
 def update(text: str, blocks: Mapping[str, str]) -> str:
@@ -192,14 +236,17 @@ def update(text: str, blocks: Mapping[str, str]) -> str:
 
 
 def main_headline(readme: str | Path = "README.md",
-                  results: str | Path = "benchmarks/results.json", check: bool = False) -> int:
+                  results: str | Path = "benchmarks/results.json",
+                  demo: str | Path | None = "benchmarks/demo.json", check: bool = False) -> int:
     """Rewrite (or with ``check``, verify) the README's headline blocks; exit status."""
     readme, results = Path(readme), Path(results)
-    for p, field in ((readme, "readme"), (results, "results")):
-        if not p.is_file():
+    demo = Path(demo) if demo is not None else None
+    for p, field in ((readme, "readme"), (results, "results"), (demo, "demo")):
+        if p is not None and not p.is_file():
             raise ValidationError(field, f"{p} does not exist")
     old = readme.read_text(encoding="utf-8")
-    new = update(old, render(results))
+    blocks = render(results, demo)
+    new = update(old, blocks)
     if check:
         if new != old:
             print(f"{readme}: headline numbers differ from {results}; run `gmpc headline`")
@@ -207,7 +254,8 @@ def main_headline(readme: str | Path = "README.md",
         print(f"{readme}: headline numbers match {results}")
         return 0
     readme.write_text(new, encoding="utf-8")
-    print(f"{readme}: {len(BLOCKS)} headline blocks rendered from {results}")
+    print(f"{readme}: {len(blocks)} headline blocks rendered from {results}"
+          + (f" and {demo}" if demo else ""))
     return 0
 
 
@@ -218,5 +266,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--readme", default="README.md", help="README to update (default: %(default)s)")
     p.add_argument("--results", default="benchmarks/results.json",
                    help="gmpc bench output (default: %(default)s)")
+    p.add_argument("--demo", default="benchmarks/demo.json",
+                   help="gmpc demo --record output (default: %(default)s)")
     p.add_argument("--check", action="store_true", help="only check; status 1 if stale")
-    p.set_defaults(func=lambda a: main_headline(a.readme, a.results, a.check))
+    p.set_defaults(func=lambda a: main_headline(a.readme, a.results, a.demo, a.check))

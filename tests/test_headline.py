@@ -46,9 +46,10 @@ def test_blocks_compute_the_ratios_from_the_rows():
 
 def test_readme_blocks_match_the_committed_benchmark_output(capsys):
     assert main_headline(ROOT / "README.md", ROOT / "benchmarks" / "results.json",
-                         check=True) == 0, capsys.readouterr().out
+                         ROOT / "benchmarks" / "demo.json", check=True) == 0, \
+        capsys.readouterr().out
     text = (ROOT / "README.md").read_text()
-    for name in BLOCKS:
+    for name in [*BLOCKS, "demo-fig5", "demo-fig6"]:
         assert f"<!-- headline:{name} -->" in text
 
 
@@ -58,12 +59,27 @@ def test_stale_or_missing_blocks_are_reported(tmp_path, capsys):
                                        for n in BLOCKS), render(SYNTHETIC)))
     res = tmp_path / "results.json"
     res.write_text(json.dumps(SYNTHETIC))
-    assert main_headline(readme, res, check=True) == 0
+    assert main_headline(readme, res, None, check=True) == 0
     syn2 = json.loads(res.read_text())
     syn2["results"][0]["median_s"] = 2e-4
     res.write_text(json.dumps(syn2))
-    assert main_headline(readme, res, check=True) == 1
+    assert main_headline(readme, res, None, check=True) == 1
     assert "differ" in capsys.readouterr().out
-    assert main_headline(readme, res) == 0 and main_headline(readme, res, check=True) == 0
+    assert main_headline(readme, res, None) == 0 and main_headline(readme, res, None, check=True) == 0
     with pytest.raises(ValidationError, match="headline"):
         update("no markers", {"fig9": "x"})
+
+
+def test_demo_block_renders_the_recorded_summary_and_claims():
+    entry = {"seeds": 2, "summary": [
+        {"label": "GMPC", "n_runs": 2, "n_errors": 0, "e_p_rmse_mean": 0.0345,
+         "e_p_rmse_std": 0.016, "e_R_rmse_mean": 0.06, "e_R_rmse_std": None,
+         "t_conv_e_p_s_mean": 3.5, "t_conv_e_p_s_std": 1.5, "t_conv_e_p_s_n": 2,
+         "controller_time_median_s_mean": 1.08e-4, "controller_time_median_s_std": 3e-6}],
+        "claims": [{"text": "GMPC beats FBC", "lhs_value": 0.0345, "op": "<",
+                    "rhs_value": 0.0489, "holds": True}]}
+    block = render(SYNTHETIC, {"fig6": entry})["demo-fig6"].splitlines()
+    assert block[0] == ("| label | runs | e_p RMSE [m] | e_R RMSE [rad] | t conv e_p [s] | "
+                        "ctrl median [ms] |")
+    assert block[2] == "| GMPC | 2 | 0.0345 ± 0.016 | 0.06 | 3.5 ± 1.5 | 0.108 ± 0.003 |"
+    assert block[-1] == "- claim holds: GMPC beats FBC (0.0345 < 0.0489)"
