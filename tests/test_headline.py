@@ -81,5 +81,6 @@ def test_demo_block_renders_the_recorded_summary_and_claims():
     block = render(SYNTHETIC, {"fig6": entry})["demo-fig6"].splitlines()
     assert block[0] == ("| label | runs | e_p RMSE [m] | e_R RMSE [rad] | t conv e_p [s] | "
                         "ctrl median [ms] |")
-    assert block[2] == "| GMPC | 2 | 0.0345 ± 0.016 | 0.06 | 3.5 ± 1.5 | 0.108 ± 0.003 |"
+    assert block[2] == ("| GMPC | 2 | 0.0345 ± 0.016 | 0.06 | 3.5 ± 1.5 | "
+                        "0.108 ± 0.003 |")
     assert block[-1] == "- claim holds: GMPC beats FBC (0.0345 < 0.0489)"
