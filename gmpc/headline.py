@@ -4,8 +4,9 @@
 benchmarks/demo.json`` the demo's summary tables and claims; this module turns them into
 the Markdown blocks the README shows between ``<!-- headline:NAME -->`` and
 ``<!-- /headline:NAME -->`` (the docs include the same blocks from the README), so the
-prose cannot quote a number the benchmark did not print. ``gmpc headline`` rewrites the blocks after a new benchmark run;
-``gmpc headline --check`` (and a test) fails when the README is stale.
+prose cannot quote a number the benchmark did not print. ``gmpc headline`` rewrites the
+blocks after a new benchmark run; ``gmpc headline --check`` (and a test) fails when the
+README is stale.
 
 Blocks: ``bench-table`` (the curated per-step table), ``bench-summary`` (speed-up over the
 official rebuild pattern, closed-loop and batch throughput), ``fig9`` (the paper's Fig. 9

@@ -65,7 +65,8 @@ def test_stale_or_missing_blocks_are_reported(tmp_path, capsys):
     res.write_text(json.dumps(syn2))
     assert main_headline(readme, res, None, check=True) == 1
     assert "differ" in capsys.readouterr().out
-    assert main_headline(readme, res, None) == 0 and main_headline(readme, res, None, check=True) == 0
+    assert main_headline(readme, res, None) == 0
+    assert main_headline(readme, res, None, check=True) == 0
     with pytest.raises(ValidationError, match="headline"):
         update("no markers", {"fig9": "x"})
 
