@@ -18,7 +18,7 @@ ALL    := .[all,dev,docs]
 LOCK_EXTRAS := --extra all --extra dev --extra docs
 PYTEST := -m pytest -q -m "not slow"
 
-.PHONY: demo test test-slow test-core test-min test-py lint bench docs lock sysdeps clean
+.PHONY: demo test test-slow test-core test-min test-py lint bench headline docs lock sysdeps clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	@$(INSTALL) $(VENV) $(PYTHON) $(LOCK) '.[all]'
@@ -83,8 +83,14 @@ lint: $(DEVSTAMP)
 	@if grep -q '^\[tool\.importlinter\]' pyproject.toml; then \
 	  echo "[lint] import contracts"; $(VENV)/bin/lint-imports; fi
 
+# the benchmark and the demo record feed the README's headline numbers (gmpc headline)
 bench: $(STAMP)
 	$(PY) -m gmpc.cli bench --out benchmarks/results.json
+	$(PY) -m gmpc.cli headline
+
+headline: $(STAMP)
+	$(PY) -m gmpc.cli demo --record benchmarks/demo.json
+	$(PY) -m gmpc.cli headline
 
 # Refresh the pins: the lock (newest releases, for Python 3.11-3.13) and the floors (every
 # direct dependency at its lower bound, for Python 3.11).
