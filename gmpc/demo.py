@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from analysis.runner import ExperimentResult, run_experiment
@@ -31,20 +32,36 @@ __all__ = ["main", "run", "DEMO_EXPERIMENTS"]
 DEMO_EXPERIMENTS = (("fig5", False), ("fig6", True))
 
 
-def run(out: str | Path = "out/demo", progress: bool = True) -> list[ExperimentResult]:
+def run(out: str | Path = "out/demo", progress: bool = True,
+        announce: Callable[[int, str, bool], None] | None = None,
+        done: Callable[[ExperimentResult], None] | None = None) -> list[ExperimentResult]:
     """Run the demo experiments from scratch into ``out/<name>``.
 
     Args:
         out: Output folder.
         progress: Show a progress bar over runs.
+        announce: Called as ``announce(i, name, quick)`` before experiment ``i`` (from 1).
+        done: Called with each result as soon as it is finished.
 
     Returns:
         One :class:`~analysis.experiment.ExperimentResult` per experiment.
 
     """
-    return [run_experiment(name, Path(out) / name, quick=quick, resume=False,
-                           progress=progress, executor="local")
-            for name, quick in DEMO_EXPERIMENTS]
+    results = []
+    for i, (name, quick) in enumerate(DEMO_EXPERIMENTS, 1):
+        if announce is not None:
+            announce(i, name, quick)
+        res = run_experiment(name, Path(out) / name, quick=quick, resume=False,
+                             progress=progress, executor="local")
+        if done is not None:
+            done(res)
+        results.append(res)
+    return results
+
+
+def _announce(i: int, name: str, quick: bool) -> None:
+    print(f"\n[demo {i}/{len(DEMO_EXPERIMENTS)}] running {name}"
+          f"{' (quick)' if quick else ''} ...", flush=True)
 
 
 def _print(res: ExperimentResult) -> None:
@@ -77,9 +94,7 @@ def main(out: str | Path = "out/demo", record: str | Path | None = None) -> None
     t0 = time.perf_counter()
     print("GMPC demo: the paper's Fig. 5 (linearization comparison) and a reduced Fig. 6 "
           "(Monte Carlo circle, 5 seeds) on the kinematic plant", flush=True)
-    results = run(out, progress=sys.stderr.isatty())
-    for res in results:
-        _print(res)
+    results = run(out, progress=sys.stderr.isatty(), announce=_announce, done=_print)
     if record is not None:
         write_file(record, dumps(demo_record(results)))
         print(f"\nsummaries recorded in {record} (render the README with `gmpc headline`)")
