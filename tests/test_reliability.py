@@ -22,7 +22,7 @@ from analysis import schema
 from analysis.tables import load_tables, run_table
 from gmpc import MPC, KinematicPlant, Spec, closed_loop, fsio, references
 from gmpc.cli import main
-from gmpc.controllers import ErrorFeedback
+from gmpc.controllers import DynamicFeedbackLinearization, ErrorFeedback
 from gmpc.errors import ValidationError, check_output, check_se2
 from gmpc.lie import se2
 from gmpc.record import RunRecord
@@ -591,3 +591,23 @@ def test_a_real_process_prints_one_line_and_no_warning(tmp_path, argv):
     assert p.returncode == 2
     assert p.stdout == ""
     assert len(p.stderr.splitlines()) == 1 and p.stderr.startswith("gmpc: error: "), p.stderr
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"gains": (2.0, 2.0)}, "gains"), ({"gains": (2.0, -1.0, 2.0)}, "gains"),
+    ({"gains": (2.0, float("nan"), 2.0)}, "gains"), ({"gains": "abc"}, "gains"),
+])
+def test_error_feedback_gains_are_checked(kwargs, field):
+    ref = references.circle(steps=5)
+    with pytest.raises(ValidationError, match=f"^{field}: expected three"):
+        ErrorFeedback(ref, **kwargs)
+    assert ErrorFeedback(ref, gains=[1, 2, 3]).gains == (1.0, 2.0, 3.0)
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"kp": 0.0}, "kp"), ({"kd": -1.0}, "kd"), ({"xi_min": "x"}, "xi_min"),
+    ({"kp": float("inf")}, "kp"),
+])
+def test_dfl_gains_are_checked(kwargs, field):
+    with pytest.raises(ValidationError, match=f"^{field}: expected a finite number > 0"):
+        DynamicFeedbackLinearization(references.circle(steps=5), **kwargs)

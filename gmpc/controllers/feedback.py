@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +46,16 @@ class _Feedback:
         return se2.to_xytheta(check_se2("pose", pose))
 
 
+def _positive(field: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise ValidationError(field, f"expected a finite number > 0, got {value!r}")
+    return v
+
+
 class ErrorFeedback(_Feedback):
     """The official code's error-feedback law (``fbc``).
 
@@ -60,7 +71,15 @@ class ErrorFeedback(_Feedback):
         super().__init__(reference)
         if heading not in ("raw", "wrapped"):
             raise unknown_name("heading", heading, ["raw", "wrapped"])
-        self.gains = tuple(float(g) for g in gains)
+        try:
+            g = np.asarray(gains, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValidationError("gains", f"expected three numbers (k_1, k_2, k_3), got "
+                                           f"{gains!r}") from exc
+        if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g < 0):
+            raise ValidationError("gains", f"expected three finite gains (k_1, k_2, k_3) >= 0, "
+                                           f"got {gains!r}")
+        self.gains = tuple(float(v) for v in g)
         self.heading = heading
         self.name = "fbc" if heading == "raw" else "fbc/wrapped"
 
@@ -97,7 +116,8 @@ class DynamicFeedbackLinearization(_Feedback):
     def __init__(self, reference: Reference, kp: float = 2.0, kd: float = 3.0,
                  xi_min: float = 0.01) -> None:
         super().__init__(reference)
-        self.kp, self.kd, self.xi_min = float(kp), float(kd), float(xi_min)
+        self.kp, self.kd, self.xi_min = (_positive(f, v) for f, v in (
+            ("kp", kp), ("kd", kd), ("xi_min", xi_min)))
         ref = reference
         th = ref.xytheta[:-1, 2]
         mu, om = ref.u_d[:, 0], ref.u_d[:, 1]
