@@ -189,5 +189,6 @@ def schema_table(table: dict[str, Column]) -> str:
     lines = [".. list-table::", "   :header-rows: 1", "   :widths: 25 10 65", "",
              "   * - column", "     - unit", "     - meaning"]
     for name, col in table.items():
-        lines += [f"   * - ``{name}``", f"     - {col.unit}", f"     - {col.description}"]
+        text = col.description.replace("\\", "\\\\").replace("|", "\\|").replace("*", "\\*")
+        lines += [f"   * - ``{name}``", f"     - {col.unit}", f"     - {text}"]
     return "\n".join(lines) + "\n"
