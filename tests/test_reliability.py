@@ -22,7 +22,7 @@ from analysis import schema
 from analysis.tables import load_tables, run_table
 from gmpc import MPC, KinematicPlant, Spec, closed_loop, fsio, references
 from gmpc.cli import main
-from gmpc.controllers import ErrorFeedback
+from gmpc.controllers import DynamicFeedbackLinearization, ErrorFeedback
 from gmpc.errors import ValidationError, check_output, check_se2
 from gmpc.lie import se2
 from gmpc.record import RunRecord
@@ -251,7 +251,7 @@ def _record(statuses, fallback=None, meta=None):
         u=np.tile([0.15, 0.2], (T, 1)), u_cmd=np.tile([0.15, 0.2], (T, 1)),
         u_ref=ref.u_d.copy(), status=np.array(statuses),
         fallback=np.array(fallback or [""] * T), saturated=np.zeros(T, bool),
-        solve_time_s=np.full(T, 1e-4), solver_time_s=np.full(T, np.nan),
+        controller_time_s=np.full(T, 1e-4), solver_time_s=np.full(T, np.nan),
         iterations=np.arange(T), meta=dict(meta or {"dt": 0.02}))
 
 
@@ -287,13 +287,13 @@ def _strict_loads(text):
 def test_every_json_written_is_strict(tmp_path):
     rec = _record(["optimal"] * 4, meta={"dt": 0.02, "build_time_s": float("inf"),
                                          "x": np.float64("nan"), "n": np.int64(3)})
-    rec.solve_time_s[:] = np.inf  # -> solve_time_* = Infinity before; null now
+    rec.controller_time_s[:] = np.inf  # -> solve_time_* = Infinity before; null now
     out = rec.save(tmp_path / "r")
     for name in ("summary.json", "meta.json", "manifest.json"):
         _strict_loads((out / name).read_text())
     meta = _strict_loads((out / "meta.json").read_text())
     assert meta["build_time_s"] is None and meta["x"] is None and meta["n"] == 3
-    assert _strict_loads((out / "summary.json").read_text())["solve_time_median_s"] is None
+    assert _strict_loads((out / "summary.json").read_text())["controller_time_median_s"] is None
 
 
 # --------------------------------------------------------------------- whole or nothing
@@ -591,3 +591,23 @@ def test_a_real_process_prints_one_line_and_no_warning(tmp_path, argv):
     assert p.returncode == 2
     assert p.stdout == ""
     assert len(p.stderr.splitlines()) == 1 and p.stderr.startswith("gmpc: error: "), p.stderr
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"gains": (2.0, 2.0)}, "gains"), ({"gains": (2.0, -1.0, 2.0)}, "gains"),
+    ({"gains": (2.0, float("nan"), 2.0)}, "gains"), ({"gains": "abc"}, "gains"),
+])
+def test_error_feedback_gains_are_checked(kwargs, field):
+    ref = references.circle(steps=5)
+    with pytest.raises(ValidationError, match=f"^{field}: expected three"):
+        ErrorFeedback(ref, **kwargs)
+    assert ErrorFeedback(ref, gains=[1, 2, 3]).gains == (1.0, 2.0, 3.0)
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"kp": 0.0}, "kp"), ({"kd": -1.0}, "kd"), ({"xi_min": "x"}, "xi_min"),
+    ({"kp": float("inf")}, "kp"),
+])
+def test_dfl_gains_are_checked(kwargs, field):
+    with pytest.raises(ValidationError, match=f"^{field}: expected a finite number > 0"):
+        DynamicFeedbackLinearization(references.circle(steps=5), **kwargs)
