@@ -166,8 +166,9 @@ def _figure_legend(fig: Figure, axes: Iterable[Axes], ncol: int = 3) -> None:
             leg.remove()
     handles, labels = _handles(axes)
     if handles:
-        long = max(len(lab) for lab in labels) > 22
-        ncol = max(1, min(len(labels), 2 if long else ncol))
+        # a column wide holds about 55 characters of legend text per row
+        width = max(len(lab) for lab in labels) + 4
+        ncol = max(1, min(len(labels), ncol, int(14 * fig.get_figwidth()) // width))
         perm = _row_major(len(labels), ncol)
         fig.legend([handles[k] for k in perm], [labels[k] for k in perm],
                    loc="outside lower center", ncol=ncol)
