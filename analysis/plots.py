@@ -546,9 +546,10 @@ def plot_controller_time(ax: Axes, steps: pd.DataFrame, hue: str = "label",
     box = ax.boxplot(data, tick_labels=ticks, patch_artist=True, widths=0.6,
                      medianprops={"color": "k", "lw": 1.0},
                      flierprops={"markersize": 1.5, "alpha": 0.4, "mew": 0.4})
-    for patch, g in zip(box["boxes"], groups, strict=True):
+    for patch, fliers, g in zip(box["boxes"], box["fliers"], groups, strict=True):
         patch.set_facecolor(colors[g])
         patch.set_alpha(0.6)
+        fliers.set_markeredgecolor(colors[g])
     if log:
         ax.set_yscale("log")
         plain = FuncFormatter(lambda v, _: f"{v:g}")
