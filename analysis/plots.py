@@ -734,11 +734,17 @@ def _title(fig: Figure, title: str) -> None:
         fig.suptitle(textwrap.fill(title, int(13.5 * width)), fontsize=style.FONT_SIZE + 1)
 
 
-def figure_paths(steps: pd.DataFrame, title: str = "", **kwargs: Any) -> Figure:
-    """XY paths (:func:`plot_paths`) in one figure a column wide; legend underneath."""
+def figure_paths(steps: pd.DataFrame, title: str = "", obstacles: Sequence[Any] = (),
+                 **kwargs: Any) -> Figure:
+    """XY paths (:func:`plot_paths`) in one figure a column wide; legend underneath.
+
+    ``obstacles`` (declarations, see :func:`plot_obstacles`) are drawn at ``t = 0``.
+    """
     with style.rc():
         fig, ax = new_figure(size=(style.COLUMN_WIDTH, 3.4))
         plot_paths(ax[0, 0], steps, **kwargs)
+        if obstacles:
+            plot_obstacles(ax[0, 0], obstacles)
         _figure_legend(fig, [ax[0, 0]])
         _title(fig, title)
     return fig
@@ -1092,7 +1098,9 @@ def run_figures(paths: Sequence[str | Path], out: str | Path, group_by: str | No
     written: dict[str, list[Path]] = {}
     for kind in kinds:
         if kind == "paths":
-            fig = figure_paths(steps, figure_title(title, "Paths"), **kw)
+            obs = {ob for rec in records for ob in obstacles_of(rec.constraints)}
+            fig = figure_paths(steps, figure_title(title, "Paths"),
+                               obstacles=sorted(obs, key=repr), **kw)
         elif kind == "errors":
             fig = figure_errors(steps, figure_title(title, "Tracking errors"), log=log_errors,
                                 **kw)

@@ -229,7 +229,8 @@ def test_gmpc_plot_one_series_per_run_folder(run_dirs, tmp_path, capsys):
     for kind in ("paths", "errors", "inputs", "controller_time", "predictions_near"):
         png = tmp_path / "f" / f"{kind}.png"
         assert png.is_file() and (tmp_path / "f" / f"{kind}.svg").is_file(), kind
-        assert colored_fraction(png) > 0.002 and n_colors(png) >= 2, kind
+        thin = kind == "controller_time"  # boxes of tight times are thin
+        assert colored_fraction(png) > (2e-4 if thin else 2e-3) and n_colors(png) >= 2, kind
     assert not (tmp_path / "f" / "predictions_exact.png").exists()  # none recorded
     svg = (tmp_path / "f" / "paths.svg").read_text()
     assert ">near<" in svg and ">exact<" in svg  # labelled by folder name
@@ -265,3 +266,12 @@ def test_plots_validate_inputs(result):
         plots.plot_paths(ax[0, 0], result.steps.iloc[:0])
     with pytest.raises(ValidationError, match="lacks column"):
         plots.plot_ablation(ax[0, 0], result.runs, "e_p_rmse", by="nonexistent")
+
+
+def test_paths_figure_draws_obstacles(result):
+    ob = {"kind": "obstacle", "centre": [0.3, 0.1], "radius": 0.05, "margin": 0.01}
+    fig = plots.figure_paths(result.steps, obstacles=[ob])
+    discs = fig.axes[0].patches
+    np.testing.assert_allclose([(*p.center, p.radius) for p in discs],
+                               [(0.3, 0.1, 0.05), (0.3, 0.1, 0.06)])
+    assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == "obstacle"
