@@ -30,7 +30,23 @@ Where the numbers come from (each model parameter is one of):
   ``tests/test_official_robots.py``): the Scout's torsional contact friction (sets the
   final yaw gain: 0.185 m gives 0.11), its wheel-speed loop (a proportional part ``kv``
   sets the fast part of the yaw response, an integral part ``ki`` the creep), and the
-  Kobuki's wheel-speed loop (stiff enough to follow within one step).
+  Kobuki's wheel-speed loop (stiff enough to follow within one step);
+* *mapping* — the Scout's yaw-command fade ``yaw_fade_speed`` (below), fitted with
+  :func:`dm_tasks.identify.yaw_fade_speed` to the two cruising yaw gains.
+
+Speed-dependent yaw gain. In the paper's simulator the Scout's yaw gain falls with forward
+speed (0.104 from rest at 0.7 rad/s, 0.101 cruising at 0.5 m/s; 0.112 at 0.841 rad/s, 0.091
+cruising at 1.5 m/s). The MuJoCo contact physics cannot give this: the yaw equilibrium of
+a skid-steered base is set by the slip velocities at its contacts, and a common forward
+speed of body and wheel surfaces leaves them unchanged (measured: without a fade the model
+yaws at 0.110 at rest and 0.110 at 1.5 m/s). Rolling friction (``condim = 6``), the one
+contact term that sees the wheel's spin, moved the gain the wrong way (+25 % at 1.5 m/s
+with 0.01 m), and pyramidal cones lost the fast-part/creep shape. So the model keeps its
+physics for what it reproduces (the 0.46 forward gain, the 0.11 yaw gain from rest, the
+fast part and the creep) and adds one documented mapping in front of the wheel mixing:
+:func:`official_command` scales the commanded ``ω`` by ``1 / (1 + |μ| / v0)``, ``v0 =
+7.2 m/s`` (fitted; 0.94 at 0.5 m/s, 0.83 at 1.5 m/s, 0.71 at the 3 m/s limit).
+:meth:`dm_tasks.physics.Physics.wheel_command` applies it; the Turtlebot has none.
 
 Actuation: each wheel has two actuators fed the same wheel-speed command — a ``<velocity>``
 servo (``kv (w_cmd - q̇)``, the proportional part) and an ``<intvelocity>`` servo with
@@ -49,6 +65,9 @@ contact solver needs a timestep well below it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.robots import Robot
@@ -57,6 +76,7 @@ __all__ = [
     "OFFICIAL_PARAMS",
     "OfficialParams",
     "is_official",
+    "official_command",
     "official_model_xml",
     "official_params_for",
 ]
@@ -83,6 +103,9 @@ class OfficialParams:
         servo_kd: Damping (N m s/rad) of the integral servo (MuJoCo ``intvelocity`` kv).
         wheel_armature: Rotor inertia reflected through the gearbox (kg m²), per wheel.
         timestep: Physics timestep (s).
+        yaw_fade_speed: Forward speed ``v0`` (m/s) of the yaw-command fade: the commanded
+            ``ω`` is scaled by ``1 / (1 + |μ| / v0)`` before it is mixed into wheel speeds
+            (:func:`official_command`); 0 = no fade.
 
     """
 
@@ -102,6 +125,7 @@ class OfficialParams:
     servo_kd: float = 0.0
     wheel_armature: float = 0.0
     timestep: float = 0.0005
+    yaw_fade_speed: float = 0.0
 
 
 #: Parameters per robot name (sources in the module docstring).
@@ -132,8 +156,22 @@ OFFICIAL_PARAMS: dict[str, OfficialParams] = {
         torsional_friction=0.185,  # identified: final yaw gain
         servo_kv=11.0,  # identified: 72 % in the first step
         servo_ki=10.0,  # identified: the creep, t90 about 1 s
+        yaw_fade_speed=7.2,  # identified: identify.yaw_fade_speed, cruising yaw gains
     ),
 }
+
+def official_command(params: OfficialParams, u: Any) -> np.ndarray:
+    """The input ``(μ, ω)`` after the yaw-command fade of ``params`` (shape ``(2,)``).
+
+    ``ω' = ω / (1 + |μ| / v0)`` with ``v0 = params.yaw_fade_speed``; ``u`` unchanged when
+    ``v0 = 0``. This is the one part of the official Scout mini model that is a mapping
+    rather than physics (see the module docstring, "Speed-dependent yaw gain").
+    """
+    out = np.array(u, dtype=float).reshape(2)
+    if params.yaw_fade_speed > 0:
+        out[1] /= 1.0 + abs(out[0]) / params.yaw_fade_speed
+    return out
+
 
 def _body_mass(robot: Robot, p: OfficialParams) -> float:
     """Body mass (kg): the robot's total minus its wheels."""

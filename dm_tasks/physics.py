@@ -15,7 +15,13 @@ import numpy as np
 from dm_control import mujoco
 
 from dm_tasks.models import ModelParams, model_xml, obstacle_xml
-from dm_tasks.official import OfficialParams, is_official, official_model_xml
+from dm_tasks.official import (
+    OfficialParams,
+    is_official,
+    official_command,
+    official_model_xml,
+    official_params_for,
+)
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
 from gmpc.references import as_pose
@@ -46,6 +52,7 @@ class Physics(mujoco.Physics):
     """
 
     robot: Robot
+    official: OfficialParams | None = None
 
     @classmethod
     def from_robot(cls, robot: Robot, params: ModelParams | OfficialParams | None = None,
@@ -63,15 +70,18 @@ class Physics(mujoco.Physics):
         if is_official(robot):
             if params is not None and not isinstance(params, OfficialParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes OfficialParams")
-            xml = official_model_xml(robot, params)
+            official = official_params_for(robot) if params is None else params
+            xml = official_model_xml(robot, official)
             if obstacles:
                 xml = xml.replace("</worldbody>", obstacle_xml(obstacles) + "</worldbody>", 1)
         else:
             if params is not None and not isinstance(params, ModelParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes ModelParams")
             xml = model_xml(robot, params, obstacles)
+            official = None
         physics = cls.from_xml_string(xml)
         physics.robot = robot
+        physics.official = official
         return physics
 
     def _reload_from_data(self, data: Any) -> None:
@@ -128,6 +138,17 @@ class Physics(mujoco.Physics):
     def wheel_speeds(self) -> np.ndarray:
         """Wheel angular speeds (rad/s, positive = forward), shape ``(n_wheels,)``."""
         return self.data.qvel[self._wheel_vadr].copy()
+
+    def wheel_command(self, u: Any) -> np.ndarray:
+        """Wheel speeds (rad/s) that the servos get for the input ``u = (μ, ω)``, ``(n,)``.
+
+        :meth:`Robot.wheel_speeds` of ``u``; for an official model with a yaw-command fade
+        (:attr:`OfficialParams.yaw_fade_speed`) of :func:`dm_tasks.official.official_command`
+        ``(u)``.
+        """
+        if self.official is not None:
+            u = official_command(self.official, u)
+        return self.robot.wheel_speeds(u)
 
     def wheel_commands(self) -> np.ndarray:
         """Commanded wheel speeds (rad/s) of the velocity servos, shape ``(n_wheels,)``."""
@@ -186,5 +207,6 @@ class Physics(mujoco.Physics):
         """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`."""
         new = super().copy(share_model=share_model)
         new.robot = self.robot
+        new.official = self.official
         new._rest = self._rest
         return new

@@ -2,7 +2,8 @@
 
 Action ``u = (μ, ω)`` (m/s, rad/s), bounded by the robot's limits (paper Table I). Out of
 bounds actions are clipped (``task.last_saturated`` and the ``saturated`` observation say
-so) and mixed by :meth:`Robot.wheel_speeds` into the wheels' velocity servos.
+so) and mixed by :meth:`Physics.wheel_command` (:meth:`Robot.wheel_speeds`, plus the
+official Scout mini's yaw fade) into the wheels' velocity servos.
 
 Observations (an ``OrderedDict``), at control step ``k = round(t / dt)``:
 
@@ -149,7 +150,7 @@ class TrackTrajectory(base.Task):
         clipped, saturated = self.robot.clip(u)
         self.last_saturated = bool(saturated)
         self.last_applied = clipped
-        w = self.robot.wheel_speeds(clipped)
+        w = physics.wheel_command(clipped)
         physics.set_control(np.tile(w, physics.model.nu // len(w)))  # one per actuator group
 
     def tracking_error(self, physics: Physics) -> np.ndarray:
