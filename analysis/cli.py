@@ -24,7 +24,7 @@ from typing import Any
 
 from analysis.grid import parse_assignment, parse_grid, parse_values
 from analysis.runner import run_experiment
-from analysis.schema import list_experiments, load_experiment, study_runner
+from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
 from analysis.sweep import sweep_experiment
 from analysis.tables import table_format
 from gmpc.budget import lift_limits
@@ -122,7 +122,8 @@ def _experiment(args: argparse.Namespace) -> int:
     out = check_output("--out", args.out)  # before any work
     runner = study_runner(args.name)
     if runner is not None:  # a study with its own schema (e.g. mismatch)
-        return int(runner(["--out", str(out)] + (["--quick"] if args.quick else [])))
+        config = ["--config", str(EXPERIMENTS_DIR / f"{args.name}.toml")]
+        return int(runner(["--out", str(out)] + config + (["--quick"] if args.quick else [])))
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),

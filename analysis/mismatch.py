@@ -48,8 +48,11 @@ __all__ = ["CONTROLLERS", "load_config", "grid", "run_mismatch", "heatmap", "mai
 
 #: Controller labels the study knows.
 CONTROLLERS = ("GMPC", "GMPC + lag model", "NMPC (Euler)", "NMPC (Lie)", "FBC")
-_KEYS = ("runner", "title", "description", "robot", "scale", "duration", "gain_mu",
-         "gain_omega", "lag", "model_lag", "fail_e_p_rmse", "controllers", "quick")
+_KEYS = ("runner", "title", "description", "robot", "plant", "native_gain", "scale",
+         "duration", "gain_mu", "gain_omega", "lag", "at_lags", "model_lag", "fail_e_p_rmse",
+         "controllers", "quick")
+#: Plants a study runs on.
+PLANTS = ("kinematic", "mujoco")
 _DEFAULT = Path(__file__).resolve().parent.parent / "experiments" / "mismatch.toml"
 
 
@@ -70,17 +73,31 @@ def load_config(path: str | Path = _DEFAULT, quick: bool = False) -> dict[str, A
     for c in cfg["controllers"]:
         if c not in CONTROLLERS:
             raise unknown_name("controllers", c, CONTROLLERS)
+    cfg.setdefault("plant", "kinematic")
+    if cfg["plant"] not in PLANTS:
+        raise unknown_name("plant", cfg["plant"], PLANTS)
+    if cfg["plant"] == "mujoco":
+        from dm_tasks.official import is_official  # MuJoCo is an extra: imported when used
+
+        robot = get_robot(cfg["robot"])
+        if not is_official(robot):
+            raise ValidationError("robot", "the MuJoCo study sweeps the command stage of an "
+                                           f"official_* model, got {robot.name!r}")
+        native = np.asarray(cfg.get("native_gain", ()), dtype=float)
+        if native.shape != (2,) or not np.all(native > 0):
+            raise ValidationError("native_gain", "the MuJoCo study needs the model's own "
+                                                 "(g_mu, g_omega) > 0, e.g. [0.463, 0.112]")
     return cfg
 
 
 def grid(cfg: dict[str, Any]) -> list[tuple[float, float, float]]:
     """Grid points ``(g_μ, g_ω, lag)`` of a study.
 
-    Every gain pair at lag 0; every lag at gains ``(1, 1)`` and at the official Scout
-    mini's ``(0.46, 0.1)`` when they are on the gain grid.
+    Every gain pair at lag 0; every lag at each gain pair of ``at_lags`` (default ``(1, 1)``
+    and the official Scout mini's ``(0.46, 0.1)``) that is on the gain grid.
     """
     pts = [(gm, go, 0.0) for gm, go in itertools.product(cfg["gain_mu"], cfg["gain_omega"])]
-    for g in ((1.0, 1.0), (0.46, 0.1)):
+    for g in [tuple(map(float, g)) for g in cfg.get("at_lags", ((1.0, 1.0), (0.46, 0.1)))]:
         if g[0] in cfg["gain_mu"] and g[1] in cfg["gain_omega"]:
             pts += [(g[0], g[1], float(lag)) for lag in cfg["lag"] if lag > 0]
     return pts
@@ -99,11 +116,37 @@ def _controller(label: str, ref: Any, robot: str, model_lag: float) -> Any:
     return make_controller(form, ref, spec)
 
 
+def _plant(cfg: dict[str, Any], ref: Any, gm: float, go: float, lag: float) -> Any:
+    """The plant of one grid point: kinematic, or the official MuJoCo model's command stage.
+
+    On MuJoCo the grid's gains are the *effective* ones: the model already has its own
+    ``native_gain`` (the paper's simulated Scout mini: 0.463 forward, 0.112 yaw, from
+    rest), so the command stage multiplies by ``g / native_gain``.
+    """
+    robot = get_robot(cfg["robot"])
+    if cfg["plant"] == "kinematic":
+        return KinematicPlant(robot, dt=robot.dt, start=ref.poses[0], gain=(gm, go),
+                              input_lag=lag)
+    from dm_tasks.official import official_params_for  # MuJoCo is an extra
+    from dm_tasks.plant import MujocoPlant
+
+    native = np.asarray(cfg["native_gain"], dtype=float)
+    params = dataclasses.replace(official_params_for(robot),
+                                 command_gain=(gm / native[0], go / native[1]),
+                                 command_lag=float(lag))
+    return MujocoPlant(robot, ref, start=ref.poses[0], model_params=params)
+
+
 def run_mismatch(cfg: dict[str, Any]) -> pd.DataFrame:
     """Run every controller on every :func:`grid` point; one row per run.
 
+    The plant is ``cfg["plant"]``: the kinematic plant with actuator gains and an input
+    lag, or (``"mujoco"``) the official MuJoCo robot whose command stage
+    (:attr:`dm_tasks.official.OfficialParams.command_gain`, ``command_lag``) sets the
+    effective gains and adds the lag in front of its own dynamics.
+
     Returns:
-        Columns ``controller, gain_mu, gain_omega, lag, e_p_rmse, e_R_rmse, e_p_max,
+        Columns ``plant, controller, gain_mu, gain_omega, lag, e_p_rmse, e_R_rmse, e_p_max,
         saturation_fraction, failed`` (``failed``: e_p RMSE above ``fail_e_p_rmse`` or
         not finite).
 
@@ -115,11 +158,10 @@ def run_mismatch(cfg: dict[str, Any]) -> pd.DataFrame:
     for label in cfg["controllers"]:
         ctrl = _controller(label, ref, robot.name, float(cfg["model_lag"]))
         for gm, go, lag in grid(cfg):
-            plant = KinematicPlant(robot, dt=robot.dt, start=ref.poses[0], gain=(gm, go),
-                                   input_lag=lag)
+            plant = _plant(cfg, ref, gm, go, lag)
             s = closed_loop(ctrl, plant, ref, start=ref.poses[0]).summary()
             rmse = s["e_p_rmse"]
-            rows.append({"controller": label, "gain_mu": gm, "gain_omega": go, "lag": lag,
+            rows.append({"plant": cfg["plant"], "controller": label, "gain_mu": gm, "gain_omega": go, "lag": lag,
                          "e_p_rmse": rmse, "e_R_rmse": s["e_R_rmse"],
                          "e_p_max": s["e_p_max"],
                          "saturation_fraction": s["saturation_fraction"],

@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-from gmpc.errors import ValidationError, unknown_name
+from gmpc.errors import ValidationError, check_time_constant, unknown_name
 from gmpc.robots import Robot
 
 __all__ = [
@@ -106,6 +106,13 @@ class OfficialParams:
         yaw_fade_speed: Forward speed ``v0`` (m/s) of the yaw-command fade: the commanded
             ``ω`` is scaled by ``1 / (1 + |μ| / v0)`` before it is mixed into wheel speeds
             (:func:`official_command`); 0 = no fade.
+        command_gain: Multipliers ``(g_μ, g_ω)`` (> 0) of the command before the fade and
+            the mixing: a model-mismatch knob (``(1, 1)`` = the simulator; the study
+            ``experiments/mismatch_mujoco.toml`` sweeps it). The wheel servos' control
+            range grows with the larger of the two when it exceeds 1.
+        command_lag: Time constant (s, >= 0; 0 = none) of a first-order lag on the command
+            before the gain (the discretization of :mod:`gmpc.lag`, per control step),
+            applied by :meth:`dm_tasks.physics.Physics.wheel_command`.
 
     """
 
@@ -126,6 +133,8 @@ class OfficialParams:
     wheel_armature: float = 0.0
     timestep: float = 0.0005
     yaw_fade_speed: float = 0.0
+    command_gain: tuple[float, float] = (1.0, 1.0)
+    command_lag: float = 0.0
 
 
 #: Parameters per robot name (sources in the module docstring).
@@ -161,13 +170,16 @@ OFFICIAL_PARAMS: dict[str, OfficialParams] = {
 }
 
 def official_command(params: OfficialParams, u: Any) -> np.ndarray:
-    """The input ``(μ, ω)`` after the yaw-command fade of ``params`` (shape ``(2,)``).
+    """The input ``(μ, ω)`` after the command gain and the yaw fade of ``params``, ``(2,)``.
 
-    ``ω' = ω / (1 + |μ| / v0)`` with ``v0 = params.yaw_fade_speed``; ``u`` unchanged when
-    ``v0 = 0``. This is the one part of the official Scout mini model that is a mapping
-    rather than physics (see the module docstring, "Speed-dependent yaw gain").
+    First ``(μ, ω) <- (g_μ μ, g_ω ω)`` with ``params.command_gain`` (``(1, 1)`` by
+    default), then ``ω <- ω / (1 + |μ| / v0)`` with ``v0 = params.yaw_fade_speed`` (none
+    when 0). The fade is the one part of the official Scout mini model that is a mapping
+    rather than physics (see the module docstring, "Speed-dependent yaw gain"). The
+    command lag, which has state, is applied before this by
+    :meth:`dm_tasks.physics.Physics.wheel_command`.
     """
-    out = np.array(u, dtype=float).reshape(2)
+    out = np.array(u, dtype=float).reshape(2) * np.asarray(params.command_gain, dtype=float)
     if params.yaw_fade_speed > 0:
         out[1] /= 1.0 + abs(out[0]) / params.yaw_fade_speed
     return out
@@ -216,8 +228,8 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
     (integral, when ``servo_ki > 0``), in :attr:`Robot.wheel_names` order.
 
     Raises:
-        ValidationError: A unicycle, wheels heavier than the robot, or a non-positive
-            gain, radius or timestep.
+        ValidationError: A unicycle, wheels heavier than the robot, a non-positive
+            radius, timestep or command gain, a negative command lag or yaw fade speed.
 
     """
     if robot.drive == "unicycle":
@@ -226,11 +238,19 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
     for name in ("wheel_radius", "contact_track", "timestep"):
         if not getattr(p, name) > 0:
             raise ValidationError(f"OfficialParams.{name}", f"must be > 0, got {getattr(p, name)}")
+    gain = np.asarray(p.command_gain, dtype=float)
+    if gain.shape != (2,) or not np.all(gain > 0):
+        raise ValidationError("OfficialParams.command_gain",
+                              f"must be two gains > 0, got {p.command_gain!r}")
+    check_time_constant("OfficialParams.command_lag", p.command_lag)
+    if p.yaw_fade_speed < 0:
+        raise ValidationError("OfficialParams.yaw_fade_speed",
+                              f"must be >= 0 (0 = no fade), got {p.yaw_fade_speed}")
     body_mass = _body_mass(robot, p)
     if body_mass <= 0:
         raise ValidationError("OfficialParams.wheel_mass", "the wheels outweigh the robot")
     r = p.wheel_radius
-    wmax = robot.max_wheel_speed
+    wmax = robot.max_wheel_speed * max(1.0, float(gain.max()))
     tors = p.torsional_friction
     fric = f"{_f(p.friction)} {_f(tors)} 0.0001"
     condim = 4 if tors > 0 else 3

@@ -23,6 +23,7 @@ from dm_tasks.official import (
     official_params_for,
 )
 from gmpc.errors import ValidationError
+from gmpc.lag import FirstOrderLag, decay
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot
@@ -96,6 +97,7 @@ class Physics(mujoco.Physics):
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._command_lag: FirstOrderLag | None = None
         self._obstacle_geoms = np.array(
             [g for g in range(m.ngeom)
              if (mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle_")],
@@ -139,15 +141,26 @@ class Physics(mujoco.Physics):
         """Wheel angular speeds (rad/s, positive = forward), shape ``(n_wheels,)``."""
         return self.data.qvel[self._wheel_vadr].copy()
 
-    def wheel_command(self, u: Any) -> np.ndarray:
+    def wheel_command(self, u: Any, dt: float) -> np.ndarray:
         """Wheel speeds (rad/s) that the servos get for the input ``u = (μ, ω)``, ``(n,)``.
 
-        :meth:`Robot.wheel_speeds` of ``u``; for an official model with a yaw-command fade
-        (:attr:`OfficialParams.yaw_fade_speed`) of :func:`dm_tasks.official.official_command`
-        ``(u)``.
+        Call once per control step. :meth:`Robot.wheel_speeds` of ``u``; for an official
+        model first its command stage: the first-order lag
+        (:attr:`OfficialParams.command_lag`, state reset by :meth:`set_planar_pose`), then
+        :func:`dm_tasks.official.official_command` (command gain, yaw fade).
+
+        Args:
+            u: The input after clipping, ``(2,)`` (m/s, rad/s).
+            dt: Control period (s), for the lag.
+
         """
-        if self.official is not None:
-            u = official_command(self.official, u)
+        p = self.official
+        if p is not None:
+            if p.command_lag > 0:
+                if self._command_lag is None or self._command_lag.a != decay(p.command_lag, dt):
+                    self._command_lag = FirstOrderLag(p.command_lag, dt)
+                u = self._command_lag.advance(u)
+            u = official_command(p, u)
         return self.robot.wheel_speeds(u)
 
     def wheel_commands(self) -> np.ndarray:
@@ -199,6 +212,7 @@ class Physics(mujoco.Physics):
         self.data.qvel[:] = 0.0
         self.data.qacc_warmstart[:] = 0.0
         self.data.ctrl[:] = 0.0
+        self._command_lag = None  # the command stage starts at rest too
         if self.model.na:
             self.data.act[:] = 0.0
         self.forward()

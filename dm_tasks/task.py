@@ -150,7 +150,7 @@ class TrackTrajectory(base.Task):
         clipped, saturated = self.robot.clip(u)
         self.last_saturated = bool(saturated)
         self.last_applied = clipped
-        w = physics.wheel_command(clipped)
+        w = physics.wheel_command(clipped, self.reference.dt)
         physics.set_control(np.tile(w, physics.model.nu // len(w)))  # one per actuator group
 
     def tracking_error(self, physics: Physics) -> np.ndarray:

@@ -1,14 +1,20 @@
-"""Model mismatch: the kinematic plant's actuator gains, and the study's quick form."""
+"""Model mismatch: the plants' actuator gains and lags, and the studies' quick forms."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from analysis.mismatch import grid, heatmap, load_config, run_mismatch
+from analysis.schema import EXPERIMENTS_DIR
+from dm_tasks.official import OFFICIAL_PARAMS, official_command, official_model_xml
+from dm_tasks.physics import Physics
 from gmpc.errors import UnknownNameError, ValidationError
 from gmpc.lie import se2
 from gmpc.plants import KinematicPlant
+from gmpc.robots import get_robot
 
 
 def test_plant_gain_scales_the_applied_twist() -> None:
@@ -52,4 +58,59 @@ def test_quick_mismatch_fbc_fails_on_a_weak_yaw_gain_the_mpcs_do_not(tmp_path) -
     # a 0.1 s lag that the model knows is tracked better than the one it does not
     lag = (1.0, 1.0, 0.1)
     assert r.loc[("GMPC + lag model", *lag), "e_p_rmse"] < r.loc[("GMPC", *lag), "e_p_rmse"]
+    assert heatmap(runs, tmp_path).stat().st_size > 1000
+
+
+MUJOCO_STUDY = EXPERIMENTS_DIR / "mismatch_mujoco.toml"
+
+
+def test_mujoco_study_config_and_command_stage() -> None:
+    cfg = load_config(MUJOCO_STUDY)
+    assert cfg["plant"] == "mujoco" and cfg["native_gain"] == [0.463, 0.112]
+    pts = grid(cfg)
+    assert len(pts) == 3 * 4 + 2 * 2 and (0.463, 0.112, 0.1) in pts and (1.0, 1.0, 0.05) in pts
+    # the command stage: a gain (1, 2) doubles the yaw command before the fade and the mixing
+    p = dataclasses.replace(OFFICIAL_PARAMS["official_scout_mini"], command_gain=(1.0, 2.0))
+    np.testing.assert_allclose(official_command(p, [0.0, 0.5]), [0.0, 1.0])
+    lagged = dataclasses.replace(p, command_gain=(1.0, 1.0), command_lag=0.1)
+    phys = Physics.from_robot(get_robot("official_scout_mini"), lagged)
+    phys.set_planar_pose((0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(phys.wheel_command([1.0, 0.0], 0.02), 0.0)  # at rest first
+    a = np.exp(-0.02 / 0.1)
+    np.testing.assert_allclose(phys.wheel_command([1.0, 0.0], 0.02), (1 - a) / 0.175)
+    phys.set_planar_pose((0.0, 0.0, 0.0))  # the lag restarts at rest with the episode
+    np.testing.assert_array_equal(phys.wheel_command([1.0, 0.0], 0.02), 0.0)
+    with pytest.raises(ValidationError, match="command_gain"):
+        official_model_xml(get_robot("official_scout_mini"),
+                           dataclasses.replace(p, command_gain=(0.0, 1.0)))
+    with pytest.raises(ValidationError, match="command_lag"):
+        official_model_xml(get_robot("official_scout_mini"),
+                           dataclasses.replace(p, command_lag=-0.1))
+
+
+def test_mujoco_study_refuses_a_faithful_robot_or_no_native_gain(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('robot = "scout_mini"\nplant = "mujoco"\nnative_gain = [1.0, 1.0]\n'
+                   'controllers = ["FBC"]\n')
+    with pytest.raises(ValidationError, match="robot"):
+        load_config(bad)
+    bad.write_text('robot = "official_scout_mini"\nplant = "mujoco"\ncontrollers = ["FBC"]\n')
+    with pytest.raises(ValidationError, match="native_gain"):
+        load_config(bad)
+    bad.write_text('robot = "official_scout_mini"\nplant = "gazebo"\ncontrollers = ["FBC"]\n')
+    with pytest.raises(UnknownNameError, match="plant"):
+        load_config(bad)
+
+
+def test_quick_mujoco_mismatch_fbc_fails_on_the_official_yaw_gain_only(tmp_path) -> None:
+    # the paper's simulated Scout mini in MuJoCo, forward gain restored to 1: FBC fails at
+    # its own yaw gain (0.112) and tracks once the command stage restores it to 1
+    runs = run_mismatch(load_config(MUJOCO_STUDY, quick=True))
+    assert set(runs["plant"]) == {"mujoco"}
+    r = runs.set_index(["controller", "gain_mu", "gain_omega", "lag"])
+    weak, restored = (1.0, 0.112, 0.0), (1.0, 1.0, 0.0)
+    assert r.loc[("FBC", *weak), "failed"] and not r.loc[("FBC", *restored), "failed"]
+    assert r.loc[("FBC", *restored), "e_p_rmse"] < r.loc[("FBC", *weak), "e_p_rmse"] / 5
+    assert not r.loc[("GMPC", *weak), "failed"]
+    assert r.loc[("GMPC", *weak), "e_p_rmse"] < r.loc[("FBC", *weak), "e_p_rmse"] / 3
     assert heatmap(runs, tmp_path).stat().st_size > 1000
