@@ -161,7 +161,8 @@ def run_mismatch(cfg: dict[str, Any]) -> pd.DataFrame:
             plant = _plant(cfg, ref, gm, go, lag)
             s = closed_loop(ctrl, plant, ref, start=ref.poses[0]).summary()
             rmse = s["e_p_rmse"]
-            rows.append({"plant": cfg["plant"], "controller": label, "gain_mu": gm, "gain_omega": go, "lag": lag,
+            rows.append({"plant": cfg["plant"], "controller": label, "gain_mu": gm,
+                         "gain_omega": go, "lag": lag,
                          "e_p_rmse": rmse, "e_R_rmse": s["e_R_rmse"],
                          "e_p_max": s["e_p_max"],
                          "saturation_fraction": s["saturation_fraction"],
