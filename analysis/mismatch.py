@@ -13,6 +13,16 @@ Measured (full grid, 50 s): FBC fails in every cell with ``g_ω = 0.1`` (0.90 m 
 paper's ``(0.46, 0.1)``), the MPCs only where ``g_μ = 0.1`` makes the butterfly's speed
 unreachable (GMPC 0.044 m, Euler NMPC 0.17 m, Lie NMPC 0.042 m at ``(0.46, 0.1)``).
 
+``experiments/mismatch_mujoco.toml`` (``plant = "mujoco"``) runs the same on the
+``official_scout_mini`` MuJoCo model: its command stage
+(:attr:`dm_tasks.official.OfficialParams.command_gain`, ``command_lag``) scales the
+command by ``g / native_gain`` (the grid is in effective gains; ``native_gain`` = the
+model's own gains from rest, 0.463 and 0.112) and lags it, in front of the model's own
+slip and yaw creep. Measured (12 lag-free cells, 50 s): FBC fails in every cell with
+``g_ω = 0.112`` (1.00 m at the paper's robot), GMPC and the Euler NMPC in none (0.057 m
+and 0.167 m there); a 50 ms command lag on the paper's robot makes GMPC fail (3.3 m)
+but not GMPC with the lag model (0.071 m).
+
 Why Fig. 8's FBC fails: the error-feedback law has fixed gains; with ``g_ω ≈ 0.1`` its
 heading loop has a tenth of its designed gain and the heading error it needs to turn
 grows until the robot leaves the curve. The MPCs re-plan from the measured pose every
@@ -22,6 +32,7 @@ more ω for (up to the 5 rad/s limit): they track with a larger error but do not
 Command line::
 
     gmpc experiment mismatch [--quick] --out DIR     (or python -m analysis.mismatch)
+    gmpc experiment mismatch_mujoco [--quick] --out DIR
 """
 
 from __future__ import annotations

@@ -38,12 +38,15 @@ Speed-dependent yaw gain. In the paper's simulator the Scout's yaw gain falls wi
 speed (0.104 from rest at 0.7 rad/s, 0.101 cruising at 0.5 m/s; 0.112 at 0.841 rad/s, 0.091
 cruising at 1.5 m/s). The MuJoCo contact physics cannot give this: the yaw equilibrium of
 a skid-steered base is set by the slip velocities at its contacts, and a common forward
-speed of body and wheel surfaces leaves them unchanged (measured: without a fade the model
-yaws at 0.110 at rest and 0.110 at 1.5 m/s). Rolling friction (``condim = 6``), the one
-contact term that sees the wheel's spin, moved the gain the wrong way (+25 % at 1.5 m/s
-with 0.01 m), and pyramidal cones lost the fast-part/creep shape. So the model keeps its
-physics for what it reproduces (the 0.46 forward gain, the 0.11 yaw gain from rest, the
-fast part and the creep) and adds one documented mapping in front of the wheel mixing:
+speed of body and wheel surfaces leaves them unchanged, so no friction law of the slip —
+isotropic, anisotropic or torsional — makes the gain depend on the speed (the only
+speed-dependent force, the centripetal ``m v ω``, is 2 % of the friction limit at 1.5 m/s;
+measured: without a fade the model yaws at 0.110 at rest and 0.110 at 1.5 m/s). Rolling
+friction (``condim = 6``), the one contact term that sees the wheel's spin, moved the gain
+the wrong way (+25 % at 1.5 m/s with 0.01 m), and pyramidal cones lost the fast-part/creep
+shape. So the model keeps its physics for what it reproduces (the 0.46 forward gain, the
+0.11 yaw gain from rest, the fast part and the creep) and adds one documented mapping in
+front of the wheel mixing:
 :func:`official_command` scales the commanded ``ω`` by ``1 / (1 + |μ| / v0)``, ``v0 =
 7.2 m/s`` (fitted; 0.94 at 0.5 m/s, 0.83 at 1.5 m/s, 0.71 at the 3 m/s limit).
 :meth:`dm_tasks.physics.Physics.wheel_command` applies it; the Turtlebot has none.

@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import plots, tables
-from analysis.experiment import load_experiment, run_experiment
+from analysis.experiment import EXPERIMENTS_DIR, load_experiment, run_experiment
 from analysis.mismatch import heatmap, load_config, run_mismatch
 from dm_tasks.identify import step_gain, step_response
 
@@ -136,16 +136,38 @@ ax.axis("off")
 plt.show()
 
 # %%
+# The same on MuJoCo: ``experiments/mismatch_mujoco.toml`` sweeps the command stage of the
+# ``official_scout_mini`` model itself (:attr:`dm_tasks.official.OfficialParams.command_gain`,
+# ``command_lag``), so its tyre slip, yaw creep and speed fade stay; its grid is in
+# effective gains (the model's own are 0.463 and 0.112). Reduced here to its ``[quick]``
+# grid (10 s, forward gain restored to 1): the model's own yaw gain against a restored one.
+
+mmj = run_mismatch(load_config(EXPERIMENTS_DIR / "mismatch_mujoco.toml", quick=True))
+mmj.pivot_table(index=["gain_mu", "gain_omega", "lag"], columns="controller",
+                values="e_p_rmse")
+
+# %%
+with tempfile.TemporaryDirectory() as out:
+    img = plt.imread(heatmap(mmj, out))
+fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
+ax.imshow(img)
+ax.axis("off")
+plt.show()
+
+# %%
 # **Verdict.** On the models of the paper's own simulated robots the paper's ordering is
 # reproduced with the official weights: GMPC has the lowest position RMSE on both
 # butterflies and FBC fails on the Scout mini. The mismatch study shows why: the yaw gain
 # of about 0.1 alone makes FBC leave the curve (its fixed gains give a tenth of the
 # designed heading correction), while the MPCs, re-planning from the measured pose every
 # step, ask for more ω and keep tracking with a few centimetres of error; the forward gain
-# of 0.46 costs little. On the real robots (``fig7``/``fig8``) neither gain is wrong, the
+# of 0.46 costs little. On the MuJoCo model of that robot the same holds: restoring the yaw
+# command alone makes FBC track. On the real robots (``fig7``/``fig8``) neither gain is wrong, the
 # wheel-servo lag is what matters, and the ordering differs
 # (:ref:`sphx_glr_auto_examples_paper_plot_fig7_8_butterfly.py`).
 
 assert all(c["holds"] for r in results.values() for c in r.claims)
 assert bool(mm.set_index(["controller", "gain_mu", "gain_omega", "lag"]).loc[
     ("FBC", 0.46, 0.1, 0.0), "failed"])
+fbc = mmj.set_index(["controller", "gain_mu", "gain_omega", "lag"]).loc["FBC", "failed"]
+assert bool(fbc.loc[(1.0, 0.112, 0.0)]) and not bool(fbc.loc[(1.0, 1.0, 0.0)])
