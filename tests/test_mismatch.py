@@ -5,12 +5,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from analysis import mismatch
 from analysis.mismatch import grid, heatmap, load_config, run_mismatch
 from analysis.schema import EXPERIMENTS_DIR
 from dm_tasks.official import OFFICIAL_PARAMS, official_command, official_model_xml
 from dm_tasks.physics import Physics
+from gmpc.cli import main as gmpc_main
 from gmpc.errors import UnknownNameError, ValidationError
 from gmpc.lie import se2
 from gmpc.plants import KinematicPlant
@@ -114,3 +117,21 @@ def test_quick_mujoco_mismatch_fbc_fails_on_the_official_yaw_gain_only(tmp_path)
     assert not r.loc[("GMPC", *weak), "failed"]
     assert r.loc[("GMPC", *weak), "e_p_rmse"] < r.loc[("FBC", *weak), "e_p_rmse"] / 3
     assert heatmap(runs, tmp_path).stat().st_size > 1000
+
+
+def test_cli_runs_each_study_with_its_own_file(tmp_path, monkeypatch) -> None:
+    seen = []
+
+    def fake_run(cfg):  # the study's runs, replaced: only which file was read matters here
+        seen.append(cfg)
+        return pd.DataFrame([{"plant": cfg["plant"], "controller": "FBC", "gain_mu": 1.0,
+                              "gain_omega": 1.0, "lag": 0.0, "e_p_rmse": 0.01,
+                              "e_R_rmse": 0.01, "e_p_max": 0.02, "saturation_fraction": 0.0,
+                              "failed": False}])
+
+    monkeypatch.setattr(mismatch, "run_mismatch", fake_run)
+    for name in ("mismatch", "mismatch_mujoco"):
+        assert gmpc_main(["experiment", name, "--quick", "--out", str(tmp_path / name)]) == 0
+        assert (tmp_path / name / "mismatch.csv").is_file()
+    assert [c["plant"] for c in seen] == ["kinematic", "mujoco"]
+    assert seen[1]["duration"] == 10.0  # the [quick] table of mismatch_mujoco.toml

@@ -81,8 +81,9 @@ for res in results.values():
 #   2\cdot10^3)`, :math:`R = 0.3\,I`) GMPC makes the angular velocity chatter on both
 #   MuJoCo robots (look at ``tv_omega``): the weights are tuned for a robot that applies
 #   the commanded twist instantly, and the servo lag of the simulated wheels is not in the
-#   model. The claims of the experiment files (GMPC's heading RMSE below the NMPC's) then
-#   do not hold.
+#   model. The paper's heading claim (GMPC's heading RMSE below the NMPC's) then does not
+#   hold: ``fig7.toml`` keeps it as a claim of the exact kinematic plant, and it fails here;
+#   on the Scout mini the two tie, and ``fig8.toml`` states the tie as measured.
 # * Putting the lag into the model fixes the cause with the same weights: the applied
 #   input becomes two more states of the (still convex) QP, ``Spec(input_lag=τ)``
 #   (:func:`gmpc.lag.with_input_lag`), with τ from a step response of the simulated
