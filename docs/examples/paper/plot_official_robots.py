@@ -169,5 +169,5 @@ plt.show()
 assert all(c["holds"] for r in results.values() for c in r.claims)
 assert bool(mm.set_index(["controller", "gain_mu", "gain_omega", "lag"]).loc[
     ("FBC", 0.46, 0.1, 0.0), "failed"])
-fbc = mmj.set_index(["controller", "gain_mu", "gain_omega", "lag"]).loc["FBC", "failed"]
+fbc = mmj[mmj["controller"] == "FBC"].set_index(["gain_mu", "gain_omega", "lag"])["failed"]
 assert bool(fbc.loc[(1.0, 0.112, 0.0)]) and not bool(fbc.loc[(1.0, 1.0, 0.0)])
