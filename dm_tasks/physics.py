@@ -8,6 +8,7 @@ and wheel speeds (rad/s) in :attr:`Robot.wheel_names` order.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import mujoco as mj
@@ -218,9 +219,13 @@ class Physics(mujoco.Physics):
         self.forward()
 
     def copy(self, share_model: bool = False) -> Physics:
-        """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`."""
+        """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`.
+
+        The official models' command stage is copied too (its lag state included).
+        """
         new = super().copy(share_model=share_model)
         new.robot = self.robot
         new.official = self.official
         new._rest = self._rest
+        new._command_lag = copy.deepcopy(self._command_lag)
         return new

@@ -81,6 +81,9 @@ def test_mujoco_study_config_and_command_stage() -> None:
     np.testing.assert_array_equal(phys.wheel_command([1.0, 0.0], 0.02), 0.0)  # at rest first
     a = np.exp(-0.02 / 0.1)
     np.testing.assert_allclose(phys.wheel_command([1.0, 0.0], 0.02), (1 - a) / 0.175)
+    twin = phys.copy()  # the lag state is copied with the physics
+    np.testing.assert_array_equal(twin.wheel_command([1.0, 0.0], 0.02),
+                                  phys.wheel_command([1.0, 0.0], 0.02))
     phys.set_planar_pose((0.0, 0.0, 0.0))  # the lag restarts at rest with the episode
     np.testing.assert_array_equal(phys.wheel_command([1.0, 0.0], 0.02), 0.0)
     with pytest.raises(ValidationError, match="command_gain"):
