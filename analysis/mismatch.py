@@ -220,7 +220,7 @@ def heatmap(runs: pd.DataFrame, out: str | Path) -> Path:
     fig.colorbar(im, ax=axes[0].tolist(), label="e_p RMSE [m]")
     path = Path(out) / "mismatch_heatmap.png"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
