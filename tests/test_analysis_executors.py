@@ -84,13 +84,15 @@ def test_executor_map_reports_task_exceptions():
 def test_execute_turns_exceptions_into_failures():
     bad = dict(MIXED, controllers=[{"label": "bad", "controller": "dfl",
                                     "options": {"kp": "x"}}])
-    with pytest.raises(ValidationError, match=r"^controllers\[0\]\.options: ValueError"):
+    with pytest.raises(ValidationError,
+                       match=r"^controllers\[0\]\.options: kp: expected a finite number > 0"):
         Experiment.from_dict(bad)  # bad options are refused at load
     good = dict(MIXED, controllers=[{"label": "bad", "controller": "dfl"}])
     (task, _) = Experiment.from_dict(good).tasks()
     out = execute(dataclasses.replace(task, options={"kp": "x"}))  # past the load check
     assert isinstance(out, RunFailure) and out.meta["run_id"] == "bad__s000"
-    assert out.error.startswith("ValueError:") and "kp" in out.traceback
+    assert out.error == "ValidationError: kp: expected a finite number > 0, got 'x'"
+    assert "kp" in out.traceback
 
 
 def test_make_executor_validates():
