@@ -40,7 +40,7 @@ from gmpc.errors import (
 from gmpc.robots import get_robot
 from problems import constraints as constraint_decls
 
-__all__ = ["Spec", "PRESETS"]
+__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields"]
 
 #: A weight as given: a scalar s (s I), the diagonal, or the matrix (stored as tuples).
 Weight = float | tuple[float, ...] | tuple[tuple[float, ...], ...]
@@ -300,9 +300,7 @@ class Spec:
         dt scaling, Euler, N = 10, qpOASES for GMPC / IPOPT for NMPC), ``paper`` (as
         official but stage weights scaled by dt, paper Remark 1).
         """
-        if name not in PRESETS:
-            raise unknown_name("preset", name, PRESETS)
-        base = dict(PRESETS[name].get(formulation, PRESETS[name]["*"]))
+        base = preset_fields(name, formulation)
         base.update(formulation=formulation)
         base.update(overrides)
         return cls.from_dict(base)
@@ -360,15 +358,47 @@ class Spec:
 
     @classmethod
     def from_toml(cls, text_or_path: str | Path) -> Spec:
-        """Parse TOML text or a ``.toml`` file path."""
-        text = str(text_or_path)
-        if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
-            text = read_text("toml", Path(text_or_path))
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValidationError("toml", f"cannot parse: {exc}") from exc
+        """Parse TOML text or a ``.toml`` file path.
+
+        A ``[run]`` table (:data:`RUN_TABLE`: the run options ``gmpc run`` writes beside
+        the spec in a run folder's ``spec.toml`` — reference, steps, start, plant) is not
+        part of the controller spec and is skipped here.
+        """
+        data = load_toml(text_or_path)
+        data.pop(RUN_TABLE, None)
         return cls.from_dict(data)
+
+
+#: The table of a spec file that holds ``gmpc run``'s run options (not spec fields).
+RUN_TABLE = "run"
+
+
+def load_toml(text_or_path: str | Path) -> dict[str, Any]:
+    """The tables of TOML text or of a ``.toml`` file (a path ending in ``.toml``).
+
+    Raises:
+        ValidationError: The file cannot be read or parsed (field ``toml``).
+
+    """
+    text = str(text_or_path)
+    if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
+        text = read_text("toml", Path(text_or_path))
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError("toml", f"cannot parse: {exc}") from exc
+
+
+def preset_fields(name: str, formulation: str = "gmpc") -> dict[str, Any]:
+    """The spec fields preset ``name`` sets for ``formulation`` (see :meth:`Spec.preset`).
+
+    Raises:
+        UnknownNameError: ``name`` is not a preset.
+
+    """
+    if name not in PRESETS:
+        raise unknown_name("preset", name, PRESETS)
+    return dict(PRESETS[name].get(formulation, PRESETS[name]["*"]))
 
 
 def _plain(v: Any) -> Any:

@@ -59,7 +59,7 @@ def test_list(capsys):
     (["--formulation", "gmpc", "--solver", "qpoasis"], "qpoases"),
     (["--formulation", "gmpc", "--horizon", "0"], "horizon"),
     (["--formulation", "gmpc", "--dt", "0"], "dt"),
-    (["--formulation", "gmpc", "--x0", "nan,0,0"], "start"),
+    (["--formulation", "gmpc", "--x0", "nan,0,0"], "--x0: contains NaN"),
     (["--formulation", "gmpc", "--x0", "1,2"], "--x0"),
     (["--formulation", "nmpc_lie", "--backend", "cvxpy"], "convex"),
 ])
