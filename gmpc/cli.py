@@ -328,11 +328,11 @@ def _build_reference(settings: RunSettings) -> references.Reference:
         try:
             ref = read_reference(path, settings.dt, start=run.get("x0"))
         except ValidationError as exc:  # name the option where the CLI's own is meant
-            name = {"reference": settings.where.get("reference", "--reference"),
-                    "dt": settings.where.get("dt", "--dt")}.get(exc.field)
-            if name is None:
+            ours = {"reference": settings.where.get("reference", "--reference"),
+                    "dt": settings.where.get("dt", "--dt")}
+            if exc.field not in ours:
                 raise
-            raise ValidationError(name, str(exc).split(": ", 1)[1]) from exc
+            raise ValidationError(ours[exc.field], str(exc).split(": ", 1)[1]) from exc
         run["reference"] = f"{_FILE}{path.resolve()}"
         if steps is not None and steps > ref.steps:
             raise ValidationError(settings.where.get("steps", "--steps"),
