@@ -56,6 +56,7 @@ from gmpc.errors import (
     unknown_name,
 )
 from gmpc.fsio import OutputLock
+from gmpc.headline import register as register_headline
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
@@ -417,8 +418,8 @@ def _run(args: argparse.Namespace) -> int:
     s = rec.summary()
     print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
-          f"e_R RMSE {s['e_R_rmse']:.3e} rad, solve median "
-          f"{s['solve_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
+          f"e_R RMSE {s['e_R_rmse']:.3e} rad, controller median "
+          f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
     return 0
 
 
@@ -461,9 +462,8 @@ def _list(_: argparse.Namespace) -> int:
     return 0
 
 
-def _demo(_: argparse.Namespace) -> int:
-
-    demo_main()
+def _demo(args: argparse.Namespace) -> int:
+    demo_main(record=args.record)
     return 0
 
 
@@ -592,9 +592,14 @@ def _parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_run)
     sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
         func=_list)
-    sub.add_parser("demo", help="the README demo").set_defaults(func=_demo)
+    d = sub.add_parser("demo", help="the README demo")
+    d.add_argument("--record", metavar="FILE.json", help="also write the summary tables "
+                   "and claims (gmpc headline renders the README's demo tables from "
+                   "benchmarks/demo.json); default: not written")
+    d.set_defaults(func=_demo)
 
     register_bench(sub)
+    register_headline(sub)
     register_analysis(sub)  # experiment / sweep subcommands live beside what they drive
     return p
 

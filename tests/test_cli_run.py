@@ -16,7 +16,7 @@ from gmpc.horizons import load_predictions
 from gmpc.reference_files import write_reference
 from gmpc.references import butterfly, circle
 
-TIMES = ("solve_time_s", "solver_time_s")
+TIMES = ("controller_time_s", "solver_time_s")
 
 
 def run(tmp_path, name, *argv):
