@@ -92,6 +92,9 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         raise ValidationError("spec", "batch_closed_loop needs a convex spec on the casadi "
                                       "backend, or the solver 'rti', got "
                                       f"{r.formulation}/{r.backend}/{r.solver}")
+    if r.record_predictions:
+        raise ValidationError("record_predictions", "batch_closed_loop keeps no predicted "
+                                                    "horizons; use closed_loop")
     if r.input_lag > 0:
         raise ValidationError("input_lag", "batch_closed_loop runs lag-free models only; "
                                            "use closed_loop for a spec with an input lag")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gmpc import KinematicPlant, RunRecord, Spec, closed_loop, make_controller
+from gmpc.batch import batch_closed_loop
 from gmpc.errors import ValidationError
 from gmpc.fsio import TornFolderError
 from gmpc.horizons import FILE, Predictions, load_predictions
@@ -118,3 +119,8 @@ def test_a_replaced_predictions_file_is_a_torn_folder(gmpc_run, tmp_path):
     p.write_bytes(P.to_bytes())
     with pytest.raises(TornFolderError, match="predictions.npz"):
         load_predictions(tmp_path / "run")
+
+
+def test_batch_closed_loop_refuses_to_drop_the_request():
+    with pytest.raises(ValidationError, match="^record_predictions: batch_closed_loop"):
+        batch_closed_loop(Spec(record_predictions=True), REF, [START])
