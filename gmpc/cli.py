@@ -238,6 +238,10 @@ def _read_spec_file(path: str) -> tuple[dict[str, Any], dict[str, Any]]:
         if key not in _RUN_KEYS:
             raise unknown_name(f"{RUN_TABLE}.{key} (--spec {path})", key, _RUN_KEYS)
         run[key] = _check_run_value(key, value, f"{RUN_TABLE}.{key}")
+    ref = run.get("reference", "")
+    if ref.startswith(_FILE) and not Path(ref[len(_FILE):]).expanduser().is_absolute():
+        # a relative file path in a spec file is relative to the spec file's folder
+        run["reference"] = f"{_FILE}{p.parent / Path(ref[len(_FILE):]).expanduser()}"
     return data, run
 
 

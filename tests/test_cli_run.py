@@ -264,3 +264,14 @@ def test_butterfly_file_poses_give_the_feedforward(tmp_path, capsys):
     out = run(tmp_path, "b", "--reference", f"file:{path}", "--formulation", "fbc")
     df = pd.read_csv(out / "steps.csv")
     np.testing.assert_allclose(df[["mu_ref", "omega_ref"]], ref.u_d, rtol=0, atol=1e-9)
+
+
+def test_relative_reference_file_in_a_spec_file_is_next_to_it(tmp_path, capsys, monkeypatch):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    write_reference(circle(0.1, 0.2, 0.02, 30), sub / "ref.csv")
+    (sub / "s.toml").write_text('formulation = "fbc"\n[run]\nreference = "file:ref.csv"\n')
+    monkeypatch.chdir(tmp_path)
+    out = run(tmp_path, "r", "--spec", "sub/s.toml")
+    assert len(pd.read_csv(out / "steps.csv")) == 30
+    assert f'reference = "file:{sub / "ref.csv"}"' in (out / "spec.toml").read_text()
