@@ -163,7 +163,8 @@ class RunSettings:
     Attributes:
         formulation: An MPC formulation or a feedback law.
         robot: The robot.
-        dt: Control period (s).
+        dt: Control period given (s), or ``None``: the robot's, or a reference file's
+            ``t`` spacing.
         spec: The MPC spec (``None`` for a feedback law).
         run: Run options: ``reference`` (a kind or ``file:PATH``), the kind's parameters,
             ``steps``, ``x0`` (when given), ``plant``, ``strict``, ``time_budget``,
