@@ -40,7 +40,7 @@ from gmpc.errors import (
 from gmpc.robots import get_robot
 from problems import constraints as constraint_decls
 
-__all__ = ["Spec", "PRESETS"]
+__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields"]
 
 #: A weight as given: a scalar s (s I), the diagonal, or the matrix (stored as tuples).
 Weight = float | tuple[float, ...] | tuple[tuple[float, ...], ...]
@@ -181,6 +181,9 @@ class Spec:
         constraints: Constraints beyond the input box (:mod:`problems.constraints`):
             declarations or tables with a ``kind`` — ``rate_limit``, ``rate_cost``,
             ``corridor``, ``obstacle``, ``cbf`` — each hard or soft; ``()`` = none.
+        record_predictions: Keep every step's planned inputs and predicted poses in the
+            run record (:mod:`gmpc.horizons`; ``predictions.npz`` in the run folder).
+            Recording only: the controller's numbers are the same either way.
 
     """
 
@@ -203,6 +206,7 @@ class Spec:
     transcription: str | None = None
     input_lag: float = 0.0
     constraints: tuple[Any, ...] = ()
+    record_predictions: bool = False
 
     def __post_init__(self) -> None:
         for name in _STR_FIELDS + _OPTIONAL_STR_FIELDS:
@@ -243,7 +247,7 @@ class Spec:
         object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
         object.__setattr__(self, "constraints", constraint_decls.parse(self.constraints))
         constraint_decls.check_formulation(self.constraints, form)
-        for flag in ("scale_by_dt", "warm_start"):
+        for flag in ("scale_by_dt", "warm_start", "record_predictions"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
 
@@ -296,20 +300,23 @@ class Spec:
         dt scaling, Euler, N = 10, qpOASES for GMPC / IPOPT for NMPC), ``paper`` (as
         official but stage weights scaled by dt, paper Remark 1).
         """
-        if name not in PRESETS:
-            raise unknown_name("preset", name, PRESETS)
-        base = dict(PRESETS[name].get(formulation, PRESETS[name]["*"]))
+        base = preset_fields(name, formulation)
         base.update(formulation=formulation)
         base.update(overrides)
         return cls.from_dict(base)
 
     # ------------------------------------------------------------------ dict / TOML
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data dict (lists for tuples); ``None`` fields are omitted."""
+        """Plain-data dict (lists for tuples).
+
+        ``None`` fields are omitted, and so are the defaults that are off (no
+        ``constraints``, ``record_predictions`` false), so specs written before those
+        fields existed give the same dict.
+        """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None or (f.name == "constraints" and not v):
+            if v is None or (f.name in ("constraints", "record_predictions") and not v):
                 continue
             if f.name == "constraints":
                 v = constraint_decls.to_dicts(v)
@@ -351,15 +358,47 @@ class Spec:
 
     @classmethod
     def from_toml(cls, text_or_path: str | Path) -> Spec:
-        """Parse TOML text or a ``.toml`` file path."""
-        text = str(text_or_path)
-        if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
-            text = read_text("toml", Path(text_or_path))
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValidationError("toml", f"cannot parse: {exc}") from exc
+        """Parse TOML text or a ``.toml`` file path.
+
+        A ``[run]`` table (:data:`RUN_TABLE`: the run options ``gmpc run`` writes beside
+        the spec in a run folder's ``spec.toml`` — reference, steps, start, plant) is not
+        part of the controller spec and is skipped here.
+        """
+        data = load_toml(text_or_path)
+        data.pop(RUN_TABLE, None)
         return cls.from_dict(data)
+
+
+#: The table of a spec file that holds ``gmpc run``'s run options (not spec fields).
+RUN_TABLE = "run"
+
+
+def load_toml(text_or_path: str | Path) -> dict[str, Any]:
+    """The tables of TOML text or of a ``.toml`` file (a path ending in ``.toml``).
+
+    Raises:
+        ValidationError: The file cannot be read or parsed (field ``toml``).
+
+    """
+    text = str(text_or_path)
+    if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
+        text = read_text("toml", Path(text_or_path))
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError("toml", f"cannot parse: {exc}") from exc
+
+
+def preset_fields(name: str, formulation: str = "gmpc") -> dict[str, Any]:
+    """The spec fields preset ``name`` sets for ``formulation`` (see :meth:`Spec.preset`).
+
+    Raises:
+        UnknownNameError: ``name`` is not a preset.
+
+    """
+    if name not in PRESETS:
+        raise unknown_name("preset", name, PRESETS)
+    return dict(PRESETS[name].get(formulation, PRESETS[name]["*"]))
 
 
 def _plain(v: Any) -> Any:
