@@ -64,6 +64,7 @@ from gmpc.backends.casadi_backend import (
 )
 from gmpc.backends.codegen import compiled
 from gmpc.backends.registry import CASADI_QP_SOLVERS
+from gmpc.backends.riccati import RiccatiQP, unsupported_reason
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.ocp import (
     OCP,
@@ -75,12 +76,23 @@ from gmpc.ocp import (
 )
 from gmpc.status import Status, from_casadi
 
-__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS"]
+__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOLVERS",
+           "RICCATI_MIN_HORIZON"]
 
 #: Options of the ``rti`` solver and their defaults.
-RTI_OPTIONS: dict[str, Any] = {"qpsol": "daqp", "qpsol_options": {}, "iterations": 1,
+RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": 1,
                                "cold_iterations": 3, "codegen": False,
                                "solver_stats": False}
+
+
+#: QP solvers of the ``rti`` step: ``auto`` (see :data:`RICCATI_MIN_HORIZON`), the Riccati
+#: active-set step (:mod:`gmpc.backends.riccati`) and CasADi's QP plugins.
+RTI_QP_SOLVERS = ("auto", "riccati", *CASADI_QP_SOLVERS)
+#: ``qpsol = "auto"`` takes the Riccati step from this horizon on (stage-separable OCPs,
+#: default transcription), the condensed DAQP QP below it.
+RICCATI_MIN_HORIZON = 20
+#: Active-set iterations of the Riccati step at most, for a warm and a cold step.
+RICCATI_ITERATIONS = {False: 10, True: 30}
 
 
 def linearized_ocp(ocp: OCP) -> OCP:
@@ -127,8 +139,8 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
     if unknown:
         raise unknown_name("solver_options (solver 'rti')", unknown[0], RTI_OPTIONS)
     opts = {**RTI_OPTIONS, **options}
-    if opts["qpsol"] not in CASADI_QP_SOLVERS:
-        raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), CASADI_QP_SOLVERS)
+    if opts["qpsol"] not in RTI_QP_SOLVERS:
+        raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), RTI_QP_SOLVERS)
     for key in ("iterations", "cold_iterations"):
         it = opts[key]
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
@@ -169,18 +181,44 @@ class RTIProblem(CompiledProblem):
         self.cold_iterations = int(opts["cold_iterations"])
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
-        self.qpsol = str(opts["qpsol"])
-        if transcription == "multiple" and "qpsol" not in self.options:
+        qpsol = str(opts["qpsol"])
+        why = unsupported_reason(ocp)
+        if qpsol == "riccati" and why is not None:
+            raise ValidationError("solver_options.qpsol", f"'riccati' cannot take "
+                                  f"{ocp.name!r} ({why}); use one of "
+                                  f"{', '.join(CASADI_QP_SOLVERS)}")
+        if qpsol == "auto":
+            qpsol = ("riccati" if why is None and transcription is None
+                     and self.horizon >= RICCATI_MIN_HORIZON else "daqp")
+        self.riccati = (RiccatiQP(ocp, expand=not self.codegen) if qpsol == "riccati"
+                        else None)
+        self.lin = linearized_ocp(ocp)
+        if self.riccati is not None:
+            # the QP for the steps the active set does not settle (and for the step-by-step
+            # path): sparse, so it builds in milliseconds; built when first needed
+            qpsol, transcription = "piqp", "multiple"
+        elif transcription == "multiple" and opts["qpsol"] == "auto":
             # the multiple-shooting QP's Hessian is only semidefinite in the states (a zero
             # state weight, e.g. the official NMPC's heading), which DAQP cannot take: the
             # sparse interior point PIQP is the default there
-            self.qpsol = "piqp"
-        self.lin = linearized_ocp(ocp)
-        self.qp = CasadiProblem(self.lin, self.qpsol, dict(opts["qpsol_options"]),
-                                transcription=transcription)
-        self.transcription = self.qp.transcription
+            qpsol = "piqp"
+        self.qpsol = qpsol
+        self._qp_args = (qpsol, dict(opts["qpsol_options"]), transcription)
+        self._qp: CasadiProblem | None = None
+        if self.riccati is None:
+            self.transcription = self.qp.transcription
+        else:
+            self.transcription = "riccati"
         self._step: RTIStep | None = None
         self.build_time_s = time.perf_counter() - t0
+
+    @property
+    def qp(self) -> CasadiProblem:
+        """The compiled linearized QP (built at first use with the Riccati step)."""
+        if self._qp is None:
+            qpsol, qpopts, transcription = self._qp_args
+            self._qp = CasadiProblem(self.lin, qpsol, qpopts, transcription=transcription)
+        return self._qp
 
     # ------------------------------------------------------------------ step by step
     def linearization_params(self, x_init: np.ndarray, params: np.ndarray, x_bar: np.ndarray,
@@ -228,7 +266,8 @@ class RTIProblem(CompiledProblem):
     def reset(self) -> None:
         """Forget the warm start (and the QP solver's own state)."""
         super().reset()
-        self.qp.reset()
+        if self._qp is not None:
+            self._qp.reset()
         if self._step is not None:
             self._step.reset()
 
@@ -292,7 +331,6 @@ class RTIStep:
 
     def __init__(self, problem: RTIProblem, initial_state: Callable[[Any, Any], Any]) -> None:
         self.problem = P = problem
-        qp = P.qp
         N, nx, nu, npar = P.horizon, P.nx, P.nu, P.np
         X, Ri = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
         x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
@@ -315,13 +353,16 @@ class RTIStep:
         Xs = shift * ca.horzcat(Xg[:, 1:], Xg[:, N]) + (1 - shift) * Xg
         Us = shift * ca.horzcat(Ug[:, 1:], Ug[:, N - 1]) + (1 - shift) * Ug
         Pm = ca.reshape(par, npar, N + 1)
-        core, condensed = qp.nw_core, qp.transcription == "condensed"
-        n_slack = qp.nw - core
-        lbx, ubx = qp._in["lbx"], qp._in["ubx"]
-        lbg, ubg = qp._in["lbg"], qp._in["ubg"]
         ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
+        names = ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"]
 
         def make(S: ca.Function, iterations: int, tag: str) -> ca.Function:
+            """The step through the QP solver ``S`` (of the linearized OCP's QP)."""
+            qp = P.qp
+            core, condensed = qp.nw_core, qp.transcription == "condensed"
+            n_slack = qp.nw - core
+            lbx, ubx = qp._in["lbx"], qp._in["ubx"]
+            lbg, ubg = qp._in["lbg"], qp._in["ubg"]
             X, U = Xs, Us
             w: Any = None
             cost: Any = None
@@ -343,11 +384,29 @@ class RTIStep:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
                     X, U = full[:nx, :], full[nx:, :N]
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost],
-                               ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"],
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost], names,
                                ["z", "w", "cost"])
 
+        def make_riccati(iterations: int, tag: str) -> ca.Function:
+            """The step through the Riccati active-set QP step; one more output ``conv``."""
+            R = P.riccati
+            assert R is not None
+            X, U = Xs, Us
+            cost: Any = None
+            conv: Any = 1
+            cold = tag.startswith("cold")
+            lo, hi = ca.DM(R.lo), ca.DM(R.hi)
+            for i in range(iterations):
+                X, U, cost, conv = R.step(x_init, X, U, Pm, RICCATI_ITERATIONS[cold])
+                if i < iterations - 1:  # only a linearization point: keep it in the box
+                    U = ca.fmin(ca.fmax(U, lo), hi)
+            z = ca.vertcat(ca.vec(X), ca.vec(U))
+            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", ins,
+                               [z, ca.vec(U), cost, conv], names, ["z", "w", "cost", "conv"])
+
         self._make = make
+        self._make_riccati = make_riccati
+        self.structured = P.riccati is not None
         self.compiled = False
         self.codegen_notice = ""
         # preallocated buffers
@@ -355,7 +414,10 @@ class RTIStep:
         self.params = np.zeros((N + 1) * npar)
         self.z0, self.shift = np.zeros(nz), np.zeros(1)
         self.u_prev, self.extra = np.zeros(u_prev.numel()), np.zeros(n_extra)
-        self.z, self.w, self._cost = np.zeros(nz), np.zeros(qp.nw), np.zeros(1)
+        nw = N * nu if self.structured else P.qp.nw
+        self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
+        self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
+        self.fallbacks = 0  # steps the Riccati step handed to the QP solver
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
         self._x0 = self.z0[:(N + 1) * nx].reshape(N + 1, nx)
@@ -366,11 +428,17 @@ class RTIStep:
     def _build(self) -> None:
         """Build the warm and cold step functions (C when asked and possible), bind them."""
         P = self.problem
-        with quiet_stdout():  # one solver object each: their statistics stay apart
-            S, self._stats_warm = _failing_solver(P.qp, f"{P.ocp.name}_rti")
-            self.F_interpreted = self._make(S, P.iterations, "step")
-            S, self._stats_cold = _failing_solver(P.qp, f"{P.ocp.name}_rti_cold")
-            self.F_cold_interpreted = self._make(S, P.cold_iterations, "cold")
+        if self.structured:
+            self.F_interpreted = self._make_riccati(P.iterations, "step")
+            self.F_cold_interpreted = self._make_riccati(P.cold_iterations, "cold")
+            # no QP plugin inside: no statistics to read (never used for the Riccati step)
+            self._stats_warm, self._stats_cold = self.F_interpreted, self.F_cold_interpreted
+        else:
+            with quiet_stdout():  # one solver object each: their statistics stay apart
+                S, self._stats_warm = _failing_solver(P.qp, f"{P.ocp.name}_rti")
+                self.F_interpreted = self._make(S, P.iterations, "step")
+                S, self._stats_cold = _failing_solver(P.qp, f"{P.ocp.name}_rti_cold")
+                self.F_cold_interpreted = self._make(S, P.cold_iterations, "cold")
         F, Fc = self.F_interpreted, self.F_cold_interpreted
         self.compiled = False
         if P.codegen:
@@ -381,7 +449,7 @@ class RTIStep:
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
                 self.extra]
-        outs = [self.z, self.w, self._cost]
+        outs = [self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -460,6 +528,11 @@ class RTIStep:
             self.u_prev[:] = self.problem._u_prev(u_prev)
         z = self.z
         z[-1] = math.nan  # written only by a finished call (every z depends on the QP)
+        if self.structured:
+            self._eval()
+            if self._conv[0] == 1.0 and math.isfinite(self._cost[0]):
+                return Status.OPTIMAL_INACCURATE
+            return self._fallback(pose, ref_pose_inv, params, u_prev)
         try:
             if self._mem < 0:
                 with quiet_stdout():
@@ -480,6 +553,31 @@ class RTIStep:
         if not math.isfinite(self._cost[0]):  # a NaN anywhere in the step reaches it
             return Status.NUMERICAL_ERROR
         return Status.OPTIMAL_INACCURATE
+
+    def _fallback(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+                  u_prev: np.ndarray | None) -> Status:
+        """The same step by the general QP solver (the Riccati active set did not settle).
+
+        Step by step (:meth:`RTIProblem.solve`) from the same linearization point; the
+        QP is built at the first fallback.
+        """
+        P = self.problem
+        self.fallbacks += 1
+        N = P.horizon
+        x0 = np.concatenate([self.x_init(pose, ref_pose_inv), self.extra])
+        X, U = self._x0.copy(), self._u0.copy()
+        if self.shift[0]:
+            X[:-1], U[:-1] = X[1:].copy(), U[1:].copy()
+        cold = self._which == "cold"
+        guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
+                            0.0, 0.0)
+        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
+        self.x[:], self.u[:] = res.x, res.u
+        self.w[:] = res.u.ravel()
+        self._cost[0] = res.cost
+        self.solver_time_s, self.qp_iterations = res.solver_time_s, res.iterations
+        self.native_status = f"active set unsettled; {P.qp.solver}: {res.native_status}"
+        return res.status
 
     def _failed(self, message: str) -> Status:
         """Status of a failed call: the QP solver's own, from its statistics."""

@@ -1,0 +1,264 @@
+r"""A structured QP step for long horizons: Riccati recursions inside an active-set loop.
+
+The real-time iteration's QP (:mod:`gmpc.backends.rti`) of a stage-separable OCP (stage and
+terminal costs, the dynamics, the input box: :attr:`gmpc.ocp.OCP.stage_separable`) is a
+linear-quadratic control problem in the deviations ``(δx_k, δu_k)`` from the
+linearization point ``(x̄, ū)``:
+
+.. math::
+
+    \min \sum_{k<N} \left( δz_kᵀ H_k δz_k + 2 h_kᵀ δz_k + c_k \right)
+      + δx_Nᵀ Q_N δx_N + 2 q_Nᵀ δx_N + c_N
+    \quad \text{s.t.} \quad δx_{k+1} = A_k δx_k + B_k δu_k + d_k,\ δx_0 = 0,\
+    u_{lo} - ū_k \le δu_k \le u_{hi} - ū_k,
+
+with ``δz = [δx; δu]``, the Gauss–Newton ``H_k = Σ J_kᵀ W J_k``, ``h_k = Σ J_kᵀ W r̄_k``,
+``c_k = Σ r̄_kᵀ W r̄_k`` of the residual terms and the gaps ``d_k = f(x̄_k, ū_k) - x̄_{k+1}``.
+For a fixed set of inputs held at a bound the problem is an equality-constrained LQR,
+solved exactly in ``O(N)`` by one backward Riccati sweep and one forward sweep (the dense
+condensed QP costs ``O(N³)`` to factorize: about 0.3 ms for DAQP at N = 50 here). The box
+is handled by the primal–dual active-set method (semismooth Newton for a box-constrained
+QP): after each solve an input component at a bound stays there while its gradient (from
+one adjoint sweep) pushes outward, a free component that leaves the box is fixed at that
+bound. The set that no longer changes satisfies the KKT conditions, so the result is the
+QP's exact minimizer, the same as an active-set QP solver's up to rounding. The loop starts
+from the inputs at a bound in the linearization point (the shifted previous plan), so in
+tracking it usually stops after one solve; the next sweeps run only while the set changes
+(``casadi.Function.conditional``), up to :data:`MAX_ACTIVE_SET_ITERATIONS`. If the set is
+still changing then, the call reports ``converged = 0`` and the caller solves the same QP
+with a general solver instead (:class:`~gmpc.backends.rti.RTIStep` does).
+
+Every sweep is one small SX function of a stage, run over the horizon by
+``casadi.Function.mapaccum``: the graph grows with ``N`` only by its inputs, so building
+takes milliseconds at N = 50 and the generated C (:mod:`gmpc.backends.codegen`) stays a
+few loops.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from gmpc.ocp import OCP, StageCost, TerminalCost
+
+__all__ = ["RiccatiQP", "unsupported_reason", "MAX_ACTIVE_SET_ITERATIONS", "KKT_TOL"]
+
+#: Active-set sweeps (each one Riccati solve) before the call gives up and reports
+#: ``converged = 0``.
+MAX_ACTIVE_SET_ITERATIONS = 10
+#: Tolerance of the active-set tests: a bound violation (in the input's units) and the
+#: sign of a bound's multiplier.
+KKT_TOL = 1e-10
+#: An input of the linearization point this close to a bound starts at the bound (a plan
+#: from an interior-point fallback sits about 1e-9 inside).
+WARM_TOL = 1e-6
+#: Stand-in for an infinite input bound (inside the graph bounds are finite numbers).
+_BIG = 1e20
+
+
+def unsupported_reason(ocp: OCP) -> str | None:
+    """Why the Riccati step cannot take ``ocp`` (``None`` when it can)."""
+    if not ocp.stage_separable:
+        return "it has terms that couple stages or general constraints"
+    if any(not isinstance(t, (StageCost, TerminalCost)) for t in ocp.costs):
+        return "it has cost terms other than stage and terminal residuals"
+    return None
+
+
+class RiccatiQP:
+    """The Gauss–Newton QP of a stage-separable OCP solved by Riccati sweeps (MX graphs).
+
+    Args:
+        ocp: A stage-separable OCP (:func:`unsupported_reason` is ``None``).
+        expand: Expand the sweeps over the horizon into flat SX functions (fastest
+            interpreted; about 500 operations per stage each). ``False`` keeps them as
+            chains of calls of the stage functions: the form to generate C from (a few
+            kB of code instead of megabytes).
+
+    Attributes:
+        lo, hi: The input box ``(nu,)`` (``±1e20`` for no bound).
+
+    """
+
+    def __init__(self, ocp: OCP, expand: bool = True) -> None:
+        why = unsupported_reason(ocp)
+        if why is not None:
+            raise ValueError(f"the Riccati QP step cannot take {ocp.name!r}: {why}")
+        self.ocp = ocp
+        m = ocp.model
+        nx, nu = m.nx, m.nu
+        self.N, self.nx, self.nu = ocp.horizon, nx, nu
+        lo, hi = ocp.input_box
+        self.lo = np.clip(np.asarray(lo, dtype=float), -_BIG, _BIG)
+        self.hi = np.clip(np.asarray(hi, dtype=float), -_BIG, _BIG)
+        z = ca.vertcat(m.x, m.u)
+        nz = nx + nu
+        # --- the linearization of one stage and of the terminal stage
+        xn = ca.SX.sym("x_next", nx)
+        H: Any = ca.SX(nz, nz)
+        h: Any = ca.SX(nz, 1)
+        c: Any = ca.SX(1, 1)
+        for t in ocp.costs:
+            if isinstance(t, StageCost):
+                W = ca.DM(ocp.stage_weight(t))
+                J = ca.jacobian(t.residual, z)
+                H, h = H + ca.mtimes([J.T, W, J]), h + ca.mtimes([J.T, W, t.residual])
+                c = c + ca.bilin(W, t.residual, t.residual)
+        Fz = ca.jacobian(m.f, z)
+        self.lin = ca.Function(
+            "rti_stage", [m.x, m.u, m.p, xn],
+            [Fz[:, :nx], Fz[:, nx:], m.f - xn, H[:nx, :nx], H[:nx, nx:], H[nx:, nx:],
+             h[:nx], h[nx:], c])
+        Q: Any = ca.SX(nx, nx)
+        q: Any = ca.SX(nx, 1)
+        cN: Any = ca.SX(1, 1)
+        for t in ocp.costs:
+            if isinstance(t, TerminalCost):
+                W = ca.DM(t.weight)
+                J = ca.jacobian(t.residual, m.x)
+                Q, q = Q + ca.mtimes([J.T, W, J]), q + ca.mtimes([J.T, W, t.residual])
+                cN = cN + ca.bilin(W, t.residual, t.residual)
+        self.lin_N = ca.Function("rti_terminal", [m.x, m.p], [Q, q, cN])
+        # --- the sweeps (one stage each; mapped over the horizon)
+        P, p = ca.SX.sym("P", nx, nx), ca.SX.sym("p", nx)
+        A, B, d = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu), ca.SX.sym("d", nx)
+        Hxx, Hxu, Huu = ca.SX.sym("Hxx", nx, nx), ca.SX.sym("Hxu", nx, nu), ca.SX.sym("Huu", nu, nu)
+        hx, hu = ca.SX.sym("hx", nx), ca.SX.sym("hu", nu)
+        free, fix = ca.SX.sym("free", nu), ca.SX.sym("fix", nu)  # δu = free ⊙ v + fix
+        Mf = ca.diag(free)
+        Bf = ca.mtimes(B, Mf)
+        dd = d + ca.mtimes(B, fix)
+        Puu = ca.mtimes([Mf, Huu, Mf]) + ca.diag(1 - free) + ca.mtimes([Bf.T, P, Bf])
+        Pd = ca.mtimes(P, dd) + p
+        Qux = ca.mtimes(Mf, Hxu.T) + ca.mtimes([Bf.T, P, A])
+        qu = free * (ca.mtimes(Huu, fix) + hu) + ca.mtimes(Bf.T, Pd)
+        sol = ca.solve(Puu, ca.horzcat(Qux, qu))
+        K, kff = -sol[:, :nx], -sol[:, nx]
+        Pn = Hxx + ca.mtimes([A.T, P, A]) + ca.mtimes(Qux.T, K)
+        pn = hx + ca.mtimes(Hxu, fix) + ca.mtimes(A.T, Pd) + ca.mtimes(Qux.T, kff)
+        back = ca.Function("riccati_back", [P, p, A, B, d, Hxx, Hxu, Huu, hx, hu, free, fix],
+                           [0.5 * (Pn + Pn.T), pn, K, kff])
+        self._back = back.mapaccum("riccati_back_N", self.N, [0, 1], [0, 1])
+        dx = ca.SX.sym("dx", nx)
+        Ks, ks = ca.SX.sym("K", nu, nx), ca.SX.sym("k", nu)
+        du = free * (ca.mtimes(Ks, dx) + ks) + fix
+        fwd = ca.Function("riccati_fwd", [dx, Ks, ks, A, B, d, free, fix],
+                          [ca.mtimes(A, dx) + ca.mtimes(B, du) + d, dx, du])
+        self._fwd = fwd.mapaccum("riccati_fwd_N", self.N, [0], [0])
+        lam, dxs, dus = ca.SX.sym("lam", nx), ca.SX.sym("dx_k", nx), ca.SX.sym("du_k", nu)
+        lam_n = ca.mtimes(Hxx, dxs) + ca.mtimes(Hxu, dus) + hx + ca.mtimes(A.T, lam)
+        grad = ca.mtimes(Huu, dus) + ca.mtimes(Hxu.T, dxs) + hu + ca.mtimes(B.T, lam)
+        cost = (ca.bilin(Hxx, dxs, dxs) + 2 * ca.bilin(Hxu, dxs, dus) + ca.bilin(Huu, dus, dus)
+                + 2 * (ca.dot(hx, dxs) + ca.dot(hu, dus)))
+        adj = ca.Function("riccati_adjoint", [lam, dxs, dus, A, B, Hxx, Hxu, Huu, hx, hu],
+                          [lam_n, grad, cost])
+        self._adj = adj.mapaccum("riccati_adjoint_N", self.N, [0], [0])
+        if expand:
+            self._back, self._fwd, self._adj = (f.expand() for f in
+                                                (self._back, self._fwd, self._adj))
+        self._build_iteration()
+
+    # ------------------------------------------------------------------ graph pieces
+    def _rev(self, M: Any, block: int) -> Any:
+        """Column blocks of width ``block`` in reverse order (one indexing node)."""
+        idx = [j for k in range(self.N - 1, -1, -1) for j in range(k * block, (k + 1) * block)]
+        return M[:, idx]
+
+    def _build_iteration(self) -> None:
+        """One active-set iteration as an MX function, and its conditional repeat."""
+        N, nx, nu = self.N, self.nx, self.nu
+        S = ca.MX.sym
+        data = [S("A", nx, nx * N), S("B", nx, nu * N), S("d", nx, N), S("Hxx", nx, nx * N),
+                S("Hxu", nx, nu * N), S("Huu", nu, nu * N), S("hx", nx, N), S("hu", nu, N),
+                S("QN", nx, nx), S("qN", nx), S("lo", nu, N), S("hi", nu, N)]
+        A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
+        at_lo, at_hi = S("at_lo", nu, N), S("at_hi", nu, N)
+        du_in, dx_in, conv_in = S("du", nu, N), S("dx", nx, N + 1), S("conv")
+        free = 1 - at_lo - at_hi
+        fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
+        rv = self._rev
+        out = self._back(QN, qN, rv(A, nx), rv(B, nu), rv(d, 1), rv(Hxx, nx), rv(Hxu, nu),
+                         rv(Huu, nu), rv(hx, 1), rv(hu, 1), rv(free, 1), rv(fix, 1))
+        K, kff = rv(out[2], nx), rv(out[3], 1)
+        xN, dxs, dus = self._fwd(ca.MX.zeros(nx), K, kff, A, B, d, free, fix)
+        dx = ca.horzcat(dxs, xN[:, -1])
+        lamN = ca.mtimes(QN, xN[:, -1]) + qN
+        _, g_rev, _ = self._adj(lamN, rv(dxs, 1), rv(dus, 1), rv(A, nx), rv(B, nu),
+                                rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1), rv(hu, 1))
+        g = rv(g_rev, 1)
+        tol = KKT_TOL
+        new_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
+        new_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
+        conv = ca.mmin(ca.vec((new_lo == at_lo) * (new_hi == at_hi)))
+        ins = [at_lo, at_hi, du_in, dx_in, conv_in, *data]
+        names = ["at_lo", "at_hi", "du", "dx", "conv", "A", "B", "d", "Hxx", "Hxu", "Huu",
+                 "hx", "hu", "QN", "qN", "lo", "hi"]
+        it = ca.Function("active_set_iteration", ins, [new_lo, new_hi, dus, dx, conv], names,
+                         ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out"])
+        keep = ca.Function("active_set_keep", ins, [at_lo, at_hi, du_in, dx_in, conv_in],
+                           names, ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out"])
+        self._iterate = it
+        # conv = 0: iterate once more; conv = 1: the set is final, pass it through
+        self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
+
+        self._data, self._names = data, names
+        self._qp_functions: dict[int, ca.Function] = {}
+        self._lin_map = self.lin.map(N)
+
+    def qp_function(self, max_iterations: int) -> ca.Function:
+        """The whole QP solve ``(A, B, d, …, lo, hi) -> (δu, δx, cost, conv)``, cached.
+
+        Starts from the inputs the linearization point holds at a bound and repeats the
+        active-set iteration while the set changes, at most ``max_iterations`` times.
+        """
+        if max_iterations in self._qp_functions:
+            return self._qp_functions[max_iterations]
+        N, nx, nu = self.N, self.nx, self.nu
+        data = self._data
+        A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
+        at_lo0, at_hi0 = lo >= -WARM_TOL, hi <= WARM_TOL
+        state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(nx, N + 1), 0,
+                              *data)
+        for _ in range(max_iterations - 1):
+            state = self._repeat(state[4], *state, *data)
+        _, _, du, dx, conv = state
+        lamN = ca.mtimes(QN, dx[:, N]) + qN
+        rv = self._rev
+        _, _, costs = self._adj(lamN, rv(dx[:, :N], 1), rv(du, 1), rv(A, nx), rv(B, nu),
+                                rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1), rv(hu, 1))
+        dxN = dx[:, N]
+        cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
+        F = ca.Function(f"riccati_qp_{max_iterations}", data, [du, dx, cost, conv],
+                        self._names[5:], ["du", "dx", "cost", "conv"])
+        self._qp_functions[max_iterations] = F
+        return F
+
+    # ------------------------------------------------------------------ one QP step
+    def step(self, x_init: Any, X: Any, U: Any, Pm: Any,
+             max_iterations: int = MAX_ACTIVE_SET_ITERATIONS) -> tuple[Any, Any, Any, Any]:
+        """One Gauss–Newton step from ``(X, U)`` (``x_0`` replaced by ``x_init``), as MX.
+
+        Args:
+            x_init: ``(nx, 1)``.
+            X: Linearization states ``(nx, N + 1)``.
+            U: Linearization inputs ``(nu, N)``.
+            Pm: Stage parameters ``(np, N + 1)``.
+            max_iterations: Active-set iterations at most.
+
+        Returns:
+            ``(X_new, U_new, cost, converged)``: the QP's minimizer as a trajectory (the
+            states of the linearized dynamics), its Gauss–Newton objective and 1 when the
+            active set settled (0: the result is not the QP's minimizer).
+
+        """
+        N = self.N
+        Xl = ca.horzcat(x_init, X[:, 1:])
+        A, B, d, Hxx, Hxu, Huu, hx, hu, c = self._lin_map(Xl[:, :N], U, Pm[:, :N], Xl[:, 1:])
+        QN, qN, cN = self.lin_N(Xl[:, N], Pm[:, N])
+        lo = ca.repmat(ca.DM(self.lo), 1, N) - U
+        hi = ca.repmat(ca.DM(self.hi), 1, N) - U
+        solve = self.qp_function(max_iterations)
+        du, dx, cost, conv = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi)
+        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv
