@@ -254,3 +254,22 @@ def test_rti_closed_loop_tracks_like_the_converged_nlp_on_fig5():
         gaps[it] = abs(s["e_p_rmse"] - full["e_p_rmse"])
     # measured 1.4e-4 m with one Gauss-Newton iteration per step, 2.2e-5 m with two
     assert gaps[1] < 2e-4 and gaps[2] < 1e-4
+
+
+@pytest.mark.parametrize("solver", ["daqp", "rti"])
+def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
+    # a state bound 1 m away at stage 1 (0.02 s ahead): DAQP exits with -1 (infeasible),
+    # which CasADi reports as an unknown failure; the fused GMPC step and the RTI step
+    # (its QP by DAQP) both report INFEASIBLE, as the step-by-step path does
+    spec = Spec(solver=solver).resolved()
+    ocp = ocp_of(spec)
+    far = ocp.add(PathConstraint("far", ocp.model.x[0], lb=1.0, ub=2.0, stages=(1,)))
+    ref = circle(0.15, 0.2, 0.02, 20)
+    statuses = []
+    for fused in (True, False):
+        ctrl = MPC(spec, ref, ocp=far, fused=fused)
+        assert ctrl.fused is fused
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=(0.0, -0.035, 0.5))
+        statuses.append(list(rec.status))
+        assert ctrl.problem.step_stats[0] == "-1"  # DAQP's own exit flag
+    assert statuses[0] == statuses[1] == ["infeasible"] * 20

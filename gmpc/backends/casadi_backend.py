@@ -37,7 +37,8 @@ from gmpc.ocp import (
 )
 from gmpc.status import Status, from_casadi
 
-__all__ = ["CasadiProblem", "FusedStep", "default_options", "STRUCTURED"]
+__all__ = ["CasadiProblem", "FusedStep", "default_options", "STRUCTURED", "DAQP_EXIT",
+           "status_of"]
 
 #: Solvers that read the stage structure of the multiple-shooting QP/NLP themselves and so
 #: take stage-separable OCPs only (:attr:`gmpc.ocp.OCP.stage_separable`).
@@ -436,7 +437,7 @@ class CasadiProblem(CompiledProblem):
             else:
                 self._eval()
             stats = self._stats_of.stats(self._mem)
-            status = from_casadi(stats)
+            status = status_of(stats)
             if self.rti and status is Status.MAX_ITER:  # one iteration is the design
                 status = Status.OPTIMAL_INACCURATE
             elif (not status.ok and not self.qp
@@ -655,7 +656,7 @@ class FusedStep:
             self.native_status = str(exc)[:200]
             return Status.ERROR
         stats = self.S.stats(self._mem)
-        status = from_casadi(stats)
+        status = status_of(stats)
         self.solver_time_s = _solver_time(stats)
         self.iterations = int(stats.get("iter_count", stats.get("n_iter", -1)) or -1)
         self.native_status = str(stats.get("return_status", ""))
@@ -668,6 +669,26 @@ class FusedStep:
         return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
                            self.solver_time_s, self.iterations, self.native_status,
                            slack=self.problem.slacks(self.w))
+
+
+#: DAQP's exit flags (its ``return_status`` is the integer flag; CasADi's own mapping
+#: says only "unknown") as shared statuses.
+DAQP_EXIT = {"-1": Status.INFEASIBLE, "-2": Status.NUMERICAL_ERROR,
+             "-3": Status.NUMERICAL_ERROR, "-4": Status.MAX_ITER, "-5": Status.NUMERICAL_ERROR,
+             "-6": Status.NUMERICAL_ERROR}
+
+
+def status_of(stats: dict[str, Any]) -> Status:
+    """The shared status of a CasADi solve from its statistics.
+
+    :func:`gmpc.status.from_casadi`, except that a failed DAQP solve is mapped by its exit
+    flag (``-1`` infeasible, ``-4`` iteration limit, ...; :data:`DAQP_EXIT`) rather than
+    to ``error``.
+    """
+    status = from_casadi(stats)
+    if not status.ok:
+        return DAQP_EXIT.get(str(stats.get("return_status", "")), status)
+    return status
 
 
 def _solver_time(stats: dict[str, Any]) -> float:

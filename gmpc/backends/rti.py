@@ -57,6 +57,7 @@ import numpy as np
 from gmpc.backends.base import CompiledProblem, SolveResult
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import (
+    DAQP_EXIT,
     CasadiProblem,
     _find_memory,
     _solver_time,
@@ -92,7 +93,7 @@ RTI_QP_SOLVERS = ("auto", "riccati", *CASADI_QP_SOLVERS)
 #: default transcription), the condensed DAQP QP below it.
 RICCATI_MIN_HORIZON = 20
 #: Active-set iterations of the Riccati step at most, for a warm and a cold step.
-RICCATI_ITERATIONS = {False: 10, True: 30}
+RICCATI_ITERATIONS = {False: 15, True: 30}
 
 
 def linearized_ocp(ocp: OCP) -> OCP:
@@ -289,17 +290,12 @@ class RTIProblem(CompiledProblem):
         return self._step
 
 
-#: DAQP's exit flags (its ``return_status`` is the integer flag) as shared statuses.
-DAQP_EXIT = {"-1": Status.INFEASIBLE, "-2": Status.NUMERICAL_ERROR,
-             "-3": Status.NUMERICAL_ERROR, "-4": Status.MAX_ITER, "-5": Status.NUMERICAL_ERROR,
-             "-6": Status.NUMERICAL_ERROR}
-
-
 def _rti_status(qp_status: Status, native: str = "") -> Status:
     """An RTI step's status from its QP's: a solved QP is a usable, unconverged iterate.
 
     A failure DAQP reports by its exit flag (``-1`` infeasible, ``-4`` iteration limit,
-    ...) is mapped to the matching shared status.
+    ...) is mapped to the matching shared status
+    (:data:`~gmpc.backends.casadi_backend.DAQP_EXIT`).
     """
     if qp_status is Status.OPTIMAL:
         return Status.OPTIMAL_INACCURATE
