@@ -40,7 +40,7 @@ from gmpc.references import Reference, circle
 from gmpc.spec import Spec
 
 __all__ = ["machine_info", "bench_one", "run", "to_markdown", "register", "closed_loop_wall",
-           "constrained_specs", "constrained_rows"]
+           "constrained_specs", "constrained_rows", "targets", "RTI_C_LIE"]
 
 RESULT_KEYS = ("formulation", "scheme", "backend", "solver", "mode", "horizon", "build_s",
                "first_call_s", "median_s", "p95_s", "max_s", "solver_median_s", "steps")
@@ -90,14 +90,16 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
     else:
         ctrl = MPC(r, ref)
     build = time.perf_counter() - t0
-    walls, solver = [], []
+    walls, solver, cpu = [], [], []
     t1 = time.perf_counter()
     ctrl(0, poses[0])
     first = time.perf_counter() - t1
     t_end = time.perf_counter() + max_seconds
     failures = int(not ctrl.info.status.ok)
     for k in range(1, len(poses)):
+        c0 = time.thread_time()
         ctrl(k, poses[k])
+        cpu.append(time.thread_time() - c0)
         walls.append(ctrl.info.wall_time_s)
         solver.append(ctrl.info.solver_time_s)
         failures += int(not ctrl.info.status.ok)
@@ -114,6 +116,10 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
         "max_s": float(w.max()), "solver_median_s": float(np.nanmedian(solver))
         if np.any(np.isfinite(solver)) else float("nan"), "steps": len(w),
         "failures": failures,
+        # CPU time of the calling thread per step: tails that show here too are work,
+        # not the scheduler (the machine is shared)
+        "cpu_median_s": float(np.median(cpu)), "cpu_p95_s": float(np.percentile(cpu, 95)),
+        "fallbacks": int(getattr(getattr(ctrl.problem, "fused_step", None), "fallbacks", 0)),
     }
 
 
@@ -157,9 +163,9 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
         out += [(Spec(solver=s), "built_once") for s in nlp]
     out += [(Spec(formulation="nmpc_lie", solver=s), "built_once") for s in nlp]
     # the fused real-time iteration (issue 14), interpreted and compiled to C
+    # (qpsol "auto": condensed DAQP below N = 20, the Riccati active-set step from N = 20)
     out += [(Spec(formulation=f, solver="rti", solver_options={"codegen": cg}), "built_once")
-            for f in ("nmpc_lie", "nmpc_euler") for cg in (False, True)]
-    out += [(Spec(solver="rti", solver_options={"codegen": True}), "built_once")]
+            for f in ("nmpc_lie", "nmpc_euler", "gmpc") for cg in (False, True)]
     out += [(Spec.preset("official", formulation="nmpc_euler", solver=s), "built_once")
             for s in nlp]
     out += [(Spec.preset("official", formulation="gmpc"), "official"),
@@ -246,25 +252,28 @@ def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
     return time.perf_counter() - t0
 
 
-def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10
-                      ) -> dict[str, float]:
+def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10,
+                      spec: Spec | None = None) -> dict[str, Any]:
     """Runs per second of ``runs`` Monte Carlo circle runs, batched vs one by one.
 
     Fig. 6 setting: circle μ = 0.15, ω = 0.2, starts x, y ~ U[-0.2, 0], θ ~ U[-π/6, 0].
     The one-by-one rate is measured on ``sequential`` of the runs (same controller reused).
+    ``spec`` defaults to GMPC's.
     """
+    spec = spec or Spec()
     ref = circle(0.15, 0.2, 0.02, steps)
     rng = np.random.default_rng(0)
     starts = np.stack([rng.uniform(-0.2, 0, runs), rng.uniform(-0.2, 0, runs),
                        rng.uniform(-np.pi / 6, 0, runs)], 1)
-    res = batch_closed_loop(Spec(), ref, starts)
-    ctrl = MPC(Spec(), ref)
+    res = batch_closed_loop(spec, ref, starts)
+    ctrl = MPC(spec, ref)
     t0 = time.perf_counter()
     for s in starts[:sequential]:
         closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
     seq_rate = sequential / (time.perf_counter() - t0)
     batch_rate = runs / res.wall_s
-    return {"runs": runs, "batch_runs_per_s": batch_rate, "sequential_runs_per_s": seq_rate,
+    return {"runs": runs, "formulation": spec.formulation, "solver": spec.resolved().solver,
+            "batch_runs_per_s": batch_rate, "sequential_runs_per_s": seq_rate,
             "speedup": batch_rate / seq_rate}
 
 
@@ -293,8 +302,74 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
     extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3),
              "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
              "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini"),
-             "batch_monte_carlo": batch_monte_carlo(20 if quick else 100)}
+             "batch_monte_carlo": batch_monte_carlo(20 if quick else 100),
+             "batch_monte_carlo_rti": batch_monte_carlo(20 if quick else 100, spec=RTI_C_LIE)}
     return {"machine": machine_info(), "results": results, "extra": extra}
+
+
+#: The fused real-time iteration's step compiled to C, Lie-group NMPC (batch target).
+RTI_C_LIE = Spec(formulation="nmpc_lie", solver="rti", solver_options={"codegen": True})
+
+
+def _rows(res: list[dict[str, Any]], n: int, formulation: str, solver: str | None = None,
+          compiled: bool | None = None) -> list[dict[str, Any]]:
+    return [r for r in res if r["mode"] == "built_once" and r["horizon"] == n
+            and r["formulation"] == formulation and (solver is None or r["solver"] == solver)
+            and (compiled is None or r.get("compiled") == compiled)]
+
+
+def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The speed targets of the fused step and the RTI (issue 14), met or not.
+
+    Each entry: ``target`` (text), ``row`` (which measurement), ``value``, ``limit``
+    (same unit as ``value``), ``met`` (``None`` when not measured in this run). For a
+    target over several configurations the best one counts (the fastest solver setup),
+    except "every formulation" targets, which take the worst.
+    """
+    res = data["results"]
+    out: list[dict[str, Any]] = []
+
+    def add(target: str, rows: list[dict[str, Any]], key: str, limit: float,
+            worst: bool = False, scale: float = 1e3, unit: str = "ms") -> None:
+        if not rows:
+            out.append({"target": target, "row": "not measured", "value": float("nan"),
+                        "limit": limit, "unit": unit, "met": None})
+            return
+        pick = (max if worst else min)(rows, key=lambda r: r[key])
+        label = (f"{pick['formulation']} {pick['solver']}"
+                 f"{' C' if pick.get('compiled') else ''} {pick.get('transcription', '-')}")
+        v = scale * pick[key]
+        out.append({"target": target, "row": label, "value": v, "limit": limit, "unit": unit,
+                    "met": bool(v <= limit)})
+
+    add("GMPC N=10 median <= 0.03 ms", _rows(res, 10, "gmpc"), "median_s", 0.03)
+    for f in ("nmpc_lie", "nmpc_euler"):
+        add(f"{f} RTI N=10 median <= 0.04 ms", _rows(res, 10, f, "rti"), "median_s", 0.04)
+    add("GMPC N=50 median <= 0.2 ms", _rows(res, 50, "gmpc"), "median_s", 0.2)
+    add("nmpc_lie RTI N=50 median <= 0.25 ms", _rows(res, 50, "nmpc_lie", "rti"), "median_s",
+        0.25)
+    rti50 = [r for r in res if r["mode"] == "built_once" and r["horizon"] == 50
+             and r["solver"] == "rti" and not r.get("compiled")]
+    add("build N=50 <= 0.1 s, every formulation (RTI, interpreted)", rti50, "build_s", 100.0,
+        worst=True)
+    add("first call N=50 <= 5 ms, every formulation (RTI, interpreted)", rti50,
+        "first_call_s", 5.0, worst=True)
+    for r in [r for r in res if r["mode"] == "built_once" and r["solver"] in ("rti", "daqp")
+              and r["horizon"] in (10, 50)]:
+        ratio = dict(r, ratio=r["p95_s"] / r["median_s"])
+        add(f"p95 <= 2x median ({r['formulation']} {r['solver']}"
+            f"{' C' if r.get('compiled') else ''} N={r['horizon']})", [ratio], "ratio", 2.0,
+            scale=1.0, unit="x")
+    extra = data.get("extra", {})
+    for key, label, limit in (("batch_monte_carlo", "GMPC", 150.0),
+                              ("batch_monte_carlo_rti", "nmpc_lie RTI (C)", 100.0)):
+        mc = extra.get(key)
+        if mc:
+            v = mc["batch_runs_per_s"]
+            out.append({"target": f"batch {label}: 100 Fig. 6 runs of 20 s >= {limit:.0f} runs/s",
+                        "row": f"{mc['runs']} runs", "value": v, "limit": limit,
+                        "unit": "runs/s", "met": bool(v >= limit)})
+    return out
 
 
 def to_markdown(data: dict[str, Any]) -> str:
@@ -341,12 +416,23 @@ def to_markdown(data: dict[str, Any]) -> str:
         if key in data.get("extra", {}):
             lines += [f"GMPC closed loop, 1000 steps (20 s) on MuJoCo {robot}: "
                       f"{data['extra'][key]:.3f} s wall (physics included)."]
-    mc = data.get("extra", {}).get("batch_monte_carlo")
-    if mc:
-        lines += [f"Batch Monte Carlo, {mc['runs']} circle runs of 20 s: "
-                  f"{mc['batch_runs_per_s']:.1f} runs/s batched vs "
-                  f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
-                  f"({mc['speedup']:.1f}x)."]
+    for key in ("batch_monte_carlo", "batch_monte_carlo_rti"):
+        mc = data.get("extra", {}).get(key)
+        if mc:
+            who = f" ({mc['formulation']} {mc['solver']})" if "formulation" in mc else ""
+            lines += [f"Batch Monte Carlo{who}, {mc['runs']} circle runs of 20 s: "
+                      f"{mc['batch_runs_per_s']:.1f} runs/s batched vs "
+                      f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
+                      f"({mc['speedup']:.1f}x)."]
+    goals = targets(data)
+    if goals:
+        lines += ["", "Targets of the fused step and the RTI (issue 14; medians of this run, "
+                      "the machine's load included):", "",
+                  "| target | measured on | value | limit | met |", "|---|---|---|---|---|"]
+        for g in goals:
+            met = "not measured" if g["met"] is None else ("yes" if g["met"] else "no")
+            lines.append(f"| {g['target']} | {g['row']} | {g['value']:.4g} {g['unit']} | "
+                         f"{g['limit']:g} {g['unit']} | {met} |")
     return "\n".join(lines) + "\n"
 
 
