@@ -66,7 +66,8 @@ def reference_rti_step(ocp, x_init, params, x_bar, u_bar):
 
 
 def _controller(form: str, **opts):
-    spec = Spec(formulation=form, solver="rti", solver_options={"cold_iterations": 1, **opts})
+    spec = Spec(formulation=form, solver="rti",
+                solver_options={"cold_iterations": 1, "iterations": 1, **opts})
     return MPC(spec, REF)
 
 
@@ -78,12 +79,16 @@ def _pose(k: int, off) -> np.ndarray:
 CASES = [(0, (0.03, -0.04, 0.5)), (120, (0.0, 0.01, -0.05)), (250, (-0.3, 0.2, 1.2))]
 
 
+@pytest.mark.parametrize("qpsol", ["daqp", "riccati"])
 @pytest.mark.parametrize("form", NONLINEAR)
 @pytest.mark.parametrize("k, off", CASES, ids=["start", "near", "far"])
-def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off):
-    ctrl = _controller(form)
+def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off, qpsol):
+    # the condensed DAQP QP and the Riccati active-set step (the "far" case saturates
+    # inputs, so the active set changes inside the step)
+    ctrl = _controller(form, qpsol=qpsol)
     P = ctrl.problem
     assert isinstance(P, RTIProblem) and ctrl.fused
+    assert P.transcription == ("riccati" if qpsol == "riccati" else "condensed")
     f = problems.get(form)
     N = P.horizon
     params = f.reference_params(REF)[k:k + N + 1]
@@ -111,6 +116,10 @@ def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off):
                                         params2, xs, us)
     np.testing.assert_allclose(P.plan, u_ref2, atol=1e-9)
     np.testing.assert_allclose(P.last_result().x, x_ref2, atol=1e-9)
+    if qpsol == "riccati" and form == "nmpc_euler":
+        assert P.fused_step.fallbacks == 0  # the numbers are the Riccati step's own
+    # (on the Lie NMPC the active set cycles in the "start" and "near" cases: the step
+    # hands them to PIQP, to the same numbers)
 
 
 @pytest.mark.parametrize("form", NONLINEAR)

@@ -31,16 +31,43 @@ Optionally the call is generated as C and compiled once (:mod:`gmpc.backends.cod
 
 Options (``solver_options`` of the spec, solver ``rti``):
 
-* ``qpsol`` — the QP solver (``daqp`` by default; any CasADi QP plugin);
-* ``qpsol_options`` — its options (merged over the library's defaults);
-* ``iterations`` — SQP iterations per control step (default 1: the real-time iteration);
+* ``qpsol`` — the QP solver: ``auto`` (default) takes the Riccati active-set step of
+  :mod:`gmpc.backends.riccati` for stage-separable OCPs (stage and terminal costs, the
+  input box) from N = :data:`RICCATI_MIN_HORIZON` on, and DAQP on the condensed QP
+  otherwise (PIQP with ``transcription = "multiple"``); ``riccati`` asks for the
+  Riccati step (a ValidationError for an OCP it cannot take); or any CasADi QP plugin;
+* ``qpsol_options`` — its options (merged over the library's defaults; with the Riccati
+  step, those of the PIQP QP it hands unsettled steps to);
+* ``iterations`` — SQP iterations per control step (default 2, see below);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
   failure; default 3: the first plan starts closer to the optimum at three QPs' cost);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
-  compilation takes seconds at N = 10 and about a minute at N = 20, larger steps are
-  not compiled; cached by a hash of the problem, see :mod:`gmpc.backends.codegen`);
+  compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
+  dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
+  by a hash of the problem, see :mod:`gmpc.backends.codegen`);
 * ``solver_stats`` — read the QP solver's statistics (its time, iterations) after every
   step (default ``False``: about 8 us per step; a failed solve is always reported).
+
+**Iterations and accuracy.** Closed-loop position RMSE of the RTI minus that of the
+converged NLP (IPOPT), N = 10, kinematic Turtlebot 3 (Fig. 5 circle from (-0.06, -0.06, 0)
+for 33 s; Fig. 6 circle, the worst of three starts, 20 s; butterfly from the reference,
+20 s), in metres:
+
+=================  ===========  ===========  ===========
+case               1 iteration  2            3
+=================  ===========  ===========  ===========
+nmpc_lie Fig. 5    1.4e-4       2.2e-5       1.8e-5
+nmpc_lie Fig. 6    2.7e-4       5.9e-5       6.6e-5
+nmpc_lie butterfly 4.6e-9       6.5e-9       8.2e-9
+nmpc_euler Fig. 5  3.2e-4       6.4e-5       2.2e-5
+nmpc_euler Fig. 6  4.1e-5       1.9e-5       4.8e-6
+nmpc_euler bfly    9.4e-3       1.0e-2       4.8e-4
+=================  ===========  ===========  ===========
+
+Two iterations (the default) are the fewest within 1e-4 m on every case but the Euler
+NMPC's butterfly, where the RTI leaves the NLP's solution after about 20 steps (from an
+exact first step) and needs about 10 iterations per step to follow it (1.6e-4 with 5,
+1.4e-5 with 10); re-integrating the last stage of the shifted guess changed nothing.
 """
 
 from __future__ import annotations
@@ -81,7 +108,7 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
            "RICCATI_MIN_HORIZON"]
 
 #: Options of the ``rti`` solver and their defaults.
-RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": 1,
+RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": 2,
                                "cold_iterations": 3, "codegen": False,
                                "solver_stats": False}
 
