@@ -225,6 +225,11 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         bufs[0][1]()
         for fut in futures:
             fut.result()
+        if fs.structured:  # the Riccati step: unsettled instances by the QP, as one by one
+            for b in np.flatnonzero((outs[3][:, 0] != 1.0) | ~np.isfinite(outs[2][:, 0])):
+                res = fs.qp_step(poses[b], ref.ref_inv[k], window, ins[3][b],
+                                 bool(ins[4][b, 0]), which == "cold", ins[6][b])
+                z_out[b] = np.concatenate([res.x.ravel(), res.u.ravel()])
         if is_c and any(buf.ret() != 0 for buf, _ in bufs):
             # the C map stops at a failed QP (and its return code is not reliable for
             # the instances it finished): re-run the unfinished ones one by one

@@ -282,3 +282,24 @@ def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
         statuses.append(list(rec.status))
         assert ctrl.problem.step_stats[0] == "-1"  # DAQP's own exit flag
     assert statuses[0] == statuses[1] == ["infeasible"] * 20
+
+
+@pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
+def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
+    # N = 20: qpsol "auto" takes the Riccati step; the Lie NMPC's starts saturate the
+    # inputs so that some steps hand over to the QP, in the batch as one by one
+    from gmpc.batch import batch_closed_loop
+
+    spec = Spec(formulation=form, solver="rti", horizon=20)
+    ref = circle(0.15, 0.2, 0.02, 100)
+    starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
+    res = batch_closed_loop(spec, ref, starts)
+    ctrl = MPC(spec, ref)
+    assert ctrl.problem.transcription == "riccati"
+    for i, s in enumerate(starts):
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
+        np.testing.assert_allclose(res.u[i], rec.u, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(res.pose[i], rec.pose, atol=1e-12, rtol=0)
+    assert not res.failed.any()
+    if form == "nmpc_lie":
+        assert ctrl.problem.fused_step.fallbacks > 0  # the hand-over was exercised

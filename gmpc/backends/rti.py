@@ -490,11 +490,15 @@ class RTIStep:
         :func:`gmpc.backends.codegen.compiled`). Returns ``(warm, cold, compiled)``.
         """
         P = self.problem
-        with quiet_stdout():
-            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
-            warm = self._make(S, P.iterations, "batch")
-            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
-            cold = self._make(S, P.cold_iterations, "batch_cold")
+        if self.structured:  # outputs (z, w, cost, conv): see :meth:`qp_step`
+            warm = self._make_riccati(P.iterations, "batch")
+            cold = self._make_riccati(P.cold_iterations, "cold_batch")
+        else:
+            with quiet_stdout():
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
+                warm = self._make(S, P.iterations, "batch")
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
+                cold = self._make(S, P.cold_iterations, "batch_cold")
         if P.codegen:
 
             fns = compiled([warm, cold], instance)
@@ -579,28 +583,39 @@ class RTIStep:
 
     def _fallback(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
                   u_prev: np.ndarray | None) -> Status:
-        """The same step by the general QP solver (the Riccati active set did not settle).
-
-        Step by step (:meth:`RTIProblem.solve`) from the same linearization point; the
-        QP is built at the first fallback.
-        """
-        P = self.problem
+        """The same step by the general QP solver (the Riccati active set did not settle)."""
         self.fallbacks += 1
-        N = P.horizon
-        x0 = np.concatenate([self.x_init(pose, ref_pose_inv), self.extra])
-        X, U = self._x0.copy(), self._u0.copy()
-        if self.shift[0]:
-            X[:-1], U[:-1] = X[1:].copy(), U[1:].copy()
-        cold = self._which == "cold"
-        guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
-                            0.0, 0.0)
-        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
+        res = self.qp_step(pose, ref_pose_inv, params, self.z0, bool(self.shift[0]),
+                           self._which == "cold", self.extra, u_prev)
         self.x[:], self.u[:] = res.x, res.u
         self.w[:] = res.u.ravel()
         self._cost[0] = res.cost
         self.solver_time_s, self.qp_iterations = res.solver_time_s, res.iterations
-        self.native_status = f"active set unsettled; {P.qp.solver}: {res.native_status}"
+        self.native_status = res.native_status
         return res.status
+
+    def qp_step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+                z0: np.ndarray, shift: bool, cold: bool, extra: np.ndarray,
+                u_prev: np.ndarray | None = None) -> SolveResult:
+        """One step of the Riccati step's inputs by the general QP, step by step.
+
+        For the steps whose active set did not settle (``conv = 0``): the same
+        linearization point (``z0``, shifted when ``shift``), :meth:`RTIProblem.solve`
+        with the QP built at first use. Used by :meth:`solve` and by
+        :func:`gmpc.batch.batch_closed_loop` for such instances.
+        """
+        P = self.problem
+        N, nx = P.horizon, P.nx
+        x0 = np.concatenate([self.x_init(pose, ref_pose_inv), extra])
+        X = np.array(z0[:(N + 1) * nx]).reshape(N + 1, nx)
+        U = np.array(z0[(N + 1) * nx:]).reshape(N, P.nu)
+        if shift:
+            X[:-1], U[:-1] = X[1:].copy(), U[1:].copy()
+        guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
+                            0.0, 0.0)
+        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
+        res.native_status = f"active set unsettled; {P.qp.solver}: {res.native_status}"
+        return res
 
     def _failed(self, message: str) -> Status:
         """Status of a failed call: the QP solver's own, from its statistics."""
