@@ -17,8 +17,15 @@ That linearized problem is itself an OCP (:func:`linearized_ocp`): the same stat
 inputs and terms, affine in ``(x, u)``, with the stage parameters extended by the
 linearization point, ``p' = [p; x̄; ū]``. It is compiled once by the CasADi backend like
 any convex OCP — condensed by the cost-to-go recursion of
-:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default), multiple shooting
-for HPIPM and PIQP on long horizons. The guess's first state is the measured ``x_init``
+:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default below N = 20),
+multiple shooting for HPIPM and PIQP. For long horizons the dense QP's factorization
+(cubic in N) dominates, and a stage-separable OCP's QP is instead solved by Riccati sweeps
+inside an active-set loop (:mod:`gmpc.backends.riccati`, linear in N; the default from
+N = 20), handing the steps whose active set does not settle to PIQP (measured at N = 50
+on the bench's Fig. 5 start: none of 300 for GMPC and the Euler NMPC, 34 for the Lie
+NMPC, all but one within the first 2 s, where the inputs saturate over much of the
+horizon). The guess's
+first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
@@ -53,16 +60,16 @@ converged NLP (IPOPT), N = 10, kinematic Turtlebot 3 (Fig. 5 circle from (-0.06,
 for 33 s; Fig. 6 circle, the worst of three starts, 20 s; butterfly from the reference,
 20 s), in metres:
 
-=================  ===========  ===========  ===========
-case               1 iteration  2            3
-=================  ===========  ===========  ===========
-nmpc_lie Fig. 5    1.4e-4       2.2e-5       1.8e-5
-nmpc_lie Fig. 6    2.7e-4       5.9e-5       6.6e-5
-nmpc_lie butterfly 4.6e-9       6.5e-9       8.2e-9
-nmpc_euler Fig. 5  3.2e-4       6.4e-5       2.2e-5
-nmpc_euler Fig. 6  4.1e-5       1.9e-5       4.8e-6
-nmpc_euler bfly    9.4e-3       1.0e-2       4.8e-4
-=================  ===========  ===========  ===========
+====================  ===========  ===========  ===========
+case                  1 iteration  2            3
+====================  ===========  ===========  ===========
+nmpc_lie Fig. 5       1.4e-4       2.2e-5       1.8e-5
+nmpc_lie Fig. 6       2.7e-4       5.9e-5       6.6e-5
+nmpc_lie butterfly    4.6e-9       6.5e-9       8.2e-9
+nmpc_euler Fig. 5     3.2e-4       6.4e-5       2.2e-5
+nmpc_euler Fig. 6     4.1e-5       1.9e-5       4.8e-6
+nmpc_euler butterfly  9.4e-3       1.0e-2       4.8e-4
+====================  ===========  ===========  ===========
 
 Two iterations (the default) are the fewest within 1e-4 m on every case but the Euler
 NMPC's butterfly, where the RTI leaves the NLP's solution after about 20 steps (from an
