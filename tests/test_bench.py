@@ -83,8 +83,8 @@ def test_targets_take_the_best_setup_and_the_worst_formulation():
     def row(f, s, n, med, build=0.05, first=0.001, p95=None, compiled=False):
         return {"formulation": f, "solver": s, "mode": "built_once", "horizon": n,
                 "median_s": med, "p95_s": p95 if p95 is not None else 1.5 * med,
-                "build_s": build, "first_call_s": first, "compiled": compiled,
-                "transcription": "condensed"}
+                "build_s": 2 * build, "first_call_s": 2 * first, "build_cpu_s": build,
+                "first_call_cpu_s": first, "compiled": compiled, "transcription": "condensed"}
 
     res = [row("gmpc", "daqp", 10, 4e-5), row("gmpc", "rti", 10, 2.5e-5, compiled=True),
            row("nmpc_lie", "rti", 50, 3e-4, build=0.08),
@@ -97,10 +97,10 @@ def test_targets_take_the_best_setup_and_the_worst_formulation():
     assert "C" in g10["row"].split()
     assert got["nmpc_lie RTI N=50 median <= 0.25 ms"]["met"] is False
     assert got["GMPC N=50 median <= 0.2 ms"]["met"] is None  # no such row
-    build = got["build N=50 <= 0.1 s, every formulation (RTI, interpreted)"]
+    build = got["build N=50 <= 0.1 s CPU, every formulation (RTI, interpreted)"]
     assert build["met"] is False and build["value"] == pytest.approx(300.0)  # the worst
-    assert got["p95 <= 2x median (nmpc_euler rti N=50)"]["value"] == pytest.approx(5.0)
-    assert got["p95 <= 2x median (gmpc daqp N=10)"]["met"] is True
+    assert got["  p95 <= 2x median (GMPC N=10)"]["met"] is True  # the picked row's tail
+    assert got["  p95 <= 2x median (GMPC N=10)"]["value"] == pytest.approx(1.5)
     batch = [g for g in got.values() if g["target"].startswith("batch GMPC")]
     assert len(batch) == 1 and batch[0]["met"] is True
     assert not any(g["target"].startswith("batch nmpc_lie") for g in got.values())

@@ -565,6 +565,8 @@ class RTIStep:
         if self.structured:
             self._eval()
             if self._conv[0] == 1.0 and math.isfinite(self._cost[0]):
+                self.solver_time_s, self.qp_iterations = float("nan"), -1
+                self.native_status = ""
                 return Status.OPTIMAL_INACCURATE
             return self._fallback(pose, ref_pose_inv, params, u_prev)
         try:
