@@ -207,6 +207,22 @@ def test_a_failed_qp_in_the_fused_step_is_reported_and_falls_back(form):
     np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
 
 
+@pytest.mark.parametrize("n, codegen_on, qpsol", [(20, False, "condensed"),
+                                                   (50, False, "riccati"),
+                                                   (20, True, "riccati")])
+def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
+    # (the problem alone: the step, and with it any C, is built when a controller binds it)
+    spec = Spec(formulation="nmpc_euler", solver="rti", horizon=n,
+                solver_options={"codegen": codegen_on})
+    assert compile_problem(spec).transcription == qpsol
+    # an OCP the Riccati step cannot take keeps the condensed QP; asked for, one error
+    _, ocp = _lateral_limited("nmpc_euler")
+    long = dataclasses.replace(ocp, horizon=n)
+    assert RTIProblem(long, "rti", {"codegen": codegen_on}).transcription == "condensed"
+    with pytest.raises(ValidationError, match="^solver_options.qpsol"):
+        RTIProblem(long, "rti", {"qpsol": "riccati"})
+
+
 @pytest.mark.parametrize("options, field", [
     ({"iterations": 0}, "solver_options.iterations"),
     ({"qpsol": "ipopt"}, "solver_options.qpsol"),
@@ -286,11 +302,12 @@ def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
 
 @pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
 def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
-    # N = 20: qpsol "auto" takes the Riccati step; the Lie NMPC's starts saturate the
-    # inputs so that some steps hand over to the QP, in the batch as one by one
+    # N = 20, the Riccati step; the Lie NMPC's starts saturate the inputs so that some
+    # steps hand over to the QP, in the batch as one by one
     from gmpc.batch import batch_closed_loop
 
-    spec = Spec(formulation=form, solver="rti", horizon=20)
+    spec = Spec(formulation=form, solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati"})
     ref = circle(0.15, 0.2, 0.02, 100)
     starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
     res = batch_closed_loop(spec, ref, starts)

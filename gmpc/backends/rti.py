@@ -17,15 +17,14 @@ That linearized problem is itself an OCP (:func:`linearized_ocp`): the same stat
 inputs and terms, affine in ``(x, u)``, with the stage parameters extended by the
 linearization point, ``p' = [p; x̄; ū]``. It is compiled once by the CasADi backend like
 any convex OCP — condensed by the cost-to-go recursion of
-:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default below N = 20),
+:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default for short horizons),
 multiple shooting for HPIPM and PIQP. For long horizons the dense QP's factorization
 (cubic in N) dominates, and a stage-separable OCP's QP is instead solved by Riccati sweeps
 inside an active-set loop (:mod:`gmpc.backends.riccati`, linear in N; the default from
-N = 20), handing the steps whose active set does not settle to PIQP (measured at N = 50
-on the bench's Fig. 5 start: none of 300 for GMPC and the Euler NMPC, 34 for the Lie
-NMPC, all but one within the first 2 s, where the inputs saturate over much of the
-horizon). The guess's
-first state is the measured ``x_init``
+N = 20 compiled, N = 50 interpreted), handing the steps whose active set does not settle
+to PIQP (measured at N = 50 on the bench's Fig. 5 start: none of 300 for GMPC and the
+Euler NMPC, 34 for the Lie NMPC, all but one within the first 2 s, where the inputs
+saturate over much of the horizon). The guess's first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
@@ -40,9 +39,10 @@ Options (``solver_options`` of the spec, solver ``rti``):
 
 * ``qpsol`` — the QP solver: ``auto`` (default) takes the Riccati active-set step of
   :mod:`gmpc.backends.riccati` for stage-separable OCPs (stage and terminal costs, the
-  input box) from N = :data:`RICCATI_MIN_HORIZON` on, and DAQP on the condensed QP
-  otherwise (PIQP with ``transcription = "multiple"``); ``riccati`` asks for the
-  Riccati step (a ValidationError for an OCP it cannot take); or any CasADi QP plugin;
+  input box) from N = 20 with ``codegen`` and from N = 50 without
+  (:data:`RICCATI_MIN_HORIZON`, measured), and DAQP on the condensed QP otherwise
+  (PIQP with ``transcription = "multiple"``); ``riccati`` asks for the Riccati step (a
+  ValidationError for an OCP it cannot take); or any CasADi QP plugin;
 * ``qpsol_options`` — its options (merged over the library's defaults; with the Riccati
   step, those of the PIQP QP it hands unsettled steps to);
 * ``iterations`` — SQP iterations per control step (default 2, see below);
@@ -124,8 +124,13 @@ RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations
 #: active-set step (:mod:`gmpc.backends.riccati`) and CasADi's QP plugins.
 RTI_QP_SOLVERS = ("auto", "riccati", *CASADI_QP_SOLVERS)
 #: ``qpsol = "auto"`` takes the Riccati step from this horizon on (stage-separable OCPs,
-#: default transcription), the condensed DAQP QP below it.
-RICCATI_MIN_HORIZON = 20
+#: default transcription), the condensed DAQP QP below it; by whether the step is
+#: compiled to C. Measured (median per step, interpreted, Riccati vs DAQP, ms): N = 20
+#: GMPC 0.17 vs 0.11, Lie NMPC 0.54 vs 0.22; N = 40 GMPC 0.33 vs 0.34, Euler 0.21 vs 0.40;
+#: N = 50 GMPC 0.27 vs 0.35, Lie 1.8 vs 3.9. Compiled, the Riccati step takes 0.04-0.06 ms
+#: at N = 20 and builds in seconds, while the dense DAQP step's C takes about a minute to
+#: compile at N = 20 and is not compiled beyond (:data:`~gmpc.backends.codegen.MAX_SOURCE_BYTES`).
+RICCATI_MIN_HORIZON = {"compiled": 20, "interpreted": 50}
 #: Active-set iterations of the Riccati step at most, for a warm and a cold step.
 RICCATI_ITERATIONS = {False: 15, True: 30}
 
@@ -223,8 +228,9 @@ class RTIProblem(CompiledProblem):
                                   f"{ocp.name!r} ({why}); use one of "
                                   f"{', '.join(CASADI_QP_SOLVERS)}")
         if qpsol == "auto":
+            least = RICCATI_MIN_HORIZON["compiled" if self.codegen else "interpreted"]
             qpsol = ("riccati" if why is None and transcription is None
-                     and self.horizon >= RICCATI_MIN_HORIZON else "daqp")
+                     and self.horizon >= least else "daqp")
         self.riccati = (RiccatiQP(ocp, expand=not self.codegen) if qpsol == "riccati"
                         else None)
         self.lin = linearized_ocp(ocp)
