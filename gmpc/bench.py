@@ -432,11 +432,11 @@ def to_markdown(data: dict[str, Any]) -> str:
     if goals:
         lines += ["", "Targets of the fused step and the RTI (issue 14; medians of this run, "
                       "the machine's load included):", "",
-                  "| target | measured on | value | limit | met |", "|---|---|---|---|---|"]
+                  "| met | target | measured on | value | limit |", "|---|---|---|---|---|"]
         for g in goals:
             met = "not measured" if g["met"] is None else ("yes" if g["met"] else "no")
-            lines.append(f"| {g['target']} | {g['row']} | {g['value']:.4g} {g['unit']} | "
-                         f"{g['limit']:g} {g['unit']} | {met} |")
+            lines.append(f"| {met} | {g['target']} | {g['row']} | {g['value']:.4g} {g['unit']} | "
+                         f"{g['limit']:g} {g['unit']} |")
     return "\n".join(lines) + "\n"
 
 
