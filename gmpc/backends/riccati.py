@@ -24,14 +24,20 @@ bound. The set that no longer changes satisfies the KKT conditions, so the resul
 QP's exact minimizer, the same as an active-set QP solver's up to rounding. The loop starts
 from the inputs at a bound in the linearization point (the shifted previous plan), so in
 tracking it usually stops after one solve; the next sweeps run only while the set changes
-(``casadi.Function.conditional``), up to :data:`MAX_ACTIVE_SET_ITERATIONS`. If the set is
-still changing then, the call reports ``converged = 0`` and the caller solves the same QP
-with a general solver instead (:class:`~gmpc.backends.rti.RTIStep` does).
+(``casadi.Function.conditional``), up to a cap the caller sets (the RTI step: 15 for a warm
+step, 30 for a cold one). If the set is still changing then, the call reports
+``converged = 0`` and the caller solves the same QP with a general solver instead
+(:class:`~gmpc.backends.rti.RTIStep` does). The primal–dual active-set method is not
+globally convergent: it can cycle when the reduced Hessian is far from an M-matrix, which
+happens on the Lie NMPC's saturated transients (measured: 34 of 300 steps of the bench's
+Fig. 5 start at N = 50); GMPC and the Euler NMPC settled on every step measured.
 
 Every sweep is one small SX function of a stage, run over the horizon by
-``casadi.Function.mapaccum``: the graph grows with ``N`` only by its inputs, so building
-takes milliseconds at N = 50 and the generated C (:mod:`gmpc.backends.codegen`) stays a
-few loops.
+``casadi.Function.mapaccum``, so the graph is built from a handful of stage functions (the
+whole RTI controller builds in 50–60 ms of CPU at N = 50, its OCP included). Interpreted,
+the sweeps are expanded into flat SX functions (about 500 operations per stage each, the
+fastest to evaluate); for C (:mod:`gmpc.backends.codegen`) they stay chains of calls of the
+stage functions, so the generated source stays small (about 1–2 s of ``cc -O2`` at N = 50).
 """
 
 from __future__ import annotations
@@ -45,8 +51,8 @@ from gmpc.ocp import OCP, StageCost, TerminalCost
 
 __all__ = ["RiccatiQP", "unsupported_reason", "MAX_ACTIVE_SET_ITERATIONS", "KKT_TOL"]
 
-#: Active-set sweeps (each one Riccati solve) before the call gives up and reports
-#: ``converged = 0``.
+#: Default cap of active-set sweeps (each one Riccati solve) before the call gives up and
+#: reports ``converged = 0`` (:meth:`RiccatiQP.step`).
 MAX_ACTIVE_SET_ITERATIONS = 10
 #: Tolerance of the active-set tests: a bound violation (in the input's units) and the
 #: sign of a bound's multiplier.
