@@ -204,9 +204,9 @@ class RTIProblem(CompiledProblem):
             ``multiple`` (default for HPIPM); ``None`` = the QP solver's default.
 
     Attributes:
-        qp: The compiled linearized QP (:class:`~gmpc.backends.casadi_backend.CasadiProblem`
-            of :func:`linearized_ocp`), parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
         iterations: SQP iterations per control step.
+        riccati: The Riccati QP step (:class:`~gmpc.backends.riccati.RiccatiQP`), or
+            ``None`` when the QP goes to :attr:`qp`.
 
     """
 
@@ -255,7 +255,11 @@ class RTIProblem(CompiledProblem):
 
     @property
     def qp(self) -> CasadiProblem:
-        """The compiled linearized QP (built at first use with the Riccati step)."""
+        """The compiled linearized QP, built at first use with the Riccati step.
+
+        A :class:`~gmpc.backends.casadi_backend.CasadiProblem` of :func:`linearized_ocp`,
+        parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
+        """
         if self._qp is None:
             qpsol, qpopts, transcription = self._qp_args
             self._qp = CasadiProblem(self.lin, qpsol, qpopts, transcription=transcription)
