@@ -182,6 +182,7 @@ class RiccatiQP:
         A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
         at_lo, at_hi = S("at_lo", nu, N), S("at_hi", nu, N)
         du_in, dx_in, conv_in = S("du", nu, N), S("dx", nx, N + 1), S("conv")
+        cost_in = S("cost")
         free = 1 - at_lo - at_hi
         fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
         rv = self._rev
@@ -191,20 +192,25 @@ class RiccatiQP:
         xN, dxs, dus = self._fwd(ca.MX.zeros(nx), K, kff, A, B, d, free, fix)
         dx = ca.horzcat(dxs, xN[:, -1])
         lamN = ca.mtimes(QN, xN[:, -1]) + qN
-        _, g_rev, _ = self._adj(lamN, rv(dxs, 1), rv(dus, 1), rv(A, nx), rv(B, nu),
-                                rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1), rv(hu, 1))
+        _, g_rev, costs = self._adj(lamN, rv(dxs, 1), rv(dus, 1), rv(A, nx), rv(B, nu),
+                                    rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1),
+                                    rv(hu, 1))
+        # the objective of this solve (the stage terms from the same sweep)
+        dxN = xN[:, -1]
+        cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
         g = rv(g_rev, 1)
         tol = KKT_TOL
         new_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
         new_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
         conv = ca.mmin(ca.vec((new_lo == at_lo) * (new_hi == at_hi)))
-        ins = [at_lo, at_hi, du_in, dx_in, conv_in, *data]
-        names = ["at_lo", "at_hi", "du", "dx", "conv", "A", "B", "d", "Hxx", "Hxu", "Huu",
+        ins = [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, *data]
+        names = ["at_lo", "at_hi", "du", "dx", "conv", "cost", "A", "B", "d", "Hxx", "Hxu", "Huu",
                  "hx", "hu", "QN", "qN", "lo", "hi"]
-        it = ca.Function("active_set_iteration", ins, [new_lo, new_hi, dus, dx, conv], names,
-                         ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out"])
-        keep = ca.Function("active_set_keep", ins, [at_lo, at_hi, du_in, dx_in, conv_in],
-                           names, ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out"])
+        outs = ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out", "cost_out"]
+        it = ca.Function("active_set_iteration", ins, [new_lo, new_hi, dus, dx, conv, cost],
+                         names, outs)
+        keep = ca.Function("active_set_keep", ins,
+                           [at_lo, at_hi, du_in, dx_in, conv_in, cost_in], names, outs)
         self._iterate = it
         # conv = 0: iterate once more; conv = 1: the set is final, pass it through
         self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
@@ -223,21 +229,15 @@ class RiccatiQP:
             return self._qp_functions[max_iterations]
         N, nx, nu = self.N, self.nx, self.nu
         data = self._data
-        A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
+        lo, hi = data[10], data[11]
         at_lo0, at_hi0 = lo >= -WARM_TOL, hi <= WARM_TOL
         state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(nx, N + 1), 0,
-                              *data)
+                              0, *data)
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
-        _, _, du, dx, conv = state
-        lamN = ca.mtimes(QN, dx[:, N]) + qN
-        rv = self._rev
-        _, _, costs = self._adj(lamN, rv(dx[:, :N], 1), rv(du, 1), rv(A, nx), rv(B, nu),
-                                rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1), rv(hu, 1))
-        dxN = dx[:, N]
-        cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
+        _, _, du, dx, conv, cost = state
         F = ca.Function(f"riccati_qp_{max_iterations}", data, [du, dx, cost, conv],
-                        self._names[5:], ["du", "dx", "cost", "conv"])
+                        self._names[6:], ["du", "dx", "cost", "conv"])
         self._qp_functions[max_iterations] = F
         return F
 
