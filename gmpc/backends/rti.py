@@ -17,8 +17,14 @@ That linearized problem is itself an OCP (:func:`linearized_ocp`): the same stat
 inputs and terms, affine in ``(x, u)``, with the stage parameters extended by the
 linearization point, ``p' = [p; x̄; ū]``. It is compiled once by the CasADi backend like
 any convex OCP — condensed by the cost-to-go recursion of
-:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default), multiple shooting
-for HPIPM and PIQP on long horizons. The guess's first state is the measured ``x_init``
+:mod:`gmpc.backends.condensing` for dense solvers (DAQP, the default for short horizons),
+multiple shooting for HPIPM and PIQP. For long horizons the dense QP's factorization
+(cubic in N) dominates, and a stage-separable OCP's QP is instead solved by Riccati sweeps
+inside an active-set loop (:mod:`gmpc.backends.riccati`, linear in N; the default from
+N = 20 compiled, N = 50 interpreted), handing the steps whose active set does not settle
+to PIQP (measured at N = 50 on the bench's Fig. 5 start: none of 300 for GMPC and the
+Euler NMPC, 34 for the Lie NMPC, all but one within the first 2 s, where the inputs
+saturate over much of the horizon). The guess's first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
@@ -31,16 +37,44 @@ Optionally the call is generated as C and compiled once (:mod:`gmpc.backends.cod
 
 Options (``solver_options`` of the spec, solver ``rti``):
 
-* ``qpsol`` — the QP solver (``daqp`` by default; any CasADi QP plugin);
-* ``qpsol_options`` — its options (merged over the library's defaults);
-* ``iterations`` — SQP iterations per control step (default 1: the real-time iteration);
+* ``qpsol`` — the QP solver: ``auto`` (default) takes the Riccati active-set step of
+  :mod:`gmpc.backends.riccati` for stage-separable OCPs (stage and terminal costs, the
+  input box) from N = 20 with ``codegen`` and from N = 50 without
+  (:data:`RICCATI_MIN_HORIZON`, measured), and DAQP on the condensed QP otherwise
+  (PIQP with ``transcription = "multiple"``); ``riccati`` asks for the Riccati step (a
+  ValidationError for an OCP it cannot take); or any CasADi QP plugin;
+* ``qpsol_options`` — its options (merged over the library's defaults; with the Riccati
+  step, those of the PIQP QP it hands unsettled steps to);
+* ``iterations`` — SQP iterations per control step (default 2, see below);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
   failure; default 3: the first plan starts closer to the optimum at three QPs' cost);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
-  compilation takes seconds at N = 10 and about a minute at N = 20, larger steps are
-  not compiled; cached by a hash of the problem, see :mod:`gmpc.backends.codegen`);
+  compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
+  dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
+  by a hash of the problem, see :mod:`gmpc.backends.codegen`);
 * ``solver_stats`` — read the QP solver's statistics (its time, iterations) after every
   step (default ``False``: about 8 us per step; a failed solve is always reported).
+
+**Iterations and accuracy.** Closed-loop position RMSE of the RTI minus that of the
+converged NLP (IPOPT), N = 10, kinematic Turtlebot 3 (Fig. 5 circle from (-0.06, -0.06, 0)
+for 33 s; Fig. 6 circle, the worst of three starts, 20 s; butterfly from the reference,
+20 s), in metres:
+
+====================  ===========  ===========  ===========
+case                  1 iteration  2            3
+====================  ===========  ===========  ===========
+nmpc_lie Fig. 5       1.4e-4       2.2e-5       1.8e-5
+nmpc_lie Fig. 6       2.7e-4       5.9e-5       6.6e-5
+nmpc_lie butterfly    4.6e-9       6.5e-9       8.2e-9
+nmpc_euler Fig. 5     3.2e-4       6.4e-5       2.2e-5
+nmpc_euler Fig. 6     4.1e-5       1.9e-5       4.8e-6
+nmpc_euler butterfly  9.4e-3       1.0e-2       4.8e-4
+====================  ===========  ===========  ===========
+
+Two iterations (the default) are the fewest within 1e-4 m on every case but the Euler
+NMPC's butterfly, where the RTI leaves the NLP's solution after about 20 steps (from an
+exact first step) and needs about 10 iterations per step to follow it (1.6e-4 with 5,
+1.4e-5 with 10); re-integrating the last stage of the shifted guess changed nothing.
 """
 
 from __future__ import annotations
@@ -57,6 +91,7 @@ import numpy as np
 from gmpc.backends.base import CompiledProblem, SolveResult
 from gmpc.backends.buffers import bind
 from gmpc.backends.casadi_backend import (
+    DAQP_EXIT,
     CasadiProblem,
     _find_memory,
     _solver_time,
@@ -64,6 +99,7 @@ from gmpc.backends.casadi_backend import (
 )
 from gmpc.backends.codegen import compiled
 from gmpc.backends.registry import CASADI_QP_SOLVERS
+from gmpc.backends.riccati import RiccatiQP, unsupported_reason
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.ocp import (
     OCP,
@@ -75,12 +111,28 @@ from gmpc.ocp import (
 )
 from gmpc.status import Status, from_casadi
 
-__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS"]
+__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOLVERS",
+           "RICCATI_MIN_HORIZON"]
 
 #: Options of the ``rti`` solver and their defaults.
-RTI_OPTIONS: dict[str, Any] = {"qpsol": "daqp", "qpsol_options": {}, "iterations": 1,
+RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": 2,
                                "cold_iterations": 3, "codegen": False,
                                "solver_stats": False}
+
+
+#: QP solvers of the ``rti`` step: ``auto`` (see :data:`RICCATI_MIN_HORIZON`), the Riccati
+#: active-set step (:mod:`gmpc.backends.riccati`) and CasADi's QP plugins.
+RTI_QP_SOLVERS = ("auto", "riccati", *CASADI_QP_SOLVERS)
+#: ``qpsol = "auto"`` takes the Riccati step from this horizon on (stage-separable OCPs,
+#: default transcription), the condensed DAQP QP below it; by whether the step is
+#: compiled to C. Measured (median per step, interpreted, Riccati vs DAQP, ms): N = 20
+#: GMPC 0.17 vs 0.11, Lie NMPC 0.54 vs 0.22; N = 40 GMPC 0.33 vs 0.34, Euler 0.21 vs 0.40;
+#: N = 50 GMPC 0.27 vs 0.35, Lie 1.8 vs 3.9. Compiled, the Riccati step takes 0.04-0.06 ms
+#: at N = 20 and builds in seconds, while the dense DAQP step's C takes about a minute to
+#: compile at N = 20 and is not compiled beyond (:data:`~gmpc.backends.codegen.MAX_SOURCE_BYTES`).
+RICCATI_MIN_HORIZON = {"compiled": 20, "interpreted": 50}
+#: Active-set iterations of the Riccati step at most, for a warm and a cold step.
+RICCATI_ITERATIONS = {False: 15, True: 30}
 
 
 def linearized_ocp(ocp: OCP) -> OCP:
@@ -127,8 +179,8 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
     if unknown:
         raise unknown_name("solver_options (solver 'rti')", unknown[0], RTI_OPTIONS)
     opts = {**RTI_OPTIONS, **options}
-    if opts["qpsol"] not in CASADI_QP_SOLVERS:
-        raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), CASADI_QP_SOLVERS)
+    if opts["qpsol"] not in RTI_QP_SOLVERS:
+        raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), RTI_QP_SOLVERS)
     for key in ("iterations", "cold_iterations"):
         it = opts[key]
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
@@ -152,9 +204,9 @@ class RTIProblem(CompiledProblem):
             ``multiple`` (default for HPIPM); ``None`` = the QP solver's default.
 
     Attributes:
-        qp: The compiled linearized QP (:class:`~gmpc.backends.casadi_backend.CasadiProblem`
-            of :func:`linearized_ocp`), parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
         iterations: SQP iterations per control step.
+        riccati: The Riccati QP step (:class:`~gmpc.backends.riccati.RiccatiQP`), or
+            ``None`` when the QP goes to :attr:`qp`.
 
     """
 
@@ -169,18 +221,49 @@ class RTIProblem(CompiledProblem):
         self.cold_iterations = int(opts["cold_iterations"])
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
-        self.qpsol = str(opts["qpsol"])
-        if transcription == "multiple" and "qpsol" not in self.options:
+        qpsol = str(opts["qpsol"])
+        why = unsupported_reason(ocp)
+        if qpsol == "riccati" and why is not None:
+            raise ValidationError("solver_options.qpsol", f"'riccati' cannot take "
+                                  f"{ocp.name!r} ({why}); use one of "
+                                  f"{', '.join(CASADI_QP_SOLVERS)}")
+        if qpsol == "auto":
+            least = RICCATI_MIN_HORIZON["compiled" if self.codegen else "interpreted"]
+            qpsol = ("riccati" if why is None and transcription is None
+                     and self.horizon >= least else "daqp")
+        self.riccati = (RiccatiQP(ocp, expand=not self.codegen) if qpsol == "riccati"
+                        else None)
+        self.lin = linearized_ocp(ocp)
+        if self.riccati is not None:
+            # the QP for the steps the active set does not settle (and for the step-by-step
+            # path): sparse, so it builds in milliseconds; built when first needed
+            qpsol, transcription = "piqp", "multiple"
+        elif transcription == "multiple" and opts["qpsol"] == "auto":
             # the multiple-shooting QP's Hessian is only semidefinite in the states (a zero
             # state weight, e.g. the official NMPC's heading), which DAQP cannot take: the
             # sparse interior point PIQP is the default there
-            self.qpsol = "piqp"
-        self.lin = linearized_ocp(ocp)
-        self.qp = CasadiProblem(self.lin, self.qpsol, dict(opts["qpsol_options"]),
-                                transcription=transcription)
-        self.transcription = self.qp.transcription
+            qpsol = "piqp"
+        self.qpsol = qpsol
+        self._qp_args = (qpsol, dict(opts["qpsol_options"]), transcription)
+        self._qp: CasadiProblem | None = None
+        if self.riccati is None:
+            self.transcription = self.qp.transcription
+        else:
+            self.transcription = "riccati"
         self._step: RTIStep | None = None
         self.build_time_s = time.perf_counter() - t0
+
+    @property
+    def qp(self) -> CasadiProblem:
+        """The compiled linearized QP, built at first use with the Riccati step.
+
+        A :class:`~gmpc.backends.casadi_backend.CasadiProblem` of :func:`linearized_ocp`,
+        parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
+        """
+        if self._qp is None:
+            qpsol, qpopts, transcription = self._qp_args
+            self._qp = CasadiProblem(self.lin, qpsol, qpopts, transcription=transcription)
+        return self._qp
 
     # ------------------------------------------------------------------ step by step
     def linearization_params(self, x_init: np.ndarray, params: np.ndarray, x_bar: np.ndarray,
@@ -228,7 +311,8 @@ class RTIProblem(CompiledProblem):
     def reset(self) -> None:
         """Forget the warm start (and the QP solver's own state)."""
         super().reset()
-        self.qp.reset()
+        if self._qp is not None:
+            self._qp.reset()
         if self._step is not None:
             self._step.reset()
 
@@ -250,17 +334,12 @@ class RTIProblem(CompiledProblem):
         return self._step
 
 
-#: DAQP's exit flags (its ``return_status`` is the integer flag) as shared statuses.
-DAQP_EXIT = {"-1": Status.INFEASIBLE, "-2": Status.NUMERICAL_ERROR,
-             "-3": Status.NUMERICAL_ERROR, "-4": Status.MAX_ITER, "-5": Status.NUMERICAL_ERROR,
-             "-6": Status.NUMERICAL_ERROR}
-
-
 def _rti_status(qp_status: Status, native: str = "") -> Status:
     """An RTI step's status from its QP's: a solved QP is a usable, unconverged iterate.
 
     A failure DAQP reports by its exit flag (``-1`` infeasible, ``-4`` iteration limit,
-    ...) is mapped to the matching shared status.
+    ...) is mapped to the matching shared status
+    (:data:`~gmpc.backends.casadi_backend.DAQP_EXIT`).
     """
     if qp_status is Status.OPTIMAL:
         return Status.OPTIMAL_INACCURATE
@@ -292,7 +371,6 @@ class RTIStep:
 
     def __init__(self, problem: RTIProblem, initial_state: Callable[[Any, Any], Any]) -> None:
         self.problem = P = problem
-        qp = P.qp
         N, nx, nu, npar = P.horizon, P.nx, P.nu, P.np
         X, Ri = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
         x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
@@ -315,13 +393,16 @@ class RTIStep:
         Xs = shift * ca.horzcat(Xg[:, 1:], Xg[:, N]) + (1 - shift) * Xg
         Us = shift * ca.horzcat(Ug[:, 1:], Ug[:, N - 1]) + (1 - shift) * Ug
         Pm = ca.reshape(par, npar, N + 1)
-        core, condensed = qp.nw_core, qp.transcription == "condensed"
-        n_slack = qp.nw - core
-        lbx, ubx = qp._in["lbx"], qp._in["ubx"]
-        lbg, ubg = qp._in["lbg"], qp._in["ubg"]
         ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
+        names = ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"]
 
         def make(S: ca.Function, iterations: int, tag: str) -> ca.Function:
+            """The step through the QP solver ``S`` (of the linearized OCP's QP)."""
+            qp = P.qp
+            core, condensed = qp.nw_core, qp.transcription == "condensed"
+            n_slack = qp.nw - core
+            lbx, ubx = qp._in["lbx"], qp._in["ubx"]
+            lbg, ubg = qp._in["lbg"], qp._in["ubg"]
             X, U = Xs, Us
             w: Any = None
             cost: Any = None
@@ -343,11 +424,29 @@ class RTIStep:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
                     X, U = full[:nx, :], full[nx:, :N]
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost],
-                               ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"],
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost], names,
                                ["z", "w", "cost"])
 
+        def make_riccati(iterations: int, tag: str) -> ca.Function:
+            """The step through the Riccati active-set QP step; one more output ``conv``."""
+            R = P.riccati
+            assert R is not None
+            X, U = Xs, Us
+            cost: Any = None
+            conv: Any = 1
+            cold = tag.startswith("cold")
+            lo, hi = ca.DM(R.lo), ca.DM(R.hi)
+            for i in range(iterations):
+                X, U, cost, conv = R.step(x_init, X, U, Pm, RICCATI_ITERATIONS[cold])
+                if i < iterations - 1:  # only a linearization point: keep it in the box
+                    U = ca.fmin(ca.fmax(U, lo), hi)
+            z = ca.vertcat(ca.vec(X), ca.vec(U))
+            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", ins,
+                               [z, ca.vec(U), cost, conv], names, ["z", "w", "cost", "conv"])
+
         self._make = make
+        self._make_riccati = make_riccati
+        self.structured = P.riccati is not None
         self.compiled = False
         self.codegen_notice = ""
         # preallocated buffers
@@ -355,7 +454,10 @@ class RTIStep:
         self.params = np.zeros((N + 1) * npar)
         self.z0, self.shift = np.zeros(nz), np.zeros(1)
         self.u_prev, self.extra = np.zeros(u_prev.numel()), np.zeros(n_extra)
-        self.z, self.w, self._cost = np.zeros(nz), np.zeros(qp.nw), np.zeros(1)
+        nw = N * nu if self.structured else P.qp.nw
+        self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
+        self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
+        self.fallbacks = 0  # steps the Riccati step handed to the QP solver
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
         self._x0 = self.z0[:(N + 1) * nx].reshape(N + 1, nx)
@@ -366,11 +468,17 @@ class RTIStep:
     def _build(self) -> None:
         """Build the warm and cold step functions (C when asked and possible), bind them."""
         P = self.problem
-        with quiet_stdout():  # one solver object each: their statistics stay apart
-            S, self._stats_warm = _failing_solver(P.qp, f"{P.ocp.name}_rti")
-            self.F_interpreted = self._make(S, P.iterations, "step")
-            S, self._stats_cold = _failing_solver(P.qp, f"{P.ocp.name}_rti_cold")
-            self.F_cold_interpreted = self._make(S, P.cold_iterations, "cold")
+        if self.structured:
+            self.F_interpreted = self._make_riccati(P.iterations, "step")
+            self.F_cold_interpreted = self._make_riccati(P.cold_iterations, "cold")
+            # no QP plugin inside: no statistics to read (never used for the Riccati step)
+            self._stats_warm, self._stats_cold = self.F_interpreted, self.F_cold_interpreted
+        else:
+            with quiet_stdout():  # one solver object each: their statistics stay apart
+                S, self._stats_warm = _failing_solver(P.qp, f"{P.ocp.name}_rti")
+                self.F_interpreted = self._make(S, P.iterations, "step")
+                S, self._stats_cold = _failing_solver(P.qp, f"{P.ocp.name}_rti_cold")
+                self.F_cold_interpreted = self._make(S, P.cold_iterations, "cold")
         F, Fc = self.F_interpreted, self.F_cold_interpreted
         self.compiled = False
         if P.codegen:
@@ -381,7 +489,7 @@ class RTIStep:
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
                 self.extra]
-        outs = [self.z, self.w, self._cost]
+        outs = [self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -399,11 +507,15 @@ class RTIStep:
         :func:`gmpc.backends.codegen.compiled`). Returns ``(warm, cold, compiled)``.
         """
         P = self.problem
-        with quiet_stdout():
-            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
-            warm = self._make(S, P.iterations, "batch")
-            S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
-            cold = self._make(S, P.cold_iterations, "batch_cold")
+        if self.structured:  # outputs (z, w, cost, conv): see :meth:`qp_step`
+            warm = self._make_riccati(P.iterations, "batch")
+            cold = self._make_riccati(P.cold_iterations, "cold_batch")
+        else:
+            with quiet_stdout():
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
+                warm = self._make(S, P.iterations, "batch")
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
+                cold = self._make(S, P.cold_iterations, "batch_cold")
         if P.codegen:
 
             fns = compiled([warm, cold], instance)
@@ -460,6 +572,13 @@ class RTIStep:
             self.u_prev[:] = self.problem._u_prev(u_prev)
         z = self.z
         z[-1] = math.nan  # written only by a finished call (every z depends on the QP)
+        if self.structured:
+            self._eval()
+            if self._conv[0] == 1.0 and math.isfinite(self._cost[0]):
+                self.solver_time_s, self.qp_iterations = float("nan"), -1
+                self.native_status = ""
+                return Status.OPTIMAL_INACCURATE
+            return self._fallback(pose, ref_pose_inv, params, u_prev)
         try:
             if self._mem < 0:
                 with quiet_stdout():
@@ -480,6 +599,42 @@ class RTIStep:
         if not math.isfinite(self._cost[0]):  # a NaN anywhere in the step reaches it
             return Status.NUMERICAL_ERROR
         return Status.OPTIMAL_INACCURATE
+
+    def _fallback(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+                  u_prev: np.ndarray | None) -> Status:
+        """The same step by the general QP solver (the Riccati active set did not settle)."""
+        self.fallbacks += 1
+        res = self.qp_step(pose, ref_pose_inv, params, self.z0, bool(self.shift[0]),
+                           self._which == "cold", self.extra, u_prev)
+        self.x[:], self.u[:] = res.x, res.u
+        self.w[:] = res.u.ravel()
+        self._cost[0] = res.cost
+        self.solver_time_s, self.qp_iterations = res.solver_time_s, res.iterations
+        self.native_status = res.native_status
+        return res.status
+
+    def qp_step(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
+                z0: np.ndarray, shift: bool, cold: bool, extra: np.ndarray,
+                u_prev: np.ndarray | None = None) -> SolveResult:
+        """One step of the Riccati step's inputs by the general QP, step by step.
+
+        For the steps whose active set did not settle (``conv = 0``): the same
+        linearization point (``z0``, shifted when ``shift``), :meth:`RTIProblem.solve`
+        with the QP built at first use. Used by :meth:`solve` and by
+        :func:`gmpc.batch.batch_closed_loop` for such instances.
+        """
+        P = self.problem
+        N, nx = P.horizon, P.nx
+        x0 = np.concatenate([self.x_init(pose, ref_pose_inv), extra])
+        X = np.array(z0[:(N + 1) * nx]).reshape(N + 1, nx)
+        U = np.array(z0[(N + 1) * nx:]).reshape(N, P.nu)
+        if shift:
+            X[:-1], U[:-1] = X[1:].copy(), U[1:].copy()
+        guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
+                            0.0, 0.0)
+        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
+        res.native_status = f"active set unsettled; {P.qp.solver}: {res.native_status}"
+        return res
 
     def _failed(self, message: str) -> Status:
         """Status of a failed call: the QP solver's own, from its statistics."""
