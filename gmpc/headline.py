@@ -42,19 +42,20 @@ _ROWS: tuple[tuple[str, str, str, str, Mapping[str, Any], str], ...] = (
     ("gmpc", "casadi", "hpipm", "multiple", {}, "casadi / hpipm (multiple shooting)"),
     ("gmpc", "casadi", "highs", "condensed", {}, "casadi / highs (condensed)"),
     ("gmpc", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti (QP via the NLP path)"),
-    ("gmpc", "casadi", "rti", "condensed", {"codegen": True}, "casadi / rti, C"),
+    ("gmpc", "casadi", "rti", "condensed", {"compiled": True}, "casadi / rti, C"),
+    ("gmpc", "casadi", "rti", "condensed", {"compiled": False}, "casadi / rti, interpreted"),
     ("gmpc", "cvxpy", "clarabel", "-", {}, "cvxpy / clarabel"),
     ("gmpc", "cvxpy", "scs", "-", {}, "cvxpy / scs"),
     ("gmpc", "cvxpy", "osqp", "-", {}, "cvxpy / osqp"),
-    ("nmpc_lie", "casadi", "rti", "condensed", {"codegen": True},
+    ("nmpc_lie", "casadi", "rti", "condensed", {"compiled": True},
      "casadi / **rti**, C (fused Gauss–Newton RTI)"),
-    ("nmpc_lie", "casadi", "rti", "condensed", {"codegen": False}, "casadi / rti, interpreted"),
+    ("nmpc_lie", "casadi", "rti", "condensed", {"compiled": False}, "casadi / rti, interpreted"),
     ("nmpc_lie", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti"),
     ("nmpc_lie", "casadi", "sqpmethod", "multiple", {}, "casadi / sqpmethod"),
     ("nmpc_lie", "casadi", "fatrop", "multiple", {}, "casadi / fatrop"),
     ("nmpc_lie", "casadi", "ipopt", "multiple", {}, "casadi / ipopt"),
-    ("nmpc_euler", "casadi", "rti", "condensed", {"codegen": True}, "casadi / **rti**, C"),
-    ("nmpc_euler", "casadi", "rti", "condensed", {"codegen": False},
+    ("nmpc_euler", "casadi", "rti", "condensed", {"compiled": True}, "casadi / **rti**, C"),
+    ("nmpc_euler", "casadi", "rti", "condensed", {"compiled": False},
      "casadi / rti, interpreted"),
     ("nmpc_euler", "casadi", "sqp_rti", "multiple", {}, "casadi / sqp_rti"),
     ("nmpc_euler", "casadi", "ipopt", "multiple", {}, "casadi / ipopt"),
@@ -105,7 +106,8 @@ def _bench_table(data: Mapping[str, Any]) -> str:
         r = _find(res, form, backend, solver, tr, 10, **extra)
         if r is None:
             continue
-        r50 = _find(res, form, backend, solver, tr, 50, **extra)
+        # the RTI picks its QP by horizon (condensed DAQP at N = 10, Riccati at N = 50)
+        r50 = _find(res, form, backend, solver, None if solver == "rti" else tr, 50, **extra)
         scheme = r.get("scheme", "")
         row = (f"| {form}/{scheme} | {label} | {_ms(r['median_s'])} | {_ms(r['p95_s'])} | "
                f"{_ms(r.get('solver_median_s'))} | {1e3 * r.get('build_s', math.nan):.0f} | "
