@@ -30,7 +30,26 @@ Where the numbers come from (each model parameter is one of):
   ``tests/test_official_robots.py``): the Scout's torsional contact friction (sets the
   final yaw gain: 0.185 m gives 0.11), its wheel-speed loop (a proportional part ``kv``
   sets the fast part of the yaw response, an integral part ``ki`` the creep), and the
-  Kobuki's wheel-speed loop (stiff enough to follow within one step).
+  Kobuki's wheel-speed loop (stiff enough to follow within one step);
+* *mapping* — the Scout's yaw-command fade ``yaw_fade_speed`` (below), fitted with
+  :func:`dm_tasks.identify.yaw_fade_speed` to the two cruising yaw gains.
+
+Speed-dependent yaw gain. In the paper's simulator the Scout's yaw gain falls with forward
+speed (0.104 from rest at 0.7 rad/s, 0.101 cruising at 0.5 m/s; 0.112 at 0.841 rad/s, 0.091
+cruising at 1.5 m/s). The MuJoCo contact physics cannot give this: the yaw equilibrium of
+a skid-steered base is set by the slip velocities at its contacts, and a common forward
+speed of body and wheel surfaces leaves them unchanged, so no friction law of the slip —
+isotropic, anisotropic or torsional — makes the gain depend on the speed (the only
+speed-dependent force, the centripetal ``m v ω``, is 2 % of the friction limit at 1.5 m/s;
+measured: without a fade the model yaws at 0.110 at rest and 0.110 at 1.5 m/s). Rolling
+friction (``condim = 6``), the one contact term that sees the wheel's spin, moved the gain
+the wrong way (+25 % at 1.5 m/s with 0.01 m), and pyramidal cones lost the fast-part/creep
+shape. So the model keeps its physics for what it reproduces (the 0.46 forward gain, the
+0.11 yaw gain from rest, the fast part and the creep) and adds one documented mapping in
+front of the wheel mixing:
+:func:`official_command` scales the commanded ``ω`` by ``1 / (1 + |μ| / v0)``, ``v0 =
+7.2 m/s`` (fitted; 0.94 at 0.5 m/s, 0.83 at 1.5 m/s, 0.71 at the 3 m/s limit).
+:meth:`dm_tasks.physics.Physics.wheel_command` applies it; the Turtlebot has none.
 
 Actuation: each wheel has two actuators fed the same wheel-speed command — a ``<velocity>``
 servo (``kv (w_cmd - q̇)``, the proportional part) and an ``<intvelocity>`` servo with
@@ -49,14 +68,18 @@ contact solver needs a timestep well below it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from gmpc.errors import ValidationError, unknown_name
+import numpy as np
+
+from gmpc.errors import ValidationError, check_time_constant, unknown_name
 from gmpc.robots import Robot
 
 __all__ = [
     "OFFICIAL_PARAMS",
     "OfficialParams",
     "is_official",
+    "official_command",
     "official_model_xml",
     "official_params_for",
 ]
@@ -83,6 +106,16 @@ class OfficialParams:
         servo_kd: Damping (N m s/rad) of the integral servo (MuJoCo ``intvelocity`` kv).
         wheel_armature: Rotor inertia reflected through the gearbox (kg m²), per wheel.
         timestep: Physics timestep (s).
+        yaw_fade_speed: Forward speed ``v0`` (m/s) of the yaw-command fade: the commanded
+            ``ω`` is scaled by ``1 / (1 + |μ| / v0)`` before it is mixed into wheel speeds
+            (:func:`official_command`); 0 = no fade.
+        command_gain: Multipliers ``(g_μ, g_ω)`` (> 0) of the command before the fade and
+            the mixing: a model-mismatch knob (``(1, 1)`` = the simulator; the study
+            ``experiments/mismatch_mujoco.toml`` sweeps it). The wheel servos' control
+            range grows with the larger of the two when it exceeds 1.
+        command_lag: Time constant (s, >= 0; 0 = none) of a first-order lag on the command
+            before the gain (the discretization of :mod:`gmpc.lag`, per control step),
+            applied by :meth:`dm_tasks.physics.Physics.wheel_command`.
 
     """
 
@@ -102,6 +135,9 @@ class OfficialParams:
     servo_kd: float = 0.0
     wheel_armature: float = 0.0
     timestep: float = 0.0005
+    yaw_fade_speed: float = 0.0
+    command_gain: tuple[float, float] = (1.0, 1.0)
+    command_lag: float = 0.0
 
 
 #: Parameters per robot name (sources in the module docstring).
@@ -132,8 +168,25 @@ OFFICIAL_PARAMS: dict[str, OfficialParams] = {
         torsional_friction=0.185,  # identified: final yaw gain
         servo_kv=11.0,  # identified: 72 % in the first step
         servo_ki=10.0,  # identified: the creep, t90 about 1 s
+        yaw_fade_speed=7.2,  # identified: identify.yaw_fade_speed, cruising yaw gains
     ),
 }
+
+def official_command(params: OfficialParams, u: Any) -> np.ndarray:
+    """The input ``(μ, ω)`` after the command gain and the yaw fade of ``params``, ``(2,)``.
+
+    First ``(μ, ω) <- (g_μ μ, g_ω ω)`` with ``params.command_gain`` (``(1, 1)`` by
+    default), then ``ω <- ω / (1 + |μ| / v0)`` with ``v0 = params.yaw_fade_speed`` (none
+    when 0). The fade is the one part of the official Scout mini model that is a mapping
+    rather than physics (see the module docstring, "Speed-dependent yaw gain"). The
+    command lag, which has state, is applied before this by
+    :meth:`dm_tasks.physics.Physics.wheel_command`.
+    """
+    out = np.array(u, dtype=float).reshape(2) * np.asarray(params.command_gain, dtype=float)
+    if params.yaw_fade_speed > 0:
+        out[1] /= 1.0 + abs(out[0]) / params.yaw_fade_speed
+    return out
+
 
 def _body_mass(robot: Robot, p: OfficialParams) -> float:
     """Body mass (kg): the robot's total minus its wheels."""
@@ -178,8 +231,8 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
     (integral, when ``servo_ki > 0``), in :attr:`Robot.wheel_names` order.
 
     Raises:
-        ValidationError: A unicycle, wheels heavier than the robot, or a non-positive
-            gain, radius or timestep.
+        ValidationError: A unicycle, wheels heavier than the robot, a non-positive
+            radius, timestep or command gain, a negative command lag or yaw fade speed.
 
     """
     if robot.drive == "unicycle":
@@ -188,11 +241,19 @@ def official_model_xml(robot: Robot, params: OfficialParams | None = None) -> st
     for name in ("wheel_radius", "contact_track", "timestep"):
         if not getattr(p, name) > 0:
             raise ValidationError(f"OfficialParams.{name}", f"must be > 0, got {getattr(p, name)}")
+    gain = np.asarray(p.command_gain, dtype=float)
+    if gain.shape != (2,) or not np.all(gain > 0):
+        raise ValidationError("OfficialParams.command_gain",
+                              f"must be two gains > 0, got {p.command_gain!r}")
+    check_time_constant("OfficialParams.command_lag", p.command_lag)
+    if p.yaw_fade_speed < 0:
+        raise ValidationError("OfficialParams.yaw_fade_speed",
+                              f"must be >= 0 (0 = no fade), got {p.yaw_fade_speed}")
     body_mass = _body_mass(robot, p)
     if body_mass <= 0:
         raise ValidationError("OfficialParams.wheel_mass", "the wheels outweigh the robot")
     r = p.wheel_radius
-    wmax = robot.max_wheel_speed
+    wmax = robot.max_wheel_speed * max(1.0, float(gain.max()))
     tors = p.torsional_friction
     fric = f"{_f(p.friction)} {_f(tors)} 0.0001"
     condim = 4 if tors > 0 else 3

@@ -8,6 +8,7 @@ and wheel speeds (rad/s) in :attr:`Robot.wheel_names` order.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import mujoco as mj
@@ -15,8 +16,15 @@ import numpy as np
 from dm_control import mujoco
 
 from dm_tasks.models import ModelParams, model_xml, obstacle_xml
-from dm_tasks.official import OfficialParams, is_official, official_model_xml
+from dm_tasks.official import (
+    OfficialParams,
+    is_official,
+    official_command,
+    official_model_xml,
+    official_params_for,
+)
 from gmpc.errors import ValidationError
+from gmpc.lag import FirstOrderLag, decay
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot
@@ -46,6 +54,7 @@ class Physics(mujoco.Physics):
     """
 
     robot: Robot
+    official: OfficialParams | None = None
 
     @classmethod
     def from_robot(cls, robot: Robot, params: ModelParams | OfficialParams | None = None,
@@ -63,15 +72,18 @@ class Physics(mujoco.Physics):
         if is_official(robot):
             if params is not None and not isinstance(params, OfficialParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes OfficialParams")
-            xml = official_model_xml(robot, params)
+            official = official_params_for(robot) if params is None else params
+            xml = official_model_xml(robot, official)
             if obstacles:
                 xml = xml.replace("</worldbody>", obstacle_xml(obstacles) + "</worldbody>", 1)
         else:
             if params is not None and not isinstance(params, ModelParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes ModelParams")
             xml = model_xml(robot, params, obstacles)
+            official = None
         physics = cls.from_xml_string(xml)
         physics.robot = robot
+        physics.official = official
         return physics
 
     def _reload_from_data(self, data: Any) -> None:
@@ -86,6 +98,7 @@ class Physics(mujoco.Physics):
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._command_lag: FirstOrderLag | None = None
         self._obstacle_geoms = np.array(
             [g for g in range(m.ngeom)
              if (mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle_")],
@@ -128,6 +141,28 @@ class Physics(mujoco.Physics):
     def wheel_speeds(self) -> np.ndarray:
         """Wheel angular speeds (rad/s, positive = forward), shape ``(n_wheels,)``."""
         return self.data.qvel[self._wheel_vadr].copy()
+
+    def wheel_command(self, u: Any, dt: float) -> np.ndarray:
+        """Wheel speeds (rad/s) that the servos get for the input ``u = (μ, ω)``, ``(n,)``.
+
+        Call once per control step. :meth:`Robot.wheel_speeds` of ``u``; for an official
+        model first its command stage: the first-order lag
+        (:attr:`OfficialParams.command_lag`, state reset by :meth:`set_planar_pose`), then
+        :func:`dm_tasks.official.official_command` (command gain, yaw fade).
+
+        Args:
+            u: The input after clipping, ``(2,)`` (m/s, rad/s).
+            dt: Control period (s), for the lag.
+
+        """
+        p = self.official
+        if p is not None:
+            if p.command_lag > 0:
+                if self._command_lag is None or self._command_lag.a != decay(p.command_lag, dt):
+                    self._command_lag = FirstOrderLag(p.command_lag, dt)
+                u = self._command_lag.advance(u)
+            u = official_command(p, u)
+        return self.robot.wheel_speeds(u)
 
     def wheel_commands(self) -> np.ndarray:
         """Commanded wheel speeds (rad/s) of the velocity servos, shape ``(n_wheels,)``."""
@@ -178,13 +213,19 @@ class Physics(mujoco.Physics):
         self.data.qvel[:] = 0.0
         self.data.qacc_warmstart[:] = 0.0
         self.data.ctrl[:] = 0.0
+        self._command_lag = None  # the command stage starts at rest too
         if self.model.na:
             self.data.act[:] = 0.0
         self.forward()
 
     def copy(self, share_model: bool = False) -> Physics:
-        """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`."""
+        """Copy this physics (see ``mujoco.Physics.copy``), keeping :attr:`robot`.
+
+        The official models' command stage is copied too (its lag state included).
+        """
         new = super().copy(share_model=share_model)
         new.robot = self.robot
+        new.official = self.official
         new._rest = self._rest
+        new._command_lag = copy.deepcopy(self._command_lag)
         return new

@@ -66,7 +66,8 @@ def reference_rti_step(ocp, x_init, params, x_bar, u_bar):
 
 
 def _controller(form: str, **opts):
-    spec = Spec(formulation=form, solver="rti", solver_options={"cold_iterations": 1, **opts})
+    spec = Spec(formulation=form, solver="rti",
+                solver_options={"cold_iterations": 1, "iterations": 1, **opts})
     return MPC(spec, REF)
 
 
@@ -78,12 +79,16 @@ def _pose(k: int, off) -> np.ndarray:
 CASES = [(0, (0.03, -0.04, 0.5)), (120, (0.0, 0.01, -0.05)), (250, (-0.3, 0.2, 1.2))]
 
 
+@pytest.mark.parametrize("qpsol", ["daqp", "riccati"])
 @pytest.mark.parametrize("form", NONLINEAR)
 @pytest.mark.parametrize("k, off", CASES, ids=["start", "near", "far"])
-def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off):
-    ctrl = _controller(form)
+def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off, qpsol):
+    # the condensed DAQP QP and the Riccati active-set step (the "far" case saturates
+    # inputs, so the active set changes inside the step)
+    ctrl = _controller(form, qpsol=qpsol)
     P = ctrl.problem
     assert isinstance(P, RTIProblem) and ctrl.fused
+    assert P.transcription == ("riccati" if qpsol == "riccati" else "condensed")
     f = problems.get(form)
     N = P.horizon
     params = f.reference_params(REF)[k:k + N + 1]
@@ -111,6 +116,10 @@ def test_fused_rti_step_equals_the_written_out_gauss_newton_step(form, k, off):
                                         params2, xs, us)
     np.testing.assert_allclose(P.plan, u_ref2, atol=1e-9)
     np.testing.assert_allclose(P.last_result().x, x_ref2, atol=1e-9)
+    if qpsol == "riccati" and form == "nmpc_euler":
+        assert P.fused_step.fallbacks == 0  # the numbers are the Riccati step's own
+    # (on the Lie NMPC the active set cycles in the "start" and "near" cases: the step
+    # hands them to PIQP, to the same numbers)
 
 
 @pytest.mark.parametrize("form", NONLINEAR)
@@ -198,6 +207,22 @@ def test_a_failed_qp_in_the_fused_step_is_reported_and_falls_back(form):
     np.testing.assert_allclose(fast.u, slow.u, atol=1e-9)
 
 
+@pytest.mark.parametrize("n, codegen_on, qpsol", [(20, False, "condensed"),
+                                                   (50, False, "riccati"),
+                                                   (20, True, "riccati")])
+def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
+    # (the problem alone: the step, and with it any C, is built when a controller binds it)
+    spec = Spec(formulation="nmpc_euler", solver="rti", horizon=n,
+                solver_options={"codegen": codegen_on})
+    assert compile_problem(spec).transcription == qpsol
+    # an OCP the Riccati step cannot take keeps the condensed QP; asked for, one error
+    _, ocp = _lateral_limited("nmpc_euler")
+    long = dataclasses.replace(ocp, horizon=n)
+    assert RTIProblem(long, "rti", {"codegen": codegen_on}).transcription == "condensed"
+    with pytest.raises(ValidationError, match="^solver_options.qpsol"):
+        RTIProblem(long, "rti", {"qpsol": "riccati"})
+
+
 @pytest.mark.parametrize("options, field", [
     ({"iterations": 0}, "solver_options.iterations"),
     ({"qpsol": "ipopt"}, "solver_options.qpsol"),
@@ -254,3 +279,44 @@ def test_rti_closed_loop_tracks_like_the_converged_nlp_on_fig5():
         gaps[it] = abs(s["e_p_rmse"] - full["e_p_rmse"])
     # measured 1.4e-4 m with one Gauss-Newton iteration per step, 2.2e-5 m with two
     assert gaps[1] < 2e-4 and gaps[2] < 1e-4
+
+
+@pytest.mark.parametrize("solver", ["daqp", "rti"])
+def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
+    # a state bound 1 m away at stage 1 (0.02 s ahead): DAQP exits with -1 (infeasible),
+    # which CasADi reports as an unknown failure; the fused GMPC step and the RTI step
+    # (its QP by DAQP) both report INFEASIBLE, as the step-by-step path does
+    spec = Spec(solver=solver).resolved()
+    ocp = ocp_of(spec)
+    far = ocp.add(PathConstraint("far", ocp.model.x[0], lb=1.0, ub=2.0, stages=(1,)))
+    ref = circle(0.15, 0.2, 0.02, 20)
+    statuses = []
+    for fused in (True, False):
+        ctrl = MPC(spec, ref, ocp=far, fused=fused)
+        assert ctrl.fused is fused
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=(0.0, -0.035, 0.5))
+        statuses.append(list(rec.status))
+        assert ctrl.problem.step_stats[0] == "-1"  # DAQP's own exit flag
+    assert statuses[0] == statuses[1] == ["infeasible"] * 20
+
+
+@pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
+def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
+    # N = 20, the Riccati step; the Lie NMPC's starts saturate the inputs so that some
+    # steps hand over to the QP, in the batch as one by one
+    from gmpc.batch import batch_closed_loop
+
+    spec = Spec(formulation=form, solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati"})
+    ref = circle(0.15, 0.2, 0.02, 100)
+    starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
+    res = batch_closed_loop(spec, ref, starts)
+    ctrl = MPC(spec, ref)
+    assert ctrl.problem.transcription == "riccati"
+    for i, s in enumerate(starts):
+        rec = closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, start=s)
+        np.testing.assert_allclose(res.u[i], rec.u, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(res.pose[i], rec.pose, atol=1e-12, rtol=0)
+    assert not res.failed.any()
+    if form == "nmpc_lie":
+        assert ctrl.problem.fused_step.fallbacks > 0  # the hand-over was exercised
