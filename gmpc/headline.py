@@ -8,7 +8,8 @@ prose cannot quote a number the benchmark did not print. ``gmpc headline`` rewri
 blocks after a new benchmark run; ``gmpc headline --check`` (and a test) fails when the
 README is stale.
 
-Blocks: ``bench-table`` (the curated per-step table), ``bench-summary`` (speed-up over the
+Blocks: ``bench-table`` (the curated per-step table), ``bench-scaling`` (GMPC's growth
+from N = 10 to 50 per QP solver), ``bench-summary`` (speed-up over the
 official rebuild pattern, closed-loop and batch throughput), ``fig9`` (the paper's Fig. 9
 ratio on this stack) from the benchmark; ``demo-fig5`` and ``demo-fig6`` (the tables and
 claims ``make demo`` prints) from the demo record.
@@ -150,7 +151,27 @@ def _bench_summary(data: Mapping[str, Any]) -> str:
                    f"{mc['batch_runs_per_s']:.1f} runs/s batched (`gmpc.batch`) vs "
                    f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
                    f"({mc['speedup']:.1f}x).")
+    rti = extra.get("batch_monte_carlo_rti")
+    if rti:
+        out.append(f"- The same batch with `{rti['formulation']}` through the fused RTI compiled "
+                   f"to C: {rti['batch_runs_per_s']:.1f} runs/s batched vs "
+                   f"{rti['sequential_runs_per_s']:.1f} one by one; trajectories equal to "
+                   "the one-by-one runs.")
     return "\n".join(out)
+
+
+def _scaling(data: Mapping[str, Any]) -> str:
+    """GMPC's median growth from N = 10 to N = 50 per QP solver (linear growth is 5x)."""
+    res = data["results"]
+    parts = []
+    for form, backend, solver, tr, extra, label in _ROWS:
+        if form != "gmpc":
+            continue
+        a = _find(res, form, backend, solver, tr, 10, **extra)
+        b = _find(res, form, backend, solver, None if solver == "rti" else tr, 50, **extra)
+        if a and b:
+            parts.append((b["median_s"] / a["median_s"], f"{label} {_ratio(a, b):.1f}x"))
+    return "; ".join(p for _, p in sorted(parts)) + "."
 
 
 def _fig9(data: Mapping[str, Any]) -> str:
@@ -173,6 +194,7 @@ def _fig9(data: Mapping[str, Any]) -> str:
 #: Block name -> renderer of ``results.json``'s content.
 BLOCKS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "bench-table": _bench_table, "bench-summary": _bench_summary, "fig9": _fig9,
+    "bench-scaling": _scaling,
 }
 
 #: Demo experiment -> metrics of its README table.
