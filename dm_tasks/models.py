@@ -261,27 +261,28 @@ OBSTACLE_HEIGHT = 0.3
 
 
 def obstacle_xml(obstacles: Any) -> str:
-    """Static cylinder geoms ``obstacle_j`` for circular obstacles (world frame).
+    """Cylinder geoms ``obstacle_j`` for circular obstacles (world frame).
 
-    They collide with the robot's tyres and caster (``conaffinity`` 1) but not with the
-    floor; :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the contacts.
+    A static obstacle is a geom of the world body; a moving one (non-zero velocity) the
+    geom of a mocap body ``obstacle_body_j`` at its ``t = 0`` centre, which
+    :meth:`dm_tasks.physics.Physics.move_obstacles` moves along ``c + v t``. They collide
+    with the robot's tyres and caster (``conaffinity`` 1) but not with the floor;
+    :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the contacts.
 
     Args:
-        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables);
-            static only.
-
-    Raises:
-        ValidationError: A moving obstacle (velocity not zero).
+        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables).
     """
     out = []
+    h = 0.5 * OBSTACLE_HEIGHT
     for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
+        geom = (f'<geom name="obstacle_{j}" type="cylinder" size="{_f(ob.radius, h)}" '
+                f'rgba=".75 .35 .2 1" contype="0" conaffinity="1" condim="3"')
+        pos = _f(ob.centre[0], ob.centre[1], h)
         if any(ob.velocity):
-            raise ValidationError(f"obstacles[{j}].velocity", "MuJoCo obstacles are static; "
-                                                              f"got {list(ob.velocity)}")
-        h = 0.5 * OBSTACLE_HEIGHT
-        out.append(f'<geom name="obstacle_{j}" type="cylinder" '
-                   f'pos="{_f(ob.centre[0], ob.centre[1], h)}" size="{_f(ob.radius, h)}" '
-                   f'rgba=".75 .35 .2 1" contype="0" conaffinity="1" condim="3"/>')
+            out.append(f'<body name="obstacle_body_{j}" mocap="true" pos="{pos}">'
+                       f'{geom}/></body>')
+        else:
+            out.append(f'{geom} pos="{pos}"/>')
     return "\n".join(out)
 
 
@@ -291,7 +292,7 @@ def model_xml(robot: Robot, params: ModelParams | None = None, obstacles: Any = 
     Args:
         robot: A robot with wheels (``drive`` differential or skid_steer), mass > 0.
         params: Physical parameters; default :func:`params_for` ``(robot)``.
-        obstacles: Static circular obstacles, cylinders in the world (:func:`obstacle_xml`).
+        obstacles: Circular obstacles, cylinders in the world (:func:`obstacle_xml`).
 
     Returns:
         The MJCF XML string (every element named).

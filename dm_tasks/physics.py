@@ -20,6 +20,7 @@ from gmpc.errors import ValidationError
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot
+from problems.constraints import obstacles_of, parse
 
 __all__ = ["Physics"]
 
@@ -53,8 +54,8 @@ class Physics(mujoco.Physics):
         """Compile the MJCF for ``robot``.
 
         :func:`dm_tasks.official.official_model_xml` for the paper's simulated robots
-        (``official_*``), :func:`dm_tasks.models.model_xml` otherwise; ``obstacles`` (static
-        circles) become cylinder geoms ``obstacle_j`` in either.
+        (``official_*``), :func:`dm_tasks.models.model_xml` otherwise; ``obstacles``
+        (circles, static or moving) become cylinder geoms ``obstacle_j`` in either.
 
         Raises:
             ValidationError: ``params`` of the wrong kind for this robot.
@@ -72,7 +73,28 @@ class Physics(mujoco.Physics):
             xml = model_xml(robot, params, obstacles)
         physics = cls.from_xml_string(xml)
         physics.robot = robot
+        physics._set_moving(obstacles)
         return physics
+
+    def _set_moving(self, obstacles: Any) -> None:
+        """Remember the moving obstacles' mocap slots, centres and velocities."""
+        m = self.model.ptr
+        moving: list[tuple[int, np.ndarray, np.ndarray]] = []
+        for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
+            if any(ob.velocity):
+                body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, f"obstacle_body_{j}")
+                moving.append((int(m.body_mocapid[body]), np.asarray(ob.centre),
+                               np.asarray(ob.velocity)))
+        self._moving = moving
+
+    def move_obstacles(self, t: float) -> None:
+        """Put the moving obstacles at their centres ``c + v t`` (``t`` in s; mocap bodies).
+
+        The geoms' world positions follow at the next kinematics pass (the next physics
+        step, or :meth:`forward`).
+        """
+        for mid, c, v in self._moving:
+            self.data.mocap_pos[mid, :2] = c + v * t
 
     def _reload_from_data(self, data: Any) -> None:
         super()._reload_from_data(data)
@@ -86,6 +108,7 @@ class Physics(mujoco.Physics):
         self._wheel_qadr = np.array([m.jnt_qposadr[j] for j in joints], dtype=int)
         self._wheel_vadr = np.array([m.jnt_dofadr[j] for j in joints], dtype=int)
         self._rest: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._moving = getattr(self, "_moving", [])
         self._obstacle_geoms = np.array(
             [g for g in range(m.ngeom)
              if (mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle_")],

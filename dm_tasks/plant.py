@@ -119,8 +119,10 @@ class MujocoPlant:
         if self.obstacles:
             self.contacts = 0
             for _ in range(self._n_sub):  # contacts at any physics substep of the period
+                self.physics.move_obstacles(self.physics.data.time)
                 self.physics.step(1)
                 self.contacts = max(self.contacts, self.physics.obstacle_contacts())
+            self.physics.move_obstacles(self.physics.data.time)
             self.contact_steps += int(self.contacts > 0)
         else:
             self.physics.step(self._n_sub)

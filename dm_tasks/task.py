@@ -151,6 +151,7 @@ class TrackTrajectory(base.Task):
         self.last_applied = clipped
         w = self.robot.wheel_speeds(clipped)
         physics.set_control(np.tile(w, physics.model.nu // len(w)))  # one per actuator group
+        physics.move_obstacles(physics.data.time)  # moving obstacles, once per control step
 
     def tracking_error(self, physics: Physics) -> np.ndarray:
         """``(e_p, e_R)`` (m, rad) between the robot and ``X_d[k]``, shape ``(2,)``."""

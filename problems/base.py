@@ -163,11 +163,31 @@ class Formulation(ABC):
                                                         reference)])
 
     def param_update(self, spec: Spec) -> constraints.LinearizationUpdate | None:
-        """The per-step update of the linearization points, or ``None`` when none is needed."""
+        """The per-step update of the linearization points, or ``None`` when none is needed.
+
+        With an :meth:`exact_model` the points come from rolling out the guess on it and
+        on :meth:`model` (both with the spec's input lag).
+        """
         layout = self.constraint_layout(spec) if spec.constraints else None
         if layout is None or not layout.linearize:
             return None
-        return constraints.LinearizationUpdate(layout)
+        exact = self.exact_model(spec)
+        if exact is None:
+            return constraints.LinearizationUpdate(layout)
+        model = self.model(spec)
+        if spec.input_lag > 0:
+            model = with_input_lag(model, spec.input_lag, spec.dt)
+            exact = with_input_lag(exact, spec.input_lag, spec.dt)
+        return constraints.LinearizationUpdate(
+            layout, constraints.rollout_function(model, exact, spec.horizon))
+
+    def exact_model(self, spec: Spec) -> StageModel | None:
+        """The exact discrete dynamics a convex :meth:`model` approximates, or ``None``.
+
+        A convex formulation that has one gets its geometric constraints evaluated along
+        the exact rollout of the guess (:class:`problems.constraints.LinearizationUpdate`).
+        """
+        return None
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """The robot's pose relative to the reference, ``(t (2), φ)``, from the state.

@@ -80,7 +80,7 @@ class Geometry(Protocol):
 __all__ = ["Geometry", "RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration",
            "KINDS", "NORMALS", "parse", "to_dicts", "check_formulation", "check_start",
            "obstacles_of", "Layout", "extend_model", "add_terms", "stage_params",
-           "LinearizationUpdate", "evaluate", "position_linearization_bound"]
+           "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound"]
 
 
 def _soft(field: str, value: Any) -> Soft | None:
@@ -368,8 +368,9 @@ class Layout:
     """Where the constraint data sit in the stage-parameter vector.
 
     The block of one stage is ``[x_d, y_d, cos θ_d, sin θ_d]``, then ``[w, θ_max]`` for a
-    corridor, then ``[c_x, c_y]`` per obstacle, then the linearization point ``x̄`` (``nx``)
-    when the formulation is convex; a CBF appends the block of the next stage. The
+    corridor, then ``[c_x, c_y]`` per obstacle, then, when the formulation is convex, the
+    linearization point ``x̄`` and the model's own prediction ``x̃`` of it (``nx`` each,
+    :class:`LinearizationUpdate`); a CBF appends the block of the next stage. The
     columns follow the formulation's own ``np`` parameters.
 
     Args:
@@ -390,7 +391,7 @@ class Layout:
         size = 0
         if self.geometric:
             size = 4 + (2 if self.corridor else 0) + 2 * len(self.obstacles)
-            size += nx if self.linearize else 0
+            size += 2 * nx if self.linearize else 0
         self.block = size
         self.size = size * (2 if self.cbf else 1)
 
@@ -405,6 +406,7 @@ class Layout:
         out["obstacles"] = [o + 2 * j for j in range(len(self.obstacles))]
         o += 2 * len(self.obstacles)
         out["xbar"] = o if self.linearize else None
+        out["xlin"] = o + self.nx if self.linearize else None
         return out
 
 
@@ -428,6 +430,7 @@ class _Stage:
         self.corridor = p[o["corridor"]:o["corridor"] + 2] if "corridor" in o else None
         self.centres = [p[j:j + 2] for j in o["obstacles"]]
         self.xbar = p[o["xbar"]:o["xbar"] + layout.nx] if o["xbar"] is not None else None
+        self.xlin = p[o["xlin"]:o["xlin"] + layout.nx] if o["xlin"] is not None else None
 
 
 def _world(formulation: Geometry, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -438,11 +441,16 @@ def _world(formulation: Geometry, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, c
     return p, t[1], phi
 
 
-def _linear(expr: ca.SX, x: ca.SX, xbar: ca.SX) -> ca.SX:
-    """First-order expansion of ``expr(x)`` about ``x = x̄`` (a parameter), affine in ``x``."""
+def _linear(expr: ca.SX, x: ca.SX, st: _Stage) -> ca.SX:
+    """``expr(x̄) + ∇expr(x̄) (x - x̃)``: the expansion about ``x̄``, affine in ``x``.
+
+    ``x̄`` is the exact rollout of the guess and ``x̃`` the model's prediction of the same
+    guess (parameters): the model's ``x - x̃`` is the first-order change of the exact state.
+    """
+    assert st.xbar is not None and st.xlin is not None
     J = ca.jacobian(expr, x)
-    at = ca.substitute([expr, J], [x], [xbar])
-    return at[0] + ca.mtimes(at[1], x - xbar)
+    at = ca.substitute([expr, J], [x], [st.xbar])
+    return at[0] + ca.mtimes(at[1], x - st.xlin)
 
 
 def _h_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacle,
@@ -456,11 +464,11 @@ def _h_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacl
         return ca.sqrt(ca.dot(d, d) + 1e-12) - keep_out
     assert st.xbar is not None
     # the normal points from the centre to the predicted or the reference position
-    d = (ca.substitute(p, x, st.xbar) if ob.normal == "prediction" else st.ref[:2]) - c
+    d = (st.ref[:2] if ob.normal == "reference" else ca.substitute(p, x, st.xbar)) - c
     dist = ca.sqrt(ca.dot(d, d))
     left = ca.vertcat(-st.ref[3], st.ref[2])  # left of the reference heading
     n = ca.if_else(dist > 1e-9, d / ca.fmax(dist, 1e-9), left)
-    return ca.dot(n, _linear(p, x, st.xbar) - c) - keep_out
+    return ca.dot(n, _linear(p, x, st) - c) - keep_out
 
 
 def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
@@ -491,8 +499,7 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
             assert here is not None and here.corridor is not None
             _, ty, phi = _world(formulation, x, here.ref)
             if layout.linearize:
-                assert here.xbar is not None
-                ty, phi = _linear(ty, x, here.xbar), _linear(phi, x, here.xbar)
+                ty, phi = _linear(ty, x, here), _linear(phi, x, here)
             w, hmax = here.corridor[0], here.corridor[1]
             terms.append(PathConstraint("corridor", ca.vertcat(w - ty, w + ty), lb=0.0,
                                         ub=np.inf, soft=d.soft))
@@ -539,49 +546,102 @@ def stage_params(layout: Layout, reference: Reference) -> np.ndarray:
         cols.append(np.tile([layout.corridor.half_width, hmax], (K1, 1)))
     cols += [ob.centre_at(t) for ob in layout.obstacles]
     if layout.linearize:
-        cols.append(np.zeros((K1, layout.nx)))
+        cols.append(np.zeros((K1, 2 * layout.nx)))
     block = np.hstack(cols)
     if layout.cbf:
         block = np.hstack([block, np.vstack([block[1:], block[-1:]])])
     return block
 
 
-class LinearizationUpdate:
-    """Writes the linearization points ``x̄_k`` of a window from the previous prediction.
+def rollout_function(model: StageModel, exact: StageModel, horizon: int) -> ca.Function:
+    """``(x₀, U, P) → (X̄, X̃)``: a guess rolled out on the exact dynamics and on the model.
 
-    ``x̄_k = x_{k+1}`` of the last successful plan (shifted; the last state repeated),
-    or the reference (``x̄ = 0``) when there is none. The next-stage copy a CBF reads is
-    shifted once more.
+    Args:
+        model: The convex formulation's (affine) stage model, ``np0`` parameters.
+        exact: The exact dynamics on the same variables and parameters.
+        horizon: ``N``.
+
+    Returns:
+        A CasADi function of ``x₀`` ``(nx,)``, ``U`` ``(nu, N)``, ``P`` ``(np0, N)``
+        giving ``X̄`` and ``X̃`` ``(nx, N + 1)`` (column 0 is ``x₀`` in both).
+    """
+    x0 = ca.SX.sym("x0", model.nx)
+    U = ca.SX.sym("U", model.nu, horizon)
+    P = ca.SX.sym("P", model.np, horizon)
+    f_lin = ca.Function("f_lin", [model.x, model.u, model.p], [model.f])
+    f_ex = ca.Function("f_exact", [exact.x, exact.u, exact.p], [exact.f])
+    xb, xl = [x0], [x0]
+    for k in range(horizon):
+        xb.append(f_ex(xb[-1], U[:, k], P[:, k]))
+        xl.append(f_lin(xl[-1], U[:, k], P[:, k]))
+    return ca.Function("constraint_rollout", [x0, U, P],
+                       [ca.horzcat(*xb), ca.horzcat(*xl)])
+
+
+class LinearizationUpdate:
+    r"""Writes the linearization data ``(x̄_k, x̃_k)`` of a window from a guess.
+
+    With a :func:`rollout_function` (GMPC: its exact error dynamics,
+    :meth:`problems.base.Formulation.exact_model`), the guess ``Ū`` — the last successful
+    plan shifted to this step, tail repeated, or the reference inputs when there is
+    none — is rolled out from the measured ``x₀`` on the exact dynamics (``x̄_k``, where
+    the constraint is expanded and the half-plane's normal taken) and on the model
+    (``x̃_k``). The QP's constraint at stage ``k`` is then
+    ``g(x̄_k) + ∇g(x̄_k)(x_k - x̃_k)``: exact at the guess, first order in the change
+    ``U - Ū`` with the model's sensitivities (the exact model's error is corrected,
+    only its sensitivities are approximated).
+
+    Without one (or without ``x₀``), ``x̄_k = x̃_k = x_{k+1}`` of the last successful
+    prediction (shifted, the last state repeated), or the reference (``0``) when there
+    is none. The next-stage copy a CBF reads is shifted once more.
 
     Args:
         layout: The parameter layout (``layout.linearize`` must be true).
+        rollout: The rollout function, or ``None``.
     """
 
-    def __init__(self, layout: Layout) -> None:
+    def __init__(self, layout: Layout, rollout: ca.Function | None = None) -> None:
         self.layout = layout
-        a = layout.offsets()["xbar"]
-        self.cols = slice(a, a + layout.nx)
-        b = layout.offsets(True)["xbar"] if layout.cbf else None
-        self.next_cols = slice(b, b + layout.nx) if b is not None else None
+        self.rollout = rollout
+        o = layout.offsets()
+        self.cols = slice(o["xbar"], o["xbar"] + layout.nx)
+        self.lin_cols = slice(o["xlin"], o["xlin"] + layout.nx)
+        self.next_cols = self.next_lin_cols = None
+        if layout.cbf:
+            n = layout.offsets(True)
+            self.next_cols = slice(n["xbar"], n["xbar"] + layout.nx)
+            self.next_lin_cols = slice(n["xlin"], n["xlin"] + layout.nx)
 
-    def __call__(self, params: np.ndarray, x_pred: np.ndarray | None) -> np.ndarray:
-        """A copy of the window ``params`` ``(N + 1, np)`` with ``x̄`` filled.
+    def __call__(self, params: np.ndarray, x_pred: np.ndarray | None,
+                 x0: np.ndarray | None = None, u_guess: np.ndarray | None = None
+                 ) -> np.ndarray:
+        """A copy of the window ``params`` ``(N + 1, np)`` with ``x̄`` and ``x̃`` filled.
 
         Args:
             params: The stage parameters of the window.
             x_pred: The last successful predicted states ``(N + 1, nx')`` (``nx' >= nx``)
-                or ``None`` (cold: the reference).
+                or ``None`` (cold: the reference); used without a rollout.
+            x0: The initial state ``(nx',)`` of this step (with any input-lag states).
+            u_guess: The guess ``Ū`` ``(N, nu)`` for the rollout.
         """
         out = params.copy()
-        if x_pred is None:
+        nx = self.layout.nx
+        if self.rollout is not None and x0 is not None and u_guess is not None:
+            n = u_guess.shape[0]
+            xb, xl = self.rollout(x0, u_guess.T, params[:n, :self.layout.np0].T)
+            out[:, self.cols] = np.asarray(xb)[:nx].T
+            out[:, self.lin_cols] = np.asarray(xl)[:nx].T
+        elif x_pred is None:
             out[:, self.cols] = 0.0
+            out[:, self.lin_cols] = 0.0
         else:
-            nx = self.layout.nx
             out[:-1, self.cols] = x_pred[1:, :nx]
             out[-1, self.cols] = x_pred[-1, :nx]
-        if self.next_cols is not None:
-            out[:-1, self.next_cols] = out[1:, self.cols]
-            out[-1, self.next_cols] = out[-1, self.cols]
+            out[:, self.lin_cols] = out[:, self.cols]
+        if self.next_cols is not None and self.next_lin_cols is not None:
+            for here, nxt in ((self.cols, self.next_cols), (self.lin_cols, self.next_lin_cols)):
+                out[:-1, nxt] = out[1:, here]
+                out[-1, nxt] = out[-1, here]
         return out
 
 

@@ -21,6 +21,7 @@ for the improved scheme).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING, ClassVar
 
 import casadi as ca
@@ -35,7 +36,18 @@ if TYPE_CHECKING:
     from gmpc.references import Reference
     from gmpc.spec import Spec
 
-__all__ = ["GMPC", "a_matrix"]
+__all__ = ["GMPC", "a_matrix", "exact_step"]
+
+
+def exact_step(psi: ca.SX, u: ca.SX, zeta_d: ca.SX, dt: float) -> ca.SX:
+    """The exact discrete error dynamics ``Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))`` (SX).
+
+    What GMPC linearizes (about ``ψ = 0``); the Lie-group NMPC's model, and what GMPC's
+    geometric constraints are corrected with (:meth:`GMPC.exact_model`).
+    """
+    step = ca.mtimes(ca.mtimes(se2.exp(-zeta_d * dt), se2.exp(psi)),
+                     se2.exp(ca.mtimes(ca.DM(C), u) * dt))
+    return se2.log(step)
 
 
 def a_matrix(zeta_d: ca.SX, scheme: str) -> ca.SX:
@@ -84,6 +96,15 @@ class GMPC(Formulation):
             state_names=("psi_x", "psi_y", "psi_theta"),
             param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
         )
+
+    def exact_model(self, spec: Spec) -> StageModel | None:
+        """The exact error dynamics (:func:`exact_step`) on :meth:`model`'s variables.
+
+        GMPC's obstacle and corridor half-planes are evaluated along its rollout
+        (:class:`problems.constraints.LinearizationUpdate`).
+        """
+        m = self.model(spec)
+        return dataclasses.replace(m, f=exact_step(m.x, m.u, m.p[:3], spec.dt))
 
     def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray | None,  # noqa: D102
                       ref_pose_inv: np.ndarray | None = None) -> np.ndarray:

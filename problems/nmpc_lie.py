@@ -10,11 +10,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-from gmpc.lie import se2
 from gmpc.ocp import StageModel
-from gmpc.references import C
 from problems.base import register
-from problems.gmpc import GMPC
+from problems.gmpc import GMPC, exact_step
 
 __all__ = ["LieNMPC"]
 
@@ -30,15 +28,14 @@ class LieNMPC(GMPC):
     default_solver = "sqpmethod"
     summary = "NLP on the exact SE(2) error dynamics Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))"
 
+    def exact_model(self, spec):  # noqa: D102
+        return None  # the model is exact: the NLP takes the exact constraint
+
     def model(self, spec):  # noqa: D102
         psi, u, p = ca.SX.sym("psi", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
         zeta_d, u_d = p[:3], p[3:]
-        step = ca.mtimes(
-            ca.mtimes(se2.exp(-zeta_d * spec.dt), se2.exp(psi)),
-            se2.exp(ca.mtimes(ca.DM(C), u) * spec.dt),
-        )
         return StageModel(
-            x=psi, u=u, p=p, f=se2.log(step), r_x=psi, r_u=u - u_d,
+            x=psi, u=u, p=p, f=exact_step(psi, u, zeta_d, spec.dt), r_x=psi, r_u=u - u_d,
             state_names=("psi_x", "psi_y", "psi_theta"),
             param_names=("vx_d", "vy_d", "omega_d", "mu_d", "omega_d_in"),
         )

@@ -222,13 +222,12 @@ def test_rate_limit_and_heading_corridor_hold_in_closed_loop(backend, solver, tr
 
 
 @pytest.mark.parametrize("formulation, extra", [
-    ("gmpc", {}), ("gmpc", {"normal": "reference"}),
+    ("gmpc", {}), ("gmpc", {"horizon": 10}),
     ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)}),
     ("nmpc_lie", {"solver": "ipopt"})])
 def test_an_obstacle_on_the_path_is_avoided(formulation, extra):
-    extra = dict(extra)
-    obst = {**OBST, "normal": extra.pop("normal", "prediction")}
-    spec = Spec(formulation=formulation, horizon=20, constraints=(obst,), **extra)
+    extra = {"horizon": 20, **extra}
+    spec = Spec(formulation=formulation, constraints=(OBST,), **extra)
     rec = run(spec, steps=120)
     ob = pc.parse([OBST])[0]
     cl = metrics.clearance(rec.pose[:, :2], rec.t, [ob.centre], [ob.velocity], [ob.radius])

@@ -38,8 +38,42 @@ def test_mujoco_obstacles_are_cylinders_with_counted_contacts():
                        start=(0.0, 0.0, 0.0))
     assert free.summary()["contact_steps"] > 10  # unconstrained, the tyre hits the post
     with pytest.raises(ValidationError) as exc:
-        load("turtlebot3", REF, obstacles=[{**POST, "velocity": [0.1, 0.0]}])
-    assert exc.value.field == "obstacles[0].velocity"
+        load("turtlebot3", REF, obstacles=[{**POST, "radius": -0.1}])
+    assert exc.value.field == "constraints.obstacle.radius"
+
+
+# the post moving at 2 cm/s along x, where it is at t = 5 s
+V = np.array([0.02, 0.0])
+MOVING = {**POST, "centre": (np.asarray(POST["centre"]) - 5.0 * V).tolist(), "velocity": V.tolist()}
+
+
+def test_a_moving_obstacle_moves_in_mujoco_with_the_kinematic_centre():
+    plant = MujocoPlant("turtlebot3", REF, obstacles=[MOVING, POST])
+    ob = plant.obstacles[0]
+    phys = plant.physics
+    g = [phys.model.id2name(i, "geom") for i in range(phys.model.ngeom)].index("obstacle_0")
+    still = [phys.model.id2name(i, "geom") for i in range(phys.model.ngeom)].index("obstacle_1")
+    for k in range(60):
+        plant.step(np.array([0.1, 0.3]))
+        phys.forward()
+        t = (k + 1) * REF.dt
+        assert plant.time == pytest.approx(t)
+        assert np.allclose(phys.data.geom_xpos[g, :2], ob.centre_at(t), atol=1e-12)
+        assert np.allclose(phys.data.geom_xpos[still, :2], POST["centre"], atol=1e-12)
+    assert np.linalg.norm(phys.data.geom_xpos[g, :2] - MOVING["centre"]) == pytest.approx(
+        60 * REF.dt * 0.02)
+
+
+def test_no_contact_with_a_moving_obstacle_on_mujoco():
+    free = closed_loop(MPC(Spec(), REF), MujocoPlant("turtlebot3", REF, obstacles=[MOVING]),
+                       REF, start=(0.0, 0.0, 0.0))
+    assert free.summary()["contact_steps"] > 5  # unconstrained, the tyre hits the moving post
+    spec = Spec(horizon=30, constraints=({**MOVING, "margin": 0.1},))
+    plant = MujocoPlant("turtlebot3", REF, obstacles=[MOVING])
+    rec = closed_loop(MPC(spec, REF), plant, REF, start=(0.0, 0.0, 0.0))
+    s = rec.summary()
+    assert s["contact_steps"] == 0 and plant.contact_steps == 0
+    assert s["clearance_min"] > 0.09
 
 
 @pytest.mark.parametrize("formulation, extra", [

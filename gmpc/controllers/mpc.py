@@ -144,11 +144,9 @@ class MPC:
         if self.spec.constraints:
             if k == 0:  # the start pose is known now
                 constraints.check_start(self.spec.constraints, pose[:2, 2])
-            if self._param_update is not None:
-                ok = self._status is not None and self._status.ok
-                prev = self.problem.last_result() if ok else None
-                params = self._param_update(params, None if prev is None else prev.x)
         extra = self._lag.value if self._lag is not None else self._no_extra
+        if self.spec.constraints and self._param_update is not None:
+            params = self._linearization(k, pose, params, extra)
         self._k = k
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,
                                    u_prev=self._u_last, warm=self._warm,
@@ -184,6 +182,28 @@ class MPC:
         return u
 
     _no_extra = np.zeros(0)
+
+    def _linearization(self, k: int, pose: np.ndarray, params: np.ndarray,
+                       extra: np.ndarray) -> np.ndarray:
+        """The window's parameters with the constraint linearization data of step ``k``.
+
+        The guess is the stored plan shifted to this step (tail repeated; also after
+        failed steps) or the reference inputs (:class:`problems.constraints.LinearizationUpdate`).
+        """
+        assert self._param_update is not None
+        N = self.spec.horizon
+        if self._plan is not None:
+            a = min(self._plan_age + 1, N - 1)
+            guess = np.vstack([self._plan[a:], np.repeat(self._plan[-1:], a, axis=0)])
+        else:
+            guess = self._u_d[k:k + N]
+        if self._param_update.rollout is None:
+            ok = self._status is not None and self._status.ok
+            prev = self.problem.last_result() if ok else None
+            return self._param_update(params, None if prev is None else prev.x)
+        x0 = np.concatenate([self.formulation.initial_state(pose, None, self._ref_inv[k]),
+                             extra])
+        return self._param_update(params, None, x0, guess)
 
     def _cold_guess(self, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cold-start guess of the current step: the reference inputs and state guess."""
