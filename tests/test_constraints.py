@@ -130,14 +130,15 @@ def pinned_solutions():
     out = {}
     for key, (be, solver, tr) in {"condensed": ("casadi", "daqp", "condensed"),
                                   "multiple": ("casadi", "piqp", "multiple"),
-                                  "cvxpy": ("cvxpy", "clarabel", None)}.items():
+                                  "cvxpy": ("cvxpy", "clarabel", None),
+                                  "rti": ("casadi", "rti", None)}.items():
         res = compile_ocp(ocp, be, solver, {}, tr).solve(x0, params, None, U_PREV)
         assert res.status.ok, (key, res.status, res.native_status)
         out[key] = res
     return out
 
 
-@pytest.mark.parametrize("key", ["multiple", "cvxpy"])
+@pytest.mark.parametrize("key", ["multiple", "cvxpy", "rti"])
 def test_backends_agree_on_a_pinned_problem(pinned_solutions, key):
     ref = pinned_solutions["condensed"].u
     assert np.max(np.abs(pinned_solutions[key].u - ref)) < 1e-6
@@ -300,3 +301,53 @@ def test_records_and_the_plant_report_clearance_and_constraint_metrics(tmp_path)
     back = type(rec).load(rec.save(tmp_path / "run"))
     assert np.array_equal(back.slack, rec.slack, equal_nan=True)
     assert back.summary()["clearance_min"] == s["clearance_min"]
+
+
+# ---------------------------------------------------------------------------- pinned NLPs
+# the exact distance constraint of both NMPCs, one pinned window, solved by every NLP path
+NLP_OBST = {"kind": "obstacle", "centre": on_path(12, 0.03), "radius": 0.04, "margin": 0.005}
+NLP_CONS = ({"kind": "rate_limit", "max_rate": [3.0, 20.0]},
+            {"kind": "corridor", "half_width": 0.05}, NLP_OBST)
+
+
+# CasADi's sqpmethod (qpOASES or PIQP) does not converge on the Lie NMPC's pinned window
+# (measured: max_iter, or "search direction too small" 8.6e-6 from IPOPT's own solution),
+# so it is pinned on the Euler NMPC only; IPOPT and the iterated RTI agree on both.
+@pytest.mark.parametrize("formulation, extra, solvers", [
+    ("nmpc_lie", {}, ("ipopt", "rti")),
+    ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)},
+     ("ipopt", "sqpmethod", "rti"))])
+def test_nlp_paths_agree_on_a_pinned_exact_obstacle_problem(formulation, extra, solvers):
+    spec = Spec(formulation=formulation, horizon=15, constraints=NLP_CONS, **extra)
+    x0, params = window(spec)
+    ocp = ocp_of(spec)
+    tight = {"ipopt": {"tol": 1e-12, "acceptable_tol": 1e-12, "bound_relax_factor": 0.0,
+                       "constr_viol_tol": 1e-12}}
+    options = {"ipopt": tight, "sqpmethod": {"max_iter": 200, "tol_pr": 1e-12,
+                                             "tol_du": 1e-12},
+               "rti": {"iterations": 60, "cold_iterations": 60}}  # RTI iterated to the end
+    runs = {key: compile_ocp(ocp, "casadi", key, options[key],
+                             None if key == "rti" else "multiple") for key in solvers}
+    # every solver starts from the unconstrained plan (which crosses the keep-out)
+    free = compile_ocp(ocp_of(dataclasses.replace(spec, constraints=())), "casadi", "ipopt",
+                       tight, "multiple").solve(x0, params[:, :5], None, U_PREV)
+    guess = dataclasses.replace(free, warm={})  # primal only
+    sols = {}
+    for key, prob in runs.items():
+        res = prob.solve(x0, params, guess, U_PREV)
+        assert res.status.ok, (key, res.status, res.native_status)
+        sols[key] = res
+    ref = sols["ipopt"]
+    for key in solvers[1:]:
+        assert np.max(np.abs(sols[key].u - ref.u)) < 1e-6, key
+        assert np.max(np.abs(sols[key].x - ref.x)) < 1e-6, key
+    # the exact constraint holds at every stage 1..N and is active (distance = keep-out)
+    ob = pc.parse([NLP_OBST])[0]
+    if formulation == "nmpc_lie":  # ψ: p = p_d + R_d t(ψ)
+        pos = np.array([(REF.poses[k] @ se2.exp(x))[:2, 2] for k, x in enumerate(ref.x)])
+    else:  # world (x, y, θ)
+        pos = ref.x[:, :2]
+    dist = np.linalg.norm(pos[1:] - np.asarray(ob.centre), axis=1)
+    assert dist.min() >= ob.keep_out - 1e-7
+    assert dist.min() <= ob.keep_out + 1e-6
+    assert np.max(np.abs(free.u - ref.u)) > 1e-3
