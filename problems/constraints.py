@@ -603,6 +603,17 @@ class LinearizationUpdate:
     def __init__(self, layout: Layout, rollout: ca.Function | None = None) -> None:
         self.layout = layout
         self.rollout = rollout
+        if rollout is not None:  # zero-copy calls on bound arrays (no numpy -> DM conversion)
+            nx0, N = rollout.size1_in(0), rollout.size2_in(1)
+            self._x0 = np.zeros(nx0)
+            self._U = np.zeros((N, rollout.size1_in(1)))
+            self._P = np.zeros((N, rollout.size1_in(2)))
+            self._xb, self._xl = np.zeros((N + 1, nx0)), np.zeros((N + 1, nx0))
+            self._buf, self._eval = rollout.buffer()
+            for i, a in enumerate((self._x0, self._U, self._P)):
+                self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg,arg-type]
+            for i, a in enumerate((self._xb, self._xl)):
+                self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg,arg-type]
         o = layout.offsets()
         self.cols = slice(o["xbar"], o["xbar"] + layout.nx)
         self.lin_cols = slice(o["xlin"], o["xlin"] + layout.nx)
@@ -627,10 +638,13 @@ class LinearizationUpdate:
         out = params.copy()
         nx = self.layout.nx
         if self.rollout is not None and x0 is not None and u_guess is not None:
-            n = u_guess.shape[0]
-            xb, xl = self.rollout(x0, u_guess.T, params[:n, :self.layout.np0].T)
-            out[:, self.cols] = np.asarray(xb)[:nx].T
-            out[:, self.lin_cols] = np.asarray(xl)[:nx].T
+            # column-major (nx, N + 1) outputs are row-major (N + 1, nx) arrays
+            self._x0[:] = x0
+            self._U[:] = u_guess
+            self._P[:] = params[:len(self._P), :self.layout.np0]
+            self._eval()
+            out[:, self.cols] = self._xb[:, :nx]
+            out[:, self.lin_cols] = self._xl[:, :nx]
         elif x_pred is None:
             out[:, self.cols] = 0.0
             out[:, self.lin_cols] = 0.0

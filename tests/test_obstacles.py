@@ -91,7 +91,7 @@ def test_no_contact_on_mujoco_with_the_obstacle_constraint(formulation, extra):
 @pytest.mark.parametrize("name", ["obstacles", "obstacles_butterfly"])
 def test_the_obstacles_experiments_load_and_claims_take_numbers(name):
     exp = load_experiment(name)
-    assert exp.labels == ["GMPC", "GMPC CBF", "NMPC Euler", "NMPC Lie", "FBC"]
+    assert exp.labels == ["GMPC", "GMPC CBF", "GMPC N=10", "NMPC Euler", "NMPC Lie", "FBC"]
     table = pd.DataFrame({"label": ["A", "B"], "clearance_min_mean": [0.01, -0.02]})
     out = evaluate_claims([{"metric": "clearance_min", "lhs": "A", "op": ">=", "rhs": 0.0},
                            {"metric": "clearance_min", "lhs": "B", "op": ">=", "rhs": 0.0}],
