@@ -13,7 +13,7 @@ from gmpc.backends import compile_ocp
 from gmpc.compile import ocp_of
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
-from gmpc.references import circle
+from gmpc.references import C, circle
 from gmpc.status import Status
 from problems import constraints as pc
 
@@ -351,3 +351,24 @@ def test_nlp_paths_agree_on_a_pinned_exact_obstacle_problem(formulation, extra, 
     assert dist.min() >= ob.keep_out - 1e-7
     assert dist.min() <= ob.keep_out + 1e-6
     assert np.max(np.abs(free.u - ref.u)) > 1e-3
+
+
+def test_the_linearization_points_are_the_exact_and_the_model_rollouts_of_the_guess():
+    r = PINNED.resolved()
+    upd = problems.get("gmpc").param_update(r)
+    assert upd is not None and upd.rollout is not None
+    x0, params = window(PINNED)
+    rng = np.random.default_rng(1)
+    guess = REF.u_d[:r.horizon] + rng.normal(0, [0.05, 0.8], (r.horizon, 2))
+    out = upd(params, None, x0, guess)
+    exact, lin = [x0], [x0]
+    model = problems.get("gmpc").model(r).functions()["f"]
+    for k in range(r.horizon):
+        zeta = params[k, :3]
+        step = se2.exp(-zeta * r.dt) @ se2.exp(exact[-1]) @ se2.exp(C @ guess[k] * r.dt)
+        exact.append(se2.log(step))
+        lin.append(np.asarray(model(lin[-1], guess[k], params[k, :5])).ravel())
+    assert np.allclose(out[:, upd.cols], exact, atol=1e-12)
+    assert np.allclose(out[:, upd.lin_cols], lin, atol=1e-12)
+    # the model drifts from the exact rollout: the correction is not zero
+    assert np.max(np.abs(np.array(exact) - np.array(lin))) > 1e-4

@@ -60,11 +60,14 @@ for label, spec in {"GMPC": gmpc, "NMPC (Euler, exact)": nmpc,
 # -------------------
 # The constrained controllers leave the reference before the obstacle and come back after
 # it; the unconstrained one drives through it (negative clearance). During the swerve GMPC's
-# model, linearized about the reference, is off by millimetres per step, so some steps find
-# their hard constraints infeasible: they are counted (``failures``) and the controller
-# applies its shifted previous plan, which keeps the robot out. A horizon of 30 steps
-# (0.6 s) lets both see the obstacle early enough; with the paper's 10 steps the half-planes
-# come too late for a hard constraint (see the theory page).
+# model, linearized about the reference, is off by millimetres per step, so GMPC evaluates
+# the obstacle's half-plane along the *exact* rollout of its previous plan and uses its
+# model only for the change from that plan (see the theory page). A step whose hard
+# constraints are still infeasible is counted (``failures``) and the controller applies
+# its shifted previous plan. The half-planes' normals here come from the reference
+# (``normal = "reference"``), which sweeps the robot round the obstacle given a horizon of
+# 30 steps (0.6 s); with the paper's 10 steps take the default ``"prediction"`` normals:
+# the robot then keeps clear but may stop in front of an obstacle that sits on its path.
 
 fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
 ax.plot(ref.xytheta[:, 0], ref.xytheta[:, 1], "k--", lw=1, label="reference")
