@@ -179,7 +179,8 @@ class Formulation(ABC):
             model = with_input_lag(model, spec.input_lag, spec.dt)
             exact = with_input_lag(exact, spec.input_lag, spec.dt)
         return constraints.LinearizationUpdate(
-            layout, constraints.rollout_function(model, exact, spec.horizon))
+            layout, constraints.rollout_function(
+                model, exact, spec.horizon, lambda pose, inv: self.initial_state(pose, None, inv)))
 
     def exact_model(self, spec: Spec) -> StageModel | None:
         """The exact discrete dynamics a convex :meth:`model` approximates, or ``None``.

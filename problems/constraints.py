@@ -553,19 +553,30 @@ def stage_params(layout: Layout, reference: Reference) -> np.ndarray:
     return block
 
 
-def rollout_function(model: StageModel, exact: StageModel, horizon: int) -> ca.Function:
+def rollout_function(model: StageModel, exact: StageModel, horizon: int,
+                     initial: Any = None) -> ca.Function:
     """``(x₀, U, P) → (X̄, X̃)``: a guess rolled out on the exact dynamics and on the model.
 
     Args:
         model: The convex formulation's (affine) stage model, ``np0`` parameters.
         exact: The exact dynamics on the same variables and parameters.
         horizon: ``N``.
+        initial: ``(pose, ref_pose_inv) → x₀`` on CasADi 3x3 matrices (the formulation's
+            :meth:`initial_state`), or ``None``.
 
     Returns:
-        A CasADi function of ``x₀`` ``(nx,)``, ``U`` ``(nu, N)``, ``P`` ``(np0, N)``
+        A CasADi function of ``x₀`` ``(nx,)`` — or, with ``initial``, of the measured pose
+        and the reference pose's inverse (3x3 each, given row-major) and the states that
+        follow the formulation's (input lag) — then ``U`` ``(nu, N)``, ``P`` ``(np0, N)``,
         giving ``X̄`` and ``X̃`` ``(nx, N + 1)`` (column 0 is ``x₀`` in both).
     """
     x0 = ca.SX.sym("x0", model.nx)
+    args = [x0]
+    if initial is not None:
+        pose, inv = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
+        psi0 = initial(pose.T, inv.T)  # a row-major buffer is the transpose, column-major
+        extra = ca.SX.sym("extra", model.nx - psi0.numel())
+        x0, args = ca.vertcat(psi0, extra), [pose, inv, extra]
     U = ca.SX.sym("U", model.nu, horizon)
     P = ca.SX.sym("P", model.np, horizon)
     f_lin = ca.Function("f_lin", [model.x, model.u, model.p], [model.f])
@@ -574,7 +585,7 @@ def rollout_function(model: StageModel, exact: StageModel, horizon: int) -> ca.F
     for k in range(horizon):
         xb.append(f_ex(xb[-1], U[:, k], P[:, k]))
         xl.append(f_lin(xl[-1], U[:, k], P[:, k]))
-    return ca.Function("constraint_rollout", [x0, U, P],
+    return ca.Function("constraint_rollout", [*args, U, P],
                        [ca.horzcat(*xb), ca.horzcat(*xl)])
 
 
@@ -604,13 +615,19 @@ class LinearizationUpdate:
         self.layout = layout
         self.rollout = rollout
         if rollout is not None:  # zero-copy calls on bound arrays (no numpy -> DM conversion)
-            nx0, N = rollout.size1_in(0), rollout.size2_in(1)
-            self._x0 = np.zeros(nx0)
-            self._U = np.zeros((N, rollout.size1_in(1)))
-            self._P = np.zeros((N, rollout.size1_in(2)))
+            n_in = rollout.n_in()
+            self._from_pose = n_in == 5
+            N = rollout.size2_in(n_in - 2)
+            self._x0 = np.zeros(rollout.size1_in(0) if not self._from_pose else 0)
+            self._pose, self._inv = np.zeros((3, 3)), np.zeros((3, 3))
+            self._extra = np.zeros(rollout.size1_in(2) if self._from_pose else 0)
+            self._U = np.zeros((N, rollout.size1_in(n_in - 2)))
+            self._P = np.zeros((N, rollout.size1_in(n_in - 1)))
+            nx0 = rollout.size1_out(0)
             self._xb, self._xl = np.zeros((N + 1, nx0)), np.zeros((N + 1, nx0))
             self._buf, self._eval = rollout.buffer()
-            for i, a in enumerate((self._x0, self._U, self._P)):
+            ins = ((self._pose, self._inv, self._extra) if self._from_pose else (self._x0,))
+            for i, a in enumerate((*ins, self._U, self._P)):
                 self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg,arg-type]
             for i, a in enumerate((self._xb, self._xl)):
                 self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg,arg-type]
@@ -624,22 +641,26 @@ class LinearizationUpdate:
             self.next_lin_cols = slice(n["xlin"], n["xlin"] + layout.nx)
 
     def __call__(self, params: np.ndarray, x_pred: np.ndarray | None,
-                 x0: np.ndarray | None = None, u_guess: np.ndarray | None = None
-                 ) -> np.ndarray:
+                 x0: Any = None, u_guess: np.ndarray | None = None) -> np.ndarray:
         """A copy of the window ``params`` ``(N + 1, np)`` with ``x̄`` and ``x̃`` filled.
 
         Args:
             params: The stage parameters of the window.
             x_pred: The last successful predicted states ``(N + 1, nx')`` (``nx' >= nx``)
                 or ``None`` (cold: the reference); used without a rollout.
-            x0: The initial state ``(nx',)`` of this step (with any input-lag states).
+            x0: The initial state ``(nx',)`` of this step (with any input-lag states), or,
+                for a rollout built with ``initial``, ``(pose, ref_pose_inv, extra)``
+                (3x3, 3x3, the input-lag states).
             u_guess: The guess ``Ū`` ``(N, nu)`` for the rollout.
         """
         out = params.copy()
         nx = self.layout.nx
         if self.rollout is not None and x0 is not None and u_guess is not None:
             # column-major (nx, N + 1) outputs are row-major (N + 1, nx) arrays
-            self._x0[:] = x0
+            if self._from_pose:
+                self._pose[:], self._inv[:], self._extra[:] = x0
+            else:
+                self._x0[:] = x0
             self._U[:] = u_guess
             self._P[:] = params[:len(self._P), :self.layout.np0]
             self._eval()

@@ -360,7 +360,8 @@ def test_the_linearization_points_are_the_exact_and_the_model_rollouts_of_the_gu
     x0, params = window(PINNED)
     rng = np.random.default_rng(1)
     guess = REF.u_d[:r.horizon] + rng.normal(0, [0.05, 0.8], (r.horizon, 2))
-    out = upd(params, None, x0, guess)
+    X = REF.poses[0] @ se2.exp(x0)
+    out = upd(params, None, (X, np.linalg.inv(REF.poses[0]), np.zeros(0)), guess)
     exact, lin = [x0], [x0]
     model = problems.get("gmpc").model(r).functions()["f"]
     for k in range(r.horizon):

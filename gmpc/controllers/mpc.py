@@ -201,9 +201,7 @@ class MPC:
             ok = self._status is not None and self._status.ok
             prev = self.problem.last_result() if ok else None
             return self._param_update(params, None if prev is None else prev.x)
-        x0 = np.concatenate([self.formulation.initial_state(pose, None, self._ref_inv[k]),
-                             extra])
-        return self._param_update(params, None, x0, guess)
+        return self._param_update(params, None, (pose, self._ref_inv[k], extra), guess)
 
     def _cold_guess(self, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cold-start guess of the current step: the reference inputs and state guess."""
