@@ -24,22 +24,24 @@ NMPC ``t = R_dᵀ(p - p_d)``.
 **Exact vs affine.** An NLP formulation gets the exact expressions (obstacle:
 ``‖p - c‖² ≥ (r + m)²``). A convex formulation (GMPC) gets their first-order expansion
 about a linearization point ``x̄_k``, a stage parameter the controller fills each step
-with the shifted previous prediction (the reference, ``x̄ = 0``, on a cold start):
+(GMPC: the previous plan rolled out on the exact error dynamics, with the model's own
+rollout ``x̃_k`` of it replacing ``x̄_k`` in ``x - x̄``; :class:`LinearizationUpdate`):
 for an obstacle, with ``p̄ = p(x̄)``, ``P̄ = ∂p/∂x(x̄)`` and the unit normal
 ``n̄ = (p̄ - c)/‖p̄ - c‖`` (or ``(p_d - c)/‖p_d - c‖``, :attr:`Obstacle.normal`),
 
 .. math::
 
-    \bar n^T \big(\bar p + \bar P (x - \bar x) - c\big) \ge r + m,
+    \bar n^T \big(\bar p + \bar P (x - \tilde x) - c\big) \ge r + m,
 
 affine in the state, so each step stays a convex QP. Since ``n̄ᵀ(p - c) ≤ ‖p - c‖`` for
-any unit ``n̄``, the half-plane in ``p`` is inside the free space; the only approximation is
-``p(x) ≈ p̄ + P̄(x - x̄)``, whose error is bounded in :func:`position_linearization_bound`
-(derivation: docs, theory page "Constraints").
+any unit ``n̄``, the half-plane in ``p`` is inside the free space; the approximations are
+``p(x) ≈ p̄ + P̄(x - x̄)``, whose error is bounded in :func:`position_linearization_bound`,
+plus the model's sensitivities in place of the exact ones (derivation and measurements:
+docs, theory page "Constraints").
 
 **Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
 own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
-centres at each stage's time, and (GMPC) the linearization point; a CBF also reads the
+centres at each stage's time, and (GMPC) the linearization data ``x̄``, ``x̃``; a CBF also reads the
 next stage's block. Nothing is rebuilt per step.
 """
 
