@@ -152,6 +152,7 @@ class TrackTrajectory(base.Task):
         self.last_applied = clipped
         w = physics.wheel_command(clipped, self.reference.dt)
         physics.set_control(np.tile(w, physics.model.nu // len(w)))  # one per actuator group
+        physics.move_obstacles(physics.data.time)  # moving obstacles, once per control step
 
     def tracking_error(self, physics: Physics) -> np.ndarray:
         """``(e_p, e_R)`` (m, rad) between the robot and ``X_d[k]``, shape ``(2,)``."""
