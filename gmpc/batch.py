@@ -5,7 +5,8 @@ with the fused real-time iteration, solver ``rti``, :mod:`gmpc.backends.rti`) on
 reference from ``B`` start poses. Per control step it makes ONE call of the compiled
 CasADi step mapped over the batch (``Function.map``, threads; serial for the step
 compiled to C) and ONE batched numpy update of all plants, so the per-step Python
-overhead is paid once for the batch instead of once per run.
+overhead is paid once for the batch instead of once per run. The batch is shared by
+``workers`` processes (both cores by default), forked after the problem is compiled.
 
 What differs from :func:`gmpc.closed_loop`: a mapped CasADi function does not expose the
 per-instance solver statistics, so each solution is checked a posteriori — finite and
@@ -17,7 +18,10 @@ one-by-one closed loops (tested to 1e-6).
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -74,7 +78,7 @@ class BatchResult:
 
 
 def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int | None = None,
-                      threads: int = 2) -> BatchResult:
+                      threads: int = 1, workers: int | None = None) -> BatchResult:
     """Run ``len(starts)`` GMPC-type closed loops on the exact kinematic plant at once.
 
     Args:
@@ -82,10 +86,14 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         reference: The shared reference.
         starts: Start poses ``(B, 3)`` ``(x, y, θ)``.
         steps: Steps per run (default the reference length).
-        threads: Threads of the mapped solver call.
+        threads: Threads of the mapped solver call within one worker.
+        workers: Processes sharing the batch (default: the CPU count, at most 2 and at
+            most B). The problem is compiled once, before the workers are forked, so
+            none rebuilds it; each steps its share of the runs and sends its arrays back.
+            ``1`` (or a platform without ``fork``) runs in this process.
 
     Returns:
-        The :class:`BatchResult`.
+        The :class:`BatchResult`; ``wall_s`` covers the whole batch, workers included.
     """
     r = spec.resolved()
     if r.backend != "casadi" or not (spec.is_convex or r.solver == "rti"):
@@ -98,6 +106,9 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     if r.input_lag > 0:
         raise ValidationError("input_lag", "batch_closed_loop runs lag-free models only; "
                                            "use closed_loop for a spec with an input lag")
+    check_positive("threads", threads, integer=True)
+    if workers is not None:
+        check_positive("workers", workers, integer=True)
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     poses = np.stack([as_pose(s, "starts") for s in starts])
     B = len(poses)
@@ -113,17 +124,86 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     P = compile_problem(r)
     P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))
     if isinstance(P, RTIProblem):
-        return _batch_rti(P, form, r, reference, poses, T, threads)
-    fs = P.fused_step if isinstance(P, CasadiProblem) else None
-    if fs is None or not isinstance(P, CasadiProblem):
-        raise ValidationError("solver", f"{r.solver!r} has no fused QP step; use a CasADi QP "
-                                        "solver, e.g. daqp, qpoases or osqp")
-    if P.ocp.needs_u_prev:
-        raise ValidationError("spec", "batch_closed_loop runs OCPs without input-rate terms")
+        def job(chunk: np.ndarray) -> BatchResult:
+            return _batch_rti(P, form, r, reference, chunk, T, threads)
+    else:
+        fs = P.fused_step if isinstance(P, CasadiProblem) else None
+        if fs is None or not isinstance(P, CasadiProblem):
+            raise ValidationError("solver", f"{r.solver!r} has no fused QP step; use a CasADi "
+                                            "QP solver, e.g. daqp, qpoases or osqp")
+        if P.ocp.needs_u_prev:
+            raise ValidationError("spec", "batch_closed_loop runs OCPs without input-rate "
+                                          "terms")
+
+        def job(chunk: np.ndarray) -> BatchResult:
+            return _batch_fused(P, fs, form, r, reference, chunk, T, threads)
+    n = min(B, workers if workers is not None else min(2, os.cpu_count() or 1))
+    if n > 1 and "fork" in mp.get_all_start_methods():
+        return _in_workers(job, poses, n)
+    return job(poses)
+
+
+def _worker(job: Callable[[np.ndarray], BatchResult], chunk: np.ndarray, conn: Any) -> None:
+    try:
+        conn.send(job(chunk))
+    except BaseException as exc:  # noqa: BLE001 (sent back and raised in the parent)
+        conn.send(RuntimeError(f"batch worker failed: {type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def _in_workers(job: Callable[[np.ndarray], BatchResult], poses: np.ndarray,
+                n: int) -> BatchResult:
+    """``job`` over ``n`` contiguous shares of ``poses``: n - 1 forked processes and this one.
+
+    The children inherit the compiled problem (fork); their results come back through
+    pipes and are stacked in the order of ``poses``. A child that fails or dies raises
+    here, naming it; no partial batch is returned.
+    """
+    t0 = time.perf_counter()
+    shares = np.array_split(poses, n)
+    ctx = mp.get_context("fork")
+    children = []
+    for share in shares[1:]:
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_worker, args=(job, share, send), daemon=True)
+        proc.start()
+        send.close()
+        children.append((proc, recv))
+    parts: list[BatchResult] = []
+    try:
+        parts.append(job(shares[0]))
+        for proc, recv in children:
+            try:
+                out = recv.recv()
+            except EOFError as exc:
+                proc.join()
+                raise RuntimeError(f"batch worker {proc.pid} died (exit code "
+                                   f"{proc.exitcode})") from exc
+            if isinstance(out, BaseException):
+                raise out
+            parts.append(out)
+    finally:
+        for proc, recv in children:
+            recv.close()
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+    return BatchResult(
+        pose=np.concatenate([p.pose for p in parts]), u=np.concatenate([p.u for p in parts]),
+        e_p=np.concatenate([p.e_p for p in parts]), e_R=np.concatenate([p.e_R for p in parts]),
+        failed=np.concatenate([p.failed for p in parts]), wall_s=time.perf_counter() - t0,
+        dt=parts[0].dt)
+
+
+def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Reference,
+                 poses: np.ndarray, T: int, threads: int) -> BatchResult:
+    """:func:`batch_closed_loop` of a convex spec: the fused QP step mapped over the batch."""
+    B = len(poses)
     robot = get_robot(r.robot)
     N, nu = r.horizon, P.nu
     ref = ReferenceWindows(form, reference, N)
-    Fm = fs.F.map(B, "thread", threads)
+    Fm = fs.F.map(B, "thread", threads) if threads > 1 else fs.F.map(B, "serial")
     ins = [np.zeros((B, Fm.size1_in(i))) for i in range(Fm.n_in())]
     outs = [np.zeros((B, Fm.size1_out(i))) for i in range(Fm.n_out())]
     pose_in, ref_in, par_in, w0_in = ins[:4]
@@ -171,6 +251,7 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         pose=pose_log, u=u_log, e_p=metrics.position_error(pose_log, ref_xyt[None]),
         e_R=metrics.heading_error(pose_log, ref_xyt[None]), failed=failed, wall_s=wall,
         dt=reference.dt)
+
 
 
 def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: np.ndarray,

@@ -304,12 +304,16 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
              "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
              "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini"),
              "batch_monte_carlo": batch_monte_carlo(20 if quick else 100),
+             "batch_monte_carlo_gmpc_rti": batch_monte_carlo(20 if quick else 100,
+                                                             spec=RTI_C_GMPC),
              "batch_monte_carlo_rti": batch_monte_carlo(20 if quick else 100, spec=RTI_C_LIE)}
     return {"machine": machine_info(), "results": results, "extra": extra}
 
 
 #: The fused real-time iteration's step compiled to C, Lie-group NMPC (batch target).
 RTI_C_LIE = Spec(formulation="nmpc_lie", solver="rti", solver_options={"codegen": True})
+#: GMPC's QP through the same fused step compiled to C (its fastest batch setup).
+RTI_C_GMPC = Spec(formulation="gmpc", solver="rti", solver_options={"codegen": True})
 
 
 def _rows(res: list[dict[str, Any]], n: int, formulation: str, solver: str | None = None,
@@ -365,10 +369,13 @@ def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
     add("first call N=50 <= 5 ms CPU, every formulation (RTI, interpreted)", rti50,
         "first_call_cpu_s", 5.0, worst=True)
     extra = data.get("extra", {})
-    for key, label, limit in (("batch_monte_carlo", "GMPC", 150.0),
-                              ("batch_monte_carlo_rti", "nmpc_lie RTI (C)", 100.0)):
-        mc = extra.get(key)
+    gmpc_batch = [extra[k] for k in ("batch_monte_carlo", "batch_monte_carlo_gmpc_rti")
+                  if k in extra]
+    best = max(gmpc_batch, key=lambda mc: mc["batch_runs_per_s"]) if gmpc_batch else None
+    for mc, label, limit in ((best, "GMPC", 150.0),
+                             (extra.get("batch_monte_carlo_rti"), "nmpc_lie RTI (C)", 100.0)):
         if mc:
+            label = f"{label} ({mc.get('solver', '?')})"
             v = mc["batch_runs_per_s"]
             out.append({"target": f"batch {label}: 100 Fig. 6 runs of 20 s >= {limit:.0f} runs/s",
                         "row": f"{mc['runs']} runs", "value": v, "limit": limit,
@@ -420,7 +427,7 @@ def to_markdown(data: dict[str, Any]) -> str:
         if key in data.get("extra", {}):
             lines += [f"GMPC closed loop, 1000 steps (20 s) on MuJoCo {robot}: "
                       f"{data['extra'][key]:.3f} s wall (physics included)."]
-    for key in ("batch_monte_carlo", "batch_monte_carlo_rti"):
+    for key in ("batch_monte_carlo", "batch_monte_carlo_gmpc_rti", "batch_monte_carlo_rti"):
         mc = data.get("extra", {}).get(key)
         if mc:
             who = f" ({mc['formulation']} {mc['solver']})" if "formulation" in mc else ""

@@ -151,12 +151,15 @@ def _bench_summary(data: Mapping[str, Any]) -> str:
                    f"{mc['batch_runs_per_s']:.1f} runs/s batched (`gmpc.batch`) vs "
                    f"{mc['sequential_runs_per_s']:.1f} runs/s one by one "
                    f"({mc['speedup']:.1f}x).")
-    rti = extra.get("batch_monte_carlo_rti")
-    if rti:
-        out.append(f"- The same batch with `{rti['formulation']}` through the fused RTI compiled "
-                   f"to C: {rti['batch_runs_per_s']:.1f} runs/s batched vs "
-                   f"{rti['sequential_runs_per_s']:.1f} one by one; trajectories equal to "
-                   "the one-by-one runs.")
+    for key in ("batch_monte_carlo_gmpc_rti", "batch_monte_carlo_rti"):
+        rti = extra.get(key)
+        if rti:
+            out.append(f"- The same batch with `{rti['formulation']}` through the fused RTI "
+                       f"compiled to C: {rti['batch_runs_per_s']:.1f} runs/s batched vs "
+                       f"{rti['sequential_runs_per_s']:.1f} one by one.")
+    if mc:
+        out.append("- Batches run on both cores (the problem compiled once, then forked); "
+                   "trajectories equal to the one-by-one runs.")
     return "\n".join(out)
 
 

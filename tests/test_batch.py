@@ -35,3 +35,39 @@ def test_batch_rejects_nonconvex_and_unfused_solvers():
         batch_closed_loop(Spec(formulation="nmpc_lie"), ref, [(0, 0, 0)])
     with pytest.raises(ValidationError, match="fused QP step"):
         batch_closed_loop(Spec(solver="ipopt"), ref, [(0, 0, 0)])
+
+
+def test_workers_share_the_batch_with_the_same_arrays():
+    """Forked workers return each run's arrays exactly as one process computes them."""
+    ref = circle(0.15, 0.2, 0.02, 120)
+    rng = np.random.default_rng(7)
+    starts = np.stack([rng.uniform(-0.2, 0, 5), rng.uniform(-0.2, 0, 5),
+                       rng.uniform(-np.pi / 6, 0, 5)], 1)
+    one = batch_closed_loop(Spec(), ref, starts, workers=1)
+    for n in (2, 3):
+        many = batch_closed_loop(Spec(), ref, starts, workers=n)
+        for name in ("pose", "u", "e_p", "e_R", "failed"):
+            np.testing.assert_array_equal(getattr(many, name), getattr(one, name), name)
+        assert many.wall_s > 0
+
+
+def test_a_failing_worker_is_raised_not_dropped(monkeypatch):
+    import gmpc.batch as gb
+
+    real = gb._batch_fused
+
+    def flaky(P, fs, form, r, reference, poses, T, threads):
+        if poses[0, 0, 2] > 0.5:  # the second share's first start: x = 1 m
+            raise FloatingPointError("boom")
+        return real(P, fs, form, r, reference, poses, T, threads)
+
+    monkeypatch.setattr(gb, "_batch_fused", flaky)
+    with pytest.raises(RuntimeError, match="batch worker failed: FloatingPointError: boom"):
+        batch_closed_loop(Spec(), circle(steps=20), [(0, 0, 0), (1.0, 0, 0)], workers=2)
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [({"workers": 0}, "workers"),
+                                               ({"threads": 0}, "threads")])
+def test_workers_and_threads_are_checked(kwargs, field):
+    with pytest.raises(ValidationError, match=f"^{field}:"):
+        batch_closed_loop(Spec(), circle(steps=10), [(0, 0, 0)], **kwargs)
