@@ -372,15 +372,20 @@ def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
     gmpc_batch = [extra[k] for k in ("batch_monte_carlo", "batch_monte_carlo_gmpc_rti")
                   if k in extra]
     best = max(gmpc_batch, key=lambda mc: mc["batch_runs_per_s"]) if gmpc_batch else None
-    for mc, label, limit in ((best, "GMPC", 150.0),
+    for mc, label, limit in ((best, "GMPC ({})", 150.0),
                              (extra.get("batch_monte_carlo_rti"), "nmpc_lie RTI (C)", 100.0)):
         if mc:
-            label = f"{label} ({mc.get('solver', '?')})"
+            label = label.format(mc.get("solver", "?"))
             v = mc["batch_runs_per_s"]
             out.append({"target": f"batch {label}: 100 Fig. 6 runs of 20 s >= {limit:.0f} runs/s",
                         "row": f"{mc['runs']} runs", "value": v, "limit": limit,
                         "unit": "runs/s", "met": bool(v >= limit)})
     return out
+
+
+def _num(v: float | None) -> float:
+    """A stored number; ``None`` (a NaN in strict JSON) reads as NaN."""
+    return float("nan") if v is None else float(v)
 
 
 def to_markdown(data: dict[str, Any]) -> str:
@@ -395,7 +400,7 @@ def to_markdown(data: dict[str, Any]) -> str:
             f"{r['mode']} | {r['horizon']} | {1e3 * r['build_s']:.1f} | "
             f"{1e3 * r['first_call_s']:.2f} | {1e3 * r['median_s']:.3f} | "
             f"{1e3 * r['p95_s']:.3f} | {1e3 * r['max_s']:.3f} | "
-            f"{1e3 * r['solver_median_s']:.3f} |")
+            f"{1e3 * _num(r.get('solver_median_s')):.3f} |")
     res = data["results"]
     off = [r for r in res if r["mode"] == "official" and r["formulation"] == "gmpc"]
     fast = [r for r in res if r["mode"] == "built_once" and r["formulation"] == "gmpc"
