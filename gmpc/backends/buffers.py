@@ -8,7 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["bind"]
+__all__ = ["bind", "BufferedStep"]
 
 
 def bind(f: ca.Function, inputs: Sequence[np.ndarray],
@@ -34,3 +34,25 @@ def bind(f: ca.Function, inputs: Sequence[np.ndarray],
     for i, arr in enumerate(outputs):
         buf.set_res(i, memoryview(arr))  # type: ignore[call-arg,arg-type]
     return buf, evaluate
+
+
+class BufferedStep:
+    """The cost output and the traced initial state that the fused steps share.
+
+    :class:`~gmpc.backends.casadi_backend.FusedStep` and :class:`~gmpc.backends.rti.RTIStep`
+    derive from it. Subclasses set ``_cost`` (a ``(1,)`` output buffer) and ``_initial_state`` (the
+    formulation's initial-state map as a CasADi function of the pose and the inverse
+    reference pose).
+    """
+
+    _cost: np.ndarray
+    _initial_state: Callable[[Any, Any], Any]
+
+    @property
+    def cost(self) -> float:
+        """Objective of the last solve (for the RTI: its Gauss–Newton model at the new iterate)."""
+        return float(self._cost[0])
+
+    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
+        """The traced initial-state map evaluated numerically (without the step's extra data)."""
+        return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult, unsupported
-from gmpc.backends.buffers import bind
+from gmpc.backends.buffers import BufferedStep, bind
 from gmpc.backends.condensing import _slack_maker, condensed_qp, rollout
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
 from gmpc.backends.terms import TermFunctions
@@ -511,7 +511,7 @@ def _find_memory(S: ca.Function) -> int:
     raise RuntimeError(f"cannot find the statistics of the buffered call of {S.name()!r}")
 
 
-class FusedStep:
+class FusedStep(BufferedStep):
     """One control step of a QP controller as a single buffered CasADi call.
 
     ``(pose, ref_pose_inv, params, w0) -> (w, states, cost)``: the initial state
@@ -596,15 +596,6 @@ class FusedStep:
             self._buf, self._eval = bind(self.F, args + ([self.extra] if self.extra.size else []),
                                          (self.w, self._states, self._cost))
         self._mem = -1
-
-    @property
-    def cost(self) -> float:
-        """Objective value of the last solve."""
-        return float(self._cost[0])
-
-    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
-        """The traced initial-state map evaluated numerically (without :attr:`extra`)."""
-        return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()
 
     def reset(self) -> None:
         """Forget warm starts; stateful plugins get a fresh solver object."""

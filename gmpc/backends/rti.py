@@ -89,7 +89,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult
-from gmpc.backends.buffers import bind
+from gmpc.backends.buffers import BufferedStep, bind
 from gmpc.backends.casadi_backend import (
     DAQP_EXIT,
     CasadiProblem,
@@ -348,7 +348,7 @@ def _rti_status(qp_status: Status, native: str = "") -> Status:
     return qp_status
 
 
-class RTIStep:
+class RTIStep(BufferedStep):
     """One RTI control step of an :class:`RTIProblem` as a single buffered CasADi call.
 
     ``(pose, ref_inv, params, z0, shift, [u_prev], [extra]) -> (z, w, cost)`` with the
@@ -531,15 +531,6 @@ class RTIStep:
         else:
             self._buf, self._eval, self.S = self._buf_cold, self._eval_cold, self._stats_cold
         self._mem = self._mems[which]
-
-    @property
-    def cost(self) -> float:
-        """Objective of the last QP (the Gauss–Newton model at the new iterate)."""
-        return float(self._cost[0])
-
-    def x_init(self, pose: np.ndarray, ref_pose_inv: np.ndarray) -> np.ndarray:
-        """The traced initial-state map evaluated numerically (without :attr:`extra`)."""
-        return np.asarray(self._initial_state(pose, ref_pose_inv)).ravel()
 
     def reset(self) -> None:
         """Forget the trajectory; stateful QP plugins get a fresh solver object."""
