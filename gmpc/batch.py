@@ -90,7 +90,8 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         workers: Processes sharing the batch (default: the CPU count, at most 2 and at
             most B). The problem is compiled once, before the workers are forked, so
             none rebuilds it; each steps its share of the runs and sends its arrays back.
-            ``1`` (or a platform without ``fork``) runs in this process.
+            ``1`` (or a platform without ``fork``, or a daemonic process such as a
+            process-pool worker) runs in this process.
 
     Returns:
         The :class:`BatchResult`; ``wall_s`` covers the whole batch, workers included.
@@ -138,7 +139,8 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         def job(chunk: np.ndarray) -> BatchResult:
             return _batch_fused(P, fs, form, r, reference, chunk, T, threads)
     n = min(B, workers if workers is not None else min(2, os.cpu_count() or 1))
-    if n > 1 and "fork" in mp.get_all_start_methods():
+    # a daemonic process (a worker of a process pool) may not start children: run here
+    if n > 1 and "fork" in mp.get_all_start_methods() and not mp.current_process().daemon:
         return _in_workers(job, poses, n)
     return job(poses)
 

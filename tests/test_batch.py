@@ -71,3 +71,18 @@ def test_a_failing_worker_is_raised_not_dropped(monkeypatch):
 def test_workers_and_threads_are_checked(kwargs, field):
     with pytest.raises(ValidationError, match=f"^{field}:"):
         batch_closed_loop(Spec(), circle(steps=10), [(0, 0, 0)], **kwargs)
+
+
+def test_a_pool_worker_runs_the_batch_in_its_own_process():
+    """Daemonic processes may not fork children: the batch then runs in-process."""
+    import multiprocessing as mp
+
+    with mp.get_context("fork").Pool(1) as pool:  # its workers are daemonic
+        res = pool.apply_async(_batch_in_worker).get(timeout=120)
+    one = batch_closed_loop(Spec(), circle(steps=30), [(0, 0, 0), (0.05, 0, 0)], workers=1)
+    np.testing.assert_array_equal(res, one.u)
+
+
+def _batch_in_worker():
+    return batch_closed_loop(Spec(), circle(steps=30), [(0, 0, 0), (0.05, 0, 0)],
+                             workers=2).u
