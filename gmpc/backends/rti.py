@@ -45,9 +45,12 @@ Options (``solver_options`` of the spec, solver ``rti``):
   ValidationError for an OCP it cannot take); or any CasADi QP plugin;
 * ``qpsol_options`` — its options (merged over the library's defaults; with the Riccati
   step, those of the PIQP QP it hands unsettled steps to);
-* ``iterations`` — SQP iterations per control step (default 2, see below);
+* ``iterations`` — SQP iterations per control step (default 2, see below; 1 for an OCP
+  that is a convex QP, e.g. GMPC's, whose linearization is exact: a second iteration
+  would solve the same QP again);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
-  failure; default 3: the first plan starts closer to the optimum at three QPs' cost);
+  failure; default 3: the first plan starts closer to the optimum at three QPs' cost; 1
+  for a convex QP);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -112,12 +115,15 @@ from gmpc.ocp import (
 from gmpc.status import Status, from_casadi
 
 __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOLVERS",
-           "RICCATI_MIN_HORIZON"]
+           "RICCATI_MIN_HORIZON", "DEFAULT_ITERATIONS"]
 
 #: Options of the ``rti`` solver and their defaults.
-RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": 2,
-                               "cold_iterations": 3, "codegen": False,
+RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
+                               "cold_iterations": None, "codegen": False,
                                "solver_stats": False}
+#: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
+#: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact).
+DEFAULT_ITERATIONS = {"nonlinear": (2, 3), "qp": (1, 1)}
 
 
 #: QP solvers of the ``rti`` step: ``auto`` (see :data:`RICCATI_MIN_HORIZON`), the Riccati
@@ -183,6 +189,8 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
         raise unknown_name("solver_options.qpsol", str(opts["qpsol"]), RTI_QP_SOLVERS)
     for key in ("iterations", "cold_iterations"):
         it = opts[key]
+        if it is None:  # the default, by whether the OCP is a QP (RTIProblem)
+            continue
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
             raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
                                                            f"iterations per step), got {it!r}")
@@ -217,8 +225,10 @@ class RTIProblem(CompiledProblem):
         t0 = time.perf_counter()
         super().__init__(ocp, solver, options)
         opts = _rti_options(self.options)
-        self.iterations = int(opts["iterations"])
-        self.cold_iterations = int(opts["cold_iterations"])
+        warm, cold = DEFAULT_ITERATIONS["qp" if ocp.is_qp else "nonlinear"]
+        self.iterations = int(opts["iterations"] if opts["iterations"] is not None else warm)
+        self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
+                                   is not None else cold)
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
         qpsol = str(opts["qpsol"])
