@@ -320,3 +320,19 @@ def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
     assert not res.failed.any()
     if form == "nmpc_lie":
         assert ctrl.problem.fused_step.fallbacks > 0  # the hand-over was exercised
+
+
+def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing():
+    """GMPC's OCP is a QP: its linearization is exact, so one SQP iteration is the default
+    and a second one reproduces it (closed loop, 150 steps of the butterfly)."""
+    ref = butterfly(0.2, 0.02, 150)
+    base = Spec(formulation="gmpc", solver="rti")
+    P = compile_problem(base.resolved())
+    assert (P.iterations, P.cold_iterations) == (1, 1)
+    Pn = compile_problem(dataclasses.replace(base, formulation="nmpc_lie").resolved())
+    assert (Pn.iterations, Pn.cold_iterations) == (2, 3)
+    runs = [closed_loop(MPC(dataclasses.replace(base, solver_options=o), ref),
+                        KinematicPlant("turtlebot3"), ref, start=(0.05, -0.04, 0.3))
+            for o in ({}, {"iterations": 2, "cold_iterations": 3})]
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
+    np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-9)
