@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 import problems
+from gmpc import metrics
 from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
@@ -15,6 +16,7 @@ from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.horizons import StatePoses
 from gmpc.lag import FirstOrderLag
+from gmpc.lie import se2
 from gmpc.ocp import OCP
 from gmpc.references import Reference
 from gmpc.spec import Spec
@@ -32,7 +34,11 @@ class MPC:
     (precomputed once for the whole reference), solves the compiled problem warm-started
     from the shifted previous solution and returns the first input. On a solver failure it
     falls back to the shifted previous plan while one is left, else to the reference
-    input ``u_d,k``, and records status and fallback in :attr:`info`. With
+    input ``u_d,k``, and records status and fallback in :attr:`info`. With obstacles
+    among the constraints that open-loop fallback is first rolled out on the unicycle
+    from the measured pose; if it would enter a keep-out (radius + margin) within the
+    horizon the controller brakes instead (fallback ``brake``: each input driven to zero
+    at the declared rate limit, or at once without one). With
     ``spec.input_lag > 0`` the applied input is part of the model's state; the controller
     estimates it by running the same lag on the (saturated) commands it returns, starting
     from rest at :meth:`reset`.
@@ -99,6 +105,13 @@ class MPC:
         ocp = getattr(self.problem, "ocp", None)
         self._track_applied = self._lag is not None or bool(ocp is not None
                                                             and ocp.needs_u_prev)
+        # with obstacles an infeasible step's open-loop fallback is checked on the unicycle
+        # and replaced by braking (Δu per step: the rate limit, or at once) if it collides
+        obstacles = constraints.obstacles_of(self.spec.constraints)
+        rates = [d.max_rate for d in self.spec.constraints
+                 if isinstance(d, constraints.RateLimit)]
+        self._brake = (None if not obstacles else
+                       np.asarray(rates[0] if rates else (np.inf, np.inf)) * self.spec.dt)
         self._k = 0
         self.info = StepInfo()
         self.reset()
@@ -173,6 +186,11 @@ class MPC:
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
+            if self._brake is not None and not self._open_loop_clear(k, pose, fallback):
+                # the open-loop inputs would enter an obstacle's keep-out: stop instead
+                # (within the rate limit); the braking profile is the next guess
+                self._plan, self._plan_age = self._brake_profile(), 0
+                u, fallback = self._plan[0].copy(), "brake"
         if self._track_applied:  # only rate terms and the lag model read the applied input
             applied = np.clip(u, self._lo, self._hi)
             self._u_last = applied
@@ -183,6 +201,38 @@ class MPC:
         return u
 
     _no_extra = np.zeros(0)
+
+    def _open_loop_clear(self, k: int, pose: np.ndarray, fallback: str) -> bool:
+        """Whether the fallback's inputs keep every obstacle's keep-out open loop.
+
+        The inputs (the rest of the stored plan, or the reference inputs ``u_d,k..``),
+        saturated, are run on the unicycle (exact arcs) from the measured ``pose``; the
+        check is the clearance to ``radius + margin`` at each of those steps.
+        """
+        N = self.spec.horizon
+        if fallback == "shifted":
+            assert self._plan is not None
+            u = self._plan[self._plan_age:]
+        else:
+            u = self._u_d[k:k + N]
+        u = np.clip(u, self._lo, self._hi)
+        X, dt = pose, self.spec.dt
+        xy = np.empty((len(u), 2))
+        for i, (mu, om) in enumerate(u):
+            X = X @ se2.exp(np.array([mu * dt, 0.0, om * dt]))
+            xy[i] = X[:2, 2]
+        t = (k + 1 + np.arange(len(u))) * dt
+        obs = constraints.obstacles_of(self.spec.constraints)
+        cl = metrics.clearance(xy, t, [o.centre for o in obs], [o.velocity for o in obs],
+                               [o.keep_out for o in obs])
+        return bool(cl.min() >= 0.0) if cl.size else True
+
+    def _brake_profile(self) -> np.ndarray:
+        """``(N, 2)``: from the last applied input to rest, each step within the rate limit."""
+        assert self._brake is not None
+        k = np.arange(1, self.spec.horizon + 1)[:, None]
+        mag = np.maximum(np.abs(self._u_last)[None, :] - k * self._brake[None, :], 0.0)
+        return np.sign(self._u_last)[None, :] * mag
 
     _state_poses: StatePoses | None = None
 
