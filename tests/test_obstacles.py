@@ -10,9 +10,9 @@ from analysis.experiment import evaluate_claims, load_experiment
 from analysis.plots import figure_clearance, figure_obstacles
 from dm_tasks.plant import MujocoPlant
 from dm_tasks.tracking import load
-from gmpc import MPC, Spec, closed_loop
+from gmpc import MPC, KinematicPlant, Spec, closed_loop, metrics
 from gmpc.errors import ValidationError
-from gmpc.references import circle
+from gmpc.references import butterfly, circle, from_inputs
 
 REF = circle(0.15, 0.2, 0.02, 350)
 
@@ -110,3 +110,55 @@ def test_obstacle_figures_draw_the_obstacles_and_the_clearance():
     assert len(fig.axes) == 3 and len(ax.patches) == 3  # two discs, one margin ring
     fig2 = figure_clearance(steps, "test")
     assert np.allclose(fig2.axes[0].lines[0].get_ydata(), steps["clearance"])
+
+
+# ---------------------------------------------------------------------------- regressions
+# the butterfly experiment's scenario (experiments/obstacles_butterfly.toml), kinematic plant
+BF_OBSTACLES = ({"kind": "obstacle", "centre": [0.129, 0.0863], "radius": 0.04, "margin": 0.005},
+                {"kind": "obstacle", "centre": [0.1451, -0.0605], "radius": 0.04,
+                 "margin": 0.005})
+BF_CONS = ({"kind": "rate_limit", "max_rate": [5.0, 30.0]},
+           {"kind": "corridor", "half_width": 0.15}, *BF_OBSTACLES)
+
+
+def _bf_run(horizon: int, k0: int = 0, steps: int = 2500):
+    full = butterfly(0.2, 0.02, 2500, 50.0)
+    ref = from_inputs(full.u_d[k0:k0 + steps], full.dt, tuple(full.xytheta[k0]), name="bf")
+    mpc = MPC(Spec(horizon=horizon, constraints=BF_CONS), ref)
+    rec = closed_loop(mpc, KinematicPlant("turtlebot3", obstacles=BF_CONS), ref,
+                      start=tuple(ref.xytheta[0]))
+    return ref, rec
+
+
+def test_an_infeasible_step_brakes_instead_of_running_a_colliding_plan_open_loop():
+    """Butterfly, 26-36 s, N = 30: the second obstacle (it grazed by 20 mm before)."""
+    _, rec = _bf_run(30, k0=1300, steps=500)
+    s = rec.summary()
+    assert s["clearance_min"] >= 0.0 and s["collision_steps"] == 0
+    failed = rec.fallback != ""
+    assert 0 < failed.sum() <= 60  # measured 39: infeasible steps remain, all braking
+    assert set(rec.fallback[failed]) <= {"brake", "shifted"} and "brake" in set(rec.fallback)
+    # braking keeps the rate limit from the last applied input
+    du = np.abs(np.diff(np.vstack([np.zeros(2), rec.u]), axis=0)) / rec.dt
+    assert np.all(du[failed] <= np.array([5.0, 30.0]) + 1e-6)
+
+
+def test_the_brake_profile_goes_to_rest_within_the_rate_limit():
+    mpc = MPC(Spec(horizon=10, constraints=BF_CONS), butterfly(0.2, 0.02, 200, 50.0))
+    mpc._u_last = np.array([0.2, -2.0])
+    prof = mpc._brake_profile()
+    steps = np.abs(np.diff(np.vstack([mpc._u_last, prof]), axis=0)) / 0.02
+    assert np.all(steps <= np.array([5.0, 30.0]) + 1e-9)
+    assert np.allclose(prof[-1], 0.0) and np.all(prof[:, 0] >= 0) and np.all(prof[:, 1] <= 0)
+    assert prof[0] == pytest.approx([0.1, -1.4])
+
+
+@pytest.mark.parametrize("horizon, max_failures", [(30, 25), (10, 25)])
+def test_the_butterfly_run_keeps_clear_and_returns_to_the_reference(horizon, max_failures):
+    """The whole butterfly experiment's GMPC rows (N = 30 and 10, default normals)."""
+    ref, rec = _bf_run(horizon)
+    s = rec.summary()
+    assert s["clearance_min"] >= 0.0  # measured +4.1 mm (N = 30), +5.0 mm (N = 10)
+    assert rec.failures <= max_failures  # measured 12 and 3 (before: 263 and 16)
+    e_p = np.linalg.norm(rec.pose[:, :2] - ref.xytheta[:len(rec.pose), :2], axis=1)
+    assert metrics.time_to_converge(e_p, ref.dt, 0.01) <= 48.0  # measured 44.4 s, 44.6 s

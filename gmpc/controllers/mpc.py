@@ -38,7 +38,8 @@ class MPC:
     among the constraints that open-loop fallback is first rolled out on the unicycle
     from the measured pose; if it would enter a keep-out (radius + margin) within the
     horizon the controller brakes instead (fallback ``brake``: each input driven to zero
-    at the declared rate limit, or at once without one). With
+    at the declared rate limit, or at once without one) unless braking, rolled out the
+    same way, comes closer still (a moving obstacle). With
     ``spec.input_lag > 0`` the applied input is part of the model's state; the controller
     estimates it by running the same lag on the (saturated) commands it returns, starting
     from rest at :meth:`reset`.
@@ -186,11 +187,18 @@ class MPC:
                 u, fallback = self._plan[self._plan_age].copy(), "shifted"
             else:
                 u, fallback = self._u_d[k].copy(), "reference"
-            if self._brake is not None and not self._open_loop_clear(k, pose, fallback):
-                # the open-loop inputs would enter an obstacle's keep-out: stop instead
-                # (within the rate limit); the braking profile is the next guess
-                self._plan, self._plan_age = self._brake_profile(), 0
-                u, fallback = self._plan[0].copy(), "brake"
+            if self._brake is not None:
+                # if the open-loop inputs would enter an obstacle's keep-out, stop instead
+                # (within the rate limit) unless stopping comes closer still (a moving
+                # obstacle); the braking profile is then the next guess
+                ahead = (self._plan[self._plan_age:] if fallback == "shifted"
+                         else self._u_d[k:k + N])
+                clear = self._open_loop_clearance(k, pose, ahead)
+                if clear < 0.0:
+                    brake = self._brake_profile()
+                    if self._open_loop_clearance(k, pose, brake) >= clear:
+                        self._plan, self._plan_age = brake, 0
+                        u, fallback = brake[0].copy(), "brake"
         if self._track_applied:  # only rate terms and the lag model read the applied input
             applied = np.clip(u, self._lo, self._hi)
             self._u_last = applied
@@ -202,19 +210,12 @@ class MPC:
 
     _no_extra = np.zeros(0)
 
-    def _open_loop_clear(self, k: int, pose: np.ndarray, fallback: str) -> bool:
-        """Whether the fallback's inputs keep every obstacle's keep-out open loop.
+    def _open_loop_clearance(self, k: int, pose: np.ndarray, u: np.ndarray) -> float:
+        """Smallest clearance to a keep-out (radius + margin, m) of inputs run open loop.
 
-        The inputs (the rest of the stored plan, or the reference inputs ``u_d,k..``),
-        saturated, are run on the unicycle (exact arcs) from the measured ``pose``; the
-        check is the clearance to ``radius + margin`` at each of those steps.
+        The inputs ``(n, 2)`` from step ``k``, saturated, are run on the unicycle (exact
+        arcs) from the measured ``pose``; the obstacles are where they are at each step.
         """
-        N = self.spec.horizon
-        if fallback == "shifted":
-            assert self._plan is not None
-            u = self._plan[self._plan_age:]
-        else:
-            u = self._u_d[k:k + N]
         u = np.clip(u, self._lo, self._hi)
         X, dt = pose, self.spec.dt
         xy = np.empty((len(u), 2))
@@ -225,7 +226,7 @@ class MPC:
         obs = constraints.obstacles_of(self.spec.constraints)
         cl = metrics.clearance(xy, t, [o.centre for o in obs], [o.velocity for o in obs],
                                [o.keep_out for o in obs])
-        return bool(cl.min() >= 0.0) if cl.size else True
+        return float(cl.min()) if cl.size else np.inf
 
     def _brake_profile(self) -> np.ndarray:
         """``(N, 2)``: from the last applied input to rest, each step within the rate limit."""

@@ -64,10 +64,13 @@ for label, spec in {"GMPC": gmpc, "NMPC (Euler, exact)": nmpc,
 # the obstacle's half-plane along the *exact* rollout of its previous plan and uses its
 # model only for the change from that plan (see the theory page). A step whose hard
 # constraints are still infeasible is counted (``failures``) and the controller applies
-# its shifted previous plan. The half-planes' normals here come from the reference
-# (``normal = "reference"``), which sweeps the robot round the obstacle given a horizon of
-# 30 steps (0.6 s); with the paper's 10 steps take the default ``"prediction"`` normals:
-# the robot then keeps clear but may stop in front of an obstacle that sits on its path.
+# its shifted previous plan if that plan, rolled out open loop on the unicycle, keeps the
+# keep-out, and brakes otherwise (fallback ``brake``). The half-planes' normals here come
+# from the reference (``normal = "reference"``), which sweeps the robot round the obstacle
+# given a horizon of 30 steps (0.6 s); with the paper's 10 steps take the default
+# ``"prediction"`` normals: the robot then keeps clear but may stop in front of an obstacle
+# that sits on its path (a deadlock the theory page explains; on the Fig. 6 circle it does
+# not get round).
 
 fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
 ax.plot(ref.xytheta[:, 0], ref.xytheta[:, 1], "k--", lw=1, label="reference")
