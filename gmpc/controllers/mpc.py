@@ -191,7 +191,8 @@ class MPC:
                 # if the open-loop inputs would enter an obstacle's keep-out, stop instead
                 # (within the rate limit) unless stopping comes closer still (a moving
                 # obstacle); the braking profile is then the next guess
-                ahead = (self._plan[self._plan_age:] if fallback == "shifted"
+                ahead = (self._plan[self._plan_age:]
+                         if fallback == "shifted" and self._plan is not None
                          else self._u_d[k:k + N])
                 clear = self._open_loop_clearance(k, pose, ahead)
                 if clear < 0.0:
