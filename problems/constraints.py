@@ -12,6 +12,9 @@ A spec's ``constraints`` field holds small frozen declarations (or dicts/TOML ta
   affine for GMPC;
 * ``cbf`` — ``h(x_{k+1}) ≥ (1 - γ) h(x_k)`` with ``h = ‖p - c‖ - r - m``; affine for GMPC.
 
+An obstacle's ``detour`` (GMPC) adds soft lateral targets round it
+(:func:`detour_targets`), for horizons too short to find the way round.
+
 Each but ``rate_cost`` is hard or soft (``soft = true`` for the default exact L1 penalty,
 or ``soft = {l1 = ..., l2 = ...}``).
 
@@ -41,8 +44,9 @@ docs, theory page "Constraints").
 
 **Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
 own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
-centres at each stage's time, and (GMPC) the linearization data ``x̄``, ``x̃``; a CBF also reads the
-next stage's block. Nothing is rebuilt per step.
+centres at each stage's time, and (GMPC) the linearization data ``x̄``, ``x̃`` and a detour's
+lateral targets (:func:`detour_targets`); a CBF also reads the next stage's block.
+Nothing is rebuilt per step.
 """
 
 from __future__ import annotations
@@ -82,7 +86,8 @@ class Geometry(Protocol):
 __all__ = ["Geometry", "RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration",
            "KINDS", "NORMALS", "parse", "to_dicts", "check_formulation", "check_start",
            "obstacles_of", "Layout", "extend_model", "add_terms", "stage_params",
-           "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound"]
+           "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound",
+           "detour_targets", "DETOUR_WEIGHT"]
 
 
 def _soft(field: str, value: Any) -> Soft | None:
@@ -204,6 +209,14 @@ class Obstacle:
             of it) or ``reference`` (to the reference position: the half-planes turn with
             the reference and sweep the robot round on the reference's side, but are
             conservative while the reference is deep inside the obstacle).
+        detour: Convex formulations only — a planned detour round the obstacle: where
+            the reference passes within ``radius + 2 margin`` of the centre, a soft
+            lateral target (weight :data:`DETOUR_WEIGHT`) moves the plan to the side
+            opposite to the centre's offset, by ``radius + 2 margin`` from the centre at
+            the closest approach, ramped in and out over ``detour`` metres of reference
+            path (> 0); ``None`` = none. For horizons too short to hold the way round
+            (the paper's N = 10), where the robot would otherwise stop in front of an
+            obstacle on its path.
     """
 
     centre: tuple[float, float]
@@ -213,6 +226,7 @@ class Obstacle:
     gamma: float | None = None
     soft: Soft | None = None
     normal: str = "prediction"
+    detour: float | None = None
 
     @property
     def kind(self) -> str:
@@ -232,6 +246,9 @@ class Obstacle:
             object.__setattr__(self, "gamma", g)
         if self.normal not in NORMALS:
             raise unknown_name(f"{f}.normal", str(self.normal), NORMALS)
+        if self.detour is not None:
+            object.__setattr__(self, "detour",
+                               _number(f"{f}.detour", self.detour, strict=True))
 
     @property
     def keep_out(self) -> float:
@@ -244,6 +261,10 @@ class Obstacle:
         return np.asarray(self.centre) + t[..., None] * np.asarray(self.velocity)
 
 
+#: Quadratic weight of a detour's lateral target (per m², per stage): 500 times the default
+#: position weight, so the plan follows the detour rather than the reference behind it.
+DETOUR_WEIGHT = 1e7
+
 #: Sources of an obstacle half-plane's normal (:attr:`Obstacle.normal`).
 NORMALS = ("prediction", "reference")
 Declaration = RateLimit | RateCost | Corridor | Obstacle
@@ -252,8 +273,10 @@ KINDS: dict[str, tuple[type, tuple[str, ...]]] = {
     "rate_limit": (RateLimit, ("max_rate", "soft")),
     "rate_cost": (RateCost, ("weight",)),
     "corridor": (Corridor, ("half_width", "heading", "soft")),
-    "obstacle": (Obstacle, ("centre", "radius", "margin", "velocity", "soft", "normal")),
-    "cbf": (Obstacle, ("centre", "radius", "margin", "velocity", "gamma", "soft", "normal")),
+    "obstacle": (Obstacle, ("centre", "radius", "margin", "velocity", "soft", "normal",
+                            "detour")),
+    "cbf": (Obstacle, ("centre", "radius", "margin", "velocity", "gamma", "soft", "normal",
+                       "detour")),
 }
 
 
@@ -372,7 +395,8 @@ class Layout:
     The block of one stage is ``[x_d, y_d, cos θ_d, sin θ_d]``, then ``[w, θ_max]`` for a
     corridor, then ``[c_x, c_y]`` per obstacle, then, when the formulation is convex, the
     linearization point ``x̄`` and the model's own prediction ``x̃`` of it (``nx`` each,
-    :class:`LinearizationUpdate`); a CBF appends the block of the next stage. The
+    :class:`LinearizationUpdate`), then ``[σ, b]`` per obstacle with a detour
+    (:func:`detour_targets`); a CBF appends the block of the next stage. The
     columns follow the formulation's own ``np`` parameters.
 
     Args:
@@ -394,6 +418,11 @@ class Layout:
         if self.geometric:
             size = 4 + (2 if self.corridor else 0) + 2 * len(self.obstacles)
             size += 2 * nx if self.linearize else 0
+        #: indices (among the obstacles) of those with a detour (convex formulations)
+        self.detours = ([j for j, o in enumerate(self.obstacles) if o.detour is not None]
+                        if self.linearize else [])
+        if self.geometric:
+            size += 2 * len(self.detours)
         self.block = size
         self.size = size * (2 if self.cbf else 1)
 
@@ -409,6 +438,9 @@ class Layout:
         o += 2 * len(self.obstacles)
         out["xbar"] = o if self.linearize else None
         out["xlin"] = o + self.nx if self.linearize else None
+        if self.linearize:
+            o += 2 * self.nx
+        out["detour"] = {j: o + 2 * i for i, j in enumerate(self.detours)}
         return out
 
 
@@ -433,6 +465,7 @@ class _Stage:
         self.centres = [p[j:j + 2] for j in o["obstacles"]]
         self.xbar = p[o["xbar"]:o["xbar"] + layout.nx] if o["xbar"] is not None else None
         self.xlin = p[o["xlin"]:o["xlin"] + layout.nx] if o["xlin"] is not None else None
+        self.detour = {j: p[c:c + 2] for j, c in o["detour"].items()}
 
 
 def _world(formulation: Geometry, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -527,6 +560,14 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
             terms.append(PathConstraint(f"cbf_{j}", h_next - (1.0 - ob.gamma) * h, lb=0.0,
                                         ub=np.inf, stages=tuple(range(ocp.horizon)),
                                         soft=ob.soft))
+    if layout.detours:  # σ (b - t_y) ≥ 0, softly: the lateral target of a planned detour
+        assert here is not None
+        _, ty, _ = _world(formulation, x, here.ref)
+        ty = _linear(ty, x, here)
+        for j in layout.detours:
+            side, b = here.detour[j][0], here.detour[j][1]
+            terms.append(PathConstraint(f"detour_{j}", side * (b - ty), lb=0.0, ub=np.inf,
+                                        soft=Soft(l1=0.0, l2=DETOUR_WEIGHT)))
     return ocp.add(*terms)
 
 
@@ -549,10 +590,58 @@ def stage_params(layout: Layout, reference: Reference) -> np.ndarray:
     cols += [ob.centre_at(t) for ob in layout.obstacles]
     if layout.linearize:
         cols.append(np.zeros((K1, 2 * layout.nx)))
+    for j in layout.detours:
+        ob = layout.obstacles[j]
+        assert ob.detour is not None
+        cols.append(detour_targets(q, ob.centre_at(t), ob.keep_out, ob.margin, ob.detour))
     block = np.hstack(cols)
     if layout.cbf:
         block = np.hstack([block, np.vstack([block[1:], block[-1:]])])
     return block
+
+
+def detour_targets(q: np.ndarray, centre: np.ndarray, keep_out: float, margin: float,
+                   ramp: float) -> np.ndarray:
+    r"""The detour's stage data ``(σ_k, b_k)``, ``(K + 1, 2)``: soft ``σ_k (b_k - t_y) ≥ 0``.
+
+    Each closest approach of the reference to the centre within ``R = keep_out + margin``
+    (a local minimum of the distance, at step ``m``, where the centre is ``e_m`` left of
+    the reference) gets a lateral target on the other side, ``σ = sign(e_m)``:
+    ``b_k = e_m - σ R β_k`` with the ramp ``β_k = clip(1 - (|s_k - s_m| - keep_out) /
+    ramp, 0, 1)`` in the arc length ``s`` of the reference (1 within ``keep_out`` of the
+    closest approach); at ``β = 1`` the plan is asked to be ``R`` from the centre, beyond
+    the keep-out. Where no approach is near, ``σ = 0`` (the term is void).
+
+    Args:
+        q: Reference poses ``(K + 1, 3)``.
+        centre: The centre at each step ``(K + 1, 2)`` (m).
+        keep_out: ``radius + margin`` (m).
+        margin: The obstacle's margin (m).
+        ramp: Ramp length (m of reference path), > 0.
+
+    Example:
+        >>> q = np.column_stack([np.linspace(0, 1, 101), np.zeros(101), np.zeros(101)])
+        >>> sb = detour_targets(q, np.tile([0.5, 0.015], (101, 1)), 0.045, 0.005, 0.2)
+        >>> sb[50].round(3).tolist(), sb[0].tolist()
+        ([1.0, -0.035], [0.0, 0.0])
+
+    """
+    seg = np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1)
+    s_arc = np.concatenate([[0.0], np.cumsum(seg)])
+    d = np.asarray(centre) - q[:, :2]
+    dist = np.linalg.norm(d, axis=1)
+    lat = -np.sin(q[:, 2]) * d[:, 0] + np.cos(q[:, 2]) * d[:, 1]
+    R = keep_out + margin
+    prev, nxt = np.r_[np.inf, dist[:-1]], np.r_[dist[1:], np.inf]
+    side, b, best = np.zeros(len(q)), np.zeros(len(q)), np.zeros(len(q))
+    for m in np.flatnonzero((dist < R) & (dist <= prev) & (dist < nxt)):
+        sg = 1.0 if lat[m] >= 0 else -1.0
+        ramped = np.clip(1.0 - (np.abs(s_arc - s_arc[m]) - keep_out) / ramp, 0.0, 1.0)
+        take = ramped > best
+        best = np.where(take, ramped, best)
+        side = np.where(take, sg, side)
+        b = np.where(take, lat[m] - sg * R * ramped, b)
+    return np.column_stack([side, b])
 
 
 def rollout_function(model: StageModel, exact: StageModel, horizon: int,

@@ -373,3 +373,33 @@ def test_the_linearization_points_are_the_exact_and_the_model_rollouts_of_the_gu
     assert np.allclose(out[:, upd.lin_cols], lin, atol=1e-12)
     # the model drifts from the exact rollout: the correction is not zero
     assert np.max(np.abs(np.array(exact) - np.array(lin))) > 1e-4
+
+
+# ---------------------------------------------------------------------------- detours
+def test_detour_targets_pass_on_the_side_away_from_the_centre():
+    q = np.column_stack([np.linspace(0, 1, 101), np.zeros(101), np.zeros(101)])
+    for offset, side in ((0.015, 1.0), (-0.02, -1.0)):
+        sb = pc.detour_targets(q, np.tile([0.5, offset], (101, 1)), 0.045, 0.005, 0.2)
+        assert sb[50, 0] == side
+        # at the closest approach the target is radius + 2 margin from the centre
+        assert sb[50, 1] == pytest.approx(offset - side * 0.05)
+        assert np.allclose(sb[46:55, 1], sb[50, 1])  # flat within keep-out (4.5 cm) of it
+        ramp = sb[54:75, 1]  # then ramped out over 0.2 m of path
+        assert np.all(side * np.diff(ramp) > 0)
+        assert np.all(sb[:26] == 0) and np.all(sb[75:] == 0)  # void from 0.245 m on
+    far = pc.detour_targets(q, np.tile([0.5, 0.2], (101, 1)), 0.045, 0.005, 0.2)
+    assert np.all(far == 0)  # the reference does not pass near it: no detour
+
+
+def test_a_detour_is_a_soft_term_of_gmpc_only_and_validated():
+    ob = {**OBST, "detour": 0.2}
+    names = ocp_of(Spec(horizon=10, constraints=(ob,))).term_names()
+    assert "detour_0" in names and ocp_of(Spec(horizon=10, constraints=(ob,))).is_qp
+    assert "detour_0" not in ocp_of(Spec(formulation="nmpc_euler", horizon=10,
+                                         constraints=(ob,))).term_names()
+    spec = Spec(constraints=(ob, OBST))
+    assert Spec.from_toml(spec.to_toml()) == spec
+    assert "detour" not in pc.to_dicts(pc.parse([OBST]))[0]
+    with pytest.raises(ValidationError) as exc:
+        Spec(constraints=({**OBST, "detour": 0.0},))
+    assert exc.value.field == "constraints.obstacle.detour"

@@ -162,3 +162,43 @@ def test_the_butterfly_run_keeps_clear_and_returns_to_the_reference(horizon, max
     assert rec.failures <= max_failures  # measured 12 and 3 (before: 263 and 16)
     e_p = np.linalg.norm(rec.pose[:, :2] - ref.xytheta[:len(rec.pose), :2], axis=1)
     assert metrics.time_to_converge(e_p, ref.dt, 0.01) <= 48.0  # measured 44.4 s, 44.6 s
+
+
+# the circle experiment's scenario (experiments/obstacles.toml) up to t = 10 s: the first
+# obstacle sits on the path at t = 5 s
+CIRCLE = circle(0.15, 0.2, 0.02, 1000)
+CIRCLE_OBSTACLE = {"kind": "obstacle", "centre": [0.6185, 0.3529], "radius": 0.04,
+                   "margin": 0.005}
+
+
+def _circle_n10(obstacle):
+    cons = ({"kind": "rate_limit", "max_rate": [5.0, 30.0]},
+            {"kind": "corridor", "half_width": 0.15}, obstacle)
+    rec = closed_loop(MPC(Spec(horizon=10, constraints=cons), CIRCLE),
+                      KinematicPlant("turtlebot3", obstacles=cons), CIRCLE, steps=500,
+                      start=(-0.06, -0.06, 0.0))
+    e_p = np.linalg.norm(rec.pose[:, :2] - CIRCLE.xytheta[:500, :2], axis=1)
+    return rec, e_p
+
+
+def test_a_planned_detour_gets_gmpc_round_an_obstacle_at_n_10():
+    stalled, e_stalled = _circle_n10(CIRCLE_OBSTACLE)
+    assert stalled.summary()["clearance_min"] >= 0.0
+    assert e_stalled[-1] > 0.3  # without it: the deadlock, stopped in front of the obstacle
+    rec, e_p = _circle_n10({**CIRCLE_OBSTACLE, "detour": 0.2})
+    s = rec.summary()
+    assert s["clearance_min"] >= 0.0 and rec.failures == 0  # measured +9.6 mm, 0
+    assert e_p[250:].max() > 0.03  # it leaves the path to go round
+    assert metrics.time_to_converge(e_p, CIRCLE.dt, 0.01) <= 8.0  # back after the obstacle
+
+
+def test_the_butterfly_at_n_10_with_a_detour_does_not_wait_in_front_of_the_obstacles():
+    full = butterfly(0.2, 0.02, 2500, 50.0)
+    cons = tuple({**c, "detour": 0.2} if c["kind"] == "obstacle" else c for c in BF_CONS)
+    rec = closed_loop(MPC(Spec(horizon=10, constraints=cons), full),
+                      KinematicPlant("turtlebot3", obstacles=cons), full,
+                      start=tuple(full.xytheta[0]))
+    assert rec.summary()["clearance_min"] >= 0.0 and rec.failures == 0  # +6.2 mm, 0
+    e_p = np.linalg.norm(rec.pose[:, :2] - full.xytheta[:len(rec.pose), :2], axis=1)
+    assert e_p.max() < 0.08  # without the detour 0.16 m (waiting in front of them)
+    assert metrics.time_to_converge(e_p, full.dt, 0.01) <= 40.0  # measured 37.4 s
