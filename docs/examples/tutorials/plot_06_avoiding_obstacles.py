@@ -70,7 +70,8 @@ for label, spec in {"GMPC": gmpc, "NMPC (Euler, exact)": nmpc,
 # given a horizon of 30 steps (0.6 s); with the paper's 10 steps take the default
 # ``"prediction"`` normals: the robot then keeps clear but may stop in front of an obstacle
 # that sits on its path (a deadlock the theory page explains; on the Fig. 6 circle it does
-# not get round).
+# not get round) unless the obstacle declares a planned detour, ``"detour": 0.2`` (soft
+# lateral targets round it, ramped over 0.2 m of path; GMPC only).
 
 fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
 ax.plot(ref.xytheta[:, 0], ref.xytheta[:, 1], "k--", lw=1, label="reference")
