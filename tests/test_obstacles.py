@@ -181,11 +181,12 @@ def _circle_n10(obstacle):
     return rec, e_p
 
 
-def test_a_planned_detour_gets_gmpc_round_an_obstacle_at_n_10():
-    stalled, e_stalled = _circle_n10(CIRCLE_OBSTACLE)
+@pytest.mark.parametrize("extra", [{}, {"kind": "cbf", "gamma": 0.3}])
+def test_a_planned_detour_gets_gmpc_round_an_obstacle_at_n_10(extra):
+    stalled, e_stalled = _circle_n10({**CIRCLE_OBSTACLE, **extra})
     assert stalled.summary()["clearance_min"] >= 0.0
     assert e_stalled[-1] > 0.3  # without it: the deadlock, stopped in front of the obstacle
-    rec, e_p = _circle_n10({**CIRCLE_OBSTACLE, "detour": 0.2})
+    rec, e_p = _circle_n10({**CIRCLE_OBSTACLE, **extra, "detour": 0.2})
     s = rec.summary()
     assert s["clearance_min"] >= 0.0 and rec.failures == 0  # measured +9.6 mm, 0
     assert e_p[250:].max() > 0.03  # it leaves the path to go round
