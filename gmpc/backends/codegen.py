@@ -4,7 +4,8 @@
 C (``casadi.CodeGenerator``), compiles the file into a shared library with the system C
 compiler (``$CC``, else ``cc``) and loads the functions back (``casadi.external``). The
 library is cached under ``$GMPC_CACHE`` (default ``~/.cache/gmpc``) in ``codegen/``, named
-by the SHA-256 of the generated source, the compiler command and the CasADi version, so
+by the SHA-256 of the generated source, the compiler command, the CasADi version and the
+CPU (the code is compiled for the machine's own instruction set, :data:`CFLAGS`), so
 one problem is compiled once per machine; a build, a test or a benchmark that compiles
 the same problem again only loads it.
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -27,10 +29,16 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compiled", "cache_dir", "CFLAGS", "MAX_SOURCE_BYTES"]
+__all__ = ["compiled", "cache_dir", "CFLAGS", "PORTABLE_CFLAGS", "MAX_SOURCE_BYTES"]
 
-#: Compiler flags of the generated code.
-CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Compiler flags of the generated code. ``-march=native`` (the machine's instruction set)
+#: made the compiled Lie NMPC RTI batch ~15 % faster here than plain ``-O2`` (85 -> 97
+#: runs/s); ``-ffp-contract=off`` keeps every product and sum rounded as the interpreted
+#: function rounds it (no fused multiply-add), so both compute the same numbers. ``-O3``
+#: was no faster than ``-O2``.
+CFLAGS = ("-O2", "-march=native", "-ffp-contract=off", "-fPIC", "-shared")
+#: The flags tried when the compiler refuses :data:`CFLAGS` (no ``-march=native``).
+PORTABLE_CFLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 #: Largest generated source that is compiled (bytes). The nmpc_lie RTI step is ~3 MB at
 #: N = 50 (the dense condensed QP grows with N²): ``cc -O2`` takes about 2 minutes on it,
 #: ``-O1`` longer still, and ``-O0`` code ran slower than the interpreted function; at
@@ -52,6 +60,16 @@ def _notice(message: str) -> None:
     if message not in _NOTICED:
         _NOTICED.add(message)
         print(f"gmpc: {message}; using the interpreted CasADi function", file=sys.stderr)
+
+
+def _cpu_id() -> str:
+    """The CPU the code is compiled for (its model and flags; the architecture elsewhere)."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return platform.machine() + platform.processor()
+    keep = [ln for ln in lines if ln.startswith(("model name", "flags", "Features"))]
+    return platform.machine() + "|" + "|".join(sorted(set(keep)))
 
 
 def _casadi_dir() -> Path:
@@ -99,7 +117,8 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
         libs += [f"-L{cdir}", "-ldaqp", f"-Wl,-rpath,{cdir}"]
     libs.append("-lm")
     version = str(getattr(ca, "__version__", "?"))
-    key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), version]).encode())
+    key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), version, _cpu_id()])
+                         .encode())
     lib = cache_dir() / f"{base}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
         lib.parent.mkdir(parents=True, exist_ok=True)
@@ -109,6 +128,10 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
             out = Path(tmp, "lib.so")
             proc = subprocess.run([*cmd, str(src), "-o", str(out), *libs], capture_output=True,
                                   text=True, check=False)
+            if proc.returncode != 0:  # a compiler without -march=native: portable flags
+                plain = [cc, *PORTABLE_CFLAGS, f"-I{cdir / 'include'}"]
+                proc = subprocess.run([*plain, str(src), "-o", str(out), *libs],
+                                      capture_output=True, text=True, check=False)
             if proc.returncode != 0:
                 first = (proc.stderr.strip().splitlines() or ["?"])[0][:100]
                 _notice(f"compiling {names[0]!r} failed ({first})")

@@ -1,0 +1,54 @@
+"""C code generation of CasADi functions (gmpc.backends.codegen): flags, fallback, cache."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import casadi as ca
+import numpy as np
+
+from gmpc.backends import codegen
+
+
+def _function() -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    return ca.Function("gmpc_test_cg", [x], [ca.sin(x) * x[0] + ca.sqrt(1 + x[1] ** 2)])
+
+
+def test_compiled_function_equals_the_interpreted_one_and_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path))
+    f = _function()
+    (g,) = codegen.compiled([f]) or [None]
+    assert g is not None
+    x = np.array([0.3, -1.2, 2.5])
+    np.testing.assert_array_equal(np.asarray(g(x)), np.asarray(f(x)))
+    libs = list((tmp_path / "codegen").glob("*.so"))
+    assert len(libs) == 1
+    mtime = libs[0].stat().st_mtime_ns
+    assert codegen.compiled([f]) is not None  # loaded from the cache, not rebuilt
+    assert libs[0].stat().st_mtime_ns == mtime
+
+
+def test_a_compiler_without_march_native_gets_the_portable_flags(tmp_path, monkeypatch):
+    """A compiler that refuses -march=native still compiles the function (portable flags)."""
+    real = codegen.shutil.which("cc")
+    assert real is not None
+    log = tmp_path / "calls.txt"
+    fake = tmp_path / "fakecc"
+    fake.write_text("#!/bin/sh\n"
+                    f"echo \"$@\" >> {log}\n"
+                    "case \"$*\" in *-march=native*) echo 'unknown flag' >&2; exit 1;; esac\n"
+                    f"exec {real} \"$@\"\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path / "cache"))
+    f = _function()
+    (g,) = codegen.compiled([f]) or [None]
+    assert g is not None
+    x = np.array([1.0, 2.0, -0.5])
+    np.testing.assert_array_equal(np.asarray(g(x)), np.asarray(f(x)))
+    calls = log.read_text().splitlines()
+    assert len(calls) == 2 and "-march=native" in calls[0] and "-march=native" not in calls[1]
+    assert all(fl in calls[1].split() for fl in codegen.PORTABLE_CFLAGS)
+    assert os.path.exists(tmp_path / "cache" / "codegen")
