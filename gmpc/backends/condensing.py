@@ -16,12 +16,12 @@ input, ``Q_f`` at ``k = N``), the QP ``min ½ Uᵀ H U + gᵀ U + c`` has
     λ_N = W_N x̄_N + w_N, \quad λ_k = W_k x̄_k + w_k + A_kᵀ λ_{k+1}, \qquad
     g_j = 2 (B_jᵀ λ_{j+1} + v_j).
 
-With the block rows of the prediction matrix ``G_{k+1} = [A_k G_k, B_k]`` (``G_1 = B_0``,
-block ``j`` of ``G_k`` is ``Φ(k, j+1) B_j``), row ``i`` of ``H`` below the diagonal is
-``2 B_iᵀ P_{i+1}`` times the first ``i`` blocks of ``G_{i+1}``: one product per block
-row, so the expression graph holds a few products per block of ``H`` and the build makes
-O(N) symbolic products, not O(N²). Differentiating the rolled-out cost instead (what ``casadi.qpsol`` does on the
-condensed problem) takes 1.7x the operations at N = 10 and 2.6x at N = 50 (3 933 vs
+The blocks below the diagonal are swept column by column, right to left, carrying the
+stacked rows ``Z_j = [Y_i Φ(i+1, j+1)]_{i>j}`` (``Y_i = 2 B_iᵀ P_{i+1}``) with
+``Z_j = [Y_{j+1}; Z_{j+1}] A_{j+1}`` and ``H_{·j} = Z_j B_j``: one 3-column product per
+block (the graph holds a few products per block of ``H``) and O(N) symbolic calls at
+build time. Differentiating the rolled-out cost instead (what ``casadi.qpsol`` does on
+the condensed problem) takes 1.7x the operations at N = 10 and 2.6x at N = 50 (3 933 vs
 2 317 and 104 593 vs 39 957 instructions). The constant ``c`` is the cost of the free
 response.
 
@@ -175,13 +175,7 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
         P[k] = Wk[k][0] + ca.mtimes([A[k].T, P[k + 1], A[k]])
         lam[k] = ca.mtimes(Wk[k][0], xbar[k]) + Wk[k][1] + ca.mtimes(A[k].T, lam[k + 1])
     first_input = 3 + 2 * (ns + nt)
-    # block rows of the prediction matrix, G_k = [Φ(k, 1) B_0, …, Φ(k, k) B_{k-1}]
-    # (nx x k nu), one product per row: G_{k+1} = [A_k G_k, B_k]
-    G_rows: list[Any] = [None, B[0]] if N else [None]
-    for k in range(1, N):
-        G_rows.append(ca.horzcat(ca.mtimes(A[k], G_rows[k]), B[k]))
-    lower: list[Any] = []  # block row i of the strictly lower triangle, (nu, N nu)
-    diag, g = [], []
+    diag, g, Y = [], [], []
     for i in range(N):
         V: Any = ca.SX(nu, nu)
         v: Any = ca.SX(nu, 1)
@@ -189,13 +183,19 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
             Eu, eu = stage[i][first_input + 2 * j], stage[i][first_input + 2 * j + 1]
             a, b = ca.mtimes([Eu.T, W, Eu]), ca.mtimes([Eu.T, W, eu])
             V, v = (a, b) if j == 0 else (V + a, v + b)
-        Y = 2 * ca.mtimes(B[i].T, P[i + 1])
-        diag.append(2 * V + ca.mtimes(Y, B[i]))
-        # H_ij = Y Φ(i+1, j+1) B_j for j < i: Y times the first i blocks of G_{i+1}
-        row = ca.mtimes(Y, G_rows[i + 1][:, :i * nu]) if i else ca.SX(nu, 0)
-        lower.append(ca.horzcat(row, ca.SX(nu, (N - i) * nu)))
+        Y.append(2 * ca.mtimes(B[i].T, P[i + 1]))
+        diag.append(2 * V + ca.mtimes(Y[i], B[i]))
         g.append(2 * (ca.mtimes(B[i].T, lam[i + 1]) + v))
-    L = ca.vertcat(*lower)  # the upper triangle is its transpose, taken once
+    # block column j below the diagonal, swept right to left: Z_j stacks the rows
+    # i = j+1..N-1 of 2 B_iᵀ P_{i+1} Φ(i+1, j+1), Z_j = [Y_{j+1}; Z_{j+1}] A_{j+1},
+    # and H_ij = (Z_j B_j)_i: one product per block column (the products of a row-by-row
+    # sweep, entry for entry), O(N) symbolic calls
+    cols: list[Any] = [ca.SX(N * nu, nu)] * N
+    Z: Any = ca.SX(0, m.nx)
+    for j in range(N - 2, -1, -1):
+        Z = ca.mtimes(ca.vertcat(Y[j + 1], Z), A[j + 1])
+        cols[j] = ca.vertcat(ca.SX((j + 1) * nu, nu), ca.mtimes(Z, B[j]))
+    L = ca.horzcat(*cols)  # the upper triangle is its transpose, taken once
     H = ca.densify(L + L.T + ca.diagcat(*diag))
     c = ca.SX(0)
     for k in range(N + 1):
