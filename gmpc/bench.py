@@ -360,13 +360,16 @@ def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
     add("GMPC N=50 median <= 0.2 ms", _rows(res, 50, "gmpc"), "median_s", 0.2, tail=True)
     add("nmpc_lie RTI N=50 median <= 0.25 ms", _rows(res, 50, "nmpc_lie", "rti"), "median_s",
         0.25, tail=True)
+    # every formulation's RTI (interpreted) and GMPC's default setup (the fused DAQP QP)
     rti50 = [r for r in res if r["mode"] == "built_once" and r["horizon"] == 50
-             and r["solver"] == "rti" and not r.get("compiled")]
+             and not r.get("compiled")
+             and (r["solver"] == "rti" or (r["formulation"] == "gmpc" and r["solver"] == "daqp"
+                                           and r.get("transcription") == "condensed"))]
     # build and first call in CPU time of the process: on the shared machine the wall
     # times of both are mostly waiting (both are in the row table)
-    add("build N=50 <= 0.1 s CPU, every formulation (RTI, interpreted)", rti50,
+    add("build N=50 <= 0.1 s CPU, every formulation (RTI; GMPC's default daqp)", rti50,
         "build_cpu_s", 100.0, worst=True)
-    add("first call N=50 <= 5 ms CPU, every formulation (RTI, interpreted)", rti50,
+    add("first call N=50 <= 5 ms CPU, every formulation (RTI; GMPC's default daqp)", rti50,
         "first_call_cpu_s", 5.0, worst=True)
     extra = data.get("extra", {})
     gmpc_batch = [extra[k] for k in ("batch_monte_carlo", "batch_monte_carlo_gmpc_rti")

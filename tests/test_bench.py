@@ -88,7 +88,8 @@ def test_targets_take_the_best_setup_and_the_worst_formulation():
 
     res = [row("gmpc", "daqp", 10, 4e-5), row("gmpc", "rti", 10, 2.5e-5, compiled=True),
            row("nmpc_lie", "rti", 50, 3e-4, build=0.08),
-           row("nmpc_euler", "rti", 50, 1e-4, build=0.3, first=0.002, p95=5e-4)]
+           row("nmpc_euler", "rti", 50, 1e-4, build=0.3, first=0.002, p95=5e-4),
+           row("gmpc", "daqp", 50, 3e-4, build=0.09, first=0.007)]
     data = {"results": res, "extra": {"batch_monte_carlo": {"runs": 100,
                                                             "batch_runs_per_s": 160.0}}}
     got = {g["target"]: g for g in targets(data)}
@@ -96,9 +97,13 @@ def test_targets_take_the_best_setup_and_the_worst_formulation():
     assert g10["met"] is True and g10["value"] == pytest.approx(0.025)  # the best setup
     assert "C" in g10["row"].split()
     assert got["nmpc_lie RTI N=50 median <= 0.25 ms"]["met"] is False
-    assert got["GMPC N=50 median <= 0.2 ms"]["met"] is None  # no such row
-    build = got["build N=50 <= 0.1 s CPU, every formulation (RTI, interpreted)"]
+    assert got["GMPC N=50 median <= 0.2 ms"]["met"] is False  # 0.3 ms, its only row
+    assert "nmpc_euler RTI N=10 median <= 0.04 ms" in got
+    assert got["nmpc_euler RTI N=10 median <= 0.04 ms"]["met"] is None  # no such row
+    build = got["build N=50 <= 0.1 s CPU, every formulation (RTI; GMPC's default daqp)"]
     assert build["met"] is False and build["value"] == pytest.approx(300.0)  # the worst
+    first = got["first call N=50 <= 5 ms CPU, every formulation (RTI; GMPC's default daqp)"]
+    assert first["value"] == pytest.approx(7.0) and first["row"].startswith("gmpc daqp")
     assert got["  p95 <= 2x median (GMPC N=10)"]["met"] is True  # the picked row's tail
     assert got["  p95 <= 2x median (GMPC N=10)"]["value"] == pytest.approx(1.5)
     batch = [g for g in got.values() if g["target"].startswith("batch GMPC")]
