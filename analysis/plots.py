@@ -47,6 +47,7 @@ from matplotlib.ticker import FuncFormatter
 
 from analysis import style
 from analysis.tables import METRIC_INFO, RunFailure, load_runs, step_table
+from gmpc.columns import DESCRIPTORS
 from gmpc.errors import ValidationError
 from gmpc.horizons import Predictions
 from gmpc.record import RunRecord
@@ -80,6 +81,7 @@ __all__ = [
     "experiment_figures",
     "load_run_folders",
     "pooled_differences",
+    "pooled_columns",
     "run_figures",
     "FIGURE_KINDS",
     "RUN_FIGURE_KINDS",
@@ -373,6 +375,8 @@ def plot_band(ax: Axes, steps: pd.DataFrame, column: str, hue: str = "label",
     _need(steps, ["run_id", "t", column, hue], "steps")
     groups = _order(steps, hue, order)
     colors = palette(groups)
+    for msg in pooled_columns(steps, hue):
+        warnings.warn(msg, UserWarning, stacklevel=2)
     for g in groups:
         sub = steps[steps[hue] == g]
         wide = sub.pivot_table(index="t", columns="run_id", values=column, aggfunc="first",
@@ -1018,6 +1022,37 @@ def load_run_folders(paths: Sequence[str | Path]) -> list[RunRecord]:
         meta["folder"] = str(path)
         out.append(dataclasses.replace(rec, meta=meta))
     return out
+
+
+#: Step-table columns that may differ between the runs of one band (a Monte Carlo group).
+_BAND_FREE = {"run_id", "seed", "label", "variant", "experiment"}
+
+
+def pooled_columns(steps: pd.DataFrame, hue: str) -> list[str]:
+    """Warnings for groups of a step table whose runs differ in a descriptor column.
+
+    The step-table form of :func:`pooled_differences` (which reads the full run metadata):
+    the descriptor columns of :data:`gmpc.columns.DESCRIPTORS` present in ``steps``
+    (controller, formulation, horizon, solver, robot, plant, reference, ...), the seed
+    and the run's own identifiers excepted.
+
+    Returns:
+        One message per group whose runs differ, naming the columns.
+
+    """
+    cols = [c for c in DESCRIPTORS if c in steps.columns and c not in _BAND_FREE and c != hue]
+    if not cols:
+        return []
+    per_run = steps.groupby("run_id", sort=False)[[hue, *cols]].first()
+    msgs = []
+    for g, sub in per_run.groupby(hue, sort=False):
+        if len(sub) < 2:
+            continue
+        diff = [c for c in cols if sub[c].astype(str).nunique() > 1]
+        if diff:
+            msgs.append(f"group {hue}={g!s} pools {len(sub)} runs whose {', '.join(diff)} "
+                        "differ; its band mixes different settings")
+    return msgs
 
 
 def pooled_differences(records: Sequence[RunRecord], steps: pd.DataFrame,

@@ -275,3 +275,28 @@ def test_paths_figure_draws_obstacles(result):
     np.testing.assert_allclose([(*p.center, p.radius) for p in discs],
                                [(0.3, 0.1, 0.05), (0.3, 0.1, 0.06)])
     assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == "obstacle"
+
+
+def test_plot_band_warns_when_a_group_pools_runs_with_different_settings():
+    import warnings
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    t = np.arange(5) * 0.02
+    rows = []
+    for run, horizon, seed in (("a", 10, 0), ("b", 10, 1), ("c", 20, 2)):
+        rows += [{"run_id": run, "t": tk, "e_p": 0.01 * (1 + k), "label": "GMPC",
+                  "horizon": horizon, "seed": seed, "solver": "daqp"}
+                 for k, tk in enumerate(t)]
+    steps = pd.DataFrame(rows)
+    ax = Figure().add_subplot()
+    with pytest.warns(UserWarning, match=r"label=GMPC pools 3 runs whose horizon differ"):
+        plots.plot_band(ax, steps, "e_p")
+    same = steps[steps.run_id != "c"]  # a Monte Carlo group: only the seeds differ
+    assert plots.pooled_columns(same, "label") == []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plots.plot_band(Figure().add_subplot(), same, "e_p")
+    # grouped by the differing column itself: nothing pooled across settings
+    assert plots.pooled_columns(steps, "horizon") == []
