@@ -48,14 +48,22 @@ class _NumpyOps:
 
     @staticmethod
     def vec(comps: Sequence[Any]) -> np.ndarray:
-        return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in comps]), -1)
+        # entries written into one preallocated array (not broadcast + stack: 2x faster
+        # on a batch, the same values)
+        cs = [np.asarray(c, dtype=float) for c in comps]
+        out = np.empty(np.broadcast_shapes(*[c.shape for c in cs]) + (len(cs),))
+        for i, c in enumerate(cs):
+            out[..., i] = c
+        return out
 
     @staticmethod
     def mat(rows: Sequence[Sequence[Any]]) -> np.ndarray:
-        flat = np.broadcast_arrays(*[np.asarray(c, dtype=float) for r in rows for c in r])
         n, m = len(rows), len(rows[0])
-        out = np.stack(flat, -1)
-        return out.reshape(out.shape[:-1] + (n, m))
+        cs = [np.asarray(c, dtype=float) for r in rows for c in r]
+        out = np.empty(np.broadcast_shapes(*[c.shape for c in cs]) + (n, m))
+        for i, c in enumerate(cs):
+            out[..., i // m, i % m] = c
+        return out
 
     @staticmethod
     def tangent(xi: Any) -> tuple[Any, Any, Any]:
