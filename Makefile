@@ -14,6 +14,8 @@ STAMP  := $(VENV)/.installed
 DEVSTAMP := $(VENV)/.installed-dev
 # what `make test` installs: every extra, the test and lint tools, the docs builder
 ALL    := .[all,dev,docs]
+# what `make demo` installs: every extra but `video` (MP4 output only; ~165 MB of ffmpeg)
+DEMO   := .[mujoco,dask,parquet]
 # the extras `make lock` resolves (everything; the lock then pins any subset)
 LOCK_EXTRAS := --extra all --extra dev --extra docs
 PYTEST := -m pytest -q -m "not slow"
@@ -21,7 +23,7 @@ PYTEST := -m pytest -q -m "not slow"
 .PHONY: demo test test-slow test-core test-min test-py lint bench headline docs lock sysdeps clean
 
 $(STAMP): pyproject.toml $(LOCK)
-	@$(INSTALL) $(VENV) $(PYTHON) $(LOCK) '.[all]'
+	@$(INSTALL) $(VENV) $(PYTHON) $(LOCK) '$(DEMO)'
 	@touch $@
 
 $(DEVSTAMP): pyproject.toml $(LOCK)
