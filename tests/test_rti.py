@@ -336,3 +336,44 @@ def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing
             for o in ({}, {"iterations": 2, "cold_iterations": 3})]
     np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
     np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-9)
+
+
+def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_step():
+    # tol > 0: an SQP iteration after the first runs only while the last step moved the
+    # trajectory by >= tol; the fused step and the step-by-step RTI take the same counts
+    spec = Spec(formulation="nmpc_euler", solver="rti",
+                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+    runs, counts = [], []
+    for fused in (True, False):
+        ctrl = MPC(spec, REF, fused=fused)
+        n: list[int] = []
+        P = ctrl.problem
+        src = P.fused_step if fused else P
+        orig = src.solve
+
+        def solve(*a, _orig=orig, _src=src, _n=n, **k):
+            out = _orig(*a, **k)
+            _n.append(_src.sqp_iterations)
+            return out
+
+        src.solve = solve
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=150,
+                                start=(0.03, -0.04, 0.5)))
+        counts.append(n)
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
+    assert counts[0] == counts[1]
+    assert 1 <= min(counts[0]) and max(counts[0]) <= 8 and len(set(counts[0])) > 1
+
+
+def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_butterfly():
+    # the Euler NMPC's Gauss-Newton iterations contract slowly on the butterfly (2 fixed
+    # iterations: 1.0e-2 m off IPOPT's e_p RMSE); iterating to a step of 5e-3, at most 8,
+    # measured 6.0e-5 m
+    ref = butterfly(0.2, 0.02, 1060)
+    full = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="ipopt"), ref),
+                       KinematicPlant("turtlebot3"), ref, steps=1000).summary()
+    spec = Spec(formulation="nmpc_euler", solver="rti",
+                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+    s = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, steps=1000).summary()
+    assert s["failures"] == 0
+    assert abs(s["e_p_rmse"] - full["e_p_rmse"]) < 1e-4

@@ -119,11 +119,15 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
 
 #: Options of the ``rti`` solver and their defaults.
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
-                               "cold_iterations": None, "codegen": False,
+                               "cold_iterations": None, "tol": None, "codegen": False,
                                "solver_stats": False}
 #: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
 #: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact).
 DEFAULT_ITERATIONS = {"nonlinear": (2, 3), "qp": (1, 1)}
+#: Step tolerance of the SQP iterations when ``tol`` is not given: an iteration after the
+#: first runs only while the last step moved the trajectory by at least this (max norm,
+#: the states' and inputs' units); 0 = always ``iterations``.
+DEFAULT_TOL = {"nonlinear": 0.0, "qp": 0.0}
 
 
 #: QP solvers of the ``rti`` step: ``auto`` (see :data:`RICCATI_MIN_HORIZON`), the Riccati
@@ -194,6 +198,11 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
             raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
                                                            f"iterations per step), got {it!r}")
+    tol = opts["tol"]
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float))
+                            or not math.isfinite(tol) or tol < 0):
+        raise ValidationError("solver_options.tol", "must be a number >= 0 (the SQP "
+                              f"step tolerance; 0 = fixed iterations), got {tol!r}")
     if not isinstance(opts["qpsol_options"], dict):
         raise ValidationError("solver_options.qpsol_options", "must be a dict of options of "
                                                               f"{opts['qpsol']!r}")
@@ -229,6 +238,9 @@ class RTIProblem(CompiledProblem):
         self.iterations = int(opts["iterations"] if opts["iterations"] is not None else warm)
         self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
                                    is not None else cold)
+        kind = "qp" if ocp.is_qp else "nonlinear"
+        self.tol = float(opts["tol"] if opts["tol"] is not None else DEFAULT_TOL[kind])
+        self.sqp_iterations = 0
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
         qpsol = str(opts["qpsol"])
@@ -306,13 +318,19 @@ class RTIProblem(CompiledProblem):
             x_bar, u_bar = np.asarray(guess.x, dtype=float), np.asarray(guess.u, dtype=float)
         res: SolveResult | None = None
         cold = guess is None or guess.status is Status.NOT_SOLVED
+        self.sqp_iterations = 0
         for _ in range(self.cold_iterations if cold else self.iterations):
             pl = self.linearization_params(x_init, params, x_bar, u_bar)
             qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
             res = self.qp.solve(x_init, pl, qp_guess, u_prev)
+            self.sqp_iterations += 1
             if not res.status.ok:
                 break
+            step = max(np.abs(res.x[1:] - x_bar[1:]).max(initial=0.0),
+                       np.abs(res.x[0] - x_init).max(), np.abs(res.u - u_bar).max())
             x_bar, u_bar = res.x, res.u
+            if step < self.tol:
+                break
         assert res is not None
         res.status = _rti_status(res.status, res.native_status)
         res.wall_time_s = time.perf_counter() - t0
@@ -406,6 +424,35 @@ class RTIStep(BufferedStep):
         ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
         names = ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"]
 
+        tol = P.tol
+
+        def adaptive(body: ca.Function, first: list[Any], iterations: int) -> list[Any]:
+            """Repeat ``body`` while the step is not below ``tol``; appends the count.
+
+            ``iterations`` in all at most, counting the first one, whose result is ``first``.
+
+            ``body(X, U, x_init, Pm, u_prev) -> (X', U', outputs..., step)``; ``first`` is its
+            result at the guess. Each later iteration is a ``casadi.Function.conditional``
+            (skipped once the step norm fell below ``tol``).
+            """
+            n_out = body.n_out()
+            syms = [ca.MX.sym(f"s{i}", body.sparsity_out(i)) for i in range(n_out)]
+            cnt = ca.MX.sym("count")
+            xi, pmi, upi = (ca.MX.sym("x_init", nx), ca.MX.sym("Pm", npar, N + 1),
+                            ca.MX.sym("u_prev", u_prev.numel()))
+            nxt = body(syms[0], syms[1], xi, pmi, upi)
+            args = [*syms, cnt, xi, pmi, upi]
+            again = ca.Function("sqp_again", args, [*nxt, cnt + 1])
+            keep = ca.Function("sqp_keep", args, [*syms, cnt])
+            step = ca.Function.conditional("sqp_iteration", [again], keep)
+            state = [*first, 1]
+            for _ in range(iterations - 1):
+                state = list(step(state[n_out - 1] < tol, *state, x_init, Pm, u_prev))
+            return state
+
+        def step_norm(X: Any, U: Any, Xl: Any, Ul: Any) -> Any:
+            return ca.fmax(ca.mmax(ca.fabs(ca.vec(X - Xl))), ca.mmax(ca.fabs(ca.vec(U - Ul))))
+
         def make(S: ca.Function, iterations: int, tag: str) -> ca.Function:
             """The step through the QP solver ``S`` (of the linearized OCP's QP)."""
             qp = P.qp
@@ -413,10 +460,8 @@ class RTIStep(BufferedStep):
             n_slack = qp.nw - core
             lbx, ubx = qp._in["lbx"], qp._in["ubx"]
             lbg, ubg = qp._in["lbg"], qp._in["ubg"]
-            X, U = Xs, Us
-            w: Any = None
-            cost: Any = None
-            for _ in range(iterations):
+
+            def one(X: Any, U: Any, x_init: Any, Pm: Any, u_prev: Any) -> list[Any]:
                 Xl = ca.horzcat(x_init, X[:, 1:])
                 Pext = ca.vertcat(Pm, Xl, ca.horzcat(U, ca.MX.zeros(nu, 1)))
                 p = ca.vertcat(x_init, ca.vec(Pext), u_prev)
@@ -428,31 +473,59 @@ class RTIStep(BufferedStep):
                 sol = S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
                 w, cost = sol["x"], sol["f"]
                 if condensed:
-                    U = ca.reshape(w[:core], nu, N)
-                    X = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
+                    Un = ca.reshape(w[:core], nu, N)
+                    Xn = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
                 else:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
-                    X, U = full[:nx, :], full[nx:, :N]
+                    Xn, Un = full[:nx, :], full[nx:, :N]
+                return [Xn, Un, w, cost, step_norm(Xn, Un, Xl, U)]
+
+            if tol > 0 and iterations > 1:
+                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
+                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
+                                   one(Xi, Ui, xi, pmi, upi))
+                X, U, w, cost, _, count = adaptive(body, one(Xs, Us, x_init, Pm, u_prev),
+                                                   iterations)
+            else:
+                X, U = Xs, Us
+                for _ in range(iterations):
+                    X, U, w, cost, _ = one(X, U, x_init, Pm, u_prev)
+                count = iterations
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost], names,
-                               ["z", "w", "cost"])
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost, count], names,
+                               ["z", "w", "cost", "iterations"])
 
         def make_riccati(iterations: int, tag: str) -> ca.Function:
             """The step through the Riccati active-set QP step; one more output ``conv``."""
             R = P.riccati
             assert R is not None
-            X, U = Xs, Us
-            cost: Any = None
-            conv: Any = 1
             cold = tag.startswith("cold")
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
-            for i in range(iterations):
-                X, U, cost, conv = R.step(x_init, X, U, Pm, RICCATI_ITERATIONS[cold])
-                if i < iterations - 1:  # only a linearization point: keep it in the box
+            cap = RICCATI_ITERATIONS[cold]
+
+            def one(X: Any, U: Any, x_init: Any, Pm: Any, clip: bool) -> list[Any]:
+                if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
+                Xn, Un, cost, conv = R.step(x_init, X, U, Pm, cap)
+                return [Xn, Un, cost, conv, step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
+
+            if tol > 0 and iterations > 1:
+                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
+                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
+                                   one(Xi, Ui, xi, pmi, True))
+                X, U, cost, conv, _, count = adaptive(body, one(Xs, Us, x_init, Pm, False),
+                                                      iterations)
+            else:
+                X, U = Xs, Us
+                for i in range(iterations):
+                    X, U, cost, conv, _ = one(X, U, x_init, Pm, i > 0)
+                count = iterations
             z = ca.vertcat(ca.vec(X), ca.vec(U))
             return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", ins,
-                               [z, ca.vec(U), cost, conv], names, ["z", "w", "cost", "conv"])
+                               [z, ca.vec(U), cost, conv, count], names,
+                               ["z", "w", "cost", "conv", "iterations"])
 
         self._make = make
         self._make_riccati = make_riccati
@@ -467,6 +540,7 @@ class RTIStep(BufferedStep):
         nw = N * nu if self.structured else P.qp.nw
         self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
         self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
+        self._count = np.zeros(1)  # SQP iterations of the last call
         self.fallbacks = 0  # steps the Riccati step handed to the QP solver
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
@@ -499,7 +573,8 @@ class RTIStep(BufferedStep):
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
                 self.extra]
-        outs = [self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
+        outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
+                + [self._count])
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -609,6 +684,7 @@ class RTIStep(BufferedStep):
                            self._which == "cold", self.extra, u_prev)
         self.x[:], self.u[:] = res.x, res.u
         self.w[:] = res.u.ravel()
+        self._count[0] = self.problem.sqp_iterations
         self._cost[0] = res.cost
         self.solver_time_s, self.qp_iterations = res.solver_time_s, res.iterations
         self.native_status = res.native_status
@@ -655,6 +731,11 @@ class RTIStep(BufferedStep):
             if status.ok:  # the plugin reported success but the call failed later
                 status = Status.ERROR
         return status
+
+    @property
+    def sqp_iterations(self) -> int:
+        """SQP iterations (QP solves) of the last step."""
+        return int(self._count[0])
 
     @property
     def iterations(self) -> int:
