@@ -227,6 +227,8 @@ def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
     ({"iterations": 0}, "solver_options.iterations"),
     ({"qpsol": "ipopt"}, "solver_options.qpsol"),
     ({"warp": 9}, "solver_options"),
+    ({"tol": -1e-3}, "solver_options.tol"),
+    ({"tol": "small"}, "solver_options.tol"),
 ])
 def test_bad_rti_options_are_one_validation_error(options, field):
     with pytest.raises(ValidationError, match=f"^{field}"):

@@ -51,6 +51,12 @@ Options (``solver_options`` of the spec, solver ``rti``):
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
   failure; default 3: the first plan starts closer to the optimum at three QPs' cost; 1
   for a convex QP);
+* ``tol`` — SQP step tolerance (default 0: always ``iterations``). With ``tol > 0`` an
+  iteration after the first runs only while the last one moved the trajectory by at least
+  ``tol`` (max norm over all states and inputs, their units), ``iterations`` /
+  ``cold_iterations`` at most; each later iteration is a ``casadi.Function.conditional``
+  inside the one call, and the count of the last step is
+  :attr:`RTIStep.sqp_iterations` (the step-by-step path applies the same rule);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -75,9 +81,22 @@ nmpc_euler butterfly  9.4e-3       1.0e-2       4.8e-4
 ====================  ===========  ===========  ===========
 
 Two iterations (the default) are the fewest within 1e-4 m on every case but the Euler
-NMPC's butterfly, where the RTI leaves the NLP's solution after about 20 steps (from an
-exact first step) and needs about 10 iterations per step to follow it (1.6e-4 with 5,
-1.4e-5 with 10); re-integrating the last stage of the shifted guess changed nothing.
+NMPC's butterfly. There the cause is a second local solution: the official weights put
+no cost on the heading, so driving backwards tracks the positions as well. With two
+Gauss–Newton steps per control step the plan stays ~1e-2 in the inputs from the NLP's
+(the Gauss–Newton iteration contracts slowly on this case: about 8 iterations to a step
+of 1e-6), and from about step 550 the closed loop follows the reverse branch (378 of 1000
+steps with a negative velocity; IPOPT, warm started, none). Iterating each control step
+to a step of ``tol = 5e-3`` (``iterations = 8``) keeps it on the NLP's branch: 6.0e-5 m
+(mean 3.1 iterations per step, p95 7; Fig. 5: 5.7e-6; the Lie NMPC: Fig. 5 1.9e-5,
+butterfly 1.6e-9). It is not the default: on the bench's Fig. 5 poses the Lie NMPC's
+full-step Gauss–Newton iteration does not contract at all on most steps (it cycles
+between two plans of saturated tail inputs, the first input changing by ~1e-2), so it
+runs to the cap there (median 8 iterations: 0.077 ms per compiled step at N = 10 instead
+of ~0.03); a stop when the step stops contracting cuts that to 2.3 but also the Euler
+NMPC's non-monotone iterations that matter (9.9e-3 m again). A globalized step (a merit
+line search) would be needed for one default that does both. Re-integrating the last
+stage of the shifted guess changed nothing.
 """
 
 from __future__ import annotations
@@ -427,13 +446,12 @@ class RTIStep(BufferedStep):
         tol = P.tol
 
         def adaptive(body: ca.Function, first: list[Any], iterations: int) -> list[Any]:
-            """Repeat ``body`` while the step is not below ``tol``; appends the count.
-
-            ``iterations`` in all at most, counting the first one, whose result is ``first``.
+            """Repeat ``body`` while the SQP step is not below ``tol``.
 
             ``body(X, U, x_init, Pm, u_prev) -> (X', U', outputs..., step)``; ``first`` is its
-            result at the guess. Each later iteration is a ``casadi.Function.conditional``
-            (skipped once the step norm fell below ``tol``).
+            result at the guess (the first iteration). Each later iteration, ``iterations``
+            in all at most, is a ``casadi.Function.conditional``, skipped once the step fell
+            below ``tol``. Returns the last result with the count of iterations appended.
             """
             n_out = body.n_out()
             syms = [ca.MX.sym(f"s{i}", body.sparsity_out(i)) for i in range(n_out)]
@@ -441,14 +459,15 @@ class RTIStep(BufferedStep):
             xi, pmi, upi = (ca.MX.sym("x_init", nx), ca.MX.sym("Pm", npar, N + 1),
                             ca.MX.sym("u_prev", u_prev.numel()))
             nxt = body(syms[0], syms[1], xi, pmi, upi)
+            done = nxt[n_out - 1] < tol
             args = [*syms, cnt, xi, pmi, upi]
-            again = ca.Function("sqp_again", args, [*nxt, cnt + 1])
-            keep = ca.Function("sqp_keep", args, [*syms, cnt])
+            again = ca.Function("sqp_again", args, [*nxt, cnt + 1, done])
+            keep = ca.Function("sqp_keep", args, [*syms, cnt, 1])
             step = ca.Function.conditional("sqp_iteration", [again], keep)
-            state = [*first, 1]
+            state = [*first, 1, first[n_out - 1] < tol]
             for _ in range(iterations - 1):
-                state = list(step(state[n_out - 1] < tol, *state, x_init, Pm, u_prev))
-            return state
+                state = list(step(state[-1], *state[:-1], x_init, Pm, u_prev))
+            return state[:-1]
 
         def step_norm(X: Any, U: Any, Xl: Any, Ul: Any) -> Any:
             return ca.fmax(ca.mmax(ca.fabs(ca.vec(X - Xl))), ca.mmax(ca.fabs(ca.vec(U - Ul))))
