@@ -60,9 +60,6 @@ KKT_TOL = 1e-10
 #: An input of the linearization point this close to a bound starts at the bound (a plan
 #: from an interior-point fallback sits about 1e-9 inside).
 WARM_TOL = 1e-6
-#: Block exchanges of the active set allowed without a new low of the count of KKT
-#: violations before the single exchanges of Murty's rule take over (Judice-Pires).
-BLOCK_BUDGET = 3
 #: Stand-in for an infinite input bound (inside the graph bounds are finite numbers).
 _BIG = 1e20
 
@@ -185,7 +182,7 @@ class RiccatiQP:
         A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
         at_lo, at_hi = S("at_lo", nu, N), S("at_hi", nu, N)
         du_in, dx_in, conv_in = S("du", nu, N), S("dx", nx, N + 1), S("conv")
-        cost_in, best_in, budget_in = S("cost"), S("n_best"), S("budget")
+        cost_in = S("cost")
         free = 1 - at_lo - at_hi
         fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
         rv = self._rev
@@ -203,34 +200,17 @@ class RiccatiQP:
         cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
         g = rv(g_rev, 1)
         tol = KKT_TOL
-        pd_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
-        pd_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
-        change = 1 - (pd_lo == at_lo) * (pd_hi == at_hi)  # the KKT violations
-        n_viol = ca.sum1(ca.sum2(change))
-        conv = n_viol == 0
-        # Judice-Pires safeguard: the block exchange of every violation while the count of
-        # violations reaches a new low (or a few more times); otherwise only the violation
-        # of the largest index changes (Murty's rule, finite for a positive definite
-        # Hessian), until the count reaches a new low again
-        improved = n_viol < best_in
-        block = ca.logic_or(improved, budget_in > 0)
-        rank = ca.DM(np.arange(1, nu * N + 1).reshape(N, nu).T)
-        last = rank == ca.mmax(ca.vec(change * rank))
-        flip = ca.if_else(block, change, change * last)
-        new_lo = ca.if_else(flip, pd_lo, at_lo)
-        new_hi = ca.if_else(flip, pd_hi, at_hi)
-        best = ca.fmin(best_in, n_viol)
-        budget = ca.if_else(improved, BLOCK_BUDGET, budget_in - ca.logic_not(improved))
-        ins = [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, best_in, budget_in, *data]
-        names = ["at_lo", "at_hi", "du", "dx", "conv", "cost", "n_best", "budget", "A", "B",
-                 "d", "Hxx", "Hxu", "Huu", "hx", "hu", "QN", "qN", "lo", "hi"]
-        outs = ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out", "cost_out",
-                "n_best_out", "budget_out"]
-        it = ca.Function("active_set_iteration", ins,
-                         [new_lo, new_hi, dus, dx, conv, cost, best, budget], names, outs)
+        new_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
+        new_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
+        conv = ca.mmin(ca.vec((new_lo == at_lo) * (new_hi == at_hi)))
+        ins = [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, *data]
+        names = ["at_lo", "at_hi", "du", "dx", "conv", "cost", "A", "B", "d", "Hxx", "Hxu", "Huu",
+                 "hx", "hu", "QN", "qN", "lo", "hi"]
+        outs = ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out", "cost_out"]
+        it = ca.Function("active_set_iteration", ins, [new_lo, new_hi, dus, dx, conv, cost],
+                         names, outs)
         keep = ca.Function("active_set_keep", ins,
-                           [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, best_in, budget_in],
-                           names, outs)
+                           [at_lo, at_hi, du_in, dx_in, conv_in, cost_in], names, outs)
         self._iterate = it
         # conv = 0: iterate once more; conv = 1: the set is final, pass it through
         self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
@@ -252,12 +232,12 @@ class RiccatiQP:
         lo, hi = data[10], data[11]
         at_lo0, at_hi0 = lo >= -WARM_TOL, hi <= WARM_TOL
         state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(nx, N + 1), 0,
-                              0, nu * N + 1, BLOCK_BUDGET, *data)
+                              0, *data)
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
-        _, _, du, dx, conv, cost, _, _ = state
+        _, _, du, dx, conv, cost = state
         F = ca.Function(f"riccati_qp_{max_iterations}", data, [du, dx, cost, conv],
-                        self._names[8:], ["du", "dx", "cost", "conv"])
+                        self._names[6:], ["du", "dx", "cost", "conv"])
         self._qp_functions[max_iterations] = F
         return F
 
