@@ -371,11 +371,19 @@ def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_bu
     # the Euler NMPC's Gauss-Newton iterations contract slowly on the butterfly (2 fixed
     # iterations: 1.0e-2 m off IPOPT's e_p RMSE); iterating to a step of 5e-3, at most 8,
     # measured 6.0e-5 m
+    # measured 6.0e-5 m. The cause: with no heading weight (the official preset) driving
+    # backwards tracks the positions as well, and the two-iteration RTI ends up there
     ref = butterfly(0.2, 0.02, 1060)
-    full = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="ipopt"), ref),
-                       KinematicPlant("turtlebot3"), ref, steps=1000).summary()
+    nlp = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="ipopt"), ref),
+                      KinematicPlant("turtlebot3"), ref, steps=1000)  # from the identity
+    two = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="rti"), ref),
+                      KinematicPlant("turtlebot3"), ref, steps=1000)
     spec = Spec(formulation="nmpc_euler", solver="rti",
                 solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
-    s = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, steps=1000).summary()
+    rec = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, steps=1000)
+    s, full = rec.summary(), nlp.summary()
     assert s["failures"] == 0
     assert abs(s["e_p_rmse"] - full["e_p_rmse"]) < 1e-4
+    assert abs(two.summary()["e_p_rmse"] - full["e_p_rmse"]) > 5e-3  # measured 1.0e-2
+    backwards = [int((r.u[:, 0] < 0).sum()) for r in (nlp, two, rec)]
+    assert backwards[0] == backwards[2] == 0 and backwards[1] > 300  # measured 378
