@@ -229,6 +229,7 @@ def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
     ({"warp": 9}, "solver_options"),
     ({"tol": -1e-3}, "solver_options.tol"),
     ({"tol": "small"}, "solver_options.tol"),
+    ({"warm_active_set": 1}, "solver_options.warm_active_set"),
 ])
 def test_bad_rti_options_are_one_validation_error(options, field):
     with pytest.raises(ValidationError, match=f"^{field}"):
@@ -308,8 +309,10 @@ def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
     # steps hand over to the QP, in the batch as one by one
     from gmpc.batch import batch_closed_loop
 
+    # (the batch does not carry the Riccati step's active sets from step to step: one by
+    # one, the same start of the active set is warm_active_set=False)
     spec = Spec(formulation=form, solver="rti", horizon=20,
-                solver_options={"qpsol": "riccati"})
+                solver_options={"qpsol": "riccati", "warm_active_set": False})
     ref = circle(0.15, 0.2, 0.02, 100)
     starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
     res = batch_closed_loop(spec, ref, starts)

@@ -220,30 +220,34 @@ class RiccatiQP:
         self._lin_map = self.lin.map(N)
 
     def qp_function(self, max_iterations: int) -> ca.Function:
-        """The whole QP solve ``(A, B, d, …, lo, hi) -> (δu, δx, cost, conv)``, cached.
+        """The whole QP solve ``(A, B, d, …, lo, hi, at_lo, at_hi) -> (δu, δx, cost, conv,
+        at_lo, at_hi)``, cached.
 
-        Starts from the inputs the linearization point holds at a bound and repeats the
-        active-set iteration while the set changes, at most ``max_iterations`` times.
+        Starts from the given active set (``at_lo`` / ``at_hi``: 1 where an input is held
+        at its lower / upper bound, ``(nu, N)``) and repeats the active-set iteration while
+        the set changes, at most ``max_iterations`` times; returns the last set.
         """
         if max_iterations in self._qp_functions:
             return self._qp_functions[max_iterations]
-        N, nx, nu = self.N, self.nx, self.nu
+        N, nu = self.N, self.nu
         data = self._data
-        lo, hi = data[10], data[11]
-        at_lo0, at_hi0 = lo >= -WARM_TOL, hi <= WARM_TOL
-        state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(nx, N + 1), 0,
-                              0, *data)
+        at_lo0, at_hi0 = ca.MX.sym("at_lo0", nu, N), ca.MX.sym("at_hi0", nu, N)
+        state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(self.nx, N + 1),
+                              0, 0, *data)
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
-        _, _, du, dx, conv, cost = state
-        F = ca.Function(f"riccati_qp_{max_iterations}", data, [du, dx, cost, conv],
-                        self._names[6:], ["du", "dx", "cost", "conv"])
+        at_lo, at_hi, du, dx, conv, cost = state
+        F = ca.Function(f"riccati_qp_{max_iterations}", [*data, at_lo0, at_hi0],
+                        [du, dx, cost, conv, at_lo, at_hi],
+                        [*self._names[6:], "at_lo0", "at_hi0"],
+                        ["du", "dx", "cost", "conv", "at_lo", "at_hi"])
         self._qp_functions[max_iterations] = F
         return F
 
     # ------------------------------------------------------------------ one QP step
     def step(self, x_init: Any, X: Any, U: Any, Pm: Any,
-             max_iterations: int = MAX_ACTIVE_SET_ITERATIONS) -> tuple[Any, Any, Any, Any]:
+             max_iterations: int = MAX_ACTIVE_SET_ITERATIONS,
+             warm: tuple[Any, Any, Any] | None = None) -> tuple[Any, ...]:
         """One Gauss–Newton step from ``(X, U)`` (``x_0`` replaced by ``x_init``), as MX.
 
         Args:
@@ -252,11 +256,16 @@ class RiccatiQP:
             U: Linearization inputs ``(nu, N)``.
             Pm: Stage parameters ``(np, N + 1)``.
             max_iterations: Active-set iterations at most.
+            warm: ``(valid, at_lo, at_hi)``: the active set to start from where ``valid``
+                is 1 (e.g. the same SQP iteration's final set of the previous control
+                step, shifted by one stage); ``None`` or ``valid = 0``: the inputs ``U``
+                holds at a bound.
 
         Returns:
-            ``(X_new, U_new, cost, converged)``: the QP's minimizer as a trajectory (the
-            states of the linearized dynamics), its Gauss–Newton objective and 1 when the
-            active set settled (0: the result is not the QP's minimizer).
+            ``(X_new, U_new, cost, converged, at_lo, at_hi)``: the QP's minimizer as a
+            trajectory (the states of the linearized dynamics), its Gauss–Newton
+            objective, 1 when the active set settled (0: the result is not the QP's
+            minimizer) and the last active set ``(nu, N)`` each.
 
         """
         N = self.N
@@ -266,5 +275,12 @@ class RiccatiQP:
         lo = ca.repmat(ca.DM(self.lo), 1, N) - U
         hi = ca.repmat(ca.DM(self.hi), 1, N) - U
         solve = self.qp_function(max_iterations)
-        du, dx, cost, conv = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi)
-        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv
+        default = (lo >= -WARM_TOL, hi <= WARM_TOL)  # the inputs U holds at a bound
+        if warm is None:
+            warm = default
+        else:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
+            warm = (ca.if_else(warm[0], warm[1], default[0]),
+                    ca.if_else(warm[0], warm[2], default[1]))
+        du, dx, cost, conv, at_lo, at_hi = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo,
+                                                 hi, *warm)
+        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv, at_lo, at_hi

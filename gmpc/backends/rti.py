@@ -57,6 +57,14 @@ Options (``solver_options`` of the spec, solver ``rti``):
   ``cold_iterations`` at most; each later iteration is a ``casadi.Function.conditional``
   inside the one call, and the count of the last step is
   :attr:`RTIStep.sqp_iterations` (the step-by-step path applies the same rule);
+* ``warm_active_set`` — the Riccati step starts each SQP iteration's active set from the
+  same iteration's final set of the previous control step, shifted by one stage (default
+  ``True``); ``False``: from the inputs the shifted plan holds at a bound. Measured on the
+  bench's Fig. 5 start, Lie NMPC, N = 50: 10 of 300 steps handed to PIQP instead of 34
+  (the Gauss–Newton iterations of a step alternate between two plans there, so the first
+  QP's set is far from the last one's: 10–27 bounds differ). The batch functions
+  (:meth:`RTIStep.batch_functions`) start from the plan: :func:`gmpc.batch.batch_closed_loop`
+  does not carry the sets;
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -138,7 +146,8 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
 
 #: Options of the ``rti`` solver and their defaults.
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
-                               "cold_iterations": None, "tol": None, "codegen": False,
+                               "cold_iterations": None, "tol": None,
+                               "warm_active_set": True, "codegen": False,
                                "solver_stats": False}
 #: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
 #: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact).
@@ -217,6 +226,9 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
             raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
                                                            f"iterations per step), got {it!r}")
+    if not isinstance(opts["warm_active_set"], bool):
+        raise ValidationError("solver_options.warm_active_set",
+                              f"must be True or False, got {opts['warm_active_set']!r}")
     tol = opts["tol"]
     if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float))
                             or not math.isfinite(tol) or tol < 0):
@@ -257,6 +269,7 @@ class RTIProblem(CompiledProblem):
         self.iterations = int(opts["iterations"] if opts["iterations"] is not None else warm)
         self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
                                    is not None else cold)
+        self.warm_active_set = bool(opts["warm_active_set"])
         kind = "qp" if ocp.is_qp else "nonlinear"
         self.tol = float(opts["tol"] if opts["tol"] is not None else DEFAULT_TOL[kind])
         self.sqp_iterations = 0
@@ -515,36 +528,61 @@ class RTIStep(BufferedStep):
             return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost, count], names,
                                ["z", "w", "cost", "iterations"])
 
+        # the Riccati step's active sets: per SQP iteration, the final set of the previous
+        # control step (inputs held at the lower / upper bound), shifted by one stage in the
+        # call; the last entry is 1 when they are valid (a warm step after a Riccati step)
+        n_sets = max(P.iterations, P.cold_iterations)
+        sets = ca.MX.sym("sets", 2 * nu * N * n_sets + 1)
+
         def make_riccati(iterations: int, tag: str) -> ca.Function:
-            """The step through the Riccati active-set QP step; one more output ``conv``."""
+            """The step through the Riccati active-set QP step; outputs also ``conv`` (1 when
+            the last QP's active set settled) and the active sets."""
             R = P.riccati
             assert R is not None
             cold = tag.startswith("cold")
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
             cap = RICCATI_ITERATIONS[cold]
+            valid = shift * sets[-1]
+            carry = P.warm_active_set and not tag.endswith("batch")
 
-            def one(X: Any, U: Any, x_init: Any, Pm: Any, clip: bool) -> list[Any]:
+            def warm(i: int) -> tuple[Any, Any, Any]:
+                """The stored set of SQP iteration ``i``, shifted by one stage."""
+                block = ca.reshape(sets[2 * nu * N * i:2 * nu * N * (i + 1)], nu, 2 * N)
+                at_lo, at_hi = block[:, :N], block[:, N:]
+                return (valid, ca.horzcat(at_lo[:, 1:], at_lo[:, N - 1]),
+                        ca.horzcat(at_hi[:, 1:], at_hi[:, N - 1]))
+
+            def one(X: Any, U: Any, x_init: Any, Pm: Any, clip: bool,
+                    ws: tuple[Any, Any, Any] | None = None) -> list[Any]:
                 if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
-                Xn, Un, cost, conv = R.step(x_init, X, U, Pm, cap)
+                Xn, Un, cost, conv, _, _ = R.step(x_init, X, U, Pm, cap, ws)
                 return [Xn, Un, cost, conv, step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
 
-            if tol > 0 and iterations > 1:
+            out_sets: Any = sets
+            if tol > 0 and iterations > 1:  # the sets start from U's bounds
                 xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
                 pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
                 body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
                                    one(Xi, Ui, xi, pmi, True))
                 X, U, cost, conv, _, count = adaptive(body, one(Xs, Us, x_init, Pm, False),
                                                       iterations)
+                out_sets = ca.vertcat(sets[:-1], 0)
             else:
                 X, U = Xs, Us
+                new_sets = []
                 for i in range(iterations):
-                    X, U, cost, conv, _ = one(X, U, x_init, Pm, i > 0)
+                    if i > 0:  # only a linearization point: keep it in the box
+                        U = ca.fmin(ca.fmax(U, lo), hi)
+                    X, U, cost, conv, at_lo, at_hi = R.step(x_init, X, U, Pm, cap,
+                                                            warm(i) if carry else None)
+                    new_sets.append(ca.vec(ca.horzcat(at_lo, at_hi)))
                 count = iterations
+                out_sets = ca.vertcat(*new_sets, sets[2 * nu * N * iterations:-1], 1)
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", ins,
-                               [z, ca.vec(U), cost, conv, count], names,
-                               ["z", "w", "cost", "conv", "iterations"])
+            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", [*ins, sets],
+                               [z, ca.vec(U), cost, conv, count, out_sets], [*names, "sets"],
+                               ["z", "w", "cost", "conv", "iterations", "sets_out"])
 
         self._make = make
         self._make_riccati = make_riccati
@@ -560,6 +598,8 @@ class RTIStep(BufferedStep):
         self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
         self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
         self._count = np.zeros(1)  # SQP iterations of the last call
+        n_sets = 2 * nu * N * max(P.iterations, P.cold_iterations) + 1
+        self._sets_in, self._sets_out = np.zeros(n_sets), np.zeros(n_sets)
         self.fallbacks = 0  # steps the Riccati step handed to the QP solver
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
@@ -591,9 +631,9 @@ class RTIStep(BufferedStep):
                 (F, Fc), self.compiled = Fs, True
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
-                self.extra]
+                self.extra] + ([self._sets_in] if self.structured else [])
         outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
-                + [self._count])
+                + [self._count] + ([self._sets_out] if self.structured else []))
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -640,6 +680,8 @@ class RTIStep(BufferedStep):
         """Forget the trajectory; stateful QP plugins get a fresh solver object."""
         self.z0[:] = 0.0
         self.z[:] = 0.0
+        self._sets_in[:] = 0.0
+        self._sets_out[:] = 0.0
         if self.problem.qpsol in CasadiProblem.STATEFUL and max(self._mems.values()) >= 0:
             self._build()
 
@@ -653,6 +695,7 @@ class RTIStep(BufferedStep):
     def shift_guess(self) -> None:
         """Linearize along the last solution shifted by one stage (done inside the call)."""
         self.z0[:] = self.z
+        self._sets_in[:] = self._sets_out  # the Riccati step's active sets (see _build)
         self.shift[0] = 1.0
         if self._which != "warm":
             self._use("warm")
