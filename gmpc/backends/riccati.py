@@ -220,12 +220,12 @@ class RiccatiQP:
         self._lin_map = self.lin.map(N)
 
     def qp_function(self, max_iterations: int) -> ca.Function:
-        """The whole QP solve ``(A, B, d, …, lo, hi, at_lo, at_hi) -> (δu, δx, cost, conv,
-        at_lo, at_hi)``, cached.
+        """The whole QP solve from a given active set, cached.
 
-        Starts from the given active set (``at_lo`` / ``at_hi``: 1 where an input is held
-        at its lower / upper bound, ``(nu, N)``) and repeats the active-set iteration while
-        the set changes, at most ``max_iterations`` times; returns the last set.
+        ``(A, B, d, …, lo, hi, at_lo0, at_hi0) -> (δu, δx, cost, conv, at_lo, at_hi)``.
+        Starts from the given active set (``at_lo0`` / ``at_hi0``: 1 where an input is
+        held at its lower / upper bound, ``(nu, N)``) and repeats the active-set iteration
+        while the set changes, at most ``max_iterations`` times; returns the last set.
         """
         if max_iterations in self._qp_functions:
             return self._qp_functions[max_iterations]

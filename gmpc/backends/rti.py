@@ -535,8 +535,10 @@ class RTIStep(BufferedStep):
         sets = ca.MX.sym("sets", 2 * nu * N * n_sets + 1)
 
         def make_riccati(iterations: int, tag: str) -> ca.Function:
-            """The step through the Riccati active-set QP step; outputs also ``conv`` (1 when
-            the last QP's active set settled) and the active sets."""
+            """The step through the Riccati active-set QP step.
+
+            Outputs also ``conv`` (1 when the last QP's active set settled) and the sets.
+            """
             R = P.riccati
             assert R is not None
             cold = tag.startswith("cold")
