@@ -275,12 +275,10 @@ class RiccatiQP:
         lo = ca.repmat(ca.DM(self.lo), 1, N) - U
         hi = ca.repmat(ca.DM(self.hi), 1, N) - U
         solve = self.qp_function(max_iterations)
-        default = (lo >= -WARM_TOL, hi <= WARM_TOL)  # the inputs U holds at a bound
-        if warm is None:
-            warm = default
-        else:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
-            warm = (ca.if_else(warm[0], warm[1], default[0]),
-                    ca.if_else(warm[0], warm[2], default[1]))
+        start: tuple[Any, Any] = (lo >= -WARM_TOL, hi <= WARM_TOL)  # U's bounds
+        if warm is not None:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
+            start = (ca.if_else(warm[0], warm[1], start[0]),
+                     ca.if_else(warm[0], warm[2], start[1]))
         du, dx, cost, conv, at_lo, at_hi = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo,
-                                                 hi, *warm)
+                                                 hi, *start)
         return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv, at_lo, at_hi
