@@ -11,7 +11,8 @@ import pytest
 import problems
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
 from gmpc.backends import codegen
-from gmpc.backends.rti import RTIProblem
+from gmpc.backends.rti import RICCATI_ITERATIONS, RTIProblem
+from gmpc.bench import _scenario
 from gmpc.compile import compile_problem, ocp_of
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
@@ -390,3 +391,57 @@ def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_bu
     assert abs(two.summary()["e_p_rmse"] - full["e_p_rmse"]) > 5e-3  # measured 1.0e-2
     backwards = [int((r.u[:, 0] < 0).sum()) for r in (nlp, two, rec)]
     assert backwards[0] == backwards[2] == 0 and backwards[1] > 300  # measured 378
+
+
+def test_the_riccati_step_warm_starts_each_active_set_from_the_previous_step():
+    # The Lie NMPC at N = 50 on the bench's Fig. 5 start (inputs saturated over much of
+    # the horizon): the two Gauss-Newton iterations of a step alternate between two plans,
+    # so the first QP's active set is far from the shifted final plan's bounds. Started
+    # from the previous step's first-QP set instead, that QP settles (to the written-out
+    # Gauss-Newton step's numbers) where the primal-dual active set cycled before.
+    ref, poses = _scenario(120)
+    ctrl = MPC(Spec(formulation="nmpc_lie", solver="rti", horizon=50,
+                    solver_options={"qpsol": "riccati"}), ref)
+    P, st = ctrl.problem, ctrl.problem.fused_step
+    R, N, nx, nu = P.riccati, P.horizon, P.nx, P.nu
+    xi, X, U = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+    Pm, valid = ca.MX.sym("Pm", P.np, N + 1), ca.MX.sym("valid")
+    lo_s, hi_s = ca.MX.sym("lo", nu, N), ca.MX.sym("hi", nu, N)
+    qp1 = ca.Function("qp1", [xi, X, U, Pm, valid, lo_s, hi_s],
+                      list(R.step(xi, X, U, Pm, RICCATI_ITERATIONS[False],
+                                  (valid, lo_s, hi_s))[:4]))
+    settled = {"plan": 0, "previous": 0}
+    checked = 0
+    orig = st.solve
+
+    def solve(pose, ref_inv, params, u_prev=None):
+        nonlocal checked
+        if st.shift[0] == 1.0 and st._sets_in[-1] == 1.0:
+            x0 = P.x_init(pose, ref_inv)
+            Xs = st._x0.copy()
+            Us = st._u0.copy()
+            Xs[:-1], Us[:-1] = Xs[1:].copy(), Us[1:].copy()
+            sets = st._sets_in[:2 * nu * N].reshape(2 * N, nu).T
+            at_lo, at_hi = sets[:, :N], sets[:, N:]
+            prev = (np.hstack([at_lo[:, 1:], at_lo[:, -1:]]),
+                    np.hstack([at_hi[:, 1:], at_hi[:, -1:]]))
+            pm = np.asarray(params).reshape(N + 1, P.np).T
+            res = {}
+            for name, v, s in (("plan", 0.0, (np.zeros((nu, N)),) * 2),
+                               ("previous", 1.0, prev)):
+                _, Un, _, conv = qp1(x0, Xs.T, Us.T, pm, v, s[0], s[1])
+                res[name] = (np.asarray(Un).T, float(conv))
+                settled[name] += int(res[name][1] == 1.0)
+            if res["plan"][1] == 0.0 and res["previous"][1] == 1.0:
+                u_ref, _ = reference_rti_step(P.ocp, x0, pm.T, Xs, Us)
+                np.testing.assert_allclose(res["previous"][0], u_ref, atol=1e-9)
+                checked += 1
+        return orig(pose, ref_inv, params, u_prev)
+
+    st.solve = solve
+    for k in range(len(poses)):
+        ctrl(k, poses[k])
+    # measured over the 119 warm steps: 97 first QPs settle from the plan's bounds, 107
+    # from the previous step's set; 15 that cycled from the plan's bounds settle
+    assert settled["previous"] - settled["plan"] >= 8
+    assert checked >= 10
