@@ -22,15 +22,18 @@ QP): after each solve an input component at a bound stays there while its gradie
 one adjoint sweep) pushes outward, a free component that leaves the box is fixed at that
 bound. The set that no longer changes satisfies the KKT conditions, so the result is the
 QP's exact minimizer, the same as an active-set QP solver's up to rounding. The loop starts
-from the inputs at a bound in the linearization point (the shifted previous plan), so in
+from a set the caller gives (:meth:`RiccatiQP.step`: the RTI step passes the same SQP
+iteration's final set of the previous control step, shifted by one stage) or from the
+inputs at a bound in the linearization point (the shifted previous plan), so in
 tracking it usually stops after one solve; the next sweeps run only while the set changes
 (``casadi.Function.conditional``), up to a cap the caller sets (the RTI step: 15 for a warm
 step, 30 for a cold one). If the set is still changing then, the call reports
 ``converged = 0`` and the caller solves the same QP with a general solver instead
 (:class:`~gmpc.backends.rti.RTIStep` does). The primal–dual active-set method is not
 globally convergent: it can cycle when the reduced Hessian is far from an M-matrix, which
-happens on the Lie NMPC's saturated transients (measured: 34 of 300 steps of the bench's
-Fig. 5 start at N = 50); GMPC and the Euler NMPC settled on every step measured.
+happens on the Lie NMPC's saturated transients (measured on the bench's Fig. 5 start at
+N = 50: 34 of 300 steps started from the plan's bounds, 10 from the previous step's sets);
+GMPC and the Euler NMPC settled on every step measured.
 
 Every sweep is one small SX function of a stage, run over the horizon by
 ``casadi.Function.mapaccum``, so the graph is built from a handful of stage functions (the

@@ -23,8 +23,9 @@ multiple shooting for HPIPM and PIQP. For long horizons the dense QP's factoriza
 inside an active-set loop (:mod:`gmpc.backends.riccati`, linear in N; the default from
 N = 20 compiled, N = 50 interpreted), handing the steps whose active set does not settle
 to PIQP (measured at N = 50 on the bench's Fig. 5 start: none of 300 for GMPC and the
-Euler NMPC, 34 for the Lie NMPC, all but one within the first 2 s, where the inputs
-saturate over much of the horizon). The guess's first state is the measured ``x_init``
+Euler NMPC, 10 for the Lie NMPC, all within the first 2.1 s, where the inputs saturate
+over much of the horizon; 34 before each SQP iteration's active set was started from the
+previous step's, see ``warm_active_set``). The guess's first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
