@@ -445,3 +445,24 @@ def test_the_riccati_step_warm_starts_each_active_set_from_the_previous_step():
     # from the previous step's set; 15 that cycled from the plan's bounds settle
     assert settled["previous"] - settled["plan"] >= 8
     assert checked >= 10
+
+
+def test_c_compiled_riccati_step_with_warm_active_sets_equals_the_interpreted_one():
+    # N = 20, the Riccati step carrying each SQP iteration's active set across steps; the
+    # Lie NMPC's start saturates the inputs (active sets change, some steps hand over)
+    spec = Spec(formulation="nmpc_lie", solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati"})
+    ref = circle(0.15, 0.2, 0.02, 100)
+    runs, ctrls = [], []
+    for cg in (True, False):
+        ctrl = MPC(dataclasses.replace(spec, solver_options={"qpsol": "riccati",
+                                                             "codegen": cg}), ref)
+        ctrls.append(ctrl)
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref,
+                                start=(-0.2, -0.15, -0.5)))
+    assert ctrls[0].problem.fused_step.compiled and not ctrls[1].problem.fused_step.compiled
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-12, rtol=0)
+    fb = [c.problem.fused_step.fallbacks for c in ctrls]
+    assert fb[0] == fb[1]
+    assert ctrls[1].problem.fused_step._sets_in[-1] == 1.0  # the sets were carried
