@@ -466,3 +466,32 @@ def test_c_compiled_riccati_step_with_warm_active_sets_equals_the_interpreted_on
     fb = [c.problem.fused_step.fallbacks for c in ctrls]
     assert fb[0] == fb[1]
     assert ctrls[1].problem.fused_step._sets_in[-1] == 1.0  # the sets were carried
+
+
+def test_adaptive_sqp_iterations_of_the_riccati_step():
+    # tol with the Riccati step (N = 20): the same counts and plans as the step-by-step
+    # RTI through PIQP (to its accuracy)
+    spec = Spec(formulation="nmpc_euler", solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati", "iterations": 6, "cold_iterations": 6,
+                                "tol": 5e-3})
+    ref = circle(0.15, 0.2, 0.02, 100)
+    runs, counts = [], []
+    for fused in (True, False):
+        ctrl = MPC(spec, ref, fused=fused)
+        P = ctrl.problem
+        src = P.fused_step if fused else P
+        n: list[int] = []
+        orig = src.solve
+
+        def solve(*a, _orig=orig, _src=src, _n=n, **k):
+            out = _orig(*a, **k)
+            _n.append(_src.sqp_iterations)
+            return out
+
+        src.solve = solve
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=80,
+                                start=(-0.05, -0.1, 0.0)))
+        counts.append(n)
+    assert set(runs[0].status) == {"optimal_inaccurate"}
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-6)
+    assert counts[0] == counts[1] and len(set(counts[0])) > 1
