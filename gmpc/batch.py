@@ -356,6 +356,8 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         failed[:, k] = bad
         cold = bad
         z0_in[:] = z
+        if fs.structured:  # the Riccati step's active sets, as RTIStep.shift_guess
+            ins[7][:] = outs[5]
         shift_in[:] = 1.0
         u = np.clip(u, robot.u_min, robot.u_max)
         u_log[:, k] = u

@@ -304,16 +304,16 @@ def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
     assert statuses[0] == statuses[1] == ["infeasible"] * 20
 
 
+@pytest.mark.parametrize("warm_sets", [True, False], ids=["carried-sets", "plan-sets"])
 @pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
-def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
+def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form, warm_sets):
     # N = 20, the Riccati step; the Lie NMPC's starts saturate the inputs so that some
-    # steps hand over to the QP, in the batch as one by one
+    # steps hand over to the QP, in the batch as one by one; the batch carries each run's
+    # active sets from step to step as one by one (warm_active_set, the default)
     from gmpc.batch import batch_closed_loop
 
-    # (the batch does not carry the Riccati step's active sets from step to step: one by
-    # one, the same start of the active set is warm_active_set=False)
     spec = Spec(formulation=form, solver="rti", horizon=20,
-                solver_options={"qpsol": "riccati", "warm_active_set": False})
+                solver_options={"qpsol": "riccati", "warm_active_set": warm_sets})
     ref = circle(0.15, 0.2, 0.02, 100)
     starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
     res = batch_closed_loop(spec, ref, starts)

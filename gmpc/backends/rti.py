@@ -64,8 +64,8 @@ Options (``solver_options`` of the spec, solver ``rti``):
   bench's Fig. 5 start, Lie NMPC, N = 50: 10 of 300 steps handed to PIQP instead of 34
   (the Gauss–Newton iterations of a step alternate between two plans there, so the first
   QP's set is far from the last one's: 10–27 bounds differ). The batch functions
-  (:meth:`RTIStep.batch_functions`) start from the plan: :func:`gmpc.batch.batch_closed_loop`
-  does not carry the sets;
+  (:meth:`RTIStep.batch_functions`) carry them too (:func:`gmpc.batch.batch_closed_loop`
+  copies each run's ``sets_out`` into its ``sets`` as it shifts the plan);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -546,7 +546,7 @@ class RTIStep(BufferedStep):
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
             cap = RICCATI_ITERATIONS[cold]
             valid = shift * sets[-1]
-            carry = P.warm_active_set and not tag.endswith("batch")
+            carry = P.warm_active_set
 
             def warm(i: int) -> tuple[Any, Any, Any]:
                 """The stored set of SQP iteration ``i``, shifted by one stage."""
