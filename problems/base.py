@@ -136,7 +136,8 @@ class Formulation(ABC):
         Q, R, Qf = spec.weights(unscaled=True)
         model = self.model(spec)
         assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
-        layout = constraints.Layout(spec.constraints, model.np, model.nx, self.convex)
+        layout = constraints.Layout(spec.constraints, model.np, model.nx, self.convex,
+                                    real_time=spec.solver in constraints.REAL_TIME_SOLVERS)
         model = constraints.extend_model(model, layout)
         if spec.input_lag > 0:
             model = with_input_lag(model, spec.input_lag, spec.dt)

@@ -39,6 +39,11 @@ any unit ``n̄``, the half-plane in ``p`` is inside the free space; the approxim
 plus the model's sensitivities in place of the exact ones (derivation and measurements:
 docs, theory page "Constraints").
 
+**Real-time iterations.** An NLP solved by a real-time iteration (``rti``, ``sqp_rti``)
+gets its hard obstacles as the same feasible set written so that a Gauss–Newton step from
+a guess inside the keep-out steers round the obstacle instead of stopping in front of it
+(:func:`_exact_obstacle`).
+
 **Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
 own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
 centres at each stage's time, and (GMPC) the linearization data ``x̄``, ``x̃``; a CBF also reads the
@@ -82,7 +87,8 @@ class Geometry(Protocol):
 __all__ = ["Geometry", "RateLimit", "RateCost", "Corridor", "Obstacle", "Declaration",
            "KINDS", "NORMALS", "parse", "to_dicts", "check_formulation", "check_start",
            "obstacles_of", "Layout", "extend_model", "add_terms", "stage_params",
-           "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound"]
+           "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound",
+           "REAL_TIME_SOLVERS", "LINE_OF_TRAVEL_SHELL"]
 
 
 def _soft(field: str, value: Any) -> Soft | None:
@@ -380,10 +386,16 @@ class Layout:
         np0: The formulation's own stage-parameter count.
         nx: Its state dimension (without input-lag states).
         linearize: Whether geometric constraints are linearized (a convex formulation).
+        real_time: Whether an NLP is solved by a real-time iteration
+            (:data:`REAL_TIME_SOLVERS`): its hard obstacles are written for a Gauss–Newton
+            step (:func:`_exact_obstacle`); a converged NLP solver keeps the smooth
+            ``‖p - c‖² ≥ (r + m)²`` (same feasible set and solutions).
     """
 
-    def __init__(self, decls: Sequence[Declaration], np0: int, nx: int, linearize: bool) -> None:
+    def __init__(self, decls: Sequence[Declaration], np0: int, nx: int, linearize: bool,
+                 real_time: bool = False) -> None:
         self.decls = tuple(decls)
+        self.real_time = real_time and not linearize
         self.np0, self.nx = np0, nx
         self.corridor = next((d for d in decls if isinstance(d, Corridor)), None)
         self.obstacles = obstacles_of(decls)
@@ -473,6 +485,49 @@ def _h_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacl
     return ca.dot(n, _linear(p, x, st) - c) - keep_out
 
 
+#: NLP solvers that take one or a few Gauss–Newton steps per control step from the shifted
+#: plan (``rti``: the fused RTI; ``sqp_rti``: CasADi's SQP, one iteration): a hard obstacle
+#: is written for their linearization (:func:`_exact_obstacle`).
+REAL_TIME_SOLVERS = ("rti", "sqp_rti")
+#: Exact hard obstacle of a real-time iteration: a guess point deeper inside the keep-out than this
+#: fraction of its line-of-travel deficit ``r + m - |ℓ|`` takes the line-of-travel branch
+#: (:func:`_exact_obstacle`). Measured on the Fig. 6 obstacles (Lie NMPC, RTI, N = 30):
+#: 0.01 to 0.1 pass both obstacles with no failed step, 0.3 stalls like the plain distance.
+LINE_OF_TRAVEL_SHELL = 0.05
+
+
+def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
+                    ob: Obstacle) -> ca.SX:
+    r"""A hard obstacle for a real-time iteration, ``h(x) ≥ 0`` ⇔ ``‖p - c‖ ≥ r + m`` (m).
+
+    Outside the keep-out (and in a thin shell inside it) ``h = ‖p - c‖ - (r + m)``, the
+    exact distance; deeper inside ``h = |ℓ| - (r + m)`` with ``ℓ = l_θᵀ(p - c)`` the
+    distance from the centre to the robot's line of travel (``l_θ`` the unit normal to
+    its heading): also negative there (``|ℓ| ≤ ‖p - c‖``), so the feasible set, the value
+    and the gradient wherever a solution can lie, hence every NLP's solutions and KKT
+    points, are those of the distance constraint. The branch is taken where
+    ``r + m - ‖p - c‖ > α (r + m - |ℓ|)`` (:data:`LINE_OF_TRAVEL_SHELL` ``= α``).
+
+    Why: a Gauss–Newton step (the ``rti`` solver, SQP-RTI) linearizes the distance at a
+    guess point inside the keep-out into the tangent half-plane facing that point. When
+    the guess first runs into an obstacle on the path, that half-plane faces the robot:
+    the step stops the plan in front of the obstacle instead of steering round it, and a
+    stopped plan never recovers (at zero speed the linearized position does not depend
+    on the heading), so the robot waited until the reference had gone 0.45 m ahead
+    (Fig. 6 obstacles, Lie NMPC). The line-of-travel branch linearizes into
+    ``|ℓ̄| + ∇|ℓ|(x - x̄) ≥ r + m``: move sideways and turn the heading so that the line
+    of travel clears the obstacle. A soft obstacle keeps the smooth squared form (its
+    slack measures the penetration, and a branch inside would make it jump).
+    """
+    p, _, phi = _world(formulation, x, st.ref)
+    v = p - st.centres[j]
+    c, s = st.ref[2], st.ref[3]  # heading θ = θ_d + φ
+    normal = ca.vertcat(-(s * ca.cos(phi) + c * ca.sin(phi)), c * ca.cos(phi) - s * ca.sin(phi))
+    line = ca.fabs(ca.dot(normal, v)) - ob.keep_out
+    dist = ca.sqrt(ca.dot(v, v) + 1e-12) - ob.keep_out
+    return ca.if_else(LINE_OF_TRAVEL_SHELL * line > dist, line, dist)
+
+
 def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
     """The OCP with the declared terms appended (rate terms, corridor, obstacles, CBFs).
 
@@ -514,10 +569,13 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
         assert here is not None
         h = _h_obstacle(formulation, x, here, j, ob, layout)
         if ob.gamma is None:
-            if not layout.linearize:  # exact, smooth form ‖p - c‖² ≥ (r + m)²
-                p, _, _ = _world(formulation, x, here.ref)
-                dd = p - here.centres[j]
-                h = ca.dot(dd, dd) - ob.keep_out ** 2
+            if not layout.linearize:
+                if layout.real_time and ob.soft is None:
+                    h = _exact_obstacle(formulation, x, here, j, ob)
+                else:  # exact, smooth form ‖p - c‖² ≥ (r + m)²
+                    p, _, _ = _world(formulation, x, here.ref)
+                    dd = p - here.centres[j]
+                    h = ca.dot(dd, dd) - ob.keep_out ** 2
             terms.append(PathConstraint(f"obstacle_{j}", h, lb=0.0, ub=np.inf, soft=ob.soft))
         else:
             nxt = _Stage(m.p, layout, True)
