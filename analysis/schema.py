@@ -118,7 +118,7 @@ from gmpc.lie import se2
 from gmpc.references import Reference, circle
 from gmpc.robots import get_robot
 from gmpc.spec import PRESETS, Spec
-from problems.constraints import obstacles_of
+from problems.constraints import check_start, obstacles_of
 from problems.constraints import parse as parse_constraints
 
 __all__ = ["EXPERIMENTS_DIR", "Experiment", "Variant", "RunTask", "ReportConfig",
@@ -482,6 +482,7 @@ class Experiment:
         self._data = copy.deepcopy(data)
         self._data["name"] = self.name
         self._variants = self._expand()
+        self._check_plant_obstacles()
         self._check_work()
         self.report = self._parse_report(_table("report", data.get("report", {})))
         self.quick = _table("quick", data.get("quick", {}))
@@ -542,8 +543,21 @@ class Experiment:
                 kin["delay"], int) or kin["delay"] < 0):
             raise ValidationError("plant.kinematic.delay", "must be an integer >= 0")
         if "obstacles" in kin:
-            if len(obstacles_of(parse_constraints(kin["obstacles"]))) != len(kin["obstacles"]):
-                raise ValidationError("plant.kinematic.obstacles", "only obstacle entries")
+            obstacles = kin["obstacles"]
+            if not isinstance(obstacles, list):
+                raise ValidationError("plant.kinematic.obstacles", "expected an array of "
+                                                                   "obstacle tables")
+            for j, ob in enumerate(obstacles):
+                where = f"plant.kinematic.obstacles[{j}]"
+                try:
+                    decl = parse_constraints([ob])
+                except ValidationError as exc:  # name the entry, not a spec's constraints
+                    key = exc.field.rsplit(".", 1)[-1] if "." in exc.field else "kind"
+                    raise ValidationError(f"{where}.{key}",
+                                          str(exc)[len(exc.field) + 2:]) from None
+                if not obstacles_of(decl):
+                    raise ValidationError(f"{where}.kind", "only obstacle entries (kind = "
+                                                           "'obstacle') in a plant")
         if "twist_noise_std" in kin:
             std = check_numbers("plant.kinematic.twist_noise_std", kin["twist_noise_std"])
             if std.shape not in ((), (1,), (3,)) or np.any(std < 0):
@@ -677,6 +691,15 @@ class Experiment:
                     r = spec.resolved()
                     spec_d: dict[str, Any] | None = r.to_dict()
                     dt = r.dt
+                    if obstacles_of(r.constraints):
+                        for seed, start in self._starts(dt):
+                            try:
+                                r.check_start(start)
+                            except ValidationError as exc:
+                                raise ValidationError(
+                                    f"{where}.{exc.field}", f"{label}, "
+                                    f"{self._start_name(seed)}: "
+                                    f"{str(exc)[len(exc.field) + 2:]}") from None
                 else:
                     spec_d, dt = None, check_positive(f"{where}.dt", base["dt"])
                 variants.append(Variant(len(variants), label, e["controller"], spec_d,
@@ -689,6 +712,34 @@ class Experiment:
                                                            f"{v.label!r} give the same run id")
             slugs[s] = v.label
         return variants
+
+    def _starts(self, dt: float) -> list[tuple[int, tuple[float, float, float]]]:
+        """``(seed, start pose)`` of every seed, as :meth:`tasks` draws them (period dt)."""
+        X0 = _reference(self.reference_table(dt)).poses[0]
+        return [(seed, self.sample_start(seed, X0)) for seed in self.seeds]
+
+    def _start_name(self, seed: int) -> str:
+        """The start of a seed in words: the fixed ``start.pose`` or the seed's sample."""
+        s = self.start
+        fixed = "pose" in s or not any(isinstance(s.get(c), Mapping)
+                                       for c in ("x", "y", "theta"))
+        return "the fixed start" if fixed else f"the start of seed {seed}"
+
+    def _check_plant_obstacles(self) -> None:
+        """Refuse a start inside an obstacle of the kinematic plant (radius + margin)."""
+        kin = self.plant["kinematic"]
+        if not kin.get("obstacles"):
+            return
+        decls = parse_constraints(kin["obstacles"])
+        for dt in sorted({v.dt for v in self._variants}):
+            for seed, start in self._starts(dt):
+                try:
+                    check_start(decls, start[:2])
+                except ValidationError as exc:
+                    raise ValidationError(
+                        f"plant.kinematic.obstacles{exc.field[len('constraints'):]}",
+                        f"{self._start_name(seed)}: {str(exc)[len(exc.field) + 2:]}"
+                    ) from None
 
     def _parse_report(self, rep: dict[str, Any]) -> ReportConfig:
 

@@ -373,6 +373,8 @@ def build_run(args: argparse.Namespace | RunSettings
     run = settings.run
     x0 = tuple(run["x0"]) if run.get("x0") is not None else tuple(
         float(v) for v in ref.xytheta[0])
+    if settings.spec is not None:  # a start inside an obstacle: refused before the build
+        settings.spec.check_start(x0, settings.where.get("x0", "the reference's first pose"))
     if settings.spec is None:
         controller = make_controller(settings.formulation, ref)
     else:

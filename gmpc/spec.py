@@ -37,6 +37,7 @@ from gmpc.errors import (
     read_text,
     unknown_name,
 )
+from gmpc.references import as_pose
 from gmpc.robots import get_robot
 from problems import constraints as constraint_decls
 
@@ -290,6 +291,37 @@ class Spec:
     def is_convex(self) -> bool:
         """Whether the formulation is a convex QP."""
         return problems.get(self.formulation).convex
+
+    def check_start(self, start: Any, field: str = "start") -> None:
+        """Refuse a start pose inside one of the declared obstacles, before any work.
+
+        Args:
+            start: The robot's start pose ``(x, y, θ)`` (m, m, rad) or a 3x3 matrix.
+            field: Where the start was given, for the message.
+
+        Raises:
+            ValidationError: The start is not a pose (naming ``field``), or its position
+                is closer to an obstacle's centre (at ``t = 0``) than radius + margin
+                (naming ``constraints[i].centre``, with the overlap).
+
+        Example:
+            >>> spec = Spec(constraints=[{"kind": "obstacle", "centre": [0.05, 0.0],
+            ...                           "radius": 0.04, "margin": 0.02}])
+            >>> spec.check_start((0.0, 0.0, 0.0))
+            Traceback (most recent call last):
+              ...
+            gmpc.errors.ValidationError: constraints[0].centre: obstacle at [0.05, 0.0] ...
+            overlaps the start position [0.0, 0.0] by 0.01 m; move the obstacle or the start
+
+        """
+        pose = as_pose(start, field)
+        try:
+            constraint_decls.check_start(self.constraints, pose[:2, 2])
+        except ValidationError as exc:
+            if field == "start":
+                raise
+            message = str(exc)[len(exc.field) + 2:]
+            raise ValidationError(exc.field, f"{message} (the start from {field})") from None
 
     # ------------------------------------------------------------------ presets
     @classmethod

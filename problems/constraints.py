@@ -367,8 +367,8 @@ def check_start(decls: Sequence[Declaration], xy: Any, t: float = 0.0) -> None:
             if c < 0:
                 raise ValidationError(
                     f"constraints[{i}].centre", f"obstacle at {list(d.centre)} (radius + "
-                    f"margin {d.keep_out} m) overlaps the start position {list(map(float, xy))} "
-                    f"by {-c:.4g} m; move the obstacle or the start")
+                    f"margin {d.keep_out:.6g} m) overlaps the start position "
+                    f"{list(map(float, xy))} by {-c:.4g} m; move the obstacle or the start")
 
 
 # ---------------------------------------------------------------------------- layout
