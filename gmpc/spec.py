@@ -18,16 +18,24 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import tomli_w
 
 import problems
-from gmpc.backends.registry import default_solver, default_transcription, solvers_for
+from gmpc.backends.registry import (
+    CASADI_QP_SOLVERS,
+    default_solver,
+    default_transcription,
+    solvers_for,
+)
+from gmpc.backends.rti import RTI_OPTIONS
 from gmpc.budget import check_horizon
 from gmpc.errors import (
     ValidationError,
@@ -41,7 +49,7 @@ from gmpc.references import as_pose
 from gmpc.robots import get_robot
 from problems import constraints as constraint_decls
 
-__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields"]
+__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields", "check_solver_options"]
 
 #: A weight as given: a scalar s (s I), the diagonal, or the matrix (stored as tuples).
 Weight = float | tuple[float, ...] | tuple[tuple[float, ...], ...]
@@ -136,6 +144,66 @@ def _solver_options(value: Any) -> dict[str, Any]:
 
     check("solver_options", value)
     return dict(value)
+
+
+#: CasADi options every plugin of a family takes (besides its own, listed by
+#: ``casadi.nlpsol_options`` / ``casadi.conic_options``), named in the error of an unknown one.
+_COMMON_CASADI_OPTIONS = ("print_time", "record_time", "error_on_fail", "verbose")
+
+
+@functools.lru_cache(maxsize=256)
+def _casadi_option_known(family: str, plugin: str, key: str) -> bool | None:
+    """Whether CasADi's ``family`` plugin takes option ``key``; ``None``: plugin unavailable.
+
+    Reads CasADi's option tables only (no solver is built).
+    """
+    listing = ca.conic_options if family == "conic" else ca.nlpsol_options
+    kind = ca.conic_option_type if family == "conic" else ca.nlpsol_option_type
+    try:
+        listing(plugin)  # loads the plugin: a missing one is the build's to report
+    except RuntimeError:
+        return None
+    try:
+        kind(plugin, key)
+    except RuntimeError:
+        return False
+    return True
+
+
+def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> None:
+    """Refuse an option key the solver does not take, before anything is built.
+
+    ``rti`` takes the keys of :data:`gmpc.backends.rti.RTI_OPTIONS`; a CasADi plugin
+    (``sqp_rti`` is ``sqpmethod``) the options in CasADi's own tables (its plugin's and
+    those every plugin takes); CVXPY options go to the solver unchecked (``fast`` and
+    the solver's keyword arguments).
+
+    Raises:
+        ValidationError: An unknown key, naming it (``solver_options.<key>``) and listing
+            the solver's options.
+    """
+    if backend != "casadi":
+        return
+    if solver == "rti":
+        for key in options:
+            if key not in RTI_OPTIONS:
+                raise unknown_name("solver_options (solver 'rti')", key, RTI_OPTIONS)
+        return
+    family = "conic" if solver in CASADI_QP_SOLVERS else "nlpsol"
+    plugin = "sqpmethod" if solver == "sqp_rti" else solver
+    for key in options:
+        if _casadi_option_known(family, plugin, key) is False:
+            own = sorted((ca.conic_options if family == "conic" else ca.nlpsol_options)(plugin))
+            valid = sorted({*own, *_COMMON_CASADI_OPTIONS})
+            close = difflib.get_close_matches(key, valid, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            if plugin in own:  # e.g. IPOPT's tol: solver_options = {ipopt = {tol = ...}}
+                hint += f" The plugin's own settings go in the table solver_options.{plugin}."
+            raise ValidationError(
+                f"solver_options.{key}",
+                f"unknown option of solver {solver!r} (CasADi {family} plugin {plugin!r}); "
+                f"its own options: {', '.join(own) or 'none'}; with any CasADi {family} "
+                f"option ({', '.join(_COMMON_CASADI_OPTIONS)}, ...).{hint}")
 
 
 _STR_FIELDS = ("formulation", "robot", "backend")
@@ -254,7 +322,12 @@ class Spec:
 
     # ------------------------------------------------------------------ resolution
     def resolved(self) -> Spec:
-        """A copy with every ``None`` field replaced by its default."""
+        """A copy with every ``None`` field replaced by its default.
+
+        Raises:
+            ValidationError: A ``solver_options`` key the resolved solver does not take
+                (:func:`check_solver_options`; nothing is built).
+        """
         form = problems.get(self.formulation)
         robot = get_robot(self.robot)
         Q = self.Q if self.Q is not None else form.default_Q
@@ -264,6 +337,7 @@ class Spec:
                       or default_solver(self.backend, form.convex, self.horizon))
             transcription = transcription or default_transcription(self.backend, solver,
                                                                    self.horizon)
+        check_solver_options(self.backend, solver, self.solver_options)
         return dataclasses.replace(
             self,
             scheme=self.scheme or form.schemes[0],

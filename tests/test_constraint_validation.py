@@ -195,3 +195,48 @@ def test_gmpc_run_refuses_a_constraint_on_a_feedback_law_or_a_convex_only_backen
     line = _cli_error(tmp_path, capsys, {"formulation": "nmpc_euler", "backend": "cvxpy",
                                          "constraints": [corridor]})
     assert line.startswith("gmpc: error: backend:")
+
+
+# ---------------------------------------------------------------------------- solver options
+@pytest.mark.parametrize("fields, field, listed", [
+    ({"formulation": "nmpc_lie", "solver": "rti", "solver_options": {"iteration": 3}},
+     "solver_options (solver 'rti')", "valid: codegen, cold_iterations, iterations, qpsol"),
+    ({"solver": "daqp", "solver_options": {"max_iter": 5}}, "solver_options.max_iter",
+     "its own options: daqp;"),
+    ({"formulation": "nmpc_lie", "solver": "ipopt", "solver_options": {"tol": 1e-8}},
+     "solver_options.tol", "go in the table solver_options.ipopt"),
+    ({"formulation": "nmpc_lie", "solver": "sqp_rti", "solver_options": {"max_iters": 1}},
+     "solver_options.max_iters", "Did you mean 'max_iter'?"),
+    ({"formulation": "nmpc_lie", "solver_options": {"qp_sol": "piqp"}},  # default sqpmethod
+     "solver_options.qp_sol", "Did you mean 'qpsol'?"),
+], ids=["rti", "daqp", "ipopt", "sqp_rti", "default solver"])
+def test_an_unknown_solver_option_is_refused_when_the_spec_is_resolved(fields, field, listed):
+    spec = Spec(**fields)  # a spec holds any option table (written and read back as TOML)
+    with pytest.raises(ValidationError) as exc:
+        spec.resolved()  # before anything is built (compile_problem resolves first)
+    assert exc.value.field == field
+    assert listed in str(exc.value)
+    d = copy.deepcopy(EXPERIMENT)
+    d["controllers"][0] = {"label": "x", "controller": fields.get("formulation", "gmpc"),
+                           **{k: v for k, v in fields.items() if k != "formulation"}}
+    with pytest.raises(ValidationError) as exc:  # an experiment: at load
+        ex.Experiment.from_dict(d)
+    assert field in str(exc.value) and listed in str(exc.value)
+
+
+def test_known_solver_options_pass_and_cvxpy_options_go_to_the_solver():
+    for fields in ({"formulation": "nmpc_lie", "solver": "rti",
+                    "solver_options": {"iterations": 2, "qpsol": "daqp", "codegen": False}},
+                   {"formulation": "nmpc_lie", "solver": "sqp_rti",
+                    "solver_options": {"qpsol": "qpoases", "max_iter": 1, "print_time": True}},
+                   {"formulation": "nmpc_euler", "solver": "ipopt",
+                    "solver_options": {"ipopt": {"tol": 1e-8}, "error_on_fail": False}},
+                   {"solver": "osqp", "solver_options": {"osqp": {"eps_abs": 1e-7}}},
+                   {"backend": "cvxpy", "solver": "scs", "solver_options": {"max_iters": 5}}):
+        assert Spec(**fields).resolved().solver_options == fields["solver_options"]
+
+
+def test_gmpc_run_refuses_an_unknown_solver_option(tmp_path, capsys):
+    line = _cli_error(tmp_path, capsys, {"formulation": "nmpc_lie", "solver": "rti",
+                                         "solver_options": {"warp": 9}})
+    assert line.startswith("gmpc: error: solver_options (solver 'rti'): unknown 'warp'")

@@ -35,7 +35,8 @@ def test_weights_scale_by_dt():
 
 def test_dict_and_toml_round_trip():
     spec = Spec(formulation="gmpc", scheme="naive", horizon=20, Q=[[1, 0, 0], [0, 2, 0], [0, 0, 3]],
-                solver_options={"osqp": {"eps_abs": 1e-7}}, u_max=(0.1, 1.0), u_min=(-0.1, -1.0))
+                solver="osqp", solver_options={"osqp": {"eps_abs": 1e-7}}, u_max=(0.1, 1.0),
+                u_min=(-0.1, -1.0))
     assert Spec.from_dict(spec.to_dict()) == spec
     text = spec.to_toml()
     assert "horizon = 20" in text
