@@ -489,11 +489,14 @@ def _h_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacl
 #: plan (``rti``: the fused RTI; ``sqp_rti``: CasADi's SQP, one iteration): a hard obstacle
 #: is written for their linearization (:func:`_exact_obstacle`).
 REAL_TIME_SOLVERS = ("rti", "sqp_rti")
-#: Exact hard obstacle of a real-time iteration: a guess point deeper inside the keep-out than this
-#: fraction of its line-of-travel deficit ``r + m - |ℓ|`` takes the line-of-travel branch
-#: (:func:`_exact_obstacle`). Measured on the Fig. 6 obstacles (Lie NMPC, RTI, N = 30):
-#: 0.01 to 0.1 pass both obstacles with no failed step, 0.3 stalls like the plain distance.
-LINE_OF_TRAVEL_SHELL = 0.05
+#: Hard obstacle of a real-time iteration: a guess point deeper inside the keep-out than
+#: this fraction of its line-of-travel deficit ``r + m - |ℓ|`` takes the line-of-travel
+#: branch (:func:`_exact_obstacle`). Measured (Lie NMPC, N = 30, the obstacles experiments
+#: on the circle and the butterfly): the ``rti`` solver passes both with no failed step
+#: from 0.02 to 0.1 (0.01: 139 failed steps on the butterfly; 0.3 stalls on the circle
+#: like the plain distance); ``sqp_rti`` is more sensitive (0.02 and 0.1 stall on the
+#: circle, 0.05 fails one butterfly step); 0.03 passes all four.
+LINE_OF_TRAVEL_SHELL = 0.03
 
 
 def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
@@ -513,7 +516,7 @@ def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
     the guess first runs into an obstacle on the path, that half-plane faces the robot:
     the step stops the plan in front of the obstacle instead of steering round it, and a
     stopped plan never recovers (at zero speed the linearized position does not depend
-    on the heading), so the robot waited until the reference had gone 0.45 m ahead
+    on the heading), so the robot waited while the reference drove up to 0.49 m ahead
     (Fig. 6 obstacles, Lie NMPC). The line-of-travel branch linearizes into
     ``|ℓ̄| + ∇|ℓ|(x - x̄) ≥ r + m``: move sideways and turn the heading so that the line
     of travel clears the obstacle. A soft obstacle keeps the smooth squared form (its
