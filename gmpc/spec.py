@@ -324,6 +324,9 @@ class Spec:
     def resolved(self) -> Spec:
         """A copy with every ``None`` field replaced by its default.
 
+        ``solver_options`` get the formulation's defaults for the resolved solver
+        (:attr:`problems.base.Formulation.default_solver_options`) under the spec's own.
+
         Raises:
             ValidationError: A ``solver_options`` key the resolved solver does not take
                 (:func:`check_solver_options`; nothing is built).
@@ -337,9 +340,10 @@ class Spec:
                       or default_solver(self.backend, form.convex, self.horizon))
             transcription = transcription or default_transcription(self.backend, solver,
                                                                    self.horizon)
-        check_solver_options(self.backend, solver, self.solver_options)
+        options = {**form.default_solver_options.get(solver, {}), **self.solver_options}
+        check_solver_options(self.backend, solver, options)
         return dataclasses.replace(
-            self,
+            self, solver_options=options,
             scheme=self.scheme or form.schemes[0],
             integrator=self.integrator or form.integrators[0],
             Q=Q,

@@ -114,6 +114,10 @@ class Formulation(ABC):
     summary: ClassVar[str] = ""
     #: Preferred CasADi solver when the spec names none (``None`` = the backend default).
     default_solver: ClassVar[str | None] = None
+    #: Solver options by solver name that the formulation needs by default, merged under
+    #: the spec's own ``solver_options`` by :meth:`gmpc.spec.Spec.resolved` (so they are
+    #: recorded with the run), e.g. the Euler NMPC's adaptive RTI iterations.
+    default_solver_options: ClassVar[dict[str, dict[str, Any]]] = {}
     #: Kinds of ``spec.constraints`` it can express (:mod:`problems.constraints`); the
     #: geometric ones (corridor, obstacle, cbf) need :meth:`relative_pose`.
     constraint_kinds: ClassVar[tuple[str, ...]] = ("rate_limit", "rate_cost")

@@ -56,6 +56,12 @@ class EulerNMPC(Formulation):
     default_R = (0.8, 0.8)
     summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
     constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+    #: The fused RTI iterates each step to a step of 5e-3 (at most 8 SQP iterations): with
+    #: no heading weight, driving backwards tracks the positions as well, and two fixed
+    #: Gauss-Newton iterations drift onto that branch on the butterfly (1.0e-2 m off the
+    #: converged NLP's e_p RMSE, 378 of 1000 steps reversing); iterated, within 6e-5 m on
+    #: Fig. 5, Fig. 6 and the butterfly (see :mod:`gmpc.backends.rti`).
+    default_solver_options = {"rti": {"tol": 5e-3, "iterations": 8}}
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``t = R_dᵀ (p - p_d)``, ``φ = wrap(θ - θ_d)``."""

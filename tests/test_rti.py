@@ -372,6 +372,7 @@ def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_st
 
 
 def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_butterfly():
+    """The Euler NMPC's default rti options (adaptive iterations) on the butterfly."""
     # the Euler NMPC's Gauss-Newton iterations contract slowly on the butterfly (2 fixed
     # iterations: 1.0e-2 m off IPOPT's e_p RMSE); iterating to a step of 5e-3, at most 8,
     # measured 6.0e-5 m
@@ -380,10 +381,12 @@ def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_bu
     ref = butterfly(0.2, 0.02, 1060)
     nlp = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="ipopt"), ref),
                       KinematicPlant("turtlebot3"), ref, steps=1000)  # from the identity
-    two = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="rti"), ref),
+    two = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="rti",
+                               solver_options={"iterations": 2, "tol": 0.0}), ref),
                       KinematicPlant("turtlebot3"), ref, steps=1000)
-    spec = Spec(formulation="nmpc_euler", solver="rti",
-                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+    # the Euler NMPC's default for the rti solver (problems.nmpc_euler)
+    spec = Spec(formulation="nmpc_euler", solver="rti")
+    assert spec.resolved().solver_options == {"tol": 5e-3, "iterations": 8}
     rec = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, steps=1000)
     s, full = rec.summary(), nlp.summary()
     assert s["failures"] == 0

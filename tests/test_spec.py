@@ -165,3 +165,19 @@ def test_bad_weights_raise_one_clear_error_naming_the_field(kwargs, field, text)
         Spec(**kwargs)
     assert info.value.field == field and text in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_formulation_default_solver_options_are_merged_under_the_specs_own():
+    # the Euler NMPC iterates its fused RTI to a step tolerance by default; the spec's
+    # own options win key by key, other solvers and formulations get nothing extra
+    euler = Spec(formulation="nmpc_euler", solver="rti")
+    assert euler.resolved().solver_options == {"tol": 5e-3, "iterations": 8}
+    mine = Spec(formulation="nmpc_euler", solver="rti", solver_options={"iterations": 3})
+    assert mine.resolved().solver_options == {"tol": 5e-3, "iterations": 3}
+    assert mine.resolved().resolved() == mine.resolved()  # idempotent
+    assert Spec(formulation="nmpc_euler", solver="ipopt").resolved().solver_options == {}
+    assert Spec(formulation="nmpc_lie", solver="rti").resolved().solver_options == {}
+    from gmpc.compile import compile_problem
+
+    P = compile_problem(euler)
+    assert (P.iterations, P.tol) == (8, 5e-3)

@@ -52,7 +52,8 @@ Options (``solver_options`` of the spec, solver ``rti``):
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
   failure; default 3: the first plan starts closer to the optimum at three QPs' cost; 1
   for a convex QP);
-* ``tol`` — SQP step tolerance (default 0: always ``iterations``). With ``tol > 0`` an
+* ``tol`` — SQP step tolerance (default 0: always ``iterations``; the Euler NMPC's
+  default is 5e-3 with ``iterations = 8``, see below). With ``tol > 0`` an
   iteration after the first runs only while the last one moved the trajectory by at least
   ``tol`` (max norm over all states and inputs, their units), ``iterations`` /
   ``cold_iterations`` at most; each later iteration is a ``casadi.Function.conditional``
@@ -98,7 +99,11 @@ of 1e-6), and from about step 550 the closed loop follows the reverse branch (37
 steps with a negative velocity; IPOPT, warm started, none). Iterating each control step
 to a step of ``tol = 5e-3`` (``iterations = 8``) keeps it on the NLP's branch: 6.0e-5 m
 (mean 3.1 iterations per step, p95 7; Fig. 5: 5.7e-6; the Lie NMPC: Fig. 5 1.9e-5,
-butterfly 1.6e-9). It is not the default: on the bench's Fig. 5 poses the Lie NMPC's
+butterfly 1.6e-9). It is the Euler NMPC's default (``tol = 5e-3, iterations = 8`` from
+:attr:`problems.base.Formulation.default_solver_options`, merged under the spec's own
+options by :meth:`gmpc.spec.Spec.resolved`; measured worst-case gaps to IPOPT: Fig. 5
+5.8e-6, Fig. 6 9.0e-7, butterfly 6.0e-5 m), not the library's: on the bench's Fig. 5
+poses the Lie NMPC's
 full-step Gauss–Newton iteration does not contract at all on most steps (it cycles
 between two plans of saturated tail inputs, the first input changing by ~1e-2), so it
 runs to the cap there (median 8 iterations: 0.077 ms per compiled step at N = 10 instead
