@@ -11,7 +11,8 @@ import pytest
 import problems
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
 from gmpc.backends import codegen
-from gmpc.backends.rti import RTIProblem
+from gmpc.backends.rti import RICCATI_ITERATIONS, RTIProblem
+from gmpc.bench import _scenario
 from gmpc.compile import compile_problem, ocp_of
 from gmpc.errors import ValidationError
 from gmpc.lie import se2
@@ -227,6 +228,9 @@ def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
     ({"iterations": 0}, "solver_options.iterations"),
     ({"qpsol": "ipopt"}, "solver_options.qpsol"),
     ({"warp": 9}, "solver_options"),
+    ({"tol": -1e-3}, "solver_options.tol"),
+    ({"tol": "small"}, "solver_options.tol"),
+    ({"warm_active_set": 1}, "solver_options.warm_active_set"),
 ])
 def test_bad_rti_options_are_one_validation_error(options, field):
     with pytest.raises(ValidationError, match=f"^{field}"):
@@ -300,14 +304,16 @@ def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
     assert statuses[0] == statuses[1] == ["infeasible"] * 20
 
 
+@pytest.mark.parametrize("warm_sets", [True, False], ids=["carried-sets", "plan-sets"])
 @pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
-def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form):
+def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form, warm_sets):
     # N = 20, the Riccati step; the Lie NMPC's starts saturate the inputs so that some
-    # steps hand over to the QP, in the batch as one by one
+    # steps hand over to the QP, in the batch as one by one; the batch carries each run's
+    # active sets from step to step as one by one (warm_active_set, the default)
     from gmpc.batch import batch_closed_loop
 
     spec = Spec(formulation=form, solver="rti", horizon=20,
-                solver_options={"qpsol": "riccati"})
+                solver_options={"qpsol": "riccati", "warm_active_set": warm_sets})
     ref = circle(0.15, 0.2, 0.02, 100)
     starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
     res = batch_closed_loop(spec, ref, starts)
@@ -336,3 +342,159 @@ def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing
             for o in ({}, {"iterations": 2, "cold_iterations": 3})]
     np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
     np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-9)
+
+
+def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_step():
+    # tol > 0: an SQP iteration after the first runs only while the last step moved the
+    # trajectory by >= tol; the fused step and the step-by-step RTI take the same counts
+    spec = Spec(formulation="nmpc_euler", solver="rti",
+                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+    runs, counts = [], []
+    for fused in (True, False):
+        ctrl = MPC(spec, REF, fused=fused)
+        n: list[int] = []
+        P = ctrl.problem
+        src = P.fused_step if fused else P
+        orig = src.solve
+
+        def solve(*a, _orig=orig, _src=src, _n=n, **k):
+            out = _orig(*a, **k)
+            _n.append(_src.sqp_iterations)
+            return out
+
+        src.solve = solve
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=150,
+                                start=(0.03, -0.04, 0.5)))
+        counts.append(n)
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
+    assert counts[0] == counts[1]
+    assert 1 <= min(counts[0]) and max(counts[0]) <= 8 and len(set(counts[0])) > 1
+
+
+def test_rti_with_a_step_tolerance_tracks_like_the_converged_nlp_on_the_euler_butterfly():
+    """The Euler NMPC's default rti options (adaptive iterations) on the butterfly."""
+    # the Euler NMPC's Gauss-Newton iterations contract slowly on the butterfly (2 fixed
+    # iterations: 1.0e-2 m off IPOPT's e_p RMSE); iterating to a step of 5e-3, at most 8,
+    # measured 6.0e-5 m
+    # measured 6.0e-5 m. The cause: with no heading weight (the official preset) driving
+    # backwards tracks the positions as well, and the two-iteration RTI ends up there
+    ref = butterfly(0.2, 0.02, 1060)
+    nlp = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="ipopt"), ref),
+                      KinematicPlant("turtlebot3"), ref, steps=1000)  # from the identity
+    two = closed_loop(MPC(Spec(formulation="nmpc_euler", solver="rti",
+                               solver_options={"iterations": 2, "tol": 0.0}), ref),
+                      KinematicPlant("turtlebot3"), ref, steps=1000)
+    # the Euler NMPC's default for the rti solver (problems.nmpc_euler)
+    spec = Spec(formulation="nmpc_euler", solver="rti")
+    assert spec.resolved().solver_options == {"tol": 5e-3, "iterations": 8}
+    rec = closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref, steps=1000)
+    s, full = rec.summary(), nlp.summary()
+    assert s["failures"] == 0
+    assert abs(s["e_p_rmse"] - full["e_p_rmse"]) < 1e-4
+    assert abs(two.summary()["e_p_rmse"] - full["e_p_rmse"]) > 5e-3  # measured 1.0e-2
+    backwards = [int((r.u[:, 0] < 0).sum()) for r in (nlp, two, rec)]
+    assert backwards[0] == backwards[2] == 0 and backwards[1] > 300  # measured 378
+
+
+def test_the_riccati_step_warm_starts_each_active_set_from_the_previous_step():
+    # The Lie NMPC at N = 50 on the bench's Fig. 5 start (inputs saturated over much of
+    # the horizon): the two Gauss-Newton iterations of a step alternate between two plans,
+    # so the first QP's active set is far from the shifted final plan's bounds. Started
+    # from the previous step's first-QP set instead, that QP settles (to the written-out
+    # Gauss-Newton step's numbers) where the primal-dual active set cycled before.
+    ref, poses = _scenario(120)
+    ctrl = MPC(Spec(formulation="nmpc_lie", solver="rti", horizon=50,
+                    solver_options={"qpsol": "riccati"}), ref)
+    P, st = ctrl.problem, ctrl.problem.fused_step
+    R, N, nx, nu = P.riccati, P.horizon, P.nx, P.nu
+    xi, X, U = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+    Pm, valid = ca.MX.sym("Pm", P.np, N + 1), ca.MX.sym("valid")
+    lo_s, hi_s = ca.MX.sym("lo", nu, N), ca.MX.sym("hi", nu, N)
+    qp1 = ca.Function("qp1", [xi, X, U, Pm, valid, lo_s, hi_s],
+                      list(R.step(xi, X, U, Pm, RICCATI_ITERATIONS[False],
+                                  (valid, lo_s, hi_s))[:4]))
+    settled = {"plan": 0, "previous": 0}
+    checked = 0
+    orig = st.solve
+
+    def solve(pose, ref_inv, params, u_prev=None):
+        nonlocal checked
+        if st.shift[0] == 1.0 and st._sets_in[-1] == 1.0:
+            x0 = P.x_init(pose, ref_inv)
+            Xs = st._x0.copy()
+            Us = st._u0.copy()
+            Xs[:-1], Us[:-1] = Xs[1:].copy(), Us[1:].copy()
+            sets = st._sets_in[:2 * nu * N].reshape(2 * N, nu).T
+            at_lo, at_hi = sets[:, :N], sets[:, N:]
+            prev = (np.hstack([at_lo[:, 1:], at_lo[:, -1:]]),
+                    np.hstack([at_hi[:, 1:], at_hi[:, -1:]]))
+            pm = np.asarray(params).reshape(N + 1, P.np).T
+            res = {}
+            for name, v, s in (("plan", 0.0, (np.zeros((nu, N)),) * 2),
+                               ("previous", 1.0, prev)):
+                _, Un, _, conv = qp1(x0, Xs.T, Us.T, pm, v, s[0], s[1])
+                res[name] = (np.asarray(Un).T, float(conv))
+                settled[name] += int(res[name][1] == 1.0)
+            if res["plan"][1] == 0.0 and res["previous"][1] == 1.0:
+                u_ref, _ = reference_rti_step(P.ocp, x0, pm.T, Xs, Us)
+                np.testing.assert_allclose(res["previous"][0], u_ref, atol=1e-9)
+                checked += 1
+        return orig(pose, ref_inv, params, u_prev)
+
+    st.solve = solve
+    for k in range(len(poses)):
+        ctrl(k, poses[k])
+    # measured over the 119 warm steps: 97 first QPs settle from the plan's bounds, 107
+    # from the previous step's set; 15 that cycled from the plan's bounds settle
+    assert settled["previous"] - settled["plan"] >= 8
+    assert checked >= 10
+
+
+def test_c_compiled_riccati_step_with_warm_active_sets_equals_the_interpreted_one():
+    # N = 20, the Riccati step carrying each SQP iteration's active set across steps; the
+    # Lie NMPC's start saturates the inputs (active sets change, some steps hand over)
+    spec = Spec(formulation="nmpc_lie", solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati"})
+    ref = circle(0.15, 0.2, 0.02, 100)
+    runs, ctrls = [], []
+    for cg in (True, False):
+        ctrl = MPC(dataclasses.replace(spec, solver_options={"qpsol": "riccati",
+                                                             "codegen": cg}), ref)
+        ctrls.append(ctrl)
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref,
+                                start=(-0.2, -0.15, -0.5)))
+    assert ctrls[0].problem.fused_step.compiled and not ctrls[1].problem.fused_step.compiled
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-12, rtol=0)
+    fb = [c.problem.fused_step.fallbacks for c in ctrls]
+    assert fb[0] == fb[1]
+    assert ctrls[1].problem.fused_step._sets_in[-1] == 1.0  # the sets were carried
+
+
+def test_adaptive_sqp_iterations_of_the_riccati_step():
+    # tol with the Riccati step (N = 20): the same counts and plans as the step-by-step
+    # RTI through PIQP (to its accuracy)
+    spec = Spec(formulation="nmpc_euler", solver="rti", horizon=20,
+                solver_options={"qpsol": "riccati", "iterations": 6, "cold_iterations": 6,
+                                "tol": 5e-3})
+    ref = circle(0.15, 0.2, 0.02, 100)
+    runs, counts = [], []
+    for fused in (True, False):
+        ctrl = MPC(spec, ref, fused=fused)
+        P = ctrl.problem
+        src = P.fused_step if fused else P
+        n: list[int] = []
+        orig = src.solve
+
+        def solve(*a, _orig=orig, _src=src, _n=n, **k):
+            out = _orig(*a, **k)
+            _n.append(_src.sqp_iterations)
+            return out
+
+        src.solve = solve
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=80,
+                                start=(-0.05, -0.1, 0.0)))
+        counts.append(n)
+    assert set(runs[0].status) == {"optimal_inaccurate"}
+    np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-6)
+    assert counts[0] == counts[1] and len(set(counts[0])) > 1

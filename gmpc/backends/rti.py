@@ -23,8 +23,9 @@ multiple shooting for HPIPM and PIQP. For long horizons the dense QP's factoriza
 inside an active-set loop (:mod:`gmpc.backends.riccati`, linear in N; the default from
 N = 20 compiled, N = 50 interpreted), handing the steps whose active set does not settle
 to PIQP (measured at N = 50 on the bench's Fig. 5 start: none of 300 for GMPC and the
-Euler NMPC, 34 for the Lie NMPC, all but one within the first 2 s, where the inputs
-saturate over much of the horizon). The guess's first state is the measured ``x_init``
+Euler NMPC, 10 for the Lie NMPC, all within the first 2.1 s, where the inputs saturate
+over much of the horizon; 34 before each SQP iteration's active set was started from the
+previous step's, see ``warm_active_set``). The guess's first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
@@ -51,6 +52,21 @@ Options (``solver_options`` of the spec, solver ``rti``):
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
   failure; default 3: the first plan starts closer to the optimum at three QPs' cost; 1
   for a convex QP);
+* ``tol`` — SQP step tolerance (default 0: always ``iterations``; the Euler NMPC's
+  default is 5e-3 with ``iterations = 8``, see below). With ``tol > 0`` an
+  iteration after the first runs only while the last one moved the trajectory by at least
+  ``tol`` (max norm over all states and inputs, their units), ``iterations`` /
+  ``cold_iterations`` at most; each later iteration is a ``casadi.Function.conditional``
+  inside the one call, and the count of the last step is
+  :attr:`RTIStep.sqp_iterations` (the step-by-step path applies the same rule);
+* ``warm_active_set`` — the Riccati step starts each SQP iteration's active set from the
+  same iteration's final set of the previous control step, shifted by one stage (default
+  ``True``); ``False``: from the inputs the shifted plan holds at a bound. Measured on the
+  bench's Fig. 5 start, Lie NMPC, N = 50: 10 of 300 steps handed to PIQP instead of 34
+  (the Gauss–Newton iterations of a step alternate between two plans there, so the first
+  QP's set is far from the last one's: 10–27 bounds differ). The batch functions
+  (:meth:`RTIStep.batch_functions`) carry them too (:func:`gmpc.batch.batch_closed_loop`
+  copies each run's ``sets_out`` into its ``sets`` as it shifts the plan);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -75,9 +91,26 @@ nmpc_euler butterfly  9.4e-3       1.0e-2       4.8e-4
 ====================  ===========  ===========  ===========
 
 Two iterations (the default) are the fewest within 1e-4 m on every case but the Euler
-NMPC's butterfly, where the RTI leaves the NLP's solution after about 20 steps (from an
-exact first step) and needs about 10 iterations per step to follow it (1.6e-4 with 5,
-1.4e-5 with 10); re-integrating the last stage of the shifted guess changed nothing.
+NMPC's butterfly. There the cause is a second local solution: the official weights put
+no cost on the heading, so driving backwards tracks the positions as well. With two
+Gauss–Newton steps per control step the plan stays ~1e-2 in the inputs from the NLP's
+(the Gauss–Newton iteration contracts slowly on this case: about 8 iterations to a step
+of 1e-6), and from about step 550 the closed loop follows the reverse branch (378 of 1000
+steps with a negative velocity; IPOPT, warm started, none). Iterating each control step
+to a step of ``tol = 5e-3`` (``iterations = 8``) keeps it on the NLP's branch: 6.0e-5 m
+(mean 3.1 iterations per step, p95 7; Fig. 5: 5.7e-6; the Lie NMPC: Fig. 5 1.9e-5,
+butterfly 1.6e-9). It is the Euler NMPC's default (``tol = 5e-3, iterations = 8`` from
+:attr:`problems.base.Formulation.default_solver_options`, merged under the spec's own
+options by :meth:`gmpc.spec.Spec.resolved`; measured worst-case gaps to IPOPT: Fig. 5
+5.8e-6, Fig. 6 9.0e-7, butterfly 6.0e-5 m), not the library's: on the bench's Fig. 5
+poses the Lie NMPC's
+full-step Gauss–Newton iteration does not contract at all on most steps (it cycles
+between two plans of saturated tail inputs, the first input changing by ~1e-2), so it
+runs to the cap there (median 8 iterations: 0.077 ms per compiled step at N = 10 instead
+of ~0.03); a stop when the step stops contracting cuts that to 2.3 but also the Euler
+NMPC's non-monotone iterations that matter (9.9e-3 m again). A globalized step (a merit
+line search) would be needed for one default that does both. Re-integrating the last
+stage of the shifted guess changed nothing.
 """
 
 from __future__ import annotations
@@ -119,11 +152,16 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
 
 #: Options of the ``rti`` solver and their defaults.
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
-                               "cold_iterations": None, "codegen": False,
+                               "cold_iterations": None, "tol": None,
+                               "warm_active_set": True, "codegen": False,
                                "solver_stats": False}
 #: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
 #: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact).
 DEFAULT_ITERATIONS = {"nonlinear": (2, 3), "qp": (1, 1)}
+#: Step tolerance of the SQP iterations when ``tol`` is not given: an iteration after the
+#: first runs only while the last step moved the trajectory by at least this (max norm,
+#: the states' and inputs' units); 0 = always ``iterations``.
+DEFAULT_TOL = {"nonlinear": 0.0, "qp": 0.0}
 
 
 #: QP solvers of the ``rti`` step: ``auto`` (see :data:`RICCATI_MIN_HORIZON`), the Riccati
@@ -194,6 +232,14 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
             raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
                                                            f"iterations per step), got {it!r}")
+    if not isinstance(opts["warm_active_set"], bool):
+        raise ValidationError("solver_options.warm_active_set",
+                              f"must be True or False, got {opts['warm_active_set']!r}")
+    tol = opts["tol"]
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float))
+                            or not math.isfinite(tol) or tol < 0):
+        raise ValidationError("solver_options.tol", "must be a number >= 0 (the SQP "
+                              f"step tolerance; 0 = fixed iterations), got {tol!r}")
     if not isinstance(opts["qpsol_options"], dict):
         raise ValidationError("solver_options.qpsol_options", "must be a dict of options of "
                                                               f"{opts['qpsol']!r}")
@@ -229,6 +275,10 @@ class RTIProblem(CompiledProblem):
         self.iterations = int(opts["iterations"] if opts["iterations"] is not None else warm)
         self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
                                    is not None else cold)
+        self.warm_active_set = bool(opts["warm_active_set"])
+        kind = "qp" if ocp.is_qp else "nonlinear"
+        self.tol = float(opts["tol"] if opts["tol"] is not None else DEFAULT_TOL[kind])
+        self.sqp_iterations = 0
         self.codegen = bool(opts["codegen"])
         self.solver_stats = bool(opts["solver_stats"])
         qpsol = str(opts["qpsol"])
@@ -306,13 +356,19 @@ class RTIProblem(CompiledProblem):
             x_bar, u_bar = np.asarray(guess.x, dtype=float), np.asarray(guess.u, dtype=float)
         res: SolveResult | None = None
         cold = guess is None or guess.status is Status.NOT_SOLVED
+        self.sqp_iterations = 0
         for _ in range(self.cold_iterations if cold else self.iterations):
             pl = self.linearization_params(x_init, params, x_bar, u_bar)
             qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
             res = self.qp.solve(x_init, pl, qp_guess, u_prev)
+            self.sqp_iterations += 1
             if not res.status.ok:
                 break
+            step = max(np.abs(res.x[1:] - x_bar[1:]).max(initial=0.0),
+                       np.abs(res.x[0] - x_init).max(), np.abs(res.u - u_bar).max())
             x_bar, u_bar = res.x, res.u
+            if step < self.tol:
+                break
         assert res is not None
         res.status = _rti_status(res.status, res.native_status)
         res.wall_time_s = time.perf_counter() - t0
@@ -406,6 +462,35 @@ class RTIStep(BufferedStep):
         ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
         names = ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"]
 
+        tol = P.tol
+
+        def adaptive(body: ca.Function, first: list[Any], iterations: int) -> list[Any]:
+            """Repeat ``body`` while the SQP step is not below ``tol``.
+
+            ``body(X, U, x_init, Pm, u_prev) -> (X', U', outputs..., step)``; ``first`` is its
+            result at the guess (the first iteration). Each later iteration, ``iterations``
+            in all at most, is a ``casadi.Function.conditional``, skipped once the step fell
+            below ``tol``. Returns the last result with the count of iterations appended.
+            """
+            n_out = body.n_out()
+            syms = [ca.MX.sym(f"s{i}", body.sparsity_out(i)) for i in range(n_out)]
+            cnt = ca.MX.sym("count")
+            xi, pmi, upi = (ca.MX.sym("x_init", nx), ca.MX.sym("Pm", npar, N + 1),
+                            ca.MX.sym("u_prev", u_prev.numel()))
+            nxt = body(syms[0], syms[1], xi, pmi, upi)
+            done = nxt[n_out - 1] < tol
+            args = [*syms, cnt, xi, pmi, upi]
+            again = ca.Function("sqp_again", args, [*nxt, cnt + 1, done])
+            keep = ca.Function("sqp_keep", args, [*syms, cnt, 1])
+            step = ca.Function.conditional("sqp_iteration", [again], keep)
+            state = [*first, 1, first[n_out - 1] < tol]
+            for _ in range(iterations - 1):
+                state = list(step(state[-1], *state[:-1], x_init, Pm, u_prev))
+            return state[:-1]
+
+        def step_norm(X: Any, U: Any, Xl: Any, Ul: Any) -> Any:
+            return ca.fmax(ca.mmax(ca.fabs(ca.vec(X - Xl))), ca.mmax(ca.fabs(ca.vec(U - Ul))))
+
         def make(S: ca.Function, iterations: int, tag: str) -> ca.Function:
             """The step through the QP solver ``S`` (of the linearized OCP's QP)."""
             qp = P.qp
@@ -413,10 +498,8 @@ class RTIStep(BufferedStep):
             n_slack = qp.nw - core
             lbx, ubx = qp._in["lbx"], qp._in["ubx"]
             lbg, ubg = qp._in["lbg"], qp._in["ubg"]
-            X, U = Xs, Us
-            w: Any = None
-            cost: Any = None
-            for _ in range(iterations):
+
+            def one(X: Any, U: Any, x_init: Any, Pm: Any, u_prev: Any) -> list[Any]:
                 Xl = ca.horzcat(x_init, X[:, 1:])
                 Pext = ca.vertcat(Pm, Xl, ca.horzcat(U, ca.MX.zeros(nu, 1)))
                 p = ca.vertcat(x_init, ca.vec(Pext), u_prev)
@@ -428,31 +511,86 @@ class RTIStep(BufferedStep):
                 sol = S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
                 w, cost = sol["x"], sol["f"]
                 if condensed:
-                    U = ca.reshape(w[:core], nu, N)
-                    X = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
+                    Un = ca.reshape(w[:core], nu, N)
+                    Xn = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
                 else:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
-                    X, U = full[:nx, :], full[nx:, :N]
+                    Xn, Un = full[:nx, :], full[nx:, :N]
+                return [Xn, Un, w, cost, step_norm(Xn, Un, Xl, U)]
+
+            if tol > 0 and iterations > 1:
+                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
+                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
+                                   one(Xi, Ui, xi, pmi, upi))
+                X, U, w, cost, _, count = adaptive(body, one(Xs, Us, x_init, Pm, u_prev),
+                                                   iterations)
+            else:
+                X, U = Xs, Us
+                for _ in range(iterations):
+                    X, U, w, cost, _ = one(X, U, x_init, Pm, u_prev)
+                count = iterations
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost], names,
-                               ["z", "w", "cost"])
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost, count], names,
+                               ["z", "w", "cost", "iterations"])
+
+        # the Riccati step's active sets: per SQP iteration, the final set of the previous
+        # control step (inputs held at the lower / upper bound), shifted by one stage in the
+        # call; the last entry is 1 when they are valid (a warm step after a Riccati step)
+        n_sets = max(P.iterations, P.cold_iterations)
+        sets = ca.MX.sym("sets", 2 * nu * N * n_sets + 1)
 
         def make_riccati(iterations: int, tag: str) -> ca.Function:
-            """The step through the Riccati active-set QP step; one more output ``conv``."""
+            """The step through the Riccati active-set QP step.
+
+            Outputs also ``conv`` (1 when the last QP's active set settled) and the sets.
+            """
             R = P.riccati
             assert R is not None
-            X, U = Xs, Us
-            cost: Any = None
-            conv: Any = 1
             cold = tag.startswith("cold")
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
-            for i in range(iterations):
-                X, U, cost, conv = R.step(x_init, X, U, Pm, RICCATI_ITERATIONS[cold])
-                if i < iterations - 1:  # only a linearization point: keep it in the box
+            cap = RICCATI_ITERATIONS[cold]
+            valid = shift * sets[-1]
+            carry = P.warm_active_set
+
+            def warm(i: int) -> tuple[Any, Any, Any]:
+                """The stored set of SQP iteration ``i``, shifted by one stage."""
+                block = ca.reshape(sets[2 * nu * N * i:2 * nu * N * (i + 1)], nu, 2 * N)
+                at_lo, at_hi = block[:, :N], block[:, N:]
+                return (valid, ca.horzcat(at_lo[:, 1:], at_lo[:, N - 1]),
+                        ca.horzcat(at_hi[:, 1:], at_hi[:, N - 1]))
+
+            def one(X: Any, U: Any, x_init: Any, Pm: Any, clip: bool,
+                    ws: tuple[Any, Any, Any] | None = None) -> list[Any]:
+                if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
+                Xn, Un, cost, conv, _, _ = R.step(x_init, X, U, Pm, cap, ws)
+                return [Xn, Un, cost, conv, step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
+
+            out_sets: Any = sets
+            if tol > 0 and iterations > 1:  # the sets start from U's bounds
+                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
+                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
+                                   one(Xi, Ui, xi, pmi, True))
+                X, U, cost, conv, _, count = adaptive(body, one(Xs, Us, x_init, Pm, False),
+                                                      iterations)
+                out_sets = ca.vertcat(sets[:-1], 0)
+            else:
+                X, U = Xs, Us
+                new_sets = []
+                for i in range(iterations):
+                    if i > 0:  # only a linearization point: keep it in the box
+                        U = ca.fmin(ca.fmax(U, lo), hi)
+                    X, U, cost, conv, at_lo, at_hi = R.step(x_init, X, U, Pm, cap,
+                                                            warm(i) if carry else None)
+                    new_sets.append(ca.vec(ca.horzcat(at_lo, at_hi)))
+                count = iterations
+                out_sets = ca.vertcat(*new_sets, sets[2 * nu * N * iterations:-1], 1)
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", ins,
-                               [z, ca.vec(U), cost, conv], names, ["z", "w", "cost", "conv"])
+            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", [*ins, sets],
+                               [z, ca.vec(U), cost, conv, count, out_sets], [*names, "sets"],
+                               ["z", "w", "cost", "conv", "iterations", "sets_out"])
 
         self._make = make
         self._make_riccati = make_riccati
@@ -467,6 +605,9 @@ class RTIStep(BufferedStep):
         nw = N * nu if self.structured else P.qp.nw
         self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
         self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
+        self._count = np.zeros(1)  # SQP iterations of the last call
+        n_sets = 2 * nu * N * max(P.iterations, P.cold_iterations) + 1
+        self._sets_in, self._sets_out = np.zeros(n_sets), np.zeros(n_sets)
         self.fallbacks = 0  # steps the Riccati step handed to the QP solver
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
@@ -498,8 +639,9 @@ class RTIStep(BufferedStep):
                 (F, Fc), self.compiled = Fs, True
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
-                self.extra]
-        outs = [self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
+                self.extra] + ([self._sets_in] if self.structured else [])
+        outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
+                + [self._count] + ([self._sets_out] if self.structured else []))
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -546,6 +688,8 @@ class RTIStep(BufferedStep):
         """Forget the trajectory; stateful QP plugins get a fresh solver object."""
         self.z0[:] = 0.0
         self.z[:] = 0.0
+        self._sets_in[:] = 0.0
+        self._sets_out[:] = 0.0
         if self.problem.qpsol in CasadiProblem.STATEFUL and max(self._mems.values()) >= 0:
             self._build()
 
@@ -559,6 +703,7 @@ class RTIStep(BufferedStep):
     def shift_guess(self) -> None:
         """Linearize along the last solution shifted by one stage (done inside the call)."""
         self.z0[:] = self.z
+        self._sets_in[:] = self._sets_out  # the Riccati step's active sets (see _build)
         self.shift[0] = 1.0
         if self._which != "warm":
             self._use("warm")
@@ -609,6 +754,7 @@ class RTIStep(BufferedStep):
                            self._which == "cold", self.extra, u_prev)
         self.x[:], self.u[:] = res.x, res.u
         self.w[:] = res.u.ravel()
+        self._count[0] = self.problem.sqp_iterations
         self._cost[0] = res.cost
         self.solver_time_s, self.qp_iterations = res.solver_time_s, res.iterations
         self.native_status = res.native_status
@@ -655,6 +801,11 @@ class RTIStep(BufferedStep):
             if status.ok:  # the plugin reported success but the call failed later
                 status = Status.ERROR
         return status
+
+    @property
+    def sqp_iterations(self) -> int:
+        """SQP iterations (QP solves) of the last step."""
+        return int(self._count[0])
 
     @property
     def iterations(self) -> int:
