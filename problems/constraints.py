@@ -42,7 +42,9 @@ docs, theory page "Constraints").
 **Real-time iterations.** An NLP solved by a real-time iteration (``rti``, ``sqp_rti``)
 gets its hard obstacles as the same feasible set written so that a Gauss–Newton step from
 a guess inside the keep-out steers round the obstacle instead of stopping in front of it
-(:func:`_exact_obstacle`).
+(:func:`_exact_obstacle`); for the Euler NMPC, whose guess rests on the keep-out's boundary,
+also within a thin band outside it (:data:`LINE_OF_TRAVEL_BAND`, a feasible set inside the
+free space).
 
 **Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
 own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
@@ -88,7 +90,7 @@ __all__ = ["Geometry", "RateLimit", "RateCost", "Corridor", "Obstacle", "Declara
            "KINDS", "NORMALS", "parse", "to_dicts", "check_formulation", "check_start",
            "obstacles_of", "Layout", "extend_model", "add_terms", "stage_params",
            "LinearizationUpdate", "rollout_function", "evaluate", "position_linearization_bound",
-           "REAL_TIME_SOLVERS", "LINE_OF_TRAVEL_SHELL"]
+           "REAL_TIME_SOLVERS", "LINE_OF_TRAVEL_SHELL", "LINE_OF_TRAVEL_BAND"]
 
 
 def _soft(field: str, value: Any) -> Soft | None:
@@ -497,11 +499,22 @@ REAL_TIME_SOLVERS = ("rti", "sqp_rti")
 #: like the plain distance); ``sqp_rti`` is more sensitive (0.02 and 0.1 stall on the
 #: circle, 0.05 fails one butterfly step); 0.03 passes all four.
 LINE_OF_TRAVEL_SHELL = 0.03
+#: Hard obstacle of a real-time iteration on a formulation whose state is the world pose
+#: (the Euler NMPC, :attr:`line_of_travel_band`): within this distance (m) outside the
+#: keep-out the line-of-travel branch is taken too (:func:`_exact_obstacle`). Its shifted
+#: guess repeats the last planned pose in the world, so a plan running into an obstacle
+#: rests on the keep-out's boundary instead of entering it, where the shell never sees
+#: it. Measured (Euler NMPC, N = 30, the circle obstacles experiment, heading weight 0
+#: and 20, Euler and exact-arc integrators, ``rti`` with and without adaptive iterations
+#: and ``sqp_rti``): 2 mm, 5 mm, 1 cm and 2 cm all pass without a collision and keep the
+#: margin; 5 mm has the fewest failed steps over the twelve runs (none beyond IPOPT's
+#: model-mismatch ones and the heading wrap).
+LINE_OF_TRAVEL_BAND = 0.005
 
 
 def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
                     ob: Obstacle) -> ca.SX:
-    r"""A hard obstacle for a real-time iteration, ``h(x) ≥ 0`` ⇔ ``‖p - c‖ ≥ r + m`` (m).
+    r"""A hard obstacle for a real-time iteration, ``h(x) ≥ 0`` ⇒ ``‖p - c‖ ≥ r + m`` (m).
 
     Outside the keep-out (and in a thin shell inside it) ``h = ‖p - c‖ - (r + m)``, the
     exact distance; deeper inside ``h = |ℓ| - (r + m)`` with ``ℓ = l_θᵀ(p - c)`` the
@@ -521,6 +534,17 @@ def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
     ``|ℓ̄| + ∇|ℓ|(x - x̄) ≥ r + m``: move sideways and turn the heading so that the line
     of travel clears the obstacle. A soft obstacle keeps the smooth squared form (its
     slack measures the penetration, and a branch inside would make it jump).
+
+    A formulation with a positive ``line_of_travel_band`` ``b`` (m; the Euler NMPC,
+    :data:`LINE_OF_TRAVEL_BAND`) takes the line-of-travel branch also where
+    ``‖p - c‖ < r + m + b``: its state is the world pose, so the shifted guess of a plan
+    that runs into an obstacle rests on the keep-out's boundary (the tail repeats the
+    last planned pose) and never enters the shell; at the boundary any constraint with
+    the exact feasible set linearizes into the tangent half-plane, so the plan stalled
+    in front of the obstacle (heading weight 20: 629 infeasible steps and a collision).
+    The feasible set is then ``‖p - c‖ ≥ r + m + b`` or ``|ℓ| ≥ r + m``, inside the
+    free space (``|ℓ| ≤ ‖p - c‖``): within ``b`` of the keep-out the robot's line of
+    travel must clear it, which the step reaches by turning, also at rest.
     """
     p, _, phi = _world(formulation, x, st.ref)
     v = p - st.centres[j]
@@ -528,7 +552,11 @@ def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
     normal = ca.vertcat(-(s * ca.cos(phi) + c * ca.sin(phi)), c * ca.cos(phi) - s * ca.sin(phi))
     line = ca.fabs(ca.dot(normal, v)) - ob.keep_out
     dist = ca.sqrt(ca.dot(v, v) + 1e-12) - ob.keep_out
-    return ca.if_else(LINE_OF_TRAVEL_SHELL * line > dist, line, dist)
+    branch = LINE_OF_TRAVEL_SHELL * line > dist
+    band = float(getattr(formulation, "line_of_travel_band", 0.0))
+    if band > 0:
+        branch = ca.logic_or(branch, dist < band)
+    return ca.if_else(branch, line, dist)
 
 
 def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:

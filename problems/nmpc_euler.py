@@ -23,6 +23,7 @@ import numpy as np
 
 from gmpc.lie import se2
 from gmpc.ocp import StageModel
+from problems import constraints
 from problems.base import Formulation, integrate, register
 
 if TYPE_CHECKING:
@@ -56,6 +57,9 @@ class EulerNMPC(Formulation):
     default_R = (0.8, 0.8)
     summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
     constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+    #: A real-time iteration's hard obstacle takes the line-of-travel branch within this
+    #: distance (m) outside the keep-out (:func:`problems.constraints._exact_obstacle`).
+    line_of_travel_band = constraints.LINE_OF_TRAVEL_BAND
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``t = R_dᵀ (p - p_d)``, ``φ = wrap(θ - θ_d)``."""
