@@ -43,8 +43,8 @@ docs, theory page "Constraints").
 gets its hard obstacles as the same feasible set written so that a Gauss–Newton step from
 a guess inside the keep-out steers round the obstacle instead of stopping in front of it
 (:func:`_exact_obstacle`); for the Euler NMPC, whose guess rests on the keep-out's boundary,
-also within a thin band outside it (:data:`LINE_OF_TRAVEL_BAND`, a feasible set inside the
-free space).
+also within a band outside it at stages 1..N-1 (:data:`LINE_OF_TRAVEL_BAND`, a feasible set
+inside the free space).
 
 **Parameters.** Every per-step datum is a stage parameter, appended to the formulation's
 own: the reference pose ``(x_d, y_d, cos θ_d, sin θ_d)``, the corridor bounds, the obstacle
@@ -500,20 +500,20 @@ REAL_TIME_SOLVERS = ("rti", "sqp_rti")
 #: circle, 0.05 fails one butterfly step); 0.03 passes all four.
 LINE_OF_TRAVEL_SHELL = 0.03
 #: Hard obstacle of a real-time iteration on a formulation whose state is the world pose
-#: (the Euler NMPC, :attr:`line_of_travel_band`): within this distance (m) outside the
-#: keep-out the line-of-travel branch is taken too (:func:`_exact_obstacle`). Its shifted
-#: guess repeats the last planned pose in the world, so a plan running into an obstacle
-#: rests on the keep-out's boundary instead of entering it, where the shell never sees
-#: it. Measured (Euler NMPC, N = 30, the circle obstacles experiment, heading weight 0
-#: and 20, Euler and exact-arc integrators, ``rti`` with and without adaptive iterations
-#: and ``sqp_rti``): 2 mm, 5 mm, 1 cm and 2 cm all pass without a collision and keep the
-#: margin; 5 mm has the fewest failed steps over the twelve runs (none beyond IPOPT's
-#: model-mismatch ones and the heading wrap).
-LINE_OF_TRAVEL_BAND = 0.005
+#: (the Euler NMPC, its ``line_of_travel_band``): within this distance (m) outside the
+#: keep-out the line-of-travel branch is taken too, at stages 1..N-1
+#: (:func:`_exact_obstacle`, :func:`add_terms`). Measured (Euler NMPC, N = 30, the
+#: obstacles experiment's circle and the butterfly with its two obstacles; heading
+#: weight 20 with exact arcs and the defaults; ``rti`` with and without adaptive
+#: iterations (tol 5e-3, at most 8) and ``sqp_rti``: 12 runs): 5 mm to 2 cm pass all 12
+#: with clearance >= 4.9 mm and 6-10 failed steps in all (none on the experiment's
+#: weights); 3 mm and 1 mm collide on the butterfly (RTI, heading weight 20: -25 mm,
+#: 137 failed steps), as does 5 mm at stage N too (-4.7 mm, 290).
+LINE_OF_TRAVEL_BAND = 0.01
 
 
 def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
-                    ob: Obstacle) -> ca.SX:
+                    ob: Obstacle, band: float = 0.0) -> ca.SX:
     r"""A hard obstacle for a real-time iteration, ``h(x) ≥ 0`` ⇒ ``‖p - c‖ ≥ r + m`` (m).
 
     Outside the keep-out (and in a thin shell inside it) ``h = ‖p - c‖ - (r + m)``, the
@@ -535,16 +535,20 @@ def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
     of travel clears the obstacle. A soft obstacle keeps the smooth squared form (its
     slack measures the penetration, and a branch inside would make it jump).
 
-    A formulation with a positive ``line_of_travel_band`` ``b`` (m; the Euler NMPC,
-    :data:`LINE_OF_TRAVEL_BAND`) takes the line-of-travel branch also where
-    ``‖p - c‖ < r + m + b``: its state is the world pose, so the shifted guess of a plan
-    that runs into an obstacle rests on the keep-out's boundary (the tail repeats the
-    last planned pose) and never enters the shell; at the boundary any constraint with
-    the exact feasible set linearizes into the tangent half-plane, so the plan stalled
-    in front of the obstacle (heading weight 20: 629 infeasible steps and a collision).
-    The feasible set is then ``‖p - c‖ ≥ r + m + b`` or ``|ℓ| ≥ r + m``, inside the
-    free space (``|ℓ| ≤ ‖p - c‖``): within ``b`` of the keep-out the robot's line of
-    travel must clear it, which the step reaches by turning, also at rest.
+    With ``band = b > 0`` (m; the Euler NMPC's stages 1..N-1,
+    :data:`LINE_OF_TRAVEL_BAND`) the branch is taken also where ``‖p - c‖ < r + m + b``.
+    The Euler NMPC's state is the world pose: its shifted guess keeps each planned pose
+    where it was in the world (the tail repeats the last one), so a plan that runs into
+    an obstacle rests on the keep-out's boundary, never inside the shell; and at the
+    boundary every constraint with the exact feasible set linearizes into the tangent
+    half-plane (a function zero on the whole circle for every heading has no heading
+    derivative there), so the plan slid along it and came to rest in front of the
+    obstacle (the experiment's heading weight 20: 629 infeasible steps, −33 mm). The
+    Lie NMPC's tail repeats the error to the moving reference, so it enters the
+    keep-out and the shell sees it. With the band the feasible set is
+    ``‖p - c‖ ≥ r + m + b`` or ``|ℓ| ≥ r + m``, inside the free space
+    (``|ℓ| ≤ ‖p - c‖``): within ``b`` of the keep-out the robot's line of travel must
+    clear it, which the step reaches by turning, also at rest.
     """
     p, _, phi = _world(formulation, x, st.ref)
     v = p - st.centres[j]
@@ -553,10 +557,22 @@ def _exact_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int,
     line = ca.fabs(ca.dot(normal, v)) - ob.keep_out
     dist = ca.sqrt(ca.dot(v, v) + 1e-12) - ob.keep_out
     branch = LINE_OF_TRAVEL_SHELL * line > dist
-    band = float(getattr(formulation, "line_of_travel_band", 0.0))
     if band > 0:
         branch = ca.logic_or(branch, dist < band)
     return ca.if_else(branch, line, dist)
+
+
+def _banded_obstacle(formulation: Geometry, x: ca.SX, st: _Stage, j: int, ob: Obstacle,
+                     band: float, tail: ca.SX, horizon: int) -> list[PathConstraint]:
+    """``obstacle_j`` at stages 1..N-1 with the band, ``obstacle_j_tail`` (``tail``) at N."""
+    out = []
+    if horizon > 1:
+        out.append(PathConstraint(f"obstacle_{j}",
+                                  _exact_obstacle(formulation, x, st, j, ob, band), lb=0.0,
+                                  ub=np.inf, stages=tuple(range(1, horizon))))
+    out.append(PathConstraint(f"obstacle_{j}_tail", tail, lb=0.0, ub=np.inf,
+                              stages=(horizon,)))
+    return out
 
 
 def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
@@ -571,7 +587,9 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
     Returns:
         The OCP with the new terms; term names are ``rate_limit``, ``rate_cost``,
         ``corridor``, ``corridor_heading``, ``obstacle_j`` / ``cbf_j`` (``j`` the index
-        among the obstacles).
+        among the obstacles), and ``obstacle_j_tail`` for stage N of a real-time
+        iteration's hard obstacle on a formulation with a ``line_of_travel_band``
+        (``obstacle_j`` then holds stages 1..N-1 with the band).
 
     """
     m = ocp.model
@@ -602,7 +620,14 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
         if ob.gamma is None:
             if not layout.linearize:
                 if layout.real_time and ob.soft is None:
+                    band = float(getattr(formulation, "line_of_travel_band", 0.0))
                     h = _exact_obstacle(formulation, x, here, j, ob)
+                    if band > 0:
+                        # stages 1..N-1 with the band; stage N, whose guess repeats the
+                        # last planned pose, without (LINE_OF_TRAVEL_BAND)
+                        terms += _banded_obstacle(formulation, x, here, j, ob, band, h,
+                                                  ocp.horizon)
+                        continue
                 else:  # exact, smooth form ‖p - c‖² ≥ (r + m)²
                     p, _, _ = _world(formulation, x, here.ref)
                     dd = p - here.centres[j]

@@ -58,7 +58,8 @@ class EulerNMPC(Formulation):
     summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
     constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
     #: A real-time iteration's hard obstacle takes the line-of-travel branch within this
-    #: distance (m) outside the keep-out (:func:`problems.constraints._exact_obstacle`).
+    #: distance (m) outside the keep-out at stages 1..N-1 (the state is the world pose:
+    #: :func:`problems.constraints._exact_obstacle`).
     line_of_travel_band = constraints.LINE_OF_TRAVEL_BAND
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:

@@ -129,13 +129,19 @@ def test_a_converged_nlp_solver_keeps_the_smooth_squared_distance():
 EULER_EXPERIMENT = {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)}
 ADAPTIVE = {"tol": 5e-3, "iterations": 8}
 REAL_TIME = [("rti", {}), ("rti", ADAPTIVE), ("sqp_rti", {})]
+BUTTERFLY_OBSTACLES = tuple({"kind": "obstacle", "centre": c, "radius": 0.04, "margin": 0.005}
+                            for c in ([0.129, 0.0863], [0.1451, -0.0605]))
 
 
-def _run_euler(solver: str, options: dict, **kw):
+def _run_euler(solver: str, options: dict, butterfly_ref=None, **kw):
+    ref, cons, start = REF, CONSTRAINTS, START
+    if butterfly_ref is not None:
+        ref, cons = butterfly_ref, (*CONSTRAINTS[:2], *BUTTERFLY_OBSTACLES)
+        start = ref.xytheta[0]
     spec = Spec(formulation="nmpc_euler", solver=solver, solver_options=options, horizon=30,
-                constraints=CONSTRAINTS, robot="turtlebot3", **kw)
+                constraints=cons, robot="turtlebot3", **kw)
     plant = KinematicPlant("turtlebot3", obstacles=spec.constraints)
-    return closed_loop(MPC(spec, REF), plant, REF, start=START)
+    return closed_loop(MPC(spec, ref), plant, ref, start=start)
 
 
 def _back(rec) -> float:
@@ -147,11 +153,11 @@ def _back(rec) -> float:
 @pytest.mark.parametrize(("solver", "options"), REAL_TIME)
 def test_the_euler_nmpc_by_a_real_time_iteration_passes_the_obstacles_experiment(solver,
                                                                                  options):
-    # measured (all three): no failed step, clearance +5.0 mm, largest e_p after 1 s
-    # 6.9-7.0 cm, back below 1 cm for good at 18.54 s (SQP-RTI 18.70 s), RMSE 0.024 m;
-    # IPOPT 6.9 cm, 18.56 s, 0.025 (the raw heading error's jump at the wrap, t = 15.7 s,
-    # delays the return); before the band: RTI 629 infeasible steps, clearance -33 mm,
-    # RMSE 0.39; SQP-RTI -33 mm, RMSE 0.22
+    # measured (RTI, adaptive RTI, SQP-RTI): no failed step, clearance +5.0 mm, largest
+    # e_p after 1 s 6.9-7.0 cm, back below 1 cm for good at 18.54 s (SQP-RTI 18.70 s),
+    # RMSE 0.024 m; IPOPT 6.9 cm, 18.56 s, 0.025 (the raw heading error's jump at the
+    # wrap, t = 15.7 s, delays the return of all four). Before the band: RTI (either)
+    # 629 infeasible steps, clearance -33 mm, RMSE 0.39; SQP-RTI -33 mm, RMSE 0.22
     rec = _run_euler(solver, options, **EULER_EXPERIMENT)
     s = rec.summary()
     assert s["failures"] == 0
@@ -164,19 +170,32 @@ def test_the_euler_nmpc_by_a_real_time_iteration_passes_the_obstacles_experiment
 
 @pytest.mark.parametrize(("solver", "options"), REAL_TIME)
 def test_the_euler_nmpc_with_its_default_weights_passes_the_obstacles(solver, options):
-    # measured: failed steps 3 / 1 / 0 (RTI, adaptive RTI, SQP-RTI): the Euler
-    # integrator's mismatch with the exact-arc plant puts the robot up to 0.05 mm into
-    # the margin at the first contact with each obstacle, where the rate limits leave
-    # no feasible first input (IPOPT fails the same steps), and the heading wrap at
-    # t = 15.7 s (the measured heading jumps by 2π against the shifted guess); clearance
-    # +4.9 mm, never negative; back below 1 cm at 12.9 s (SQP-RTI 16.8 s, the wrap);
-    # before the band: 33 / 35 / 0 failed steps
+    # measured: failed steps 3 / 3 / 0 (RTI, adaptive RTI, SQP-RTI; before the band
+    # 33 / 35 / 0): the Euler integrator's mismatch with the exact-arc plant puts the
+    # robot 0.1 mm into the margin at the first contact with each obstacle, where the
+    # rate limits leave no feasible first input (IPOPT fails 3 steps too), and the heading
+    # wrap at t = 15.7 s (the measured heading jumps by 2π against the shifted guess);
+    # clearance +4.9 mm; back below 1 cm at 12.9 s; RMSE 0.0157 m (IPOPT 0.0169)
     rec = _run_euler(solver, options)
     s = rec.summary()
     assert s["failures"] <= 3
     assert s["clearance_min"] >= 0.0049
     assert rec.e_p[rec.t >= 1.0].max() < 0.045
-    assert _back(rec) <= (17.0 if solver == "sqp_rti" else 13.0)
+    assert _back(rec) <= 13.0
+    assert s["e_p_rmse"] < 0.017
+
+
+@pytest.mark.parametrize(("solver", "options"), REAL_TIME)
+def test_the_euler_nmpc_by_a_real_time_iteration_passes_the_butterfly_obstacles(solver,
+                                                                                options):
+    # heading weight 20, exact arcs; measured: no failed step, clearance +5.0 mm, RMSE
+    # 0.0143 / 0.0144 / 0.0151 m (IPOPT 0.0248: it drives backwards more). With the band at
+    # stage N too (whose guess repeats the last planned pose): RTI 290 failed steps and
+    # -4.7 mm (5 mm band); with a 3 mm band 137 and -25 mm
+    rec = _run_euler(solver, options, butterfly(0.2, 0.02, 2500, 50.0), **EULER_EXPERIMENT)
+    s = rec.summary()
+    assert s["failures"] == 0
+    assert s["clearance_min"] >= 0.005 - 1e-6
     assert s["e_p_rmse"] < 0.017
 
 
@@ -185,26 +204,32 @@ def test_the_euler_nmpc_band_asks_the_line_of_travel_to_clear_near_the_keep_out(
                 constraints=(OBSTACLES[0],)).resolved()
     form = problems.get("nmpc_euler")
     ocp = form.ocp(spec)
-    term = next(c for c in ocp.constraints if getattr(c, "name", "") == "obstacle_0")
+    terms = {c.name: c for c in ocp.constraints if getattr(c, "name", "").startswith("obst")}
+    assert terms["obstacle_0"].stages == (1, 2, 3, 4)
+    assert terms["obstacle_0_tail"].stages == (5,)
     m = ocp.model
-    h = ca.Function("h", [m.x, m.p], [term.expr])
+    h = ca.Function("h", [m.x, m.p], [terms["obstacle_0"].expr])
+    tail = ca.Function("h", [m.x, m.p], [terms["obstacle_0_tail"].expr])
     params = form.stage_params(spec, REF)[250]
     c, keep_out, band = np.array(OBSTACLES[0]["centre"]), 0.045, pc.LINE_OF_TRAVEL_BAND
-    assert band == 0.005 and form.line_of_travel_band == band
+    assert band == 0.01 and form.line_of_travel_band == band
     rng = np.random.default_rng(5)
     for _ in range(400):
-        xy = c + rng.uniform(-0.07, 0.07, 2)
+        xy = c + rng.uniform(-0.08, 0.08, 2)
         th = rng.uniform(-np.pi, np.pi) + 2 * np.pi * rng.integers(-2, 3)  # unwrapped
         d = float(np.linalg.norm(xy - c))
         line = abs(float(np.dot([-np.sin(th), np.cos(th)], xy - c)))
-        value = float(h(np.array([*xy, th]), params))
+        x = np.array([*xy, th])
+        value = float(h(x, params))
         if value >= 0.0:
             assert d >= keep_out  # inside the free space
         if d >= keep_out + band:
             assert value == pytest.approx(d - keep_out, abs=1e-9)  # the exact distance
         elif d >= keep_out:  # the band: the line of travel must clear the keep-out
             assert value == pytest.approx(line - keep_out, abs=1e-9)
-    # on the boundary, heading at the centre: infeasible; heading along the tangent: feasible
+        # stage N: the shell form, the same feasible set as the distance
+        assert (float(tail(x, params)) >= 0.0) == (d >= keep_out)
+    # on the boundary, heading at the centre: infeasible; along the tangent: feasible
     xy = c + keep_out * np.array([0.0, -1.0])
     assert float(h(np.array([*xy, np.pi / 2]), params)) == pytest.approx(-keep_out, abs=1e-9)
     assert float(h(np.array([*xy, 0.0]), params)) == pytest.approx(0.0, abs=1e-9)
