@@ -118,6 +118,10 @@ class Formulation(ABC):
     #: the spec's own ``solver_options`` by :meth:`gmpc.spec.Spec.resolved` (so they are
     #: recorded with the run), e.g. the Euler NMPC's adaptive RTI iterations.
     default_solver_options: ClassVar[dict[str, dict[str, Any]]] = {}
+    #: Distance (m) outside an obstacle's keep-out within which a real-time iteration's
+    #: hard obstacle takes the line-of-travel branch (:mod:`problems.constraints`); 0 for
+    #: a state that moves with the reference (the Lie NMPC), 1 cm for the Euler NMPC.
+    line_of_travel_band: ClassVar[float] = 0.0
     #: Kinds of ``spec.constraints`` it can express (:mod:`problems.constraints`); the
     #: geometric ones (corridor, obstacle, cbf) need :meth:`relative_pose`.
     constraint_kinds: ClassVar[tuple[str, ...]] = ("rate_limit", "rate_cost")

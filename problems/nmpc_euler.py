@@ -23,6 +23,7 @@ import numpy as np
 
 from gmpc.lie import se2
 from gmpc.ocp import StageModel
+from problems import constraints
 from problems.base import Formulation, integrate, register
 
 if TYPE_CHECKING:
@@ -62,6 +63,10 @@ class EulerNMPC(Formulation):
     #: converged NLP's e_p RMSE, 378 of 1000 steps reversing); iterated, within 6e-5 m on
     #: Fig. 5, Fig. 6 and the butterfly (see :mod:`gmpc.backends.rti`).
     default_solver_options = {"rti": {"tol": 5e-3, "iterations": 8}}
+    #: A real-time iteration's hard obstacle takes the line-of-travel branch within this
+    #: distance (m) outside the keep-out at stages 1..N-1 (the state is the world pose:
+    #: :func:`problems.constraints._exact_obstacle`).
+    line_of_travel_band = constraints.LINE_OF_TRAVEL_BAND
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``t = R_dᵀ (p - p_d)``, ``φ = wrap(θ - θ_d)``."""
