@@ -334,7 +334,7 @@ def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing
     ref = butterfly(0.2, 0.02, 150)
     base = Spec(formulation="gmpc", solver="rti")
     P = compile_problem(base.resolved())
-    assert (P.iterations, P.cold_iterations) == (1, 1)
+    assert (P.iterations, P.cold_iterations) == (1, 3)
     Pn = compile_problem(dataclasses.replace(base, formulation="nmpc_lie").resolved())
     assert (Pn.iterations, Pn.cold_iterations) == (2, 3)
     runs = [closed_loop(MPC(dataclasses.replace(base, solver_options=o), ref),
@@ -498,3 +498,17 @@ def test_adaptive_sqp_iterations_of_the_riccati_step():
     assert set(runs[0].status) == {"optimal_inaccurate"}
     np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-6)
     assert counts[0] == counts[1] and len(set(counts[0])) > 1
+
+
+def test_a_cold_gmpc_riccati_step_at_n50_settles_without_the_sparse_qp():
+    # the cold step's three SQP iterations restart the Riccati active set from each
+    # iterate; with one, the bench's first GMPC step at N = 50 did not settle and was
+    # handed to the sparse QP (its build, ~20 ms, in the first call)
+    ref, poses = _scenario(30)
+    ctrl = MPC(Spec(formulation="gmpc", solver="rti", horizon=50,
+                    solver_options={"qpsol": "riccati"}), ref)
+    assert (ctrl.problem.iterations, ctrl.problem.cold_iterations) == (1, 3)
+    for k, X in enumerate(poses):
+        ctrl(k, X)
+        assert ctrl.info.status.ok
+    assert ctrl.problem.fused_step.fallbacks == 0

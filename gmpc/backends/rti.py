@@ -50,8 +50,10 @@ Options (``solver_options`` of the spec, solver ``rti``):
   that is a convex QP, e.g. GMPC's, whose linearization is exact: a second iteration
   would solve the same QP again);
 * ``cold_iterations`` — SQP iterations of a cold-started step (the first one, and after a
-  failure; default 3: the first plan starts closer to the optimum at three QPs' cost; 1
-  for a convex QP);
+  failure; default 3: the first plan starts closer to the optimum at three QPs' cost; a
+  convex QP's too: the Riccati step restarts its active set from each iterate, and a cold
+  GMPC step at N = 50 settles in three where one handed over to the sparse QP, 23 ms
+  for its first build; a dense solver solves the same QP again, once);
 * ``tol`` — SQP step tolerance (default 0: always ``iterations``; the Euler NMPC's
   default is 5e-3 with ``iterations = 8``, see below). With ``tol > 0`` an
   iteration after the first runs only while the last one moved the trajectory by at least
@@ -156,8 +158,9 @@ RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations
                                "warm_active_set": True, "codegen": False,
                                "solver_stats": False}
 #: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
-#: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact).
-DEFAULT_ITERATIONS = {"nonlinear": (2, 3), "qp": (1, 1)}
+#: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact
+#: when warm; three on a cold step, see ``cold_iterations``).
+DEFAULT_ITERATIONS = {"nonlinear": (2, 3), "qp": (1, 3)}
 #: Step tolerance of the SQP iterations when ``tol`` is not given: an iteration after the
 #: first runs only while the last step moved the trajectory by at least this (max norm,
 #: the states' and inputs' units); 0 = always ``iterations``.
