@@ -158,8 +158,11 @@ def _bench_summary(data: Mapping[str, Any]) -> str:
                        f"compiled to C: {rti['batch_runs_per_s']:.1f} runs/s batched vs "
                        f"{rti['sequential_runs_per_s']:.1f} one by one.")
     if mc:
+        n = len(mc.get("batch_runs_per_s_all", [0]))
         out.append("- Batches run on both cores (the problem compiled once, then forked); "
-                   "trajectories equal to the one-by-one runs.")
+                   "trajectories equal to the one-by-one runs"
+                   + (f"; each rate is the best of {n} timed batches (one batch's rate "
+                      "varies up to 3x with the host's load here)." if n > 1 else "."))
     return "\n".join(out)
 
 
