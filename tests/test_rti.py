@@ -344,17 +344,13 @@ def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing
     np.testing.assert_allclose(runs[0].pose, runs[1].pose, atol=1e-9)
 
 
-def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_step():
-    # tol > 0: an SQP iteration after the first runs only while the last step moved the
-    # trajectory by >= tol; the fused step and the step-by-step RTI take the same counts
-    spec = Spec(formulation="nmpc_euler", solver="rti",
-                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+def _fused_and_step_by_step(spec, ref, steps, start):
+    """Closed loops of the fused and the step-by-step RTI, with each step's SQP count."""
     runs, counts = [], []
     for fused in (True, False):
-        ctrl = MPC(spec, REF, fused=fused)
+        ctrl = MPC(spec, ref, fused=fused)
+        src = ctrl.problem.fused_step if fused else ctrl.problem
         n: list[int] = []
-        P = ctrl.problem
-        src = P.fused_step if fused else P
         orig = src.solve
 
         def solve(*a, _orig=orig, _src=src, _n=n, **k):
@@ -363,9 +359,18 @@ def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_st
             return out
 
         src.solve = solve
-        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), REF, steps=150,
-                                start=(0.03, -0.04, 0.5)))
+        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=steps,
+                                start=start))
         counts.append(n)
+    return runs, counts
+
+
+def test_adaptive_sqp_iterations_stop_at_the_step_tolerance_and_match_step_by_step():
+    # tol > 0: an SQP iteration after the first runs only while the last step moved the
+    # trajectory by >= tol; the fused step and the step-by-step RTI take the same counts
+    spec = Spec(formulation="nmpc_euler", solver="rti",
+                solver_options={"iterations": 8, "cold_iterations": 8, "tol": 5e-3})
+    runs, counts = _fused_and_step_by_step(spec, REF, 150, (0.03, -0.04, 0.5))
     np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-9)
     assert counts[0] == counts[1]
     assert 1 <= min(counts[0]) and max(counts[0]) <= 8 and len(set(counts[0])) > 1
@@ -478,23 +483,7 @@ def test_adaptive_sqp_iterations_of_the_riccati_step():
                 solver_options={"qpsol": "riccati", "iterations": 6, "cold_iterations": 6,
                                 "tol": 5e-3})
     ref = circle(0.15, 0.2, 0.02, 100)
-    runs, counts = [], []
-    for fused in (True, False):
-        ctrl = MPC(spec, ref, fused=fused)
-        P = ctrl.problem
-        src = P.fused_step if fused else P
-        n: list[int] = []
-        orig = src.solve
-
-        def solve(*a, _orig=orig, _src=src, _n=n, **k):
-            out = _orig(*a, **k)
-            _n.append(_src.sqp_iterations)
-            return out
-
-        src.solve = solve
-        runs.append(closed_loop(ctrl, KinematicPlant("turtlebot3"), ref, steps=80,
-                                start=(-0.05, -0.1, 0.0)))
-        counts.append(n)
+    runs, counts = _fused_and_step_by_step(spec, ref, 80, (-0.05, -0.1, 0.0))
     assert set(runs[0].status) == {"optimal_inaccurate"}
     np.testing.assert_allclose(runs[0].u, runs[1].u, atol=1e-6)
     assert counts[0] == counts[1] and len(set(counts[0])) > 1

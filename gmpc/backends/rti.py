@@ -491,6 +491,13 @@ class RTIStep(BufferedStep):
                 state = list(step(state[-1], *state[:-1], x_init, Pm, u_prev))
             return state[:-1]
 
+        def sqp_body(one_iteration: Callable[..., list[Any]]) -> ca.Function:
+            """``one_iteration(X, U, x_init, Pm, u_prev)`` as a function of fresh symbols."""
+            xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
+            pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
+            return ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
+                               one_iteration(Xi, Ui, xi, pmi, upi))
+
         def step_norm(X: Any, U: Any, Xl: Any, Ul: Any) -> Any:
             return ca.fmax(ca.mmax(ca.fabs(ca.vec(X - Xl))), ca.mmax(ca.fabs(ca.vec(U - Ul))))
 
@@ -522,10 +529,7 @@ class RTIStep(BufferedStep):
                 return [Xn, Un, w, cost, step_norm(Xn, Un, Xl, U)]
 
             if tol > 0 and iterations > 1:
-                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
-                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
-                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
-                                   one(Xi, Ui, xi, pmi, upi))
+                body = sqp_body(one)
                 X, U, w, cost, _, count = adaptive(body, one(Xs, Us, x_init, Pm, u_prev),
                                                    iterations)
             else:
@@ -572,10 +576,7 @@ class RTIStep(BufferedStep):
 
             out_sets: Any = sets
             if tol > 0 and iterations > 1:  # the sets start from U's bounds
-                xi, Xi, Ui = ca.MX.sym("x", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N)
-                pmi, upi = ca.MX.sym("Pm", npar, N + 1), ca.MX.sym("up", u_prev.numel())
-                body = ca.Function("sqp_body", [Xi, Ui, xi, pmi, upi],
-                                   one(Xi, Ui, xi, pmi, True))
+                body = sqp_body(lambda X, U, x, Pm, up: one(X, U, x, Pm, True))
                 X, U, cost, conv, _, count = adaptive(body, one(Xs, Us, x_init, Pm, False),
                                                       iterations)
                 out_sets = ca.vertcat(sets[:-1], 0)
