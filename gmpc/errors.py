@@ -53,7 +53,7 @@ class ValidationError(GMPCError, ValueError):
     """A user input is invalid; the message names the field and the allowed values."""
 
     def __init__(self, field: str, message: str) -> None:
-        self.field = field
+        self.field, self.message = field, message
         super().__init__(f"{field}: {message}")
 
 

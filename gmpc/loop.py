@@ -60,9 +60,9 @@ def closed_loop(
         raise ValidationError("dt", f"plant dt {plant.dt} s != reference dt {reference.dt} s")
     if start is not None:
         as_pose(start, "start")  # (x, y, θ) or an SE(2) matrix: checked before any work
-        decls = getattr(getattr(controller, "spec", None), "constraints", None)
-        if decls:  # a start inside a declared obstacle: refused before the first step
-            constraint_decls.check_start(decls, as_pose(start)[:2, 2])
+        spec = getattr(controller, "spec", None)
+        if spec is not None:  # a start inside a declared obstacle: refused before a step
+            spec.check_start(start)
         plant.reset(start)
     controller.reset()
     pose = np.empty((T, 3))

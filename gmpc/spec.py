@@ -398,8 +398,7 @@ class Spec:
         except ValidationError as exc:
             if field == "start":
                 raise
-            message = str(exc)[len(exc.field) + 2:]
-            raise ValidationError(exc.field, f"{message} (the start from {field})") from None
+            raise ValidationError(exc.field, f"{exc.message} (the start from {field})") from None
 
     # ------------------------------------------------------------------ presets
     @classmethod

@@ -108,7 +108,7 @@ class MPC:
                                                             and ocp.needs_u_prev)
         # with obstacles an infeasible step's open-loop fallback is checked on the unicycle
         # and replaced by braking (Δu per step: the rate limit, or at once) if it collides
-        obstacles = constraints.obstacles_of(self.spec.constraints)
+        self._obstacles = obstacles = constraints.obstacles_of(self.spec.constraints)
         rates = [d.max_rate for d in self.spec.constraints
                  if isinstance(d, constraints.RateLimit)]
         self._brake = (None if not obstacles else
@@ -224,7 +224,7 @@ class MPC:
             X = X @ se2.exp(np.array([mu * dt, 0.0, om * dt]))
             xy[i] = X[:2, 2]
         t = (k + 1 + np.arange(len(u))) * dt
-        obs = constraints.obstacles_of(self.spec.constraints)
+        obs = self._obstacles
         cl = metrics.clearance(xy, t, [o.centre for o in obs], [o.velocity for o in obs],
                                [o.keep_out for o in obs])
         return float(cl.min()) if cl.size else np.inf
