@@ -49,6 +49,8 @@ def test_a_compiler_without_march_native_gets_the_portable_flags(tmp_path, monke
     x = np.array([1.0, 2.0, -0.5])
     np.testing.assert_array_equal(np.asarray(g(x)), np.asarray(f(x)))
     calls = log.read_text().splitlines()
-    assert len(calls) == 2 and "-march=native" in calls[0] and "-march=native" not in calls[1]
-    assert all(fl in calls[1].split() for fl in codegen.PORTABLE_CFLAGS)
+    # CFLAGS, then the native flags without the x86 one, then the portable flags
+    assert len(calls) == 3 and all("-march=native" in c for c in calls[:2])
+    assert "-march=native" not in calls[2]
+    assert all(fl in calls[2].split() for fl in codegen.PORTABLE_CFLAGS)
     assert os.path.exists(tmp_path / "cache" / "codegen")

@@ -24,7 +24,7 @@ import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult, unsupported
 from gmpc.backends.buffers import BufferedStep, bind
-from gmpc.backends.condensing import _slack_maker, condensed_qp, rollout
+from gmpc.backends.condensing import _slack_maker, affine_rollout, condensed_qp, rollout
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
 from gmpc.backends.terms import TermFunctions
 from gmpc.errors import NotConvexError, unknown_name
@@ -189,7 +189,8 @@ class CasadiProblem(CompiledProblem):
         if condensed and self.qp:  # dense QP data by the condensing recursion
             cqp = condensed_qp(ocp, x_init, ps, u_prev, self.slack_min_l2(solver))
             self._qp_data = ca.Function("qp_data", [P],
-                                        [cqp.H, cqp.g, cqp.c, cqp.A, cqp.lba, cqp.uba])
+                                        [cqp.H, cqp.g, cqp.c, cqp.A, cqp.lba, cqp.uba, cqp.dyn])
+            dyn = cqp.dyn
             w, g, J, slacks = cqp.w, ca.SX(0, 1), ca.SX(0), cqp.slacks
             xs, U = cqp.xs, cqp.U
         else:
@@ -215,9 +216,18 @@ class CasadiProblem(CompiledProblem):
         self.slack_layout = [(b.name, b.stage, int(b.sym.numel())) for b in slacks]
         n_slack = sum(n for _, _, n in self.slack_layout)
         self.nw_core = N * nu if condensed else N * (nx + nu) + nx
-        if condensed:
+        #: ``(x_init, U, dyn) -> X`` for the dense QP (its dynamics' coefficients come
+        #: out of the QP data: the fused steps roll a solution out without evaluating the
+        #: model again); ``None`` otherwise
+        self._affine_rollout: ca.Function | None = None
+        if condensed and self._qp_data is not None:
+            self._affine_rollout = affine_rollout(nx, nu, N, dyn.sparsity())
+            self._rollout = ca.Function("rollout", [x_init, U, ca.vec(ps)],
+                                        [self._affine_rollout(x_init, U, dyn)])
+        elif condensed:
             self._rollout = ca.Function("rollout", [x_init, U, ca.vec(ps)],
                                         [ca.horzcat(*xs)])
+        if condensed:
             lbx, ubx = np.tile(self.u_min, N), np.tile(self.u_max, N)
         else:
             lb = np.full((N + 1, nx + nu), -np.inf)
@@ -275,17 +285,19 @@ class CasadiProblem(CompiledProblem):
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
 
-    def _new_solver(self, name: str) -> tuple[ca.Function, ca.Function]:
+    def _new_solver(self, name: str, dyn: bool = False) -> tuple[ca.Function, ca.Function]:
         """A fresh solver with the ``qpsol`` signature, and the function with its stats.
 
         The stats come from the same function, or from the conic inside the dense QP.
+        ``dyn``: the dense QP's solver also outputs the dynamics' coefficients ``dyn``
+        (for :attr:`_affine_rollout` in a fused step).
         """
         with quiet_stdout():
             if self._qp_data is None:
                 make = ca.qpsol if self.qp else ca.nlpsol
                 S = make(name, self._plugin, self._prob, self._opts)
                 return S, S
-            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, self._opts)
+            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, self._opts, dyn)
 
     def _bind(self) -> None:
         """Bind the numpy arrays to a buffered call of the current solver object."""
@@ -474,12 +486,13 @@ class CasadiProblem(CompiledProblem):
 
 
 def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
-                 opts: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
+                 opts: dict[str, Any], dyn: bool = False) -> tuple[ca.Function, ca.Function]:
     """A ``qpsol``-signature function solving the condensed QP.
 
-    ``(H, g, c, A, lba, uba) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`):
+    ``(H, g, c, A, lba, uba, dyn) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`):
     ``min ½ wᵀHw + gᵀw + c`` over the box and ``lba ≤ A w ≤ uba``. Returns the wrapper
-    and the ``casadi.conic`` inside it (whose stats report the solve).
+    and the ``casadi.conic`` inside it (whose stats report the solve). With ``dyn`` the
+    wrapper has one more output, ``dyn``, the dynamics' coefficients.
     """
     conic = ca.conic(f"{name}_qp", plugin, {"h": qp_data.sparsity_out(0),
                                              "a": qp_data.sparsity_out(3)}, opts)
@@ -487,16 +500,18 @@ def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
     p = ca.MX.sym("p", qp_data.nnz_in(0))
     lbx, ubx = ca.MX.sym("lbx", nw), ca.MX.sym("ubx", nw)
     lbg, ubg, lam_g0 = ca.MX.sym("lbg", 0), ca.MX.sym("ubg", 0), ca.MX.sym("lam_g0", 0)
-    H, g, c, A, lba, uba = qp_data(p)
+    H, g, c, A, lba, uba, coeffs = qp_data(p)
     if A.size1():
         sol = conic(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
     else:
         sol = conic(h=H, g=g, a=ca.MX(0, nw), lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
     empty = ca.MX(0, 1)
+    extra = [coeffs] if dyn else []
     F = ca.Function(name, [x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0],
-                    [sol["x"], sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel())],
+                    [sol["x"], sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel()),
+                     *extra],
                     ["x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"],
-                    ["x", "f", "g", "lam_x", "lam_g", "lam_p"])
+                    ["x", "f", "g", "lam_x", "lam_g", "lam_p", *(["dyn"] if dyn else [])])
     return F, conic
 
 
@@ -563,11 +578,17 @@ class FusedStep(BufferedStep):
         self.block = nu if self.condensed else nx + nu
 
         def make() -> ca.Function:
-            S, self.S = P._new_solver(f"{P._name}_fused")
+            roll = P._affine_rollout
+            S, self.S = P._new_solver(f"{P._name}_fused", dyn=roll is not None)
             sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
-            states = (P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
-                      if self.condensed else ca.DM(0, 1))
+            states: Any
+            if roll is not None:  # the coefficients from the QP data: no second model call
+                states = roll(x_init, sol["x"][:P.nw_core], sol["dyn"])
+            elif self.condensed:
+                states = P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
+            else:
+                states = ca.DM(0, 1)
             return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
 
         self._make = make

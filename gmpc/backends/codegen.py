@@ -29,16 +29,25 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compiled", "cache_dir", "CFLAGS", "PORTABLE_CFLAGS", "MAX_SOURCE_BYTES"]
+__all__ = ["compiled", "cache_dir", "CFLAGS", "FALLBACK_CFLAGS", "PORTABLE_CFLAGS",
+           "MAX_SOURCE_BYTES"]
 
 #: Compiler flags of the generated code. ``-march=native`` (the machine's instruction set)
 #: made the compiled Lie NMPC RTI batch ~15 % faster here than plain ``-O2`` (85 -> 97
-#: runs/s); ``-ffp-contract=off`` keeps every product and sum rounded as the interpreted
-#: function rounds it (no fused multiply-add), so both compute the same numbers. ``-O3``
-#: was no faster than ``-O2``.
-CFLAGS = ("-O2", "-march=native", "-ffp-contract=off", "-fPIC", "-shared")
-#: The flags tried when the compiler refuses :data:`CFLAGS` (no ``-march=native``).
-PORTABLE_CFLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+#: runs/s); ``-mno-avx512f`` keeps the 512-bit instructions out: with them the Euler
+#: NMPC's compiled RTI step took 9.0 us instead of 4.9 (measured on this Xeon, one step
+#: evaluated 10^5 times; the time sat in the scalar calls of libm's ``fmax`` after the
+#: vector code, the pattern of a vector-to-scalar transition penalty), while the Lie NMPC
+#: and GMPC steps ran the same either way. ``-ffp-contract=off`` keeps every product and
+#: sum rounded as the interpreted function rounds it (no fused multiply-add), so both
+#: compute the same numbers. ``-O3`` was no faster than ``-O2``.
+CFLAGS = ("-O2", "-march=native", "-mno-avx512f", "-ffp-contract=off", "-fPIC", "-shared")
+#: The flags tried when the compiler refuses :data:`CFLAGS` (``-mno-avx512f`` is an x86
+#: flag), then when it refuses ``-march=native`` too.
+FALLBACK_CFLAGS = (("-O2", "-march=native", "-ffp-contract=off", "-fPIC", "-shared"),
+                   ("-O2", "-ffp-contract=off", "-fPIC", "-shared"))
+#: The last resort of :data:`FALLBACK_CFLAGS` (no ``-march=native``).
+PORTABLE_CFLAGS = FALLBACK_CFLAGS[-1]
 #: Largest generated source that is compiled (bytes). The nmpc_lie RTI step is ~3 MB at
 #: N = 50 (the dense condensed QP grows with N²): ``cc -O2`` takes about 2 minutes on it,
 #: ``-O1`` longer still, and ``-O0`` code ran slower than the interpreted function; at
@@ -128,8 +137,10 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
             out = Path(tmp, "lib.so")
             proc = subprocess.run([*cmd, str(src), "-o", str(out), *libs], capture_output=True,
                                   text=True, check=False)
-            if proc.returncode != 0:  # a compiler without -march=native: portable flags
-                plain = [cc, *PORTABLE_CFLAGS, f"-I{cdir / 'include'}"]
+            for flags in FALLBACK_CFLAGS:  # a compiler without the x86 or native flags
+                if proc.returncode == 0:
+                    break
+                plain = [cc, *flags, f"-I{cdir / 'include'}"]
                 proc = subprocess.run([*plain, str(src), "-o", str(out), *libs],
                                       capture_output=True, text=True, check=False)
             if proc.returncode != 0:

@@ -45,7 +45,7 @@ import casadi as ca
 from gmpc.backends.terms import SlackBlock, TermFunctions
 from gmpc.ocp import OCP, InputRateCost, StageCost, TerminalCost
 
-__all__ = ["CondensedQP", "condensed_qp", "rollout"]
+__all__ = ["CondensedQP", "condensed_qp", "rollout", "affine_rollout"]
 
 
 @dataclass
@@ -64,6 +64,10 @@ class CondensedQP:
         slacks: Slack blocks of soft constraints, in their order in ``S``.
         xs: Rolled-out states ``x_0..x_N`` (expressions of ``x_init``, ``U``, ``ps``).
         U: The input symbols ``[u_0; …; u_{N-1}]`` (the head of ``w``).
+        dyn: The dynamics' coefficients ``[A_0, B_0, c_0, …, A_{N-1}, B_{N-1}, c_{N-1}]``
+            ``(nx, N (nx + nu + 1))``, expressions of ``ps``: with them the states of a
+            solution are one cheap recursion (:func:`affine_rollout`), no second
+            evaluation of the model.
     """
 
     H: ca.SX
@@ -76,6 +80,7 @@ class CondensedQP:
     slacks: list[SlackBlock]
     xs: list[ca.SX]
     U: ca.SX
+    dyn: ca.SX
 
 
 def rollout(ocp: OCP, x_init: Any, us: list[Any], ps: Any) -> list[Any]:
@@ -85,6 +90,29 @@ def rollout(ocp: OCP, x_init: Any, us: list[Any], ps: Any) -> list[Any]:
     for k in range(ocp.horizon):
         xs.append(F(xs[k], us[k], ps[:, k]))
     return xs
+
+
+def affine_rollout(nx: int, nu: int, N: int, sparsity: ca.Sparsity | None = None
+                   ) -> ca.Function:
+    """``(x_init, U, dyn) -> X``: states of ``x_{k+1} = A_k x_k + B_k u_k + c_k``.
+
+    ``U = [u_0; …; u_{N-1}]``, ``dyn`` the coefficients of :attr:`CondensedQP.dyn` (of
+    its ``sparsity``: structural zeros cost nothing), ``X = [x_0, …, x_N]``
+    ``(nx, N + 1)``. At most ``2 nx (nx + nu)`` operations per stage: the model (its sines
+    and cosines, for a linearized one) is not evaluated again.
+    """
+    x_init, U = ca.SX.sym("x_init", nx), ca.SX.sym("U", N * nu)
+    shape = ca.Sparsity.dense(nx, N * (nx + nu + 1)) if sparsity is None else sparsity
+    dyn = ca.SX.sym("dyn", shape)
+    w = nx + nu + 1
+    xs = [x_init]
+    for k in range(N):
+        blk = dyn[:, k * w:(k + 1) * w]
+        xs.append(ca.mtimes(blk[:, :nx], xs[k]) + ca.mtimes(blk[:, nx:nx + nu],
+                                                           U[k * nu:(k + 1) * nu])
+                  + blk[:, nx + nu])
+    return ca.Function("affine_rollout", [x_init, U, dyn], [ca.horzcat(*xs)],
+                       ["x_init", "U", "dyn"], ["X"])
 
 
 def _separable(ocp: OCP) -> tuple[list[StageCost], list[StageCost], list[Any]]:
@@ -235,7 +263,8 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
         lba, uba = ca.DM(lb) - g0, ca.DM(ub) - g0
     else:
         Amat, lba, uba = ca.SX(0, nw), ca.SX(0, 1), ca.SX(0, 1)
-    return CondensedQP(H, gvec, c, Amat, lba, uba, w, rows.slacks, xs, U)
+    dyn = ca.horzcat(*[ca.horzcat(A[k], B[k], stage[k][2]) for k in range(N)])
+    return CondensedQP(H, gvec, c, Amat, lba, uba, w, rows.slacks, xs, U, dyn)
 
 
 def _slack_maker() -> Any:

@@ -185,7 +185,7 @@ class RiccatiQP:
         A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = data
         at_lo, at_hi = S("at_lo", nu, N), S("at_hi", nu, N)
         du_in, dx_in, conv_in = S("du", nu, N), S("dx", nx, N + 1), S("conv")
-        cost_in = S("cost")
+        cost_in, sweeps_in = S("cost"), S("sweeps")
         free = 1 - at_lo - at_hi
         fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
         rv = self._rev
@@ -206,14 +206,16 @@ class RiccatiQP:
         new_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
         new_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
         conv = ca.mmin(ca.vec((new_lo == at_lo) * (new_hi == at_hi)))
-        ins = [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, *data]
-        names = ["at_lo", "at_hi", "du", "dx", "conv", "cost", "A", "B", "d", "Hxx", "Hxu", "Huu",
-                 "hx", "hu", "QN", "qN", "lo", "hi"]
-        outs = ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out", "cost_out"]
-        it = ca.Function("active_set_iteration", ins, [new_lo, new_hi, dus, dx, conv, cost],
-                         names, outs)
+        ins = [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, sweeps_in, *data]
+        names = ["at_lo", "at_hi", "du", "dx", "conv", "cost", "sweeps", "A", "B", "d", "Hxx",
+                 "Hxu", "Huu", "hx", "hu", "QN", "qN", "lo", "hi"]
+        outs = ["at_lo_out", "at_hi_out", "du_out", "dx_out", "conv_out", "cost_out",
+                "sweeps_out"]
+        it = ca.Function("active_set_iteration", ins,
+                         [new_lo, new_hi, dus, dx, conv, cost, sweeps_in + 1], names, outs)
         keep = ca.Function("active_set_keep", ins,
-                           [at_lo, at_hi, du_in, dx_in, conv_in, cost_in], names, outs)
+                           [at_lo, at_hi, du_in, dx_in, conv_in, cost_in, sweeps_in], names,
+                           outs)
         self._iterate = it
         # conv = 0: iterate once more; conv = 1: the set is final, pass it through
         self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
@@ -236,14 +238,14 @@ class RiccatiQP:
         data = self._data
         at_lo0, at_hi0 = ca.MX.sym("at_lo0", nu, N), ca.MX.sym("at_hi0", nu, N)
         state = self._iterate(at_lo0, at_hi0, ca.MX.zeros(nu, N), ca.MX.zeros(self.nx, N + 1),
-                              0, 0, *data)
+                              0, 0, 0, *data)
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
-        at_lo, at_hi, du, dx, conv, cost = state
+        at_lo, at_hi, du, dx, conv, cost, sweeps = state
         F = ca.Function(f"riccati_qp_{max_iterations}", [*data, at_lo0, at_hi0],
-                        [du, dx, cost, conv, at_lo, at_hi],
-                        [*self._names[6:], "at_lo0", "at_hi0"],
-                        ["du", "dx", "cost", "conv", "at_lo", "at_hi"])
+                        [du, dx, cost, conv, at_lo, at_hi, sweeps],
+                        [*self._names[7:], "at_lo0", "at_hi0"],
+                        ["du", "dx", "cost", "conv", "at_lo", "at_hi", "sweeps"])
         self._qp_functions[max_iterations] = F
         return F
 
@@ -265,10 +267,11 @@ class RiccatiQP:
                 holds at a bound.
 
         Returns:
-            ``(X_new, U_new, cost, converged, at_lo, at_hi)``: the QP's minimizer as a
-            trajectory (the states of the linearized dynamics), its Gauss–Newton
+            ``(X_new, U_new, cost, converged, at_lo, at_hi, sweeps)``: the QP's minimizer
+            as a trajectory (the states of the linearized dynamics), its Gauss–Newton
             objective, 1 when the active set settled (0: the result is not the QP's
-            minimizer) and the last active set ``(nu, N)`` each.
+            minimizer), the last active set ``(nu, N)`` each and the number of
+            active-set sweeps (Riccati solves) it took.
 
         """
         N = self.N
@@ -282,6 +285,6 @@ class RiccatiQP:
         if warm is not None:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
             start = (ca.if_else(warm[0], warm[1], start[0]),
                      ca.if_else(warm[0], warm[2], start[1]))
-        du, dx, cost, conv, at_lo, at_hi = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo,
-                                                 hi, *start)
-        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv, at_lo, at_hi
+        du, dx, cost, conv, at_lo, at_hi, sweeps = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN,
+                                                         lo, hi, *start)
+        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv, at_lo, at_hi, sweeps

@@ -467,20 +467,24 @@ class RTIStep(BufferedStep):
 
         tol = P.tol
 
-        def adaptive(body: ca.Function, first: list[Any], iterations: int) -> list[Any]:
+        def adaptive(body: ca.Function, first: list[Any], iterations: int,
+                     summed: tuple[int, ...] = ()) -> list[Any]:
             """Repeat ``body`` while the SQP step is not below ``tol``.
 
             ``body(X, U, x_init, Pm, u_prev) -> (X', U', outputs..., step)``; ``first`` is its
             result at the guess (the first iteration). Each later iteration, ``iterations``
             in all at most, is a ``casadi.Function.conditional``, skipped once the step fell
-            below ``tol``. Returns the last result with the count of iterations appended.
+            below ``tol``. Returns the last result with the count of iterations appended;
+            the outputs at the indices ``summed`` are summed over the iterations instead.
             """
             n_out = body.n_out()
             syms = [ca.MX.sym(f"s{i}", body.sparsity_out(i)) for i in range(n_out)]
             cnt = ca.MX.sym("count")
             xi, pmi, upi = (ca.MX.sym("x_init", nx), ca.MX.sym("Pm", npar, N + 1),
                             ca.MX.sym("u_prev", u_prev.numel()))
-            nxt = body(syms[0], syms[1], xi, pmi, upi)
+            nxt = list(body(syms[0], syms[1], xi, pmi, upi))
+            for i in summed:
+                nxt[i] = nxt[i] + syms[i]
             done = nxt[n_out - 1] < tol
             args = [*syms, cnt, xi, pmi, upi]
             again = ca.Function("sqp_again", args, [*nxt, cnt + 1, done])
@@ -520,9 +524,10 @@ class RTIStep(BufferedStep):
                                     ca.MX.zeros(n_slack, 1))
                 sol = S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
                 w, cost = sol["x"], sol["f"]
-                if condensed:
+                if condensed:  # the dynamics' coefficients from the QP data (one evaluation)
+                    assert qp._affine_rollout is not None
                     Un = ca.reshape(w[:core], nu, N)
-                    Xn = ca.reshape(qp._rollout(x_init, w[:core], ca.vec(Pext)), nx, N + 1)
+                    Xn = qp._affine_rollout(x_init, w[:core], sol["dyn"])
                 else:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
                     Xn, Un = full[:nx, :], full[nx:, :N]
@@ -571,30 +576,34 @@ class RTIStep(BufferedStep):
                     ws: tuple[Any, Any, Any] | None = None) -> list[Any]:
                 if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
-                Xn, Un, cost, conv, _, _ = R.step(x_init, X, U, Pm, cap, ws)
-                return [Xn, Un, cost, conv, step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
+                Xn, Un, cost, conv, _, _, sweeps = R.step(x_init, X, U, Pm, cap, ws)
+                return [Xn, Un, cost, conv, sweeps,
+                        step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
 
             out_sets: Any = sets
             if tol > 0 and iterations > 1:  # the sets start from U's bounds
                 body = sqp_body(lambda X, U, x, Pm, up: one(X, U, x, Pm, True))
-                X, U, cost, conv, _, count = adaptive(body, one(Xs, Us, x_init, Pm, False),
-                                                      iterations)
+                X, U, cost, conv, sweeps, _, count = adaptive(
+                    body, one(Xs, Us, x_init, Pm, False), iterations, summed=(4,))
                 out_sets = ca.vertcat(sets[:-1], 0)
             else:
                 X, U = Xs, Us
                 new_sets = []
+                sweeps = 0
                 for i in range(iterations):
                     if i > 0:  # only a linearization point: keep it in the box
                         U = ca.fmin(ca.fmax(U, lo), hi)
-                    X, U, cost, conv, at_lo, at_hi = R.step(x_init, X, U, Pm, cap,
-                                                            warm(i) if carry else None)
+                    X, U, cost, conv, at_lo, at_hi, n = R.step(x_init, X, U, Pm, cap,
+                                                               warm(i) if carry else None)
                     new_sets.append(ca.vec(ca.horzcat(at_lo, at_hi)))
+                    sweeps = sweeps + n
                 count = iterations
                 out_sets = ca.vertcat(*new_sets, sets[2 * nu * N * iterations:-1], 1)
             z = ca.vertcat(ca.vec(X), ca.vec(U))
             return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", [*ins, sets],
-                               [z, ca.vec(U), cost, conv, count, out_sets], [*names, "sets"],
-                               ["z", "w", "cost", "conv", "iterations", "sets_out"])
+                               [z, ca.vec(U), cost, conv, count, out_sets, sweeps],
+                               [*names, "sets"],
+                               ["z", "w", "cost", "conv", "iterations", "sets_out", "sweeps"])
 
         self._make = make
         self._make_riccati = make_riccati
@@ -610,6 +619,7 @@ class RTIStep(BufferedStep):
         self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
         self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
         self._count = np.zeros(1)  # SQP iterations of the last call
+        self._sweeps = np.zeros(1)  # the Riccati step's active-set sweeps of the last call
         n_sets = 2 * nu * N * max(P.iterations, P.cold_iterations) + 1
         self._sets_in, self._sets_out = np.zeros(n_sets), np.zeros(n_sets)
         self.fallbacks = 0  # steps the Riccati step handed to the QP solver
@@ -645,7 +655,7 @@ class RTIStep(BufferedStep):
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
                 self.extra] + ([self._sets_in] if self.structured else [])
         outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
-                + [self._count] + ([self._sets_out] if self.structured else []))
+                + [self._count] + ([self._sets_out, self._sweeps] if self.structured else []))
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -667,10 +677,11 @@ class RTIStep(BufferedStep):
             warm = self._make_riccati(P.iterations, "batch")
             cold = self._make_riccati(P.cold_iterations, "cold_batch")
         else:
+            dense = P.qp._affine_rollout is not None
             with quiet_stdout():
-                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch")
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch", dyn=dense)
                 warm = self._make(S, P.iterations, "batch")
-                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold")
+                S, _ = P.qp._new_solver(f"{P.ocp.name}_rti_batch_cold", dyn=dense)
                 cold = self._make(S, P.cold_iterations, "batch_cold")
         if P.codegen:
 
@@ -725,7 +736,7 @@ class RTIStep(BufferedStep):
         if self.structured:
             self._eval()
             if self._conv[0] == 1.0 and math.isfinite(self._cost[0]):
-                self.solver_time_s, self.qp_iterations = float("nan"), -1
+                self.solver_time_s, self.qp_iterations = float("nan"), int(self._sweeps[0])
                 self.native_status = ""
                 return Status.OPTIMAL_INACCURATE
             return self._fallback(pose, ref_pose_inv, params, u_prev)
@@ -828,6 +839,6 @@ def _failing_solver(qp: CasadiProblem, name: str) -> tuple[ca.Function, ca.Funct
     saved = qp._opts
     qp._opts = {**saved, "error_on_fail": True}
     try:
-        return qp._new_solver(name)
+        return qp._new_solver(name, dyn=qp._affine_rollout is not None)
     finally:
         qp._opts = saved
