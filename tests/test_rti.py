@@ -501,3 +501,44 @@ def test_a_cold_gmpc_riccati_step_at_n50_settles_without_the_sparse_qp():
         ctrl(k, X)
         assert ctrl.info.status.ok
     assert ctrl.problem.fused_step.fallbacks == 0
+
+
+@pytest.mark.parametrize("form", NONLINEAR)
+@pytest.mark.parametrize("k, off", CASES, ids=["start", "near", "far"])
+def test_the_sparse_qp_of_the_riccati_step_equals_the_written_out_gauss_newton_step(form, k,
+                                                                                   off):
+    # the QP the Riccati step hands unsettled steps to: the stage data placed into a
+    # multiple-shooting QP (built with the controller), solved by PIQP; the same numbers as
+    # the Gauss-Newton step written out independently (qpOASES on the whole QP)
+    ctrl = _controller(form, qpsol="riccati")
+    P, f, N = ctrl.problem, problems.get(form), ctrl.problem.horizon
+    params = f.reference_params(REF)[k:k + N + 1]
+    x0 = f.initial_state(_pose(k, off), REF.poses[k])
+    rng = np.random.default_rng(k)
+    u_bar = REF.u_d[k:k + N] + rng.normal(0, 0.05, (N, 2))
+    x_bar = f.initial_guess(x0, params) + rng.normal(0, 0.02, (N + 1, 3))
+    res = P._sparse_solve(x0, params, x_bar, u_bar)
+    assert res.status.ok
+    u_ref, x_ref = reference_rti_step(P.ocp, x0, params, x_bar, u_bar)
+    np.testing.assert_allclose(res.u, u_ref, atol=1e-7)
+    np.testing.assert_allclose(res.x, x_ref, atol=1e-7)
+
+
+def test_handed_over_steps_use_the_sparse_qp_built_with_the_controller():
+    # The Lie NMPC at N = 50 on the bench's saturated Fig. 5 start: some steps' active sets
+    # do not settle and are handed over; the QP they go to was built with the controller
+    # (the whole-OCP qpsol is never built), and each step reports its active-set sweeps
+    ref, poses = _scenario(40)
+    ctrl = MPC(Spec(formulation="nmpc_lie", solver="rti", horizon=50), ref)
+    P, st = ctrl.problem, ctrl.problem.fused_step
+    assert P.transcription == "riccati" and P._sparse is not None
+    sweeps = []
+    for k, X in enumerate(poses):
+        ctrl(k, X)
+        assert ctrl.info.status.ok
+        sweeps.append(st.qp_iterations)
+    assert st.fallbacks > 0 and P._qp is None
+    settled = [s for s in sweeps if s > 0]
+    # one sweep per SQP iteration at least; measured 2-26 on the settled steps
+    assert min(settled) >= P.iterations and max(settled) > 2 * P.iterations
+    assert sweeps.count(-1) == st.fallbacks  # a handed-over step: -1 (PIQP reports no count)

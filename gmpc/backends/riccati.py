@@ -29,7 +29,8 @@ tracking it usually stops after one solve; the next sweeps run only while the se
 (``casadi.Function.conditional``), up to a cap the caller sets (the RTI step: 15 for a warm
 step, 30 for a cold one). If the set is still changing then, the call reports
 ``converged = 0`` and the caller solves the same QP with a general solver instead
-(:class:`~gmpc.backends.rti.RTIStep` does). The primal–dual active-set method is not
+(:class:`~gmpc.backends.rti.RTIStep` does, by :meth:`RiccatiQP.sparse_qp`: the same stage
+data in multiple-shooting form). The primal–dual active-set method is not
 globally convergent: it can cycle when the reduced Hessian is far from an M-matrix, which
 happens on the Lie NMPC's saturated transients (measured on the bench's Fig. 5 start at
 N = 50: 34 of 300 steps started from the plan's bounds, 10 from the previous step's sets);
@@ -222,6 +223,7 @@ class RiccatiQP:
 
         self._data, self._names = data, names
         self._qp_functions: dict[int, ca.Function] = {}
+        self._lin_fn: ca.Function | None = None
         self._lin_map = self.lin.map(N)
 
     def qp_function(self, max_iterations: int) -> ca.Function:
@@ -248,6 +250,79 @@ class RiccatiQP:
                         ["du", "dx", "cost", "conv", "at_lo", "at_hi", "sweeps"])
         self._qp_functions[max_iterations] = F
         return F
+
+    # ------------------------------------------------------------------ the general QP
+    def linearization(self) -> ca.Function:
+        """``(x_init, X, U, Pm) -> (A, …, hi, c)``: the QP data of :meth:`step`, cached.
+
+        The same linearization as :meth:`step` (``x_0`` replaced by ``x_init``, the input
+        box shifted by ``U``), as one function: the data of :meth:`sparse_qp` and of the
+        step-by-step path; ``c`` is the objective's constant (stage and terminal).
+        """
+        if self._lin_fn is not None:
+            return self._lin_fn
+        N, nx, nu = self.N, self.nx, self.nu
+        x_init, X = ca.MX.sym("x_init", nx), ca.MX.sym("X", nx, N + 1)
+        U, Pm = ca.MX.sym("U", nu, N), ca.MX.sym("Pm", self.ocp.model.np, N + 1)
+        Xl = ca.horzcat(x_init, X[:, 1:])
+        A, B, d, Hxx, Hxu, Huu, hx, hu, c = self._lin_map(Xl[:, :N], U, Pm[:, :N], Xl[:, 1:])
+        QN, qN, cN = self.lin_N(Xl[:, N], Pm[:, N])
+        lo = ca.repmat(ca.DM(self.lo), 1, N) - U
+        hi = ca.repmat(ca.DM(self.hi), 1, N) - U
+        self._lin_fn = ca.Function("riccati_linearization", [x_init, X, U, Pm],
+                                   [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi,
+                                    ca.sum2(c) + cN])
+        return self._lin_fn
+
+    def sparse_qp(self, solver: str = "piqp", options: dict[str, Any] | None = None
+                  ) -> tuple[ca.Function, ca.Function]:
+        """The same QP in multiple-shooting form for a general sparse QP solver.
+
+        Decision vector ``δz = [δx_0; δu_0; …; δx_{N-1}; δu_{N-1}; δx_N]``; objective
+        ``½ δzᵀ (2 blockdiag(H_k, Q_N)) δz + 2 [h_k; q_N]ᵀ δz``, rows
+        ``A_k δx_k + B_k δu_k - δx_{k+1} = -d_k``, bounds ``δx_0 = 0`` and the shifted
+        input box. Only the placement of the stage data is symbolic, so it builds in
+        milliseconds (``casadi.qpsol`` on the whole OCP differentiates it and takes tens
+        of ms at N = 50): the QP of the steps whose active set does not settle can be
+        ready before the first such step.
+
+        Returns:
+            ``(data, conic)``: ``data(A, …, hi) -> (h, g, a, lba, uba, lbx, ubx)`` and the
+            ``casadi.conic`` of ``solver`` (``options`` its plugin options).
+        """
+        N, nx, nu = self.N, self.nx, self.nu
+        S = ca.SX.sym
+        A, B, d = S("A", nx, nx * N), S("B", nx, nu * N), S("d", nx, N)
+        Hxx, Hxu, Huu = S("Hxx", nx, nx * N), S("Hxu", nx, nu * N), S("Huu", nu, nu * N)
+        hx, hu, QN, qN = S("hx", nx, N), S("hu", nu, N), S("QN", nx, nx), S("qN", nx)
+        lo, hi = S("lo", nu, N), S("hi", nu, N)
+        blocks, grads = [], []
+        for k in range(N):
+            xx, xu = Hxx[:, k * nx:(k + 1) * nx], Hxu[:, k * nu:(k + 1) * nu]
+            blocks.append(ca.blockcat([[xx, xu], [xu.T, Huu[:, k * nu:(k + 1) * nu]]]))
+            grads += [hx[:, k], hu[:, k]]
+        H = 2 * ca.diagcat(*blocks, QN)
+        g = 2 * ca.vertcat(*grads, qN)
+        nz, w = N * (nx + nu) + nx, nx + nu
+        rows = []
+        for k in range(N):
+            row = ca.horzcat(ca.SX(nx, k * w), A[:, k * nx:(k + 1) * nx],
+                             B[:, k * nu:(k + 1) * nu], -ca.SX.eye(nx),
+                             ca.SX(nx, nz - (k + 1) * w - nx))
+            rows.append(row)
+        Arows = ca.vertcat(*rows)
+        rhs = -ca.vec(d)
+        inf = ca.DM.inf(nx)
+        lbx = ca.vertcat(ca.DM.zeros(nx), lo[:, 0],
+                         *[v for k in range(1, N) for v in (-inf, lo[:, k])], -inf)
+        ubx = ca.vertcat(ca.DM.zeros(nx), hi[:, 0],
+                         *[v for k in range(1, N) for v in (inf, hi[:, k])], inf)
+        data = ca.Function("riccati_sparse_qp_data",
+                           [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi],
+                           [H, g, Arows, rhs, rhs, lbx, ubx])
+        conic = ca.conic("riccati_sparse_qp", solver, {"h": H.sparsity(), "a": Arows.sparsity()},
+                         options or {})
+        return data, conic
 
     # ------------------------------------------------------------------ one QP step
     def step(self, x_init: Any, X: Any, U: Any, Pm: Any,

@@ -25,7 +25,11 @@ N = 20 compiled, N = 50 interpreted), handing the steps whose active set does no
 to PIQP (measured at N = 50 on the bench's Fig. 5 start: none of 300 for GMPC and the
 Euler NMPC, 10 for the Lie NMPC, all within the first 2.1 s, where the inputs saturate
 over much of the horizon; 34 before each SQP iteration's active set was started from the
-previous step's, see ``warm_active_set``). The guess's first state is the measured ``x_init``
+previous step's, see ``warm_active_set``). That QP is the same stage data placed into a
+sparse multiple-shooting QP (:meth:`~gmpc.backends.riccati.RiccatiQP.sparse_qp`), built with
+the problem in milliseconds, so no step pays for a build (the whole-OCP ``qpsol`` built at
+the first hand-over took 55-80 ms of that step before); a handed-over step takes 3-4 ms at
+N = 50. The guess's first state is the measured ``x_init``
 (the first stage is linearized exactly where the robot is), the others come from the
 shifted previous plan; the new plan is the QP's solution and its states are those of
 the linearized dynamics (the gaps ``f(x̄_k, ū_k) - x̄_{k+1}`` of the guess are closed by the
@@ -132,7 +136,9 @@ from gmpc.backends.casadi_backend import (
     DAQP_EXIT,
     CasadiProblem,
     _find_memory,
+    _merge,
     _solver_time,
+    default_options,
     quiet_stdout,
 )
 from gmpc.backends.codegen import compiled
@@ -298,8 +304,8 @@ class RTIProblem(CompiledProblem):
                         else None)
         self.lin = linearized_ocp(ocp)
         if self.riccati is not None:
-            # the QP for the steps the active set does not settle (and for the step-by-step
-            # path): sparse, so it builds in milliseconds; built when first needed
+            # the QP solver of the steps the active set does not settle (and of the
+            # step-by-step path): PIQP, a sparse interior point method (see below)
             qpsol, transcription = "piqp", "multiple"
         elif transcription == "multiple" and opts["qpsol"] == "auto":
             # the multiple-shooting QP's Hessian is only semidefinite in the states (a zero
@@ -313,15 +319,25 @@ class RTIProblem(CompiledProblem):
             self.transcription = self.qp.transcription
         else:
             self.transcription = "riccati"
+            # the QP of the steps whose active set does not settle, and of the step-by-step
+            # path: the same stage data placed into a sparse QP (built in milliseconds,
+            # here, so the first such step does not pay for it)
+            qopts = _merge(default_options(qpsol, self.horizon, self.nx, self.nu),
+                           dict(opts["qpsol_options"]))
+            self._lin = self.riccati.linearization()
+            self._sparse_data, self._sparse = self.riccati.sparse_qp(qpsol, qopts)
         self._step: RTIStep | None = None
         self.build_time_s = time.perf_counter() - t0
 
     @property
     def qp(self) -> CasadiProblem:
-        """The compiled linearized QP, built at first use with the Riccati step.
+        """The compiled linearized QP (built at first use; the Riccati step never uses it).
 
         A :class:`~gmpc.backends.casadi_backend.CasadiProblem` of :func:`linearized_ocp`,
-        parameters ``[x_init, p'_0..p'_N, (u_prev)]``.
+        parameters ``[x_init, p'_0..p'_N, (u_prev)]``. With the Riccati step the QPs go to
+        :meth:`RiccatiQP.sparse_qp <gmpc.backends.riccati.RiccatiQP.sparse_qp>` instead
+        (the same QP; building this one takes ~60 ms at N = 50, most of it CasADi
+        differentiating the whole OCP).
         """
         if self._qp is None:
             qpsol, qpopts, transcription = self._qp_args
@@ -361,9 +377,12 @@ class RTIProblem(CompiledProblem):
         cold = guess is None or guess.status is Status.NOT_SOLVED
         self.sqp_iterations = 0
         for _ in range(self.cold_iterations if cold else self.iterations):
-            pl = self.linearization_params(x_init, params, x_bar, u_bar)
-            qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
-            res = self.qp.solve(x_init, pl, qp_guess, u_prev)
+            if self.riccati is not None:
+                res = self._sparse_solve(x_init, params, x_bar, u_bar)
+            else:
+                pl = self.linearization_params(x_init, params, x_bar, u_bar)
+                qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
+                res = self.qp.solve(x_init, pl, qp_guess, u_prev)
             self.sqp_iterations += 1
             if not res.status.ok:
                 break
@@ -376,6 +395,34 @@ class RTIProblem(CompiledProblem):
         res.status = _rti_status(res.status, res.native_status)
         res.wall_time_s = time.perf_counter() - t0
         return res
+
+    def _sparse_solve(self, x_init: np.ndarray, params: np.ndarray, x_bar: np.ndarray,
+                      u_bar: np.ndarray) -> SolveResult:
+        """One Gauss–Newton QP of a Riccati problem by the sparse QP (:meth:`RiccatiQP.sparse_qp`).
+
+        The linearization point ``(x̄, ū)`` ``(N + 1, nx)``, ``(N, nu)`` (``x̄_0`` replaced by
+        ``x_init``); returns the new trajectory as a result with the QP solver's status.
+        """
+        N, nx, nu = self.horizon, self.nx, self.nu
+        X = np.asarray(x_bar, dtype=float).T
+        U = np.asarray(u_bar, dtype=float)[:N].T
+        lin = self._lin(x_init, X, U, np.asarray(params, dtype=float).reshape(N + 1, self.np).T)
+        data = self._sparse_data(*lin[:12])
+        lbx, ubx = np.array(data[5]).ravel(), np.array(data[6]).ravel()
+        lbx[lbx <= -1e19], ubx[ubx >= 1e19] = -np.inf, np.inf  # "no bound" is +-1e20 inside
+        t0 = time.perf_counter()
+        with quiet_stdout():
+            sol = self._sparse(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
+                               lbx=lbx, ubx=ubx)
+        stats = self._sparse.stats()
+        status = from_casadi(stats)
+        dz = np.concatenate([np.array(sol["x"]).ravel(), np.zeros(nu)]).reshape(N + 1, nx + nu)
+        x_new = np.column_stack([x_init, X[:, 1:]]).T + dz[:, :nx]
+        u_new = U.T + dz[:N, nx:]
+        cost = float(sol["cost"]) + float(lin[12])
+        return SolveResult(status, u_new, x_new, cost, time.perf_counter() - t0,
+                           _solver_time(stats), int(stats.get("iter_count", -1) or -1),
+                           str(stats.get("return_status", "")))
 
     def reset(self) -> None:
         """Forget the warm start (and the QP solver's own state)."""
@@ -782,8 +829,9 @@ class RTIStep(BufferedStep):
 
         For the steps whose active set did not settle (``conv = 0``): the same
         linearization point (``z0``, shifted when ``shift``), :meth:`RTIProblem.solve`
-        with the QP built at first use. Used by :meth:`solve` and by
-        :func:`gmpc.batch.batch_closed_loop` for such instances.
+        (each SQP iteration's QP by the sparse QP built with the problem, PIQP by
+        default: 3-4 ms per handed-over step at N = 50, measured). Used by :meth:`solve`
+        and by :func:`gmpc.batch.batch_closed_loop` for such instances.
         """
         P = self.problem
         N, nx = P.horizon, P.nx
@@ -795,7 +843,7 @@ class RTIStep(BufferedStep):
         guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
                             0.0, 0.0)
         res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
-        res.native_status = f"active set unsettled; {P.qp.solver}: {res.native_status}"
+        res.native_status = f"active set unsettled; {P.qpsol}: {res.native_status}"
         return res
 
     def _failed(self, message: str) -> Status:
@@ -831,7 +879,7 @@ class RTIStep(BufferedStep):
         """The last step as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
         return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
                            self.solver_time_s, self.qp_iterations, self.native_status,
-                           slack=self.problem.qp.slacks(self.w))
+                           slack={} if self.structured else self.problem.qp.slacks(self.w))
 
 
 def _failing_solver(qp: CasadiProblem, name: str) -> tuple[ca.Function, ca.Function]:
