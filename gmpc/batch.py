@@ -312,7 +312,8 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         for fut in futures:
             fut.result()
         if fs.structured:  # the Riccati step: unsettled instances by the QP, as one by one
-            for b in np.flatnonzero((outs[3][:, 0] != 1.0) | ~np.isfinite(outs[2][:, 0])):
+            unsettled = outs[3][:, 0] != 1.0 if P.unsettled != "clip" else False
+            for b in np.flatnonzero(unsettled | ~np.isfinite(outs[2][:, 0])):
                 res = fs.qp_step(poses[b], ref.ref_inv[k], window, ins[3][b],
                                  bool(ins[4][b, 0]), which == "cold", ins[6][b])
                 z_out[b] = np.concatenate([res.x.ravel(), res.u.ravel()])

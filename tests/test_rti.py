@@ -231,6 +231,9 @@ def test_auto_qp_of_the_rti_by_horizon_and_compilation(n, codegen_on, qpsol):
     ({"tol": -1e-3}, "solver_options.tol"),
     ({"tol": "small"}, "solver_options.tol"),
     ({"warm_active_set": 1}, "solver_options.warm_active_set"),
+    ({"active_set_sweeps": 0}, "solver_options.active_set_sweeps"),
+    ({"active_set_sweeps": 2.5}, "solver_options.active_set_sweeps"),
+    ({"unsettled": "drop"}, "solver_options.unsettled"),
 ])
 def test_bad_rti_options_are_one_validation_error(options, field):
     with pytest.raises(ValidationError, match=f"^{field}"):
@@ -304,16 +307,20 @@ def test_daqp_infeasible_exit_is_the_shared_infeasible_status(solver):
     assert statuses[0] == statuses[1] == ["infeasible"] * 20
 
 
-@pytest.mark.parametrize("warm_sets", [True, False], ids=["carried-sets", "plan-sets"])
+@pytest.mark.parametrize("warm_sets, unsettled", [(True, "sparse_qp"), (False, "sparse_qp"),
+                                                   (True, "clip")],
+                         ids=["carried-sets", "plan-sets", "clipped"])
 @pytest.mark.parametrize("form", ["nmpc_lie", "gmpc"])
-def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form, warm_sets):
+def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form, warm_sets, unsettled):
     # N = 20, the Riccati step; the Lie NMPC's starts saturate the inputs so that some
-    # steps hand over to the QP, in the batch as one by one; the batch carries each run's
-    # active sets from step to step as one by one (warm_active_set, the default)
+    # steps hand over to the QP (or, unsettled="clip", end in the clipped point), in the
+    # batch as one by one; the batch carries each run's active sets from step to step as
+    # one by one (warm_active_set, the default)
     from gmpc.batch import batch_closed_loop
 
     spec = Spec(formulation=form, solver="rti", horizon=20,
-                solver_options={"qpsol": "riccati", "warm_active_set": warm_sets})
+                solver_options={"qpsol": "riccati", "warm_active_set": warm_sets,
+                                "unsettled": unsettled})
     ref = circle(0.15, 0.2, 0.02, 100)
     starts = np.array([[-0.2, -0.15, -0.5], [-0.05, -0.1, 0.0], [-0.18, 0.0, -0.3]])
     res = batch_closed_loop(spec, ref, starts)
@@ -324,8 +331,11 @@ def test_batch_of_the_riccati_step_equals_one_by_one_closed_loops(form, warm_set
         np.testing.assert_allclose(res.u[i], rec.u, atol=1e-12, rtol=0)
         np.testing.assert_allclose(res.pose[i], rec.pose, atol=1e-12, rtol=0)
     assert not res.failed.any()
-    if form == "nmpc_lie":
-        assert ctrl.problem.fused_step.fallbacks > 0  # the hand-over was exercised
+    fs = ctrl.problem.fused_step
+    if form == "nmpc_lie" and unsettled == "clip":
+        assert fs.fallbacks == 0 and fs.capped > 0  # the clipped point was exercised
+    elif form == "nmpc_lie":
+        assert fs.fallbacks > 0 and fs.capped == 0  # the hand-over was exercised
 
 
 def test_a_convex_qp_takes_one_iteration_by_default_and_a_second_changes_nothing():
@@ -542,3 +552,40 @@ def test_handed_over_steps_use_the_sparse_qp_built_with_the_controller():
     # one sweep per SQP iteration at least; measured 2-26 on the settled steps
     assert min(settled) >= P.iterations and max(settled) > 2 * P.iterations
     assert sweeps.count(-1) == st.fallbacks  # a handed-over step: -1 (PIQP reports no count)
+
+
+def test_a_capped_riccati_qp_ends_in_a_feasible_point_of_the_qp():
+    # unsettled="clip": after the sweep cap, one more solve whose forward sweep keeps the
+    # feedback law in the box. Its inputs are within the box, its states follow the
+    # linearized dynamics, and the reported objective is that point's. One sweep on the
+    # saturated "far" case (the set changes), so the clipped point is what comes out.
+    ctrl = _controller("nmpc_lie", qpsol="riccati")
+    P, f = ctrl.problem, problems.get("nmpc_lie")
+    R, N, nx, nu = P.riccati, P.horizon, P.nx, P.nu
+    k, off = CASES[2]
+    params = f.reference_params(REF)[k:k + N + 1]
+    x0 = f.initial_state(_pose(k, off), REF.poses[k])
+    u_bar = np.clip(REF.u_d[k:k + N] + np.random.default_rng(1).normal(0, 0.5, (N, 2)),
+                    *P.ocp.input_box)
+    x_bar = f.initial_guess(x0, params)
+    lin = [np.asarray(v) for v in R.linearization()(x0, x_bar.T, u_bar.T, params.T)]
+    A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi, c = lin
+    start = (lo >= -1e-6).astype(float), (hi <= 1e-6).astype(float)
+    outs = {}
+    for clip in (False, True):
+        du, dx, cost, conv, *_ = R.qp_function(1, clip)(*lin[:12], *start)
+        outs[clip] = (np.asarray(du), np.asarray(dx), float(cost), float(conv))
+    du, dx, cost, conv = outs[True]
+    assert conv == 0.0 == outs[False][3]  # one sweep does not settle here
+    assert np.any(outs[False][0] < lo - 1e-6) or np.any(outs[False][0] > hi + 1e-6)
+    assert np.all(du >= lo - 1e-12) and np.all(du <= hi + 1e-12)
+    assert np.allclose(dx[:, 0], 0.0)
+    for j in range(N):
+        nxt = A[:, j * nx:(j + 1) * nx] @ dx[:, j] + B[:, j * nu:(j + 1) * nu] @ du[:, j] + d[:, j]
+        np.testing.assert_allclose(dx[:, j + 1], nxt, atol=1e-12)
+    obj = dx[:, N] @ QN @ dx[:, N] + 2 * qN.ravel() @ dx[:, N]
+    for j in range(N):
+        xj, uj = dx[:, j], du[:, j]
+        obj += (xj @ Hxx[:, j * nx:(j + 1) * nx] @ xj + 2 * xj @ Hxu[:, j * nu:(j + 1) * nu] @ uj
+                + uj @ Huu[:, j * nu:(j + 1) * nu] @ uj + 2 * (hx[:, j] @ xj + hu[:, j] @ uj))
+    assert cost == pytest.approx(obj, rel=1e-10, abs=1e-12)

@@ -157,6 +157,11 @@ class RiccatiQP:
         fwd = ca.Function("riccati_fwd", [dx, Ks, ks, A, B, d, free, fix],
                           [ca.mtimes(A, dx) + ca.mtimes(B, du) + d, dx, du])
         self._fwd = fwd.mapaccum("riccati_fwd_N", self.N, [0], [0])
+        lo_k, hi_k = ca.SX.sym("lo", nu), ca.SX.sym("hi", nu)
+        du_c = ca.fmin(ca.fmax(du, lo_k), hi_k)  # the feedback law, kept in the box
+        fwd_clip = ca.Function("riccati_fwd_clipped", [dx, Ks, ks, A, B, d, free, fix, lo_k, hi_k],
+                               [ca.mtimes(A, dx) + ca.mtimes(B, du_c) + d, dx, du_c])
+        self._fwd_clip = fwd_clip.mapaccum("riccati_fwd_clipped_N", self.N, [0], [0])
         lam, dxs, dus = ca.SX.sym("lam", nx), ca.SX.sym("dx_k", nx), ca.SX.sym("du_k", nu)
         lam_n = ca.mtimes(Hxx, dxs) + ca.mtimes(Hxu, dus) + hx + ca.mtimes(A.T, lam)
         grad = ca.mtimes(Huu, dus) + ca.mtimes(Hxu.T, dxs) + hu + ca.mtimes(B.T, lam)
@@ -166,8 +171,8 @@ class RiccatiQP:
                           [lam_n, grad, cost])
         self._adj = adj.mapaccum("riccati_adjoint_N", self.N, [0], [0])
         if expand:
-            self._back, self._fwd, self._adj = (f.expand() for f in
-                                                (self._back, self._fwd, self._adj))
+            self._back, self._fwd, self._adj, self._fwd_clip = (
+                f.expand() for f in (self._back, self._fwd, self._adj, self._fwd_clip))
         self._build_iteration()
 
     # ------------------------------------------------------------------ graph pieces
@@ -187,22 +192,34 @@ class RiccatiQP:
         at_lo, at_hi = S("at_lo", nu, N), S("at_hi", nu, N)
         du_in, dx_in, conv_in = S("du", nu, N), S("dx", nx, N + 1), S("conv")
         cost_in, sweeps_in = S("cost"), S("sweeps")
-        free = 1 - at_lo - at_hi
-        fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
         rv = self._rev
-        out = self._back(QN, qN, rv(A, nx), rv(B, nu), rv(d, 1), rv(Hxx, nx), rv(Hxu, nu),
-                         rv(Huu, nu), rv(hx, 1), rv(hu, 1), rv(free, 1), rv(fix, 1))
-        K, kff = rv(out[2], nx), rv(out[3], 1)
-        xN, dxs, dus = self._fwd(ca.MX.zeros(nx), K, kff, A, B, d, free, fix)
-        dx = ca.horzcat(dxs, xN[:, -1])
-        lamN = ca.mtimes(QN, xN[:, -1]) + qN
-        _, g_rev, costs = self._adj(lamN, rv(dxs, 1), rv(dus, 1), rv(A, nx), rv(B, nu),
-                                    rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1),
-                                    rv(hu, 1))
-        # the objective of this solve (the stage terms from the same sweep)
-        dxN = xN[:, -1]
-        cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
-        g = rv(g_rev, 1)
+
+        def solve(clip: bool) -> tuple[Any, Any, Any, Any]:
+            """One solve with the set ``(at_lo, at_hi)``: ``(δx, δu, cost, gradient)``.
+
+            ``clip``: the forward sweep applies the feedback law kept in the box, a
+            feasible point of the QP (the objective is that point's).
+            """
+            free = 1 - at_lo - at_hi
+            fix = ca.if_else(at_lo, lo, 0) + ca.if_else(at_hi, hi, 0)
+            out = self._back(QN, qN, rv(A, nx), rv(B, nu), rv(d, 1), rv(Hxx, nx), rv(Hxu, nu),
+                             rv(Huu, nu), rv(hx, 1), rv(hu, 1), rv(free, 1), rv(fix, 1))
+            K, kff = rv(out[2], nx), rv(out[3], 1)
+            if clip:
+                xN, dxs, dus = self._fwd_clip(ca.MX.zeros(nx), K, kff, A, B, d, free, fix, lo,
+                                              hi)
+            else:
+                xN, dxs, dus = self._fwd(ca.MX.zeros(nx), K, kff, A, B, d, free, fix)
+            lamN = ca.mtimes(QN, xN[:, -1]) + qN
+            _, g_rev, costs = self._adj(lamN, rv(dxs, 1), rv(dus, 1), rv(A, nx), rv(B, nu),
+                                        rv(Hxx, nx), rv(Hxu, nu), rv(Huu, nu), rv(hx, 1),
+                                        rv(hu, 1))
+            # the objective of this solve (the stage terms from the same sweep)
+            dxN = xN[:, -1]
+            cost = ca.sum2(costs) + ca.bilin(QN, dxN, dxN) + 2 * ca.dot(qN, dxN)
+            return ca.horzcat(dxs, dxN), dus, cost, rv(g_rev, 1)
+
+        dx, dus, cost, g = solve(False)
         tol = KKT_TOL
         new_lo = ca.logic_or(at_lo * (g >= -tol), (1 - at_lo - at_hi) * (dus < lo - tol))
         new_hi = ca.logic_or(at_hi * (g <= tol), (1 - at_lo - at_hi) * (dus > hi + tol))
@@ -220,22 +237,34 @@ class RiccatiQP:
         self._iterate = it
         # conv = 0: iterate once more; conv = 1: the set is final, pass it through
         self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
+        # after the last sweep, a set still changing (conv = 0) can instead end in the
+        # feasible point of one more solve with the feedback law kept in the box
+        dx_c, du_c, cost_c, _ = solve(True)
+        clipped = ca.Function("active_set_clipped", ins,
+                              [at_lo, at_hi, du_c, dx_c, conv_in, cost_c, sweeps_in + 1],
+                              names, outs)
+        self._finish = ca.Function.conditional("active_set_finish", [clipped], keep)
 
         self._data, self._names = data, names
-        self._qp_functions: dict[int, ca.Function] = {}
+        self._qp_functions: dict[tuple[int, bool], ca.Function] = {}
         self._lin_fn: ca.Function | None = None
         self._lin_map = self.lin.map(N)
 
-    def qp_function(self, max_iterations: int) -> ca.Function:
+    def qp_function(self, max_iterations: int, clip: bool = False) -> ca.Function:
         """The whole QP solve from a given active set, cached.
 
-        ``(A, B, d, …, lo, hi, at_lo0, at_hi0) -> (δu, δx, cost, conv, at_lo, at_hi)``.
-        Starts from the given active set (``at_lo0`` / ``at_hi0``: 1 where an input is
-        held at its lower / upper bound, ``(nu, N)``) and repeats the active-set iteration
-        while the set changes, at most ``max_iterations`` times; returns the last set.
+        ``(A, B, d, …, lo, hi, at_lo0, at_hi0) -> (δu, δx, cost, conv, at_lo, at_hi,
+        sweeps)``. Starts from the given active set (``at_lo0`` / ``at_hi0``: 1 where an
+        input is held at its lower / upper bound, ``(nu, N)``) and repeats the active-set
+        iteration while the set changes, at most ``max_iterations`` times; returns the last
+        set. ``clip``: when the set is still changing after them (``conv = 0``), one more
+        solve whose forward sweep keeps the feedback law in the box returns a feasible
+        point of the QP instead of the last (possibly infeasible) iterate (``conv`` stays
+        0; it is not the minimizer).
         """
-        if max_iterations in self._qp_functions:
-            return self._qp_functions[max_iterations]
+        key = (max_iterations, clip)
+        if key in self._qp_functions:
+            return self._qp_functions[key]
         N, nu = self.N, self.nu
         data = self._data
         at_lo0, at_hi0 = ca.MX.sym("at_lo0", nu, N), ca.MX.sym("at_hi0", nu, N)
@@ -243,12 +272,15 @@ class RiccatiQP:
                               0, 0, 0, *data)
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
+        if clip:
+            state = self._finish(state[4], *state, *data)
         at_lo, at_hi, du, dx, conv, cost, sweeps = state
-        F = ca.Function(f"riccati_qp_{max_iterations}", [*data, at_lo0, at_hi0],
+        tag = f"{max_iterations}_clipped" if clip else f"{max_iterations}"
+        F = ca.Function(f"riccati_qp_{tag}", [*data, at_lo0, at_hi0],
                         [du, dx, cost, conv, at_lo, at_hi, sweeps],
                         [*self._names[7:], "at_lo0", "at_hi0"],
                         ["du", "dx", "cost", "conv", "at_lo", "at_hi", "sweeps"])
-        self._qp_functions[max_iterations] = F
+        self._qp_functions[key] = F
         return F
 
     # ------------------------------------------------------------------ the general QP
@@ -327,7 +359,7 @@ class RiccatiQP:
     # ------------------------------------------------------------------ one QP step
     def step(self, x_init: Any, X: Any, U: Any, Pm: Any,
              max_iterations: int = MAX_ACTIVE_SET_ITERATIONS,
-             warm: tuple[Any, Any, Any] | None = None) -> tuple[Any, ...]:
+             warm: tuple[Any, Any, Any] | None = None, clip: bool = False) -> tuple[Any, ...]:
         """One Gauss–Newton step from ``(X, U)`` (``x_0`` replaced by ``x_init``), as MX.
 
         Args:
@@ -340,6 +372,8 @@ class RiccatiQP:
                 is 1 (e.g. the same SQP iteration's final set of the previous control
                 step, shifted by one stage); ``None`` or ``valid = 0``: the inputs ``U``
                 holds at a bound.
+            clip: A set still changing after ``max_iterations`` ends in a feasible point
+                (see :meth:`qp_function`).
 
         Returns:
             ``(X_new, U_new, cost, converged, at_lo, at_hi, sweeps)``: the QP's minimizer
@@ -355,7 +389,7 @@ class RiccatiQP:
         QN, qN, cN = self.lin_N(Xl[:, N], Pm[:, N])
         lo = ca.repmat(ca.DM(self.lo), 1, N) - U
         hi = ca.repmat(ca.DM(self.hi), 1, N) - U
-        solve = self.qp_function(max_iterations)
+        solve = self.qp_function(max_iterations, clip)
         start: tuple[Any, Any] = (lo >= -WARM_TOL, hi <= WARM_TOL)  # U's bounds
         if warm is not None:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
             start = (ca.if_else(warm[0], warm[1], start[0]),

@@ -73,6 +73,13 @@ Options (``solver_options`` of the spec, solver ``rti``):
   QP's set is far from the last one's: 10–27 bounds differ). The batch functions
   (:meth:`RTIStep.batch_functions`) carry them too (:func:`gmpc.batch.batch_closed_loop`
   copies each run's ``sets_out`` into its ``sets`` as it shifts the plan);
+* ``active_set_sweeps`` — the Riccati step's active-set sweeps per QP at most (default
+  15 on a warm step, 30 on a cold one);
+* ``unsettled`` — what a Riccati QP whose active set is still changing after them ends in:
+  ``sparse_qp`` (default) hands the step to the sparse QP (the exact minimizer, 3-4 ms at
+  N = 50); ``clip`` ends it in the feasible point of one more solve whose forward sweep
+  keeps the feedback law in the box (bounded work per step, not the minimizer; such steps
+  are counted in :attr:`RTIStep.capped`);
 * ``codegen`` — generate and compile C for the fused step (default ``False``; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
@@ -161,8 +168,13 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
 #: Options of the ``rti`` solver and their defaults.
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
                                "cold_iterations": None, "tol": None,
-                               "warm_active_set": True, "codegen": False,
+                               "warm_active_set": True, "active_set_sweeps": None,
+                               "unsettled": "sparse_qp", "codegen": False,
                                "solver_stats": False}
+#: What the Riccati step does with a QP whose active set is still changing after its
+#: sweeps: hand the step to the sparse QP (exact), or end it in the feasible point of one
+#: more solve with the feedback law kept in the box (bounded work; not the minimizer).
+UNSETTLED = ("sparse_qp", "clip")
 #: SQP iterations per step when ``iterations`` / ``cold_iterations`` are not given: for a
 #: nonlinear OCP (measured, see the module docstring) and for a convex QP (one is exact
 #: when warm; three on a cold step, see ``cold_iterations``).
@@ -241,6 +253,13 @@ def _rti_options(options: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(it, (int, np.integer)) or isinstance(it, bool) or it < 1:
             raise ValidationError(f"solver_options.{key}", "must be an integer >= 1 (SQP "
                                                            f"iterations per step), got {it!r}")
+    sweeps = opts["active_set_sweeps"]
+    if sweeps is not None and (not isinstance(sweeps, (int, np.integer)) or isinstance(sweeps, bool)
+                               or sweeps < 1):
+        raise ValidationError("solver_options.active_set_sweeps", "must be an integer >= 1 "
+                              f"(active-set sweeps per QP of the Riccati step), got {sweeps!r}")
+    if opts["unsettled"] not in UNSETTLED:
+        raise unknown_name("solver_options.unsettled", str(opts["unsettled"]), UNSETTLED)
     if not isinstance(opts["warm_active_set"], bool):
         raise ValidationError("solver_options.warm_active_set",
                               f"must be True or False, got {opts['warm_active_set']!r}")
@@ -285,6 +304,11 @@ class RTIProblem(CompiledProblem):
         self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
                                    is not None else cold)
         self.warm_active_set = bool(opts["warm_active_set"])
+        sweeps = opts["active_set_sweeps"]
+        #: active-set sweeps per QP of the Riccati step at most, (warm, cold) step
+        self.active_set_sweeps = ((int(sweeps), int(sweeps)) if sweeps is not None
+                                  else (RICCATI_ITERATIONS[False], RICCATI_ITERATIONS[True]))
+        self.unsettled = str(opts["unsettled"])
         kind = "qp" if ocp.is_qp else "nonlinear"
         self.tol = float(opts["tol"] if opts["tol"] is not None else DEFAULT_TOL[kind])
         self.sqp_iterations = 0
@@ -608,7 +632,8 @@ class RTIStep(BufferedStep):
             assert R is not None
             cold = tag.startswith("cold")
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
-            cap = RICCATI_ITERATIONS[cold]
+            cap = P.active_set_sweeps[int(cold)]
+            clip = P.unsettled == "clip"
             valid = shift * sets[-1]
             carry = P.warm_active_set
 
@@ -623,7 +648,7 @@ class RTIStep(BufferedStep):
                     ws: tuple[Any, Any, Any] | None = None) -> list[Any]:
                 if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
-                Xn, Un, cost, conv, _, _, sweeps = R.step(x_init, X, U, Pm, cap, ws)
+                Xn, Un, cost, conv, _, _, sweeps = R.step(x_init, X, U, Pm, cap, ws, clip)
                 return [Xn, Un, cost, conv, sweeps,
                         step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
 
@@ -641,7 +666,8 @@ class RTIStep(BufferedStep):
                     if i > 0:  # only a linearization point: keep it in the box
                         U = ca.fmin(ca.fmax(U, lo), hi)
                     X, U, cost, conv, at_lo, at_hi, n = R.step(x_init, X, U, Pm, cap,
-                                                               warm(i) if carry else None)
+                                                               warm(i) if carry else None,
+                                                               clip)
                     new_sets.append(ca.vec(ca.horzcat(at_lo, at_hi)))
                     sweeps = sweeps + n
                 count = iterations
@@ -670,6 +696,8 @@ class RTIStep(BufferedStep):
         n_sets = 2 * nu * N * max(P.iterations, P.cold_iterations) + 1
         self._sets_in, self._sets_out = np.zeros(n_sets), np.zeros(n_sets)
         self.fallbacks = 0  # steps the Riccati step handed to the QP solver
+        self.capped = 0  # steps whose last QP ended in the clipped point (unsettled="clip")
+        self._clip = P.unsettled == "clip"
         self.x = self.z[:(N + 1) * nx].reshape(N + 1, nx)
         self.u = self.z[(N + 1) * nx:].reshape(N, nu)
         self._x0 = self.z0[:(N + 1) * nx].reshape(N + 1, nx)
@@ -782,9 +810,12 @@ class RTIStep(BufferedStep):
         z[-1] = math.nan  # written only by a finished call (every z depends on the QP)
         if self.structured:
             self._eval()
-            if self._conv[0] == 1.0 and math.isfinite(self._cost[0]):
+            if math.isfinite(self._cost[0]) and (self._conv[0] == 1.0 or self._clip):
                 self.solver_time_s, self.qp_iterations = float("nan"), int(self._sweeps[0])
                 self.native_status = ""
+                if self._conv[0] != 1.0:  # unsettled="clip": the feasible point, counted
+                    self.capped += 1
+                    self.native_status = "active set capped (clipped feedback law)"
                 return Status.OPTIMAL_INACCURATE
             return self._fallback(pose, ref_pose_inv, params, u_prev)
         try:
