@@ -80,6 +80,8 @@ def _find(results: list[dict[str, Any]], formulation: str, backend: str, solver:
         if (r["formulation"], r["backend"], r["solver"], r["mode"], r["horizon"]) != (
                 formulation, backend, solver, mode, horizon):
             continue
+        if r.get("variant"):  # a variant setup (e.g. the clipped Riccati step): its own row
+            continue
         if transcription is not None and r.get("transcription") != transcription:
             continue
         if any(bool(r.get(k, False)) != v for k, v in extra.items()):
