@@ -32,7 +32,7 @@ from gmpc.backends.rti import RICCATI_MIN_HORIZON
 from gmpc.batch import batch_closed_loop
 from gmpc.compile import compile_problem
 from gmpc.controllers import MPC
-from gmpc.errors import check_output
+from gmpc.errors import ValidationError, check_output
 from gmpc.fsio import dumps, write_file
 from gmpc.lie import se2
 from gmpc.loop import closed_loop
@@ -75,12 +75,22 @@ def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
     return ref, se2.from_xytheta(rec.pose)
 
 
+#: Passes over the poses of a row whose median step is below :data:`REPEAT_BELOW_S`.
+PASSES = 3
+REPEAT_BELOW_S = 1e-3
+
+
 def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_once",
-              max_seconds: float = 8.0) -> dict[str, Any]:
+              max_seconds: float = 8.0, passes: int = PASSES) -> dict[str, Any]:
     """Time one controller on the shared poses; returns one result record.
 
     Stops after ``max_seconds`` of stepping (slow NLPs at N = 50); ``steps`` in the record
-    says how many steps were measured.
+    says how many steps were measured. A row whose median step is under 1 ms is run
+    ``passes`` times over the same poses (reset between passes, so every pass does the
+    same work) and each step's time is its fastest pass: the host's sporadic delays (this
+    2-core machine is shared) leave the median and the p95, which then measure the
+    controller's own step-to-step variation. The first pass's own median and p95 are in
+    ``median_single_s`` and ``p95_single_s``.
     """
     r = spec.resolved()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -106,7 +116,18 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
         failures += int(not ctrl.info.status.ok)
         if time.perf_counter() > t_end and len(walls) >= 20:
             break
-    w = np.array(walls)
+    single = np.array(walls)
+    w = single.copy()
+    fs = getattr(ctrl.problem, "fused_step", None)
+    counts = {"fallbacks": int(getattr(fs, "fallbacks", 0)),
+              "capped": int(getattr(fs, "capped", 0))}
+    if mode == "built_once" and np.median(single) < REPEAT_BELOW_S:
+        for _ in range(passes - 1):
+            ctrl.reset()
+            ctrl(0, poses[0])
+            for k in range(1, len(single) + 1):
+                ctrl(k, poses[k])
+                w[k - 1] = min(w[k - 1], ctrl.info.wall_time_s)
     return {
         "formulation": r.formulation, "scheme": r.scheme,
         "backend": "casadi" if mode == "official" else r.backend, "solver": r.solver,
@@ -121,8 +142,9 @@ def bench_one(spec: Spec, ref: Reference, poses: np.ndarray, mode: str = "built_
         # not the scheduler (the machine is shared)
         "cpu_median_s": float(np.median(cpu)), "cpu_p95_s": float(np.percentile(cpu, 95)),
         "build_cpu_s": build_cpu, "first_call_cpu_s": first_cpu,
-        "fallbacks": int(getattr(getattr(ctrl.problem, "fused_step", None), "fallbacks", 0)),
-        "capped": int(getattr(getattr(ctrl.problem, "fused_step", None), "capped", 0)),
+        "median_single_s": float(np.median(single)),
+        "p95_single_s": float(np.percentile(single, 95)),
+        **counts,  # of the first pass
         "variant": _variant(spec),
     }
 
@@ -259,6 +281,55 @@ def mujoco_loop_wall(robot: str = "turtlebot3", steps: int = 1000) -> float:
     return time.perf_counter() - t0
 
 
+def step_shares(spec: Spec, ref: Reference, poses: np.ndarray, repeats: int = 3
+                ) -> dict[str, Any]:
+    """Where one fused RTI step's wall time goes (medians over the shared poses, us).
+
+    The controller call is split by timers around the parts: the compiled call (shift,
+    linearization, condensing, QP, new plan: one C or CasADi call), the copies into its
+    buffers and the checks of :meth:`RTIStep.solve <gmpc.backends.rti.RTIStep.solve>`,
+    and the controller's own Python (reference window, input saturation, the step
+    record). The timers themselves add about 0.1 us each.
+    """
+    ctrl = MPC(spec, ref)
+    st = ctrl.problem.fused_step
+    if st is None:
+        raise ValidationError("spec", "step_shares needs a fused rti step")
+    calls: list[float] = []
+    solves: list[float] = []
+    total: list[float] = []
+
+    def timed(f: Any) -> Any:
+        def g() -> None:
+            t = time.perf_counter()
+            f()
+            calls.append(time.perf_counter() - t)
+        return g
+
+    st._eval_warm, st._eval_cold = timed(st._eval_warm), timed(st._eval_cold)
+    st._use("cold")
+    solve = st.solve
+
+    def timed_solve(*a: Any, **k: Any) -> Any:
+        t = time.perf_counter()
+        out = solve(*a, **k)
+        solves.append(time.perf_counter() - t)
+        return out
+
+    st.solve = timed_solve  # type: ignore[method-assign]
+    for _ in range(repeats):
+        ctrl.reset()
+        for k, X in enumerate(poses):
+            t = time.perf_counter()
+            ctrl(k, X)
+            total.append(time.perf_counter() - t)
+    n = len(poses)  # the first pass warms the caches: medians of the later ones
+    med = [1e6 * float(np.median(v[n:] if repeats > 1 else v)) for v in (total, solves, calls)]
+    return {"formulation": spec.formulation, "compiled": st.compiled, "horizon": spec.horizon,
+            "call_us": med[0], "compiled_call_us": med[2], "copies_us": med[1] - med[2],
+            "python_us": med[0] - med[1]}
+
+
 def batch_monte_carlo(runs: int = 100, steps: int = 1000, sequential: int = 10,
                       spec: Spec | None = None, repeats: int = 3) -> dict[str, Any]:
     """Runs per second of ``runs`` Monte Carlo circle runs, batched vs one by one.
@@ -318,7 +389,9 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
              "batch_monte_carlo": batch_monte_carlo(20 if quick else 100),
              "batch_monte_carlo_gmpc_rti": batch_monte_carlo(20 if quick else 100,
                                                              spec=RTI_C_GMPC),
-             "batch_monte_carlo_rti": batch_monte_carlo(20 if quick else 100, spec=RTI_C_LIE)}
+             "batch_monte_carlo_rti": batch_monte_carlo(20 if quick else 100, spec=RTI_C_LIE),
+             "step_shares": [step_shares(s, ref, poses, 1 if quick else 3)
+                             for s in (RTI_C_LIE, RTI_C_EULER, RTI_C_GMPC)]}
     return {"machine": machine_info(), "results": results, "extra": extra}
 
 
@@ -326,6 +399,8 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
 RTI_C_LIE = Spec(formulation="nmpc_lie", solver="rti", solver_options={"codegen": True})
 #: GMPC's QP through the same fused step compiled to C (its fastest batch setup).
 RTI_C_GMPC = Spec(formulation="gmpc", solver="rti", solver_options={"codegen": True})
+#: The Euler NMPC's fused RTI compiled to C.
+RTI_C_EULER = Spec(formulation="nmpc_euler", solver="rti", solver_options={"codegen": True})
 #: The Lie NMPC's RTI with bounded work per step (``unsettled = "clip"``, 4 sweeps per QP),
 #: benchmarked at the long horizons, where the Riccati step is used.
 RTI_C_LIE_CLIPPED = Spec(formulation="nmpc_lie", solver="rti",

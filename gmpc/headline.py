@@ -199,10 +199,23 @@ def _fig9(data: Mapping[str, Any]) -> str:
         f"{_ms(on['median_s'] if on else None)} ms, a ratio of {_ratio(og, on):.1f}.")
 
 
+def _shares(data: Mapping[str, Any]) -> str:
+    """Where one compiled RTI step's time goes (``gmpc bench``'s ``step_shares``)."""
+    rows = data.get("extra", {}).get("step_shares")
+    if not rows:
+        return "(not measured in this benchmark run)"
+    out = ["| fused RTI step, C (N = 10) | whole controller call [us] | compiled call [us] | "
+           "copies in, checks [us] | controller Python [us] |", "|---|---|---|---|---|"]
+    out += [f"| {r['formulation']} | {r['call_us']:.1f} | {r['compiled_call_us']:.1f} "
+            f"({100 * r['compiled_call_us'] / r['call_us']:.0f} %) | {r['copies_us']:.1f} | "
+            f"{r['python_us']:.1f} |" for r in rows]
+    return "\n".join(out)
+
+
 #: Block name -> renderer of ``results.json``'s content.
 BLOCKS: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "bench-table": _bench_table, "bench-summary": _bench_summary, "fig9": _fig9,
-    "bench-scaling": _scaling,
+    "bench-scaling": _scaling, "bench-shares": _shares,
 }
 
 #: Demo experiment -> metrics of its README table.

@@ -31,6 +31,8 @@ def test_records_hold_every_key_and_consistent_statistics(quick):
         assert r["mode"] in ("built_once", "official", "constrained")
         assert 0 < r["median_s"] <= r["max_s"] and r["p95_s"] <= r["max_s"]
         assert r["steps"] >= 19 and r["build_s"] > 0 and r["first_call_s"] > 0
+        if r["mode"] == "built_once":  # each step's fastest of its passes
+            assert r["median_s"] <= r["median_single_s"] and r["p95_s"] <= r["p95_single_s"]
     modes = {(r["formulation"], r["mode"]) for r in quick["results"]}
     assert {("gmpc", "official"), ("nmpc_euler", "official"), ("gmpc", "built_once")} <= modes
     cons = [r for r in quick["results"] if r["mode"] == "constrained"]
@@ -109,3 +111,23 @@ def test_targets_take_the_best_setup_and_the_worst_formulation():
     batch = [g for g in got.values() if g["target"].startswith("batch GMPC")]
     assert len(batch) == 1 and batch[0]["met"] is True
     assert not any(g["target"].startswith("batch nmpc_lie") for g in got.values())
+
+
+def test_a_tail_target_takes_the_setup_with_the_best_tail_within_the_median():
+    from gmpc.bench import targets
+
+    def row(med, p95, variant=""):
+        return {"formulation": "nmpc_lie", "solver": "rti", "mode": "built_once",
+                "horizon": 50, "median_s": med, "p95_s": p95, "build_s": 0.05,
+                "first_call_s": 1e-3, "compiled": True, "transcription": "riccati",
+                "variant": variant}
+
+    # the exact step (fastest median, long tail), a bounded one (short tail) and one whose
+    # tail is short but whose median misses the target (not taken)
+    res = [row(8.5e-5, 2.6e-4), row(8.7e-5, 1.4e-4, "clip(4)"), row(3e-4, 3.1e-4, "slow")]
+    got = {g["target"]: g for g in targets({"results": res, "extra": {}})}
+    med = got["nmpc_lie RTI N=50 median <= 0.25 ms"]
+    assert med["met"] and "clip" not in med["row"]  # the fastest median
+    tail = got["  p95 <= 2x median (nmpc_lie RTI N=50)"]
+    assert tail["met"] and tail["row"].endswith("clip(4)")
+    assert tail["value"] == pytest.approx(1.4e-4 / 8.7e-5)
