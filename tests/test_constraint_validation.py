@@ -200,7 +200,7 @@ def test_gmpc_run_refuses_a_constraint_on_a_feedback_law_or_a_convex_only_backen
 # ---------------------------------------------------------------------------- solver options
 @pytest.mark.parametrize("fields, field, listed", [
     ({"formulation": "nmpc_lie", "solver": "rti", "solver_options": {"iteration": 3}},
-     "solver_options (solver 'rti')", "valid: codegen, cold_iterations, iterations, qpsol"),
+     "solver_options (solver 'rti')", "valid: active_set_sweeps, codegen, cold_iterations"),
     ({"solver": "daqp", "solver_options": {"max_iter": 5}}, "solver_options.max_iter",
      "its own options: daqp;"),
     ({"formulation": "nmpc_lie", "solver": "ipopt", "solver_options": {"tol": 1e-8}},
