@@ -165,3 +165,30 @@ def test_cvxpy_solves_the_input_lag_model_like_casadi():
     b = compile_problem(Spec(input_lag=0.1, backend="cvxpy")).solve(x_init, params)
     np.testing.assert_allclose(b.u, a.u, atol=1e-6)
     assert a.x.shape == (11, 5)
+
+
+@pytest.mark.parametrize("spec", [Spec(), Spec(formulation="nmpc_lie", solver="rti")],
+                         ids=["fused-qp", "rti"])
+def test_only_an_untraceable_pose_map_leaves_the_step_unfused(spec, monkeypatch):
+    from gmpc.backends import casadi_backend, rti
+
+    form = problems.get(spec.formulation)
+
+    def numpy_only(X, Ri):  # a map written for numpy arrays only: cannot be traced
+        if not isinstance(X, np.ndarray):
+            raise TypeError("expected a numpy array")
+        return form.initial_state(X, None, Ri)
+
+    P = compile_problem(spec.resolved())
+    P.bind_initial_state(numpy_only)
+    assert P.fused_step is None  # the step-by-step path, as before
+    # an error while building the fused step itself is a bug: raised, never a silently
+    # slower controller
+    cls = rti.RTIStep if spec.solver == "rti" else casadi_backend.FusedStep
+
+    def broken(*a, **k):
+        raise ValueError("a bug in the fused step")
+
+    monkeypatch.setattr(cls, "__init__", broken)
+    with pytest.raises(ValueError, match="a bug in the fused step"):
+        P.bind_initial_state(lambda X, Ri: form.initial_state(X, None, Ri))

@@ -559,7 +559,7 @@ def test_a_capped_riccati_qp_ends_in_a_feasible_point_of_the_qp():
     # feedback law in the box. Its inputs are within the box, its states follow the
     # linearized dynamics, and the reported objective is that point's. One sweep on the
     # saturated "far" case (the set changes), so the clipped point is what comes out.
-    ctrl = _controller("nmpc_lie", qpsol="riccati")
+    ctrl = _controller("nmpc_lie", qpsol="riccati", unsettled="clip")
     P, f = ctrl.problem, problems.get("nmpc_lie")
     R, N, nx, nu = P.riccati, P.horizon, P.nx, P.nu
     k, off = CASES[2]

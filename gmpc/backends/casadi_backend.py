@@ -356,11 +356,8 @@ class CasadiProblem(CompiledProblem):
         """
         super().bind_initial_state(initial_state, fuse)
         self._fused = None
-        if self.qp and fuse:
-            try:
-                self._fused = FusedStep(self, initial_state)
-            except (TypeError, ValueError, AttributeError, RuntimeError, NotImplementedError):
-                self._fused = None  # not traceable with CasADi symbols: step by step
+        if self.qp and fuse and traceable(initial_state):
+            self._fused = FusedStep(self, initial_state)  # any error here is a bug: raised
 
     _fused: FusedStep | None = None
 
@@ -483,6 +480,21 @@ class CasadiProblem(CompiledProblem):
             iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
             native_status=str(stats.get("return_status", "")), warm=warm,
         )
+
+
+def traceable(initial_state: Callable[[Any, Any], Any]) -> bool:
+    """Whether ``initial_state(pose, ref_inv)`` can be traced with CasADi symbols.
+
+    A fused step needs the pose map as part of its graph; a map written for numpy only
+    keeps the step-by-step path. Only this trace is guarded: an error while building the
+    fused step itself is raised, never turned into a silently slower controller.
+    """
+    X, Ri = ca.SX.sym("pose", 3, 3), ca.SX.sym("ref_inv", 3, 3)
+    try:
+        ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
+    except (TypeError, ValueError, AttributeError, RuntimeError, NotImplementedError):
+        return False
+    return True
 
 
 def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,

@@ -46,6 +46,7 @@ stage functions, so the generated source stays small (about 1–2 s of ``cc -O2`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -86,13 +87,15 @@ class RiccatiQP:
             interpreted; about 500 operations per stage each). ``False`` keeps them as
             chains of calls of the stage functions: the form to generate C from (a few
             kB of code instead of megabytes).
+        clip: Also build the clipped end of an unsettled QP (:meth:`qp_function`'s
+            ``clip``; a few ms of build at N = 50, so only when asked).
 
     Attributes:
         lo, hi: The input box ``(nu,)`` (``±1e20`` for no bound).
 
     """
 
-    def __init__(self, ocp: OCP, expand: bool = True) -> None:
+    def __init__(self, ocp: OCP, expand: bool = True, clip: bool = False) -> None:
         why = unsupported_reason(ocp)
         if why is not None:
             raise ValueError(f"the Riccati QP step cannot take {ocp.name!r}: {why}")
@@ -157,11 +160,14 @@ class RiccatiQP:
         fwd = ca.Function("riccati_fwd", [dx, Ks, ks, A, B, d, free, fix],
                           [ca.mtimes(A, dx) + ca.mtimes(B, du) + d, dx, du])
         self._fwd = fwd.mapaccum("riccati_fwd_N", self.N, [0], [0])
-        lo_k, hi_k = ca.SX.sym("lo", nu), ca.SX.sym("hi", nu)
-        du_c = ca.fmin(ca.fmax(du, lo_k), hi_k)  # the feedback law, kept in the box
-        fwd_clip = ca.Function("riccati_fwd_clipped", [dx, Ks, ks, A, B, d, free, fix, lo_k, hi_k],
-                               [ca.mtimes(A, dx) + ca.mtimes(B, du_c) + d, dx, du_c])
-        self._fwd_clip = fwd_clip.mapaccum("riccati_fwd_clipped_N", self.N, [0], [0])
+        self._fwd_clip: ca.Function | None = None
+        if clip:
+            lo_k, hi_k = ca.SX.sym("lo", nu), ca.SX.sym("hi", nu)
+            du_c = ca.fmin(ca.fmax(du, lo_k), hi_k)  # the feedback law, kept in the box
+            fwd_clip = ca.Function("riccati_fwd_clipped",
+                                   [dx, Ks, ks, A, B, d, free, fix, lo_k, hi_k],
+                                   [ca.mtimes(A, dx) + ca.mtimes(B, du_c) + d, dx, du_c])
+            self._fwd_clip = fwd_clip.mapaccum("riccati_fwd_clipped_N", self.N, [0], [0])
         lam, dxs, dus = ca.SX.sym("lam", nx), ca.SX.sym("dx_k", nx), ca.SX.sym("du_k", nu)
         lam_n = ca.mtimes(Hxx, dxs) + ca.mtimes(Hxu, dus) + hx + ca.mtimes(A.T, lam)
         grad = ca.mtimes(Huu, dus) + ca.mtimes(Hxu.T, dxs) + hu + ca.mtimes(B.T, lam)
@@ -171,8 +177,10 @@ class RiccatiQP:
                           [lam_n, grad, cost])
         self._adj = adj.mapaccum("riccati_adjoint_N", self.N, [0], [0])
         if expand:
-            self._back, self._fwd, self._adj, self._fwd_clip = (
-                f.expand() for f in (self._back, self._fwd, self._adj, self._fwd_clip))
+            self._back, self._fwd, self._adj = (f.expand() for f in
+                                                (self._back, self._fwd, self._adj))
+            if self._fwd_clip is not None:
+                self._fwd_clip = self._fwd_clip.expand()
         self._build_iteration()
 
     # ------------------------------------------------------------------ graph pieces
@@ -206,6 +214,7 @@ class RiccatiQP:
                              rv(Huu, nu), rv(hx, 1), rv(hu, 1), rv(free, 1), rv(fix, 1))
             K, kff = rv(out[2], nx), rv(out[3], 1)
             if clip:
+                assert self._fwd_clip is not None
                 xN, dxs, dus = self._fwd_clip(ca.MX.zeros(nx), K, kff, A, B, d, free, fix, lo,
                                               hi)
             else:
@@ -239,11 +248,13 @@ class RiccatiQP:
         self._repeat = ca.Function.conditional("active_set_repeat", [it], keep)
         # after the last sweep, a set still changing (conv = 0) can instead end in the
         # feasible point of one more solve with the feedback law kept in the box
-        dx_c, du_c, cost_c, _ = solve(True)
-        clipped = ca.Function("active_set_clipped", ins,
-                              [at_lo, at_hi, du_c, dx_c, conv_in, cost_c, sweeps_in + 1],
-                              names, outs)
-        self._finish = ca.Function.conditional("active_set_finish", [clipped], keep)
+        self._finish: ca.Function | None = None
+        if self._fwd_clip is not None:
+            dx_c, du_c, cost_c, _ = solve(True)
+            clipped = ca.Function("active_set_clipped", ins,
+                                  [at_lo, at_hi, du_c, dx_c, conv_in, cost_c, sweeps_in + 1],
+                                  names, outs)
+            self._finish = ca.Function.conditional("active_set_finish", [clipped], keep)
 
         self._data, self._names = data, names
         self._qp_functions: dict[tuple[int, bool], ca.Function] = {}
@@ -273,6 +284,8 @@ class RiccatiQP:
         for _ in range(max_iterations - 1):
             state = self._repeat(state[4], *state, *data)
         if clip:
+            if self._finish is None:
+                raise ValueError("this RiccatiQP was built without clip=True")
             state = self._finish(state[4], *state, *data)
         at_lo, at_hi, du, dx, conv, cost, sweeps = state
         tag = f"{max_iterations}_clipped" if clip else f"{max_iterations}"
@@ -307,54 +320,66 @@ class RiccatiQP:
         return self._lin_fn
 
     def sparse_qp(self, solver: str = "piqp", options: dict[str, Any] | None = None
-                  ) -> tuple[ca.Function, ca.Function]:
+                  ) -> tuple[Callable[..., dict[str, np.ndarray]], ca.Function]:
         """The same QP in multiple-shooting form for a general sparse QP solver.
 
         Decision vector ``δz = [δx_0; δu_0; …; δx_{N-1}; δu_{N-1}; δx_N]``; objective
         ``½ δzᵀ (2 blockdiag(H_k, Q_N)) δz + 2 [h_k; q_N]ᵀ δz``, rows
         ``A_k δx_k + B_k δu_k - δx_{k+1} = -d_k``, bounds ``δx_0 = 0`` and the shifted
-        input box. Only the placement of the stage data is symbolic, so it builds in
-        milliseconds (``casadi.qpsol`` on the whole OCP differentiates it and takes tens
-        of ms at N = 50): the QP of the steps whose active set does not settle can be
-        ready before the first such step.
+        input box (``±1e20`` becomes no bound). Only the sparsity patterns are symbolic: the
+        ``casadi.conic`` builds in a fraction of a millisecond (``casadi.qpsol`` on the
+        whole OCP differentiates it and takes tens of ms at N = 50), so the QP of the
+        steps whose active set does not settle is ready before the first such step, and
+        the numbers are placed with numpy when one comes.
 
         Returns:
-            ``(data, conic)``: ``data(A, …, hi) -> (h, g, a, lba, uba, lbx, ubx)`` and the
-            ``casadi.conic`` of ``solver`` (``options`` its plugin options).
+            ``(assemble, conic)``: ``assemble(A, …, hi)`` (the numeric outputs of
+            :meth:`linearization`) gives the keyword arguments of ``conic`` (``h, g, a,
+            lba, uba, lbx, ubx``), the ``casadi.conic`` of ``solver`` (``options`` its
+            plugin options).
         """
         N, nx, nu = self.N, self.nx, self.nu
-        S = ca.SX.sym
-        A, B, d = S("A", nx, nx * N), S("B", nx, nu * N), S("d", nx, N)
-        Hxx, Hxu, Huu = S("Hxx", nx, nx * N), S("Hxu", nx, nu * N), S("Huu", nu, nu * N)
-        hx, hu, QN, qN = S("hx", nx, N), S("hu", nu, N), S("QN", nx, nx), S("qN", nx)
-        lo, hi = S("lo", nu, N), S("hi", nu, N)
-        blocks, grads = [], []
-        for k in range(N):
-            xx, xu = Hxx[:, k * nx:(k + 1) * nx], Hxu[:, k * nu:(k + 1) * nu]
-            blocks.append(ca.blockcat([[xx, xu], [xu.T, Huu[:, k * nu:(k + 1) * nu]]]))
-            grads += [hx[:, k], hu[:, k]]
-        H = 2 * ca.diagcat(*blocks, QN)
-        g = 2 * ca.vertcat(*grads, qN)
-        nz, w = N * (nx + nu) + nx, nx + nu
-        rows = []
-        for k in range(N):
-            row = ca.horzcat(ca.SX(nx, k * w), A[:, k * nx:(k + 1) * nx],
-                             B[:, k * nu:(k + 1) * nu], -ca.SX.eye(nx),
-                             ca.SX(nx, nz - (k + 1) * w - nx))
-            rows.append(row)
-        Arows = ca.vertcat(*rows)
-        rhs = -ca.vec(d)
-        inf = ca.DM.inf(nx)
-        lbx = ca.vertcat(ca.DM.zeros(nx), lo[:, 0],
-                         *[v for k in range(1, N) for v in (-inf, lo[:, k])], -inf)
-        ubx = ca.vertcat(ca.DM.zeros(nx), hi[:, 0],
-                         *[v for k in range(1, N) for v in (inf, hi[:, k])], inf)
-        data = ca.Function("riccati_sparse_qp_data",
-                           [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi],
-                           [H, g, Arows, rhs, rhs, lbx, ubx])
-        conic = ca.conic("riccati_sparse_qp", solver, {"h": H.sparsity(), "a": Arows.sparsity()},
-                         options or {})
-        return data, conic
+        w = nx + nu
+        nz = N * w + nx
+        h_sp = ca.diagcat(*([ca.DM.ones(w, w)] * N), ca.DM.ones(nx, nx)).sparsity()
+        rows, cols = [], []
+        for k in range(N):  # A_k, B_k in the stage's columns, -I in the next state's
+            for r in range(nx):
+                rows += [k * nx + r] * (w + 1)
+                cols += [k * w + c for c in range(w)] + [(k + 1) * w + r]
+        a_sp = ca.Sparsity.triplet(N * nx, nz, rows, cols)
+        conic = ca.conic("riccati_sparse_qp", solver, {"h": h_sp, "a": a_sp}, options or {})
+        x_idx = np.concatenate([k * w + np.arange(nx) for k in range(N + 1)])
+        u_idx = np.concatenate([k * w + nx + np.arange(nu) for k in range(N)])
+
+        def assemble(A: Any, B: Any, d: Any, Hxx: Any, Hxu: Any, Huu: Any, hx: Any, hu: Any,
+                     QN: Any, qN: Any, lo: Any, hi: Any) -> dict[str, np.ndarray]:
+            A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = (
+                np.asarray(v, dtype=float) for v in (A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN,
+                                                     lo, hi))
+            H = np.zeros((nz, nz))
+            g = np.zeros(nz)
+            Arows = np.zeros((N * nx, nz))
+            for k in range(N):
+                s, xs, us = k * w, slice(k * nx, (k + 1) * nx), slice(k * nu, (k + 1) * nu)
+                H[s:s + nx, s:s + nx] = 2 * Hxx[:, xs]
+                H[s:s + nx, s + nx:s + w] = 2 * Hxu[:, us]
+                H[s + nx:s + w, s:s + nx] = 2 * Hxu[:, us].T
+                H[s + nx:s + w, s + nx:s + w] = 2 * Huu[:, us]
+                g[s:s + nx], g[s + nx:s + w] = 2 * hx[:, k], 2 * hu[:, k]
+                Arows[xs, s:s + nx], Arows[xs, s + nx:s + w] = A[:, xs], B[:, us]
+                Arows[xs, s + w:s + w + nx] = -np.eye(nx)
+            H[N * w:, N * w:] = 2 * QN
+            g[N * w:] = 2 * qN.ravel()
+            lbx, ubx = np.full(nz, -np.inf), np.full(nz, np.inf)
+            lbx[x_idx[:nx]] = ubx[x_idx[:nx]] = 0.0  # δx_0 = 0
+            lbx[u_idx] = np.where(lo <= -0.1 * _BIG, -np.inf, lo).T.ravel()
+            ubx[u_idx] = np.where(hi >= 0.1 * _BIG, np.inf, hi).T.ravel()
+            rhs = -d.T.ravel()
+            return {"h": H, "g": g, "a": Arows, "lba": rhs, "uba": rhs, "lbx": lbx,
+                    "ubx": ubx}
+
+        return assemble, conic
 
     # ------------------------------------------------------------------ one QP step
     def step(self, x_init: Any, X: Any, U: Any, Pm: Any,

@@ -147,6 +147,7 @@ from gmpc.backends.casadi_backend import (
     _solver_time,
     default_options,
     quiet_stdout,
+    traceable,
 )
 from gmpc.backends.codegen import compiled
 from gmpc.backends.registry import CASADI_QP_SOLVERS
@@ -324,7 +325,8 @@ class RTIProblem(CompiledProblem):
             least = RICCATI_MIN_HORIZON["compiled" if self.codegen else "interpreted"]
             qpsol = ("riccati" if why is None and transcription is None
                      and self.horizon >= least else "daqp")
-        self.riccati = (RiccatiQP(ocp, expand=not self.codegen) if qpsol == "riccati"
+        self.riccati = (RiccatiQP(ocp, expand=not self.codegen,
+                                  clip=opts["unsettled"] == "clip") if qpsol == "riccati"
                         else None)
         self.lin = linearized_ocp(ocp)
         if self.riccati is not None:
@@ -431,13 +433,9 @@ class RTIProblem(CompiledProblem):
         X = np.asarray(x_bar, dtype=float).T
         U = np.asarray(u_bar, dtype=float)[:N].T
         lin = self._lin(x_init, X, U, np.asarray(params, dtype=float).reshape(N + 1, self.np).T)
-        data = self._sparse_data(*lin[:12])
-        lbx, ubx = np.array(data[5]).ravel(), np.array(data[6]).ravel()
-        lbx[lbx <= -1e19], ubx[ubx >= 1e19] = -np.inf, np.inf  # "no bound" is +-1e20 inside
         t0 = time.perf_counter()
         with quiet_stdout():
-            sol = self._sparse(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
-                               lbx=lbx, ubx=ubx)
+            sol = self._sparse(**self._sparse_data(*lin[:12]))
         stats = self._sparse.stats()
         status = from_casadi(stats)
         dz = np.concatenate([np.array(sol["x"]).ravel(), np.zeros(nu)]).reshape(N + 1, nx + nu)
@@ -462,11 +460,8 @@ class RTIProblem(CompiledProblem):
         """Set the pose map and, when ``fuse``, build the one-call step (:class:`RTIStep`)."""
         super().bind_initial_state(initial_state, fuse)
         self._step = None
-        if fuse:
-            try:
-                self._step = RTIStep(self, initial_state)
-            except (TypeError, ValueError, AttributeError, NotImplementedError):
-                self._step = None  # not traceable with CasADi symbols: step by step
+        if fuse and traceable(initial_state):  # else step by step
+            self._step = RTIStep(self, initial_state)  # any error here is a bug: raised
 
     @property
     def fused_step(self) -> RTIStep | None:
@@ -633,7 +628,7 @@ class RTIStep(BufferedStep):
             cold = tag.startswith("cold")
             lo, hi = ca.DM(R.lo), ca.DM(R.hi)
             cap = P.active_set_sweeps[int(cold)]
-            clip = P.unsettled == "clip"
+            end_clipped = P.unsettled == "clip"
             valid = shift * sets[-1]
             carry = P.warm_active_set
 
@@ -648,7 +643,8 @@ class RTIStep(BufferedStep):
                     ws: tuple[Any, Any, Any] | None = None) -> list[Any]:
                 if clip:  # only a linearization point: keep it in the box
                     U = ca.fmin(ca.fmax(U, lo), hi)
-                Xn, Un, cost, conv, _, _, sweeps = R.step(x_init, X, U, Pm, cap, ws, clip)
+                Xn, Un, cost, conv, _, _, sweeps = R.step(x_init, X, U, Pm, cap, ws,
+                                                          end_clipped)
                 return [Xn, Un, cost, conv, sweeps,
                         step_norm(Xn, Un, ca.horzcat(x_init, X[:, 1:]), U)]
 
@@ -667,7 +663,7 @@ class RTIStep(BufferedStep):
                         U = ca.fmin(ca.fmax(U, lo), hi)
                     X, U, cost, conv, at_lo, at_hi, n = R.step(x_init, X, U, Pm, cap,
                                                                warm(i) if carry else None,
-                                                               clip)
+                                                               end_clipped)
                     new_sets.append(ca.vec(ca.horzcat(at_lo, at_hi)))
                     sweeps = sweeps + n
                 count = iterations
