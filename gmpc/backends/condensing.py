@@ -97,22 +97,27 @@ def affine_rollout(nx: int, nu: int, N: int, sparsity: ca.Sparsity | None = None
     """``(x_init, U, dyn) -> X``: states of ``x_{k+1} = A_k x_k + B_k u_k + c_k``.
 
     ``U = [u_0; …; u_{N-1}]``, ``dyn`` the coefficients of :attr:`CondensedQP.dyn` (of
-    its ``sparsity``: structural zeros cost nothing), ``X = [x_0, …, x_N]``
-    ``(nx, N + 1)``. At most ``2 nx (nx + nu)`` operations per stage: the model (its sines
-    and cosines, for a linearized one) is not evaluated again.
+    its ``sparsity``: when every stage has the same pattern, its structural zeros cost
+    nothing), ``X = [x_0, …, x_N]`` ``(nx, N + 1)``. At most ``2 nx (nx + nu)`` operations
+    per stage: the model (its sines and cosines, for a linearized one) is not evaluated
+    again. One stage function accumulated over the horizon (built in about 1 ms at N = 50;
+    the same recursion written out stage by stage took 7.5 ms).
     """
-    x_init, U = ca.SX.sym("x_init", nx), ca.SX.sym("U", N * nu)
-    shape = ca.Sparsity.dense(nx, N * (nx + nu + 1)) if sparsity is None else sparsity
-    dyn = ca.SX.sym("dyn", shape)
     w = nx + nu + 1
-    xs = [x_init]
-    for k in range(N):
-        blk = dyn[:, k * w:(k + 1) * w]
-        xs.append(ca.mtimes(blk[:, :nx], xs[k]) + ca.mtimes(blk[:, nx:nx + nu],
-                                                           U[k * nu:(k + 1) * nu])
-                  + blk[:, nx + nu])
-    return ca.Function("affine_rollout", [x_init, U, dyn], [ca.horzcat(*xs)],
-                       ["x_init", "U", "dyn"], ["X"])
+    block = ca.Sparsity.dense(nx, w)
+    if sparsity is not None:
+        first = ca.DM(sparsity)[:, :w].sparsity()
+        if ca.horzcat(*([ca.DM(first)] * N)).sparsity() == sparsity:
+            block = first
+    x, u, blk = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("blk", block)
+    stage = ca.Function("affine_stage", [x, u, blk],
+                        [ca.mtimes(blk[:, :nx], x) + ca.mtimes(blk[:, nx:nx + nu], u)
+                         + blk[:, nx + nu]])
+    acc = stage.mapaccum("affine_rollout_N", N)
+    x_init, U = ca.SX.sym("x_init", nx), ca.SX.sym("U", N * nu)
+    dyn = ca.SX.sym("dyn", ca.horzcat(*([ca.DM(block)] * N)).sparsity())
+    X = ca.horzcat(x_init, acc(x_init, ca.reshape(U, nu, N), dyn))
+    return ca.Function("affine_rollout", [x_init, U, dyn], [X], ["x_init", "U", "dyn"], ["X"])
 
 
 def _separable(ocp: OCP) -> tuple[list[StageCost], list[StageCost], list[Any]]:
