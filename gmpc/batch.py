@@ -37,6 +37,7 @@ from gmpc.compile import compile_problem
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import ValidationError, check_positive
 from gmpc.lie import se2
+from gmpc.lie._ops import TAYLOR_EPS
 from gmpc.references import Reference, as_pose
 from gmpc.robots import get_robot
 from gmpc.spec import Spec
@@ -145,6 +146,34 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     return job(poses)
 
 
+def _sinc(x: np.ndarray) -> np.ndarray:
+    """``sin x / x`` with the Taylor branch of :func:`gmpc.lie._ops.sinc` (same operations)."""
+    small = np.abs(x) < TAYLOR_EPS
+    safe = np.where(small, 1.0, x)
+    x2 = x * x
+    return np.where(small, 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)),
+                    np.sin(safe) / safe)
+
+
+def _unicycle_step(poses: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """``poses @ Exp([μ, 0, ω] dt)`` for a batch: poses ``(B, 3, 3)``, inputs ``(B, 2)``.
+
+    :func:`gmpc.lie.se2.exp` written out for a twist without lateral velocity: the same
+    operations in the same order (so the same numbers to the last bit, as the one-by-one
+    plant's), without the general function's dispatch; about 40 us less per batch step.
+    """
+    th, d = u[:, 1] * dt, u[:, 0] * dt
+    a = _sinc(th)
+    sh = _sinc(0.5 * th)
+    b = th * (0.5 * sh * sh)
+    c, s = np.cos(th), np.sin(th)
+    E = np.zeros_like(poses)
+    E[:, 0, 0], E[:, 0, 1], E[:, 0, 2] = c, -s, a * d - b * 0.0
+    E[:, 1, 0], E[:, 1, 1], E[:, 1, 2] = s, c, b * d + a * 0.0
+    E[:, 2, 2] = 1.0
+    return poses @ E
+
+
 def _worker(job: Callable[[np.ndarray], BatchResult], chunk: np.ndarray, conn: Any) -> None:
     try:
         conn.send(job(chunk))
@@ -214,13 +243,13 @@ def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Refer
         buf, ev = bind(Fm, ins, outs)
     lo, hi = P.u_min, P.u_max
     core, block = P.nw_core, fs.block
-    pose_log = np.empty((B, T, 3))
+    pose_hist = np.empty((B, T, 3, 3))  # converted to (x, y, θ) once, after the loop
     u_log = np.empty((B, T, 2))
     failed = np.zeros((B, T), dtype=bool)
     first = True
     t0 = time.perf_counter()
     for k in range(T):
-        pose_log[:, k] = se2.to_xytheta(poses)
+        pose_hist[:, k] = poses
         pose_in[:] = poses.reshape(B, 9)
         ref_in[:] = ref.ref_inv[k].ravel()
         par_in[:] = ref.params[k:k + N + 1].ravel()
@@ -245,8 +274,8 @@ def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Refer
         w0_in[:, core - block:core] = w_out[:, core - block:core]
         u = np.clip(u, robot.u_min, robot.u_max)
         u_log[:, k] = u
-        zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt
-        poses = poses @ se2.exp(zeta)
+        poses = _unicycle_step(poses, u, reference.dt)
+    pose_log = se2.to_xytheta(pose_hist)
     wall = time.perf_counter() - t0
     ref_xyt = reference.xytheta[:T]
     return BatchResult(
@@ -328,13 +357,13 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
 
     lo, hi = P.u_min, P.u_max
     iu = (N + 1) * nx  # u_0 in the trajectory z = [x_0..x_N, u_0..u_{N-1}]
-    pose_log = np.empty((B, T, 3))
+    pose_hist = np.empty((B, T, 3, 3))  # converted to (x, y, θ) once, after the loop
     u_log = np.empty((B, T, 2))
     failed = np.zeros((B, T), dtype=bool)
     cold = np.ones(B, dtype=bool)
     t0 = time.perf_counter()
     for k in range(T):
-        pose_log[:, k] = se2.to_xytheta(poses)
+        pose_hist[:, k] = poses
         pose_in[:] = poses.reshape(B, 9)
         ref_in[:] = ref.ref_inv[k].ravel()
         window = ref.params[k:k + N + 1]
@@ -362,8 +391,8 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         shift_in[:] = 1.0
         u = np.clip(u, robot.u_min, robot.u_max)
         u_log[:, k] = u
-        zeta = np.stack([u[:, 0], np.zeros(B), u[:, 1]], -1) * reference.dt
-        poses = poses @ se2.exp(zeta)
+        poses = _unicycle_step(poses, u, reference.dt)
+    pose_log = se2.to_xytheta(pose_hist)
     wall = time.perf_counter() - t0
     if pool is not None:
         pool.shutdown()
