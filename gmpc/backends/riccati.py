@@ -320,7 +320,7 @@ class RiccatiQP:
         return self._lin_fn
 
     def sparse_qp(self, solver: str = "piqp", options: dict[str, Any] | None = None
-                  ) -> tuple[Callable[..., dict[str, np.ndarray]], ca.Function]:
+                  ) -> tuple[Callable[..., dict[str, Any]], ca.Function]:
         """The same QP in multiple-shooting form for a general sparse QP solver.
 
         Decision vector ``δz = [δx_0; δu_0; …; δx_{N-1}; δu_{N-1}; δx_N]``; objective
@@ -349,34 +349,42 @@ class RiccatiQP:
                 cols += [k * w + c for c in range(w)] + [(k + 1) * w + r]
         a_sp = ca.Sparsity.triplet(N * nx, nz, rows, cols)
         conic = ca.conic("riccati_sparse_qp", solver, {"h": h_sp, "a": a_sp}, options or {})
+        # the nonzeros in the patterns' (column-major) order, gathered from per-stage blocks:
+        # the matrices go in as sparse DMs (projecting a dense 260 x 260 matrix at N = 50
+        # took milliseconds)
+        hr, hc = (np.asarray(v) for v in h_sp.get_triplet())
+        hk = hr // w  # stage (N: the terminal block)
+        h_idx = (hk, hr - hk * w, hc - hk * w)
+        ar, ac = (np.asarray(v) for v in a_sp.get_triplet())
+        ak = ar // nx
+        a_idx = (ak, ar - ak * nx, ac - ak * w)
         x_idx = np.concatenate([k * w + np.arange(nx) for k in range(N + 1)])
         u_idx = np.concatenate([k * w + nx + np.arange(nu) for k in range(N)])
+        minus_eye = np.broadcast_to(-np.eye(nx), (N, nx, nx))
+
+        def stages(M: np.ndarray, cols: int) -> np.ndarray:
+            """``(rows, cols N)`` stage blocks side by side -> ``(N, rows, cols)``."""
+            return M.reshape(M.shape[0], N, cols).transpose(1, 0, 2)
 
         def assemble(A: Any, B: Any, d: Any, Hxx: Any, Hxu: Any, Huu: Any, hx: Any, hu: Any,
-                     QN: Any, qN: Any, lo: Any, hi: Any) -> dict[str, np.ndarray]:
+                     QN: Any, qN: Any, lo: Any, hi: Any) -> dict[str, Any]:
             A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi = (
                 np.asarray(v, dtype=float) for v in (A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN,
                                                      lo, hi))
-            H = np.zeros((nz, nz))
-            g = np.zeros(nz)
-            Arows = np.zeros((N * nx, nz))
-            for k in range(N):
-                s, xs, us = k * w, slice(k * nx, (k + 1) * nx), slice(k * nu, (k + 1) * nu)
-                H[s:s + nx, s:s + nx] = 2 * Hxx[:, xs]
-                H[s:s + nx, s + nx:s + w] = 2 * Hxu[:, us]
-                H[s + nx:s + w, s:s + nx] = 2 * Hxu[:, us].T
-                H[s + nx:s + w, s + nx:s + w] = 2 * Huu[:, us]
-                g[s:s + nx], g[s + nx:s + w] = 2 * hx[:, k], 2 * hu[:, k]
-                Arows[xs, s:s + nx], Arows[xs, s + nx:s + w] = A[:, xs], B[:, us]
-                Arows[xs, s + w:s + w + nx] = -np.eye(nx)
-            H[N * w:, N * w:] = 2 * QN
-            g[N * w:] = 2 * qN.ravel()
+            blocks = np.zeros((N + 1, w, w))
+            xu = stages(Hxu, nu)
+            blocks[:N, :nx, :nx], blocks[:N, :nx, nx:] = stages(Hxx, nx), xu
+            blocks[:N, nx:, :nx], blocks[:N, nx:, nx:] = xu.transpose(0, 2, 1), stages(Huu, nu)
+            blocks[N, :nx, :nx] = QN
+            rows = np.concatenate([stages(A, nx), stages(B, nu), minus_eye], axis=2)
+            g = 2 * np.concatenate([np.vstack([hx, hu]).T.ravel(), qN.ravel()])
             lbx, ubx = np.full(nz, -np.inf), np.full(nz, np.inf)
             lbx[x_idx[:nx]] = ubx[x_idx[:nx]] = 0.0  # δx_0 = 0
             lbx[u_idx] = np.where(lo <= -0.1 * _BIG, -np.inf, lo).T.ravel()
             ubx[u_idx] = np.where(hi >= 0.1 * _BIG, np.inf, hi).T.ravel()
             rhs = -d.T.ravel()
-            return {"h": H, "g": g, "a": Arows, "lba": rhs, "uba": rhs, "lbx": lbx,
+            return {"h": ca.DM(h_sp, 2 * blocks[h_idx]), "g": g,
+                    "a": ca.DM(a_sp, rows[a_idx]), "lba": rhs, "uba": rhs, "lbx": lbx,
                     "ubx": ubx}
 
         return assemble, conic
