@@ -37,7 +37,7 @@ from gmpc.compile import compile_problem
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import ValidationError, check_positive
 from gmpc.lie import se2
-from gmpc.lie._ops import TAYLOR_EPS
+from gmpc.lie._ops import NUMPY, one_minus_cos_over_sq, sinc
 from gmpc.references import Reference, as_pose
 from gmpc.robots import get_robot
 from gmpc.spec import Spec
@@ -146,15 +146,6 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
     return job(poses)
 
 
-def _sinc(x: np.ndarray) -> np.ndarray:
-    """``sin x / x`` with the Taylor branch of :func:`gmpc.lie._ops.sinc` (same operations)."""
-    small = np.abs(x) < TAYLOR_EPS
-    safe = np.where(small, 1.0, x)
-    x2 = x * x
-    return np.where(small, 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)),
-                    np.sin(safe) / safe)
-
-
 def _unicycle_step(poses: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     """``poses @ Exp([μ, 0, ω] dt)`` for a batch: poses ``(B, 3, 3)``, inputs ``(B, 2)``.
 
@@ -163,11 +154,11 @@ def _unicycle_step(poses: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     plant's), without the general function's dispatch; about 40 us less per batch step.
     """
     th, d = u[:, 1] * dt, u[:, 0] * dt
-    a = _sinc(th)
-    sh = _sinc(0.5 * th)
-    b = th * (0.5 * sh * sh)
+    a, b = sinc(NUMPY, th), th * one_minus_cos_over_sq(NUMPY, th)  # se2.exp's V(θ) entries
     c, s = np.cos(th), np.sin(th)
     E = np.zeros_like(poses)
+    # the translation V(θ) [d, 0] as se2.exp writes it (the zero lateral terms included:
+    # ``+ a * 0.0`` turns a -0.0 into 0.0 there too)
     E[:, 0, 0], E[:, 0, 1], E[:, 0, 2] = c, -s, a * d - b * 0.0
     E[:, 1, 0], E[:, 1, 1], E[:, 1, 2] = s, c, b * d + a * 0.0
     E[:, 2, 2] = 1.0

@@ -86,3 +86,20 @@ def test_a_pool_worker_runs_the_batch_in_its_own_process():
 def _batch_in_worker():
     return batch_closed_loop(Spec(), circle(steps=30), [(0, 0, 0), (0.05, 0, 0)],
                              workers=2).u
+
+
+def test_the_batch_plant_update_is_se2_exp_to_the_last_bit():
+    # the batch's unicycle update writes se2.exp out for a twist without lateral velocity;
+    # the same operations, so the same numbers as poses @ se2.exp(zeta), bit for bit (both
+    # Taylor branches: turn rates below and above the series' threshold)
+    from gmpc.batch import _unicycle_step
+    from gmpc.lie import se2
+
+    rng = np.random.default_rng(0)
+    poses = se2.from_xytheta(rng.normal(size=(400, 3)))
+    u = np.column_stack([rng.normal(size=400),
+                         np.r_[rng.normal(size=200), 1e-3 * rng.normal(size=200)]])
+    u[:3] = [[0.0, 0.0], [-0.1, 0.0], [0.2, -1e-9]]
+    dt = 0.02
+    zeta = np.stack([u[:, 0], np.zeros(len(u)), u[:, 1]], -1) * dt
+    np.testing.assert_array_equal(_unicycle_step(poses, u, dt), poses @ se2.exp(zeta))
