@@ -309,15 +309,24 @@ class RiccatiQP:
         N, nx, nu = self.N, self.nx, self.nu
         x_init, X = ca.MX.sym("x_init", nx), ca.MX.sym("X", nx, N + 1)
         U, Pm = ca.MX.sym("U", nu, N), ca.MX.sym("Pm", self.ocp.model.np, N + 1)
+        _, data, const = self._linearize(x_init, X, U, Pm)
+        self._lin_fn = ca.Function("riccati_linearization", [x_init, X, U, Pm],
+                                   [*data, const])
+        return self._lin_fn
+
+    def _linearize(self, x_init: Any, X: Any, U: Any, Pm: Any) -> tuple[Any, list[Any], Any]:
+        """``(X_l, [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi], c)`` along ``(X, U)``.
+
+        ``X_l`` is ``X`` with ``x_0`` replaced by ``x_init``; ``lo, hi`` the input box
+        shifted by ``U``; ``c`` the objective's constant (stage and terminal).
+        """
+        N = self.N
         Xl = ca.horzcat(x_init, X[:, 1:])
         A, B, d, Hxx, Hxu, Huu, hx, hu, c = self._lin_map(Xl[:, :N], U, Pm[:, :N], Xl[:, 1:])
         QN, qN, cN = self.lin_N(Xl[:, N], Pm[:, N])
         lo = ca.repmat(ca.DM(self.lo), 1, N) - U
         hi = ca.repmat(ca.DM(self.hi), 1, N) - U
-        self._lin_fn = ca.Function("riccati_linearization", [x_init, X, U, Pm],
-                                   [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi,
-                                    ca.sum2(c) + cN])
-        return self._lin_fn
+        return Xl, [A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi], ca.sum2(c) + cN
 
     def sparse_qp(self, solver: str = "piqp", options: dict[str, Any] | None = None
                   ) -> tuple[Callable[..., dict[str, Any]], ca.Function]:
@@ -416,17 +425,12 @@ class RiccatiQP:
             active-set sweeps (Riccati solves) it took.
 
         """
-        N = self.N
-        Xl = ca.horzcat(x_init, X[:, 1:])
-        A, B, d, Hxx, Hxu, Huu, hx, hu, c = self._lin_map(Xl[:, :N], U, Pm[:, :N], Xl[:, 1:])
-        QN, qN, cN = self.lin_N(Xl[:, N], Pm[:, N])
-        lo = ca.repmat(ca.DM(self.lo), 1, N) - U
-        hi = ca.repmat(ca.DM(self.hi), 1, N) - U
+        Xl, data, const = self._linearize(x_init, X, U, Pm)
+        lo, hi = data[10], data[11]
         solve = self.qp_function(max_iterations, clip)
         start: tuple[Any, Any] = (lo >= -WARM_TOL, hi <= WARM_TOL)  # U's bounds
         if warm is not None:  # given, where valid: ``warm = (valid, at_lo, at_hi)``
             start = (ca.if_else(warm[0], warm[1], start[0]),
                      ca.if_else(warm[0], warm[2], start[1]))
-        du, dx, cost, conv, at_lo, at_hi, sweeps = solve(A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN,
-                                                         lo, hi, *start)
-        return Xl + dx, U + du, cost + ca.sum2(c) + cN, conv, at_lo, at_hi, sweeps
+        du, dx, cost, conv, at_lo, at_hi, sweeps = solve(*data, *start)
+        return Xl + dx, U + du, cost + const, conv, at_lo, at_hi, sweeps
