@@ -177,7 +177,8 @@ def horizon_scaling(results: list[dict[str, Any]], lo: int = 10,
 def _combos(quick: bool) -> list[tuple[Spec, str]]:
     avail = available_solvers()
     qp = avail["casadi (QP)"] if not quick else ["daqp", "qpoases", "osqp"]
-    nlp = avail["casadi (NLP)"]
+    # the fused RTI has rows of its own below (interpreted and compiled, per formulation)
+    nlp = [s for s in avail["casadi (NLP)"] if s != "rti"]
     cvx = avail["cvxpy"] if not quick else ["clarabel"]
     out: list[tuple[Spec, str]] = []
     out += [(Spec(solver=s), "built_once") for s in qp]
