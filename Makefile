@@ -18,7 +18,7 @@ ALL    := .[all,dev,docs]
 DEMO   := .[mujoco,dask,parquet]
 # the extras `make lock` resolves (everything; the lock then pins any subset)
 LOCK_EXTRAS := --extra all --extra dev --extra docs
-PYTEST := -m pytest -q -m "not slow"
+PYTEST := -m pytest -q -m "not slow" -n auto --durations=25
 
 .PHONY: demo test test-slow test-core test-min test-py lint bench headline docs lock sysdeps clean
 

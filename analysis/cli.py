@@ -148,11 +148,13 @@ def _experiment(args: argparse.Namespace) -> int:
         return int(runner(["--out", str(out)] + config + (["--quick"] if args.quick else [])))
     exp = load_experiment(args.name)
     seeds = _seeds(args.seeds)
+    overrides: dict[str, Any] = {} if seeds is None else {"seeds": seeds}
+    if args.perturb_start is not None:
+        overrides["start"] = {"offset": args.perturb_start}
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=_progress(args),
-                         figures=not args.no_figures,
-                         overrides={"seeds": seeds} if seeds is not None else None)
+                         figures=not args.no_figures, overrides=overrides or None)
     _print_result(res)
     return _status(res)
 
@@ -227,6 +229,9 @@ def register(subparsers: Any) -> None:
                            "report")
     e.add_argument("name", nargs="?", help="experiment name (see --list) or TOML path")
     e.add_argument("--list", action="store_true", help="list the experiments")
+    e.add_argument("--perturb-start", type=float, metavar="METRES",
+                   help="move every start by this much along x and y (e.g. 1e-9): a claim "
+                        "that holds on one rounding path only fails here, not on another CPU")
     _common(e, out_required=False)  # not needed with --list; checked in the handler
     e.set_defaults(func=_experiment)
     s = subparsers.add_parser(

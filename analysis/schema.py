@@ -31,6 +31,8 @@ Schema (every key optional unless marked; an unknown key is a
     theta = { uniform = ["-pi/6", 0.0] }
     relative = false                  # true: offset in the reference's start frame
     # or: pose = [-0.06, -0.06, 0.0]
+    offset = 0.0                      # m added to every start's x and y (chaos checks:
+                                      # `gmpc experiment NAME --perturb-start 1e-9`)
 
     seeds = 50                        # count (0 .. n-1) or a list; seed = start sample
                                       # and plant noise; default 1
@@ -138,7 +140,7 @@ REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
 PLANT_KINDS = ("kinematic", "mujoco")
 KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag", "obstacles")
 MUJOCO_KEYS = ("model_params",)
-START_KEYS = ("pose", "x", "y", "theta", "relative")
+START_KEYS = ("pose", "x", "y", "theta", "relative", "offset")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
 REPORT_KEYS = ("group_by", "metrics", "figures", "ss_last", "converge_e_p", "converge_e_R",
                "log_errors", "ablation_axes", "ablation_metric", "ablation_hue", "claims")
@@ -606,6 +608,12 @@ class Experiment:
                 start[c] = number(f"start.{c}", v)
         if not isinstance(start.get("relative", False), bool):
             raise ValidationError("start.relative", "must be true or false")
+        if "offset" in start:
+            off = number("start.offset", start["offset"])
+            if not (math.isfinite(off) and abs(off) <= 1.0):
+                raise ValidationError("start.offset", f"{off!r}: expected a finite number of "
+                                                      "metres in [-1, 1] (e.g. 1e-9)")
+            start["offset"] = off
         return start
 
     @staticmethod
@@ -892,6 +900,7 @@ class Experiment:
                     q[i] = v
         if rel:
             q = se2.to_xytheta(reference_start @ se2.from_xytheta(q))
+        q[:2] += float(s.get("offset", 0.0))
         q[2] = math.atan2(math.sin(q[2]), math.cos(q[2]))
         return (float(q[0]), float(q[1]), float(q[2]))
 

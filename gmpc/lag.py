@@ -69,7 +69,7 @@ def with_input_lag(model: StageModel, tau: float, dt: float) -> StageModel:
     names = tuple(f"u{i}_applied" for i in range(nu))
     return StageModel(x=z, u=model.u, p=model.p, f=f, r_x=fns["r_x"](x, model.p),
                       r_u=model.r_u, state_names=model.state_names + names,
-                      param_names=model.param_names)
+                      param_names=model.param_names, angle_states=model.angle_states)
 
 
 class FirstOrderLag:

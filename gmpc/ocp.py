@@ -78,6 +78,28 @@ __all__ = [
 ]
 
 
+def align_angles(x: np.ndarray, x_init: np.ndarray, angles: tuple[int, ...]) -> None:
+    """Shift angle columns of a state guess onto the branch of ``x_init`` (in place).
+
+    Args:
+        x: State guess ``(N + 1, nx)``; its row 0 is the guess of the current state.
+        x_init: The current state ``(nx,)`` (or longer: extra states are ignored).
+        angles: Indices of the angle components (:attr:`StageModel.angle_states`).
+
+    Each listed column is shifted by ``2π k``, with ``k`` the integer nearest to
+    ``(x_init[i] - x[0, i]) / 2π``; nothing changes when ``k = 0``.
+
+    >>> x = np.array([[0.0, 3.1], [0.0, 3.2]])
+    >>> align_angles(x, np.array([0.0, 3.1 - 2 * np.pi]), (1,))
+    >>> np.round(x[:, 1], 4).tolist()
+    [-3.1832, -3.0832]
+    """
+    for i in angles:
+        k = np.round((x_init[i] - x[0, i]) / (2.0 * np.pi))
+        if k != 0.0 and np.isfinite(k):
+            x[:, i] += 2.0 * np.pi * k
+
+
 def is_zero(expr: ca.SX) -> bool:
     """Whether every structural nonzero of ``expr`` is a zero constant."""
     return all(expr.nz[i].is_zero() for i in range(expr.nnz()))
@@ -101,6 +123,14 @@ class StageModel:
         r_u: Input residual ``r_u(u, p)``, ``(nu, 1)``.
         state_names: Names of the state components.
         param_names: Names of the stage parameters.
+        angle_states: Indices of the state components that are angles (rad) defined up to
+            ``2π`` (e.g. the Euler NMPC's heading ``θ``). A warm start shifts such a
+            component of the previous plan by the multiple of ``2π`` that puts its first
+            stage on the measured branch (:func:`align_angles`): the measured heading is
+            wrapped to ``(-π, π]`` while a plan's heading is continuous, and a guess a full
+            turn away from ``x_init`` is a poor linearization point (on the obstacles
+            experiment it delayed the Euler NMPC's return by SQP-RTI by 3-4 s, by an
+            amount that moved with the rounding of the start).
 
     """
 
@@ -112,6 +142,7 @@ class StageModel:
     r_u: ca.SX
     state_names: tuple[str, ...]
     param_names: tuple[str, ...]
+    angle_states: tuple[int, ...] = ()
 
     @property
     def nx(self) -> int:

@@ -94,6 +94,7 @@ class EulerNMPC(Formulation):
             x=q, u=u, p=p, f=f, r_x=r_x, r_u=u - p[3:],
             state_names=("x", "y", "theta"),
             param_names=("x_d", "y_d", "theta_d", "mu_d", "omega_d"),
+            angle_states=(2,),
         )
 
     def initial_state(self, pose: np.ndarray, ref_pose: np.ndarray | None,  # noqa: D102

@@ -26,6 +26,15 @@ class LieNMPC(GMPC):
     integrators = ("zoh",)
     convex = False
     default_solver = "sqpmethod"
+    #: SQP-RTI's one QP per step gets the exact Hessian of the Lagrangian with its
+    #: negative eigenvalues clipped (CasADi's ``convexify_strategy="eigen-clip"``): PIQP,
+    #: its QP solver, is a convex solver, and on the obstacles experiment (the exact
+    #: distance constraint's curvature) the unmodified Hessian is indefinite, so PIQP's
+    #: answer followed the rounding: e_p after 1 s was 0.18-0.57 m over starts moved by
+    #: 0, ±1e-12, ±1e-9 m (and 0.148 m at 1e-6), the robot stalling behind the first
+    #: obstacle. Clipped: 0.0367 m, back below 1 cm at 14.12 s, RMSE 0.0179 m from every
+    #: one of those starts (the fused RTI, Gauss-Newton: 0.0355 m, 14.36 s, 0.0182 m).
+    default_solver_options = {"sqp_rti": {"convexify_strategy": "eigen-clip"}}
     summary = "NLP on the exact SE(2) error dynamics Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))"
 
     def exact_model(self, spec):  # noqa: D102

@@ -95,12 +95,12 @@ def _random_reference(rng, steps):
     return pose_regulation(rng.uniform(-1, 1, 3), 0.02, steps)
 
 
-def test_randomized_stress_200_closed_loops():
+def _stress(count: int) -> None:
     rng = np.random.default_rng(20261212)
     valid = {s.value for s in Status}
     cache: dict = {}
     n = 0
-    for i in range(200):
+    for i in range(count):
         ref = _random_reference(rng, int(rng.integers(20, 40)))
         name, backend, solver = STRESS_SOLVERS[i % len(STRESS_SOLVERS)]
         if backend is None:
@@ -121,7 +121,17 @@ def test_randomized_stress_200_closed_loops():
         assert set(rec.status) <= valid
         assert np.all(np.abs(rec.u) <= np.array([0.22, 2.84]) + 1e-12)
         n += 1
-    assert n == 200
+    assert n == count
+
+
+def test_randomized_stress_45_closed_loops():
+    # the quick form: every solver of STRESS_SOLVERS five times
+    _stress(5 * len(STRESS_SOLVERS))
+
+
+@pytest.mark.slow
+def test_randomized_stress_200_closed_loops():
+    _stress(200)
 
 
 @pytest.mark.slow
@@ -140,6 +150,16 @@ def test_hundred_thousand_steps_with_flat_memory():
     assert out["rss_growth_mb"] < 150
 
 
+def test_sqp_stalling_at_a_feasible_stationary_point_is_not_a_failure_quick():
+    # the first 150 steps of the test below: the stalls start at once
+    ref = circle(0.15, 0.2, 0.02, 1300)
+    sqp = closed_loop(MPC(Spec(formulation="nmpc_lie", solver="sqpmethod"), ref),
+                      KinematicPlant("turtlebot3"), ref, start=(1.0, -0.5, 2.5), steps=150)
+    assert sqp.summary()["failures"] == 0
+    assert "optimal_inaccurate" in set(sqp.status)
+
+
+@pytest.mark.slow
 def test_sqp_stalling_at_a_feasible_stationary_point_is_not_a_failure():
     # From this start CasADi's sqpmethod stops with "Search_Direction_Becomes_Too_Small"
     # (step below min_step_size before tol 1e-10) at every step; the iterate is feasible
@@ -162,9 +182,14 @@ def test_sqp_with_a_qp_solver_that_needs_convexity_is_refused_on_an_nlp():
 
     ref = circle(0.15, 0.2, 0.02, 50)
     with pytest.raises(NotConvexError, match="qpsol"):
-        MPC(Spec(formulation="nmpc_lie", solver="sqp_rti", solver_options={"qpsol": "daqp"}),
+        MPC(Spec(formulation="nmpc_euler", solver="sqp_rti", solver_options={"qpsol": "daqp"}),
             ref)
-    # allowed with an explicit convexification, and on a convex formulation
+    with pytest.raises(NotConvexError, match="qpsol"):  # the Lie NMPC's default switched off
+        MPC(Spec(formulation="nmpc_lie", solver="sqp_rti",
+                 solver_options={"qpsol": "daqp", "convexify_strategy": "none"}), ref)
+    # allowed with a convexification (the Lie NMPC's SQP-RTI default: eigen-clip), and on
+    # a convex formulation
+    MPC(Spec(formulation="nmpc_lie", solver="sqp_rti", solver_options={"qpsol": "daqp"}), ref)
     MPC(Spec(formulation="nmpc_lie", solver="sqp_rti",
              solver_options={"qpsol": "daqp", "convexify_strategy": "regularize"}), ref)
     MPC(Spec(solver="sqp_rti", solver_options={"qpsol": "daqp"}), ref)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from gmpc.errors import NotConvexError
-from gmpc.ocp import OCP
+from gmpc.ocp import OCP, align_angles
 from gmpc.status import Status
 
 __all__ = ["SolveResult", "CompiledProblem", "ColdGuess", "InitialState", "shift",
@@ -192,6 +192,7 @@ class CompiledProblem(ABC):
         last = self._last
         if warm and last is not None:
             guess = shift(last)
+            align_angles(guess.x, x0, self.model.angle_states)
         else:
             u, x = cold_guess(x0)
             guess = SolveResult(Status.NOT_SOLVED, u, x, 0.0, 0.0)

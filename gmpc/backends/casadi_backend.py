@@ -247,6 +247,10 @@ class CasadiProblem(CompiledProblem):
             # active-set polish recovers the exact solution
             defaults = _merge(defaults, {"osqp": {"polishing": True}})
         opts = _merge(defaults, self.options)
+        if str(opts.get("convexify_strategy", "")).lower() == "none":
+            # CasADi knows no "none": the exact Hessian is the absence of the option (a
+            # formulation's default strategy is switched off with "none")
+            del opts["convexify_strategy"]
         if (solver in ("sqpmethod", "sqp_rti") and not convex
                 and opts.get("qpsol") in self.NEEDS_CONVEX_QP
                 and "convexify_strategy" not in opts):

@@ -229,7 +229,8 @@ def linearized_ocp(ocp: OCP) -> OCP:
     model = StageModel(x=m.x, u=m.u, p=ca.vertcat(m.p, xb, ub), f=lin(m.f), r_x=lin(m.r_x),
                        r_u=lin(m.r_u), state_names=m.state_names,
                        param_names=m.param_names + tuple(f"{n}_bar" for n in m.state_names)
-                       + tuple(f"u{i}_bar" for i in range(m.nu)))
+                       + tuple(f"u{i}_bar" for i in range(m.nu)),
+                       angle_states=m.angle_states)
     costs = [dataclasses.replace(t, residual=lin(t.residual))
              if isinstance(t, (StageCost, TerminalCost)) else t for t in ocp.costs]
     cons = [dataclasses.replace(c, expr=lin(c.expr))
