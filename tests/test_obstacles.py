@@ -13,6 +13,7 @@ from dm_tasks.tracking import load
 from gmpc import MPC, KinematicPlant, Spec, closed_loop, metrics
 from gmpc.errors import ValidationError
 from gmpc.references import butterfly, circle, from_inputs
+from gmpc.testing import CHAOS_OFFSETS, perturbed_starts
 
 REF = circle(0.15, 0.2, 0.02, 350)
 
@@ -121,12 +122,12 @@ BF_CONS = ({"kind": "rate_limit", "max_rate": [5.0, 30.0]},
            {"kind": "corridor", "half_width": 0.15}, *BF_OBSTACLES)
 
 
-def _bf_run(horizon: int, k0: int = 0, steps: int = 2500):
+def _bf_run(horizon: int, k0: int = 0, steps: int = 2500, offset: float = 0.0):
     full = butterfly(0.2, 0.02, 2500, 50.0)
     ref = from_inputs(full.u_d[k0:k0 + steps], full.dt, tuple(full.xytheta[k0]), name="bf")
     mpc = MPC(Spec(horizon=horizon, constraints=BF_CONS), ref)
     rec = closed_loop(mpc, KinematicPlant("turtlebot3", obstacles=BF_CONS), ref,
-                      start=tuple(ref.xytheta[0]))
+                      start=perturbed_starts(ref.xytheta[0], (offset,))[0])
     return ref, rec
 
 
@@ -153,10 +154,12 @@ def test_the_brake_profile_goes_to_rest_within_the_rate_limit():
     assert prof[0] == pytest.approx([0.1, -1.4])
 
 
+@pytest.mark.parametrize("offset", CHAOS_OFFSETS)
 @pytest.mark.parametrize("horizon, max_failures", [(30, 25), (10, 25)])
-def test_the_butterfly_run_keeps_clear_and_returns_to_the_reference(horizon, max_failures):
+def test_the_butterfly_run_keeps_clear_and_returns_to_the_reference(horizon, max_failures,
+                                                                    offset):
     """The whole butterfly experiment's GMPC rows (N = 30 and 10, default normals)."""
-    ref, rec = _bf_run(horizon)
+    ref, rec = _bf_run(horizon, offset=offset)
     s = rec.summary()
     assert s["clearance_min"] >= 0.0  # measured +4.1 mm (N = 30), +5.0 mm (N = 10)
     assert rec.failures <= max_failures  # measured 12 and 3 (before: 263 and 16)
@@ -171,34 +174,36 @@ CIRCLE_OBSTACLE = {"kind": "obstacle", "centre": [0.6185, 0.3529], "radius": 0.0
                    "margin": 0.005}
 
 
-def _circle_n10(obstacle):
+def _circle_n10(obstacle, offset: float = 0.0):
     cons = ({"kind": "rate_limit", "max_rate": [5.0, 30.0]},
             {"kind": "corridor", "half_width": 0.15}, obstacle)
     rec = closed_loop(MPC(Spec(horizon=10, constraints=cons), CIRCLE),
                       KinematicPlant("turtlebot3", obstacles=cons), CIRCLE, steps=500,
-                      start=(-0.06, -0.06, 0.0))
+                      start=perturbed_starts((-0.06, -0.06, 0.0), (offset,))[0])
     e_p = np.linalg.norm(rec.pose[:, :2] - CIRCLE.xytheta[:500, :2], axis=1)
     return rec, e_p
 
 
+@pytest.mark.parametrize("offset", CHAOS_OFFSETS)
 @pytest.mark.parametrize("extra", [{}, {"kind": "cbf", "gamma": 0.3}])
-def test_a_planned_detour_gets_gmpc_round_an_obstacle_at_n_10(extra):
-    stalled, e_stalled = _circle_n10({**CIRCLE_OBSTACLE, **extra})
+def test_a_planned_detour_gets_gmpc_round_an_obstacle_at_n_10(extra, offset):
+    stalled, e_stalled = _circle_n10({**CIRCLE_OBSTACLE, **extra}, offset)
     assert stalled.summary()["clearance_min"] >= 0.0
     assert e_stalled[-1] > 0.3  # without it: the deadlock, stopped in front of the obstacle
-    rec, e_p = _circle_n10({**CIRCLE_OBSTACLE, **extra, "detour": 0.2})
+    rec, e_p = _circle_n10({**CIRCLE_OBSTACLE, **extra, "detour": 0.2}, offset)
     s = rec.summary()
     assert s["clearance_min"] >= 0.0 and rec.failures == 0  # measured +9.6 mm, 0
     assert e_p[250:].max() > 0.03  # it leaves the path to go round
     assert metrics.time_to_converge(e_p, CIRCLE.dt, 0.01) <= 8.0  # back after the obstacle
 
 
-def test_the_butterfly_at_n_10_with_a_detour_does_not_wait_in_front_of_the_obstacles():
+@pytest.mark.parametrize("offset", CHAOS_OFFSETS)
+def test_the_butterfly_at_n_10_with_a_detour_does_not_wait_in_front_of_the_obstacles(offset):
     full = butterfly(0.2, 0.02, 2500, 50.0)
     cons = tuple({**c, "detour": 0.2} if c["kind"] == "obstacle" else c for c in BF_CONS)
     rec = closed_loop(MPC(Spec(horizon=10, constraints=cons), full),
                       KinematicPlant("turtlebot3", obstacles=cons), full,
-                      start=tuple(full.xytheta[0]))
+                      start=perturbed_starts(full.xytheta[0], (offset,))[0])
     assert rec.summary()["clearance_min"] >= 0.0 and rec.failures == 0  # +6.2 mm, 0
     e_p = np.linalg.norm(rec.pose[:, :2] - full.xytheta[:len(rec.pose), :2], axis=1)
     assert e_p.max() < 0.08  # without the detour 0.16 m (waiting in front of them)

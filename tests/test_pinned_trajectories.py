@@ -9,7 +9,7 @@ say why. Slow (about three minutes): ``make test-slow``.
 A pin holds on another CPU only where the closed loop is contracting: there a change of the
 rounding moves the trajectory in proportion. :data:`SPREAD` is each case's measured spread
 (largest input difference over the four loops) when the start moves by ±1e-12 m, and a
-case's tolerance is ``max(1e-9, 20 × spread)``. Three cases are not contracting (a 1e-12 m
+case's tolerance is ``max(1e-9, 20 × spread)``. Four cases are not contracting (a 1e-12 m
 move changes their inputs by 0.4-5.7: they turn the other way under saturation) and are
 not pinned; :func:`test_unpinned_chaotic_loops_hold_their_bounds_from_every_start` bounds
 them over perturbed starts instead.
@@ -93,7 +93,8 @@ SPREAD = {"gmpc-improved-hpipm": 8.2e-9, "gmpc-scale-dt": 3.3e-9,
           "gmpc-cvxpy-clarabel": 4.2e-8, "gmpc-cvxpy-osqp": 4.0e-8, "gmpc-cvxpy-slow": 4.2e-8,
           "nmpc_lie-ipopt": 6.8e-10, "nmpc_lie-sqp_rti": 7.7e-10, "nmpc_lie-fatrop": 5.1e-10}
 #: Not contracting: the spread under a ±1e-12 m move of the start (not pinned).
-CHAOTIC = {"gmpc-lag-daqp": 0.44, "gmpc-lag-piqp-multi": 0.41, "nmpc_lie-sqpmethod": 5.68}
+CHAOTIC = {"gmpc-lag-daqp": 0.44, "gmpc-lag-piqp-multi": 0.41, "nmpc_lie-sqpmethod": 5.68,
+           "nmpc_lie-lag": 2.84}
 REFS = {"circle": circle(0.15, 0.2, 0.02, 60), "butterfly": butterfly(0.2, 0.02, 60)}
 STARTS = {"circle": (-0.06, -0.06, 0.1), "butterfly": (0.02, -0.03, 0.3)}
 
