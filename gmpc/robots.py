@@ -29,7 +29,7 @@ those environments mix commands with (Kobuki: 0.035 m, 0.23 m; Scout mini: 0.175
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -38,6 +38,7 @@ from gmpc.errors import ValidationError, check_finite, check_positive, unknown_n
 
 __all__ = [
     "Robot",
+    "wheel_map",
     "TURTLEBOT3",
     "SCOUT_MINI",
     "OFFICIAL_TURTLEBOT",
@@ -190,6 +191,33 @@ class Robot:
         return np.stack([0.5 * r * (left + right), r * (right - left) / self.effective_track], -1)
 
     @property
+    def wheel_map(self) -> np.ndarray:
+        """The wheel map ``E(r, l)`` of :func:`wheel_map`, shape ``(3, 2)``.
+
+        Maps the side speeds ``(ω_L, ω_R)`` (rad/s; for skid steer each side's common
+        speed) to the body twist ``ζ = E (ω_L, ω_R)``, with ``r = wheel_radius`` and
+        ``l = effective_track``.
+        """
+        self._need_wheels()
+        return wheel_map(self.wheel_radius, self.effective_track)
+
+    def with_wheels(self, wheel_radius: float, track: float) -> Robot:
+        """A copy of the robot with another wheel radius and track (m), e.g. learned ones.
+
+        For skid steer ``track`` is the *effective* track ``χ b`` (what the wheel map
+        uses); the geometric track is set to ``track / track_scale``.
+
+        Raises:
+            ValidationError: A robot without wheels, or a value that is not finite and > 0.
+
+        """
+        self._need_wheels()
+        r = check_positive("wheel_radius", wheel_radius)
+        b = check_positive("track", track)
+        scale = self.track_scale if self.drive == "skid_steer" else 1.0
+        return replace(self, wheel_radius=float(r), track=float(b) / scale)
+
+    @property
     def max_wheel_speed(self) -> float:
         """Largest wheel speed (rad/s) any input within the limits can ask for."""
         self._need_wheels()
@@ -271,6 +299,34 @@ OFFICIAL_SCOUT_MINI = Robot(
 ROBOTS: dict[str, Robot] = {
     r.name: r for r in (TURTLEBOT3, SCOUT_MINI, OFFICIAL_TURTLEBOT, OFFICIAL_SCOUT_MINI)
 }
+
+
+def wheel_map(wheel_radius: float, track: float) -> np.ndarray:
+    """The wheel map ``E(r, l)`` of a differential drive, shape ``(3, 2)``.
+
+    ``ζ = E(r, l) (ω_L, ω_R)`` maps the left and right wheel speeds (rad/s) to the body
+    twist ``(v_x, v_y, ω)`` (m/s, m/s, rad/s)::
+
+        E(r, l) = [[ r/2, r/2],
+                   [   0,   0],
+                   [-r/l, r/l]]
+
+    with wheel radius ``r`` and track ``l`` (m). It is the matrix form of
+    :meth:`Robot.twist_from_wheels`; the twist's first and third rows are the
+    ``(μ, ω)`` input, so ``E = C M`` with the 2x2 mixing ``M`` that
+    :meth:`Robot.wheel_speeds` inverts.
+
+    Example:
+        >>> wheel_map(0.036, 0.23) @ np.array([1.0, 1.0])   # both wheels forward at 1 rad/s
+        array([0.036, 0.   , 0.   ])
+
+    Raises:
+        ValidationError: ``wheel_radius`` or ``track`` not finite and > 0.
+
+    """
+    r = check_positive("wheel_radius", wheel_radius)
+    b = check_positive("track", track)
+    return np.array([[0.5 * r, 0.5 * r], [0.0, 0.0], [-r / b, r / b]])
 
 
 def get_robot(name: str | Robot) -> Robot:
