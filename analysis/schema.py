@@ -97,7 +97,7 @@ import pandas as pd
 
 import gmpc
 import problems
-from analysis import mismatch
+from analysis import learning, mismatch
 from analysis.grid import SPEC_FIELDS, axis_values, expand_grid, number
 from analysis.plots import FIGURE_KINDS
 from analysis.tables import (
@@ -925,7 +925,8 @@ class Experiment:
 
 
 #: Studies whose TOML (top-level ``runner = "<name>"``) has its own schema and runner module.
-STUDY_RUNNERS: dict[str, Callable[[list[str]], int]] = {"mismatch": mismatch.main}
+STUDY_RUNNERS: dict[str, Callable[[list[str]], int]] = {"mismatch": mismatch.main,
+                                                      "lie_learning": learning.main}
 
 
 def study_runner(name: str) -> Callable[[list[str]], int] | None:

@@ -165,6 +165,14 @@ class Physics(mujoco.Physics):
         """Wheel angular speeds (rad/s, positive = forward), shape ``(n_wheels,)``."""
         return self.data.qvel[self._wheel_vadr].copy()
 
+    def wheel_angles(self) -> np.ndarray:
+        """Wheel rotation angles (rad, positive = forward), shape ``(n_wheels,)``.
+
+        What wheel encoders measure: their change over a control period divided by the
+        period is the mean wheel speed of that period (:mod:`gmpc.learning`).
+        """
+        return self.data.qpos[self._wheel_qadr].copy()
+
     def wheel_command(self, u: Any, dt: float) -> np.ndarray:
         """Wheel speeds (rad/s) that the servos get for the input ``u = (μ, ω)``, ``(n,)``.
 

@@ -148,6 +148,11 @@ class MujocoPlant:
         return self.physics.wheel_speeds()
 
     @property
+    def wheel_angles(self) -> np.ndarray:
+        """Measured wheel angles (rad, encoders) in :attr:`Robot.wheel_names` order."""
+        return self.physics.wheel_angles()
+
+    @property
     def time(self) -> float:
         """Simulation time since the last reset (s)."""
         return float(self.physics.time())

@@ -23,8 +23,8 @@ from gmpc.references import as_pose
 __all__ = ["Transitions", "collect", "evaluate", "WHEEL_INPUTS"]
 
 #: What :func:`collect` records as the input ``u_i`` of a step.
-WHEEL_INPUTS = ("applied", "measured")
-WheelInput = Literal["applied", "measured"]
+WHEEL_INPUTS = ("applied", "encoders")
+WheelInput = Literal["applied", "encoders"]
 
 
 @dataclass(frozen=True)
@@ -91,12 +91,13 @@ def collect(
     rng: np.random.Generator,
     start: Any = (0.0, 0.0, 0.0),
     wheel_input: WheelInput = "applied",
+    noise_hold: int = 1,
 ) -> Transitions:
     """Roll ``policy`` plus exploration noise out along the model's circle.
 
     The reference starts at ``start`` and moves by ``Exp(ζ_d dt)`` each step; the robot
     starts there at rest. Step ``i`` commands ``u = K x_i + k + n_i``,
-    ``n_i ~ N(0, noise_std² I₂)`` (rad/s).
+    ``n_i ~ N(0, noise_std² I₂)`` (rad/s), a fresh sample every ``noise_hold`` steps.
 
     Args:
         drive: The plant, commanded in wheel speeds.
@@ -107,28 +108,31 @@ def collect(
         rng: Random generator of the noise.
         start: Start pose of robot and reference, ``(x, y, θ)`` or 3x3.
         wheel_input: The ``u_i`` recorded: ``"applied"`` = the command after the plant's
-            saturation; ``"measured"`` = the mean of the measured wheel speeds at the
-            start and end of the step (a plant whose wheels lag their command, e.g. the
-            MuJoCo servos; the trapezoidal rule for ``∫ w dt``).
+            saturation; ``"encoders"`` = the change of the measured wheel angles over the
+            step divided by ``dt``, the mean wheel speed of the step (for a plant whose
+            wheels lag their command, e.g. the MuJoCo servos).
+        noise_hold: Steps each noise sample is held (>= 1; 1 = white noise). Holding it
+            keeps the excitation within the bandwidth of wheels that lag their command.
 
     Returns:
         The :class:`Transitions`.
 
     Raises:
         ValidationError: Bad ``steps``, ``noise_std``, ``wheel_input``, a ``dt`` that is not
-            the plant's, or ``"measured"`` with a plant that does not measure its wheels.
+            the plant's, or ``"encoders"`` with a plant without wheel encoders.
 
     """
     steps = check_positive("steps", steps, integer=True)
+    hold = check_positive("noise_hold", noise_hold, integer=True)
     if not (np.isfinite(noise_std) and noise_std >= 0):
         raise ValidationError("noise_std", f"must be a finite number >= 0, got {noise_std!r}")
     if wheel_input not in WHEEL_INPUTS:
         raise unknown_name("wheel_input", wheel_input, WHEEL_INPUTS)
     if not np.isclose(drive.dt, model.dt, rtol=1e-9, atol=0):
         raise ValidationError("dt", f"plant dt {drive.dt} s != model dt {model.dt} s")
-    measured = wheel_input == "measured"
-    if measured:
-        drive.measured_wheels()  # raises before any step when the plant cannot measure
+    encoders = wheel_input == "encoders"
+    if encoders:
+        drive.encoders()  # raises before any step when the plant has none
     Xd = as_pose(start, "start")
     step_d = _reference_step(model)
     drive.reset(Xd)
@@ -136,13 +140,16 @@ def collect(
     u = np.empty((steps, 2))
     sat = np.zeros(steps, dtype=bool)
     x[0] = se2.log(se2.inverse(Xd) @ drive.pose)
-    w_before = drive.measured_wheels() if measured else None
+    angle = drive.encoders() if encoders else None
+    noise = np.zeros(2)
     for i in range(steps):
-        drive.step_wheels(policy(x[i]) + rng.normal(0.0, noise_std, 2))
-        if w_before is not None:
-            w_after = drive.measured_wheels()
-            u[i] = 0.5 * (w_before + w_after)
-            w_before = w_after
+        if i % hold == 0:
+            noise = rng.normal(0.0, noise_std, 2)
+        drive.step_wheels(policy(x[i]) + noise)
+        if angle is not None:
+            angle_next = drive.encoders()
+            u[i] = (angle_next - angle) / drive.dt
+            angle = angle_next
         else:
             u[i] = drive.applied_wheels
         sat[i] = drive.saturated

@@ -84,23 +84,27 @@ class WheelDrive:
         """The plant's pose, 3x3."""
         return self.plant.pose
 
-    @property
-    def measures_wheels(self) -> bool:
-        """Whether the plant measures its wheel speeds (the MuJoCo plant does)."""
-        return hasattr(self.plant, "wheel_speeds")
+    @pose.setter
+    def pose(self, value: np.ndarray) -> None:
+        self.plant.pose = value
 
-    def measured_wheels(self) -> np.ndarray:
-        """Measured side wheel speeds (rad/s), ``(2,)`` (a skid steer's sides averaged).
+    @property
+    def has_encoders(self) -> bool:
+        """Whether the plant measures its wheel angles (the MuJoCo plant does)."""
+        return hasattr(self.plant, "wheel_angles")
+
+    def encoders(self) -> np.ndarray:
+        """Measured side wheel angles (rad), ``(2,)`` (a skid steer's sides averaged).
 
         Raises:
-            ValidationError: The plant does not measure its wheels.
+            ValidationError: The plant does not measure its wheel angles.
 
         """
-        if not self.measures_wheels:
-            raise ValidationError("wheel_input", f"{type(self.plant).__name__} does not "
-                                                 "measure wheel speeds; use 'applied'")
-        w = check_finite("wheel speeds", self.plant.wheel_speeds)  # type: ignore[attr-defined]
-        return w if w.shape == (2,) else np.array([w[0::2].mean(), w[1::2].mean()])
+        if not self.has_encoders:
+            raise ValidationError("wheel_input", f"{type(self.plant).__name__} has no wheel "
+                                                 "encoders (wheel_angles); use 'applied'")
+        a = check_finite("wheel angles", self.plant.wheel_angles)  # type: ignore[attr-defined]
+        return a if a.shape == (2,) else np.array([a[0::2].mean(), a[1::2].mean()])
 
     def reset(self, start: Any) -> np.ndarray:
         """Reset the plant to ``start`` (``(x, y, θ)`` or 3x3); return the pose."""

@@ -20,15 +20,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gmpc.errors import ValidationError, check_positive
+from gmpc.errors import ValidationError, check_positive, unknown_name
 from gmpc.learning.data import Transitions, WheelInput, collect
 from gmpc.learning.drive import WheelDrive
 from gmpc.learning.errors import NotIdentifiableError
+from gmpc.learning.identify import identify_wheels
 from gmpc.learning.lstsq import RANK_RTOL, least_squares
 from gmpc.learning.model import ErrorModel, Policy, project_wheels
 
 __all__ = ["QKernel", "fit_q_kernel", "recover_b", "policy_iteration", "PolicyIteration",
-           "learn_wheels", "LearningIteration"]
+           "learn_wheels", "LearningIteration", "METHODS"]
+
+#: Learning routes of :func:`learn_wheels`.
+METHODS = ("q_learning", "least_squares")
 
 _N = 5  # dim of z = [x (3); v (2)]
 _IU = np.triu_indices(_N)
@@ -195,6 +199,8 @@ def learn_wheels(
     tol: float = 0.01,
     max_inner: int = 50,
     wheel_input: WheelInput = "applied",
+    noise_hold: int = 1,
+    method: str = "q_learning",
 ) -> list[LearningIteration]:
     """Learn ``(r, l)`` on a plant: collect with noise, run policy iteration, repeat.
 
@@ -214,6 +220,10 @@ def learn_wheels(
         tol: Policy change at which policy iteration stops.
         max_inner: Most kernel fits per iteration.
         wheel_input: The input recorded (:func:`~gmpc.learning.data.collect`).
+        noise_hold: Steps each noise sample is held (:func:`~gmpc.learning.data.collect`).
+        method: ``"q_learning"`` (:func:`policy_iteration`) or ``"least_squares"``: the
+            baseline (:func:`~gmpc.learning.identify.identify_wheels`) on the same data,
+            followed by the LQR of the identified ``B``.
 
     Returns:
         ``iterations + 1`` :class:`LearningIteration` records.
@@ -224,17 +234,26 @@ def learn_wheels(
 
     """
     iterations = check_positive("iterations", iterations, integer=True)
+    if method not in METHODS:
+        raise unknown_name("method", method, METHODS)
     if not noise_std > 0:
         raise ValidationError("noise_std", "must be > 0 for Q-learning (the fit needs inputs "
                                            f"excited apart from the state), got {noise_std!r}")
     policy = model.lqr(model.B(wheel_radius, track))
     out = [LearningIteration(0, float(wheel_radius), float(track), policy)]
     for j in range(1, iterations + 1):
-        data = collect(drive, model, policy, steps, noise_std, rng, wheel_input=wheel_input)
+        data = collect(drive, model, policy, steps, noise_std, rng, wheel_input=wheel_input,
+                       noise_hold=noise_hold)
+        sat = float(np.mean(data.saturated))
+        if method == "least_squares":
+            r, l = identify_wheels(data, model)
+            policy = model.lqr(model.B(r, l))
+            out.append(LearningIteration(j, r, l, policy, 1, True, sat))
+            continue
         res = policy_iteration(data, model, policy, tol=tol, max_iterations=max_inner)
         policy = res.policy
         out.append(LearningIteration(j, res.wheel_radius, res.track, policy, res.iterations,
-                                     res.converged, float(np.mean(data.saturated)),
+                                     res.converged, sat,
                                      {"average_cost": res.kernel.average_cost,
                                       "bellman_residual_rms": res.kernel.residual_rms}))
     return out
