@@ -40,8 +40,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+import problems
 from gmpc.controllers import make_controller
-from gmpc.errors import ValidationError, unknown_name
+from gmpc.errors import ValidationError, require_extra, unknown_name
 from gmpc.fsio import publish_files
 from gmpc.learning import (
     ErrorModel,
@@ -130,7 +131,12 @@ def load_config(path: str | Path = _DEFAULT, quick: bool = False) -> dict[str, A
             raise unknown_name("plants.method", str(p.get("method")), METHODS)
         if p.get("wheel_input", "applied") not in WHEEL_INPUTS:
             raise unknown_name("plants.wheel_input", str(p.get("wheel_input")), WHEEL_INPUTS)
-        get_robot(p["robot"])
+        for k in ("name", "robot", "true_wheel_radius", "true_track"):
+            if k not in p:
+                raise ValidationError(f"plants.{k}", "required in every [[plants]] table")
+        _plant_robots(p)  # the true wheels: finite and > 0
+        if p["plant"] == "mujoco":
+            require_extra("mujoco", "the lie_learning study's MuJoCo plant")
     tr = cfg.get("tracking", {})
     _check_keys(tr, _TRACK, "tracking")
     if tr:
@@ -138,6 +144,10 @@ def load_config(path: str | Path = _DEFAULT, quick: bool = False) -> dict[str, A
             raise unknown_name("tracking.reference", str(tr.get("reference")), ("butterfly",))
         for c in tr["controllers"]:
             _check_keys(c, _CTRL, "tracking.controllers")
+            if c.get("controller") not in problems.FORMULATIONS:
+                raise unknown_name("tracking.controllers.controller", str(c.get("controller")),
+                                   sorted(problems.FORMULATIONS))
+            _spec(c, get_robot(mc["robot"]).name, mc["dt"])  # preset and solver, checked now
         starts = np.asarray(tr["starts"], dtype=float)
         if starts.ndim != 2 or starts.shape[1] != 3:
             raise ValidationError("tracking.starts", "expected a list of (x, y, θ) offsets")
@@ -145,6 +155,12 @@ def load_config(path: str | Path = _DEFAULT, quick: bool = False) -> dict[str, A
             raise ValidationError("tracking.claim_start", f"must index tracking.starts "
                                                           f"(0..{len(starts) - 1})")
     return cfg
+
+
+def _spec(c: dict[str, Any], robot: str, dt: float) -> Spec:
+    extra = {"solver": c["solver"]} if "solver" in c else {}
+    return Spec.preset(c.get("preset", "official"), formulation=c["controller"], robot=robot,
+                       dt=dt, **extra)
 
 
 def _model(mc: dict[str, Any]) -> ErrorModel:
@@ -183,7 +199,8 @@ def monte_carlo(cfg: dict[str, Any], progress: bool = False) -> pd.DataFrame:
 
     Returns:
         Columns ``seed, iteration, r, l, e_p_rmse, e_p_final`` (m), then
-        ``inner_iterations, converged, error``.
+        ``inner_iterations, converged, saturation_fraction`` (of the iteration's data
+        steps), ``error``.
 
     """
     mc = cfg["monte_carlo"]
@@ -206,7 +223,8 @@ def monte_carlo(cfg: dict[str, Any], progress: bool = False) -> pd.DataFrame:
             rows.append({"seed": seed, "iteration": h.iteration, "r": h.wheel_radius,
                          "l": h.track, "e_p_rmse": float(np.sqrt(np.mean(e ** 2))),
                          "e_p_final": float(e[-1]), "inner_iterations": h.inner_iterations,
-                         "converged": h.converged, "error": error})
+                         "converged": h.converged,
+                         "saturation_fraction": h.saturation_fraction, "error": error})
         if progress:
             last = rows[-1]
             print(f"seed {seed}: r {last['r']:.5f} m, l {last['l']:.4f} m, "
@@ -305,10 +323,7 @@ def tracking(cfg: dict[str, Any], learned: dict[str, tuple[float, float]],
         models = {"nominal": nominal, "learned": nominal.with_wheels(*learned[p["name"]]),
                   "true": true}
         for c in tr["controllers"]:
-            extra = {"solver": c["solver"]} if "solver" in c else {}
-            spec = Spec.preset(c.get("preset", "official"), formulation=c["controller"],
-                               robot=nominal.name, dt=ref.dt, **extra)
-            ctrl = make_controller(c["controller"], ref, spec)
+            ctrl = make_controller(c["controller"], ref, _spec(c, nominal.name, ref.dt))
             for si, offset in enumerate(tr["starts"]):
                 start = ref.poses[0] @ se2.from_xytheta(offset)
                 for name in PARAMETERS:

@@ -179,6 +179,12 @@ def test_config_errors_and_registration(tmp_path) -> None:
     bad.write_text(text.replace('method = "least_squares"', 'method = "ls"'))
     with pytest.raises(UnknownNameError, match="q_learning"):
         study.load_config(bad)
+    bad.write_text(text.replace('controller = "nmpc_euler"', 'controller = "nmpc_eulr"'))
+    with pytest.raises(UnknownNameError, match="nmpc_euler"):
+        study.load_config(bad)
+    bad.write_text(text.replace("true_track = 0.184", "true_track = -0.184"))
+    with pytest.raises(ValidationError, match="track"):
+        study.load_config(bad)
     bad.write_text(text.replace("guess_track = [0.15, 0.30]", "guess_track = [0.3, 0.15]"))
     with pytest.raises(ValidationError, match="guess_track"):
         study.load_config(bad)
