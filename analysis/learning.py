@@ -23,6 +23,13 @@ sets three parts, run by :func:`run_study`:
 arrays) and checks the claims; ``lie_learning.md`` holds it. The four files are published
 together under one manifest (:func:`gmpc.fsio.publish_files`).
 
+Measured (50 seeds, 18 min on a loaded 2-core machine): learned ``l = 0.2298 ± 0.0004`` m,
+``r = 0.03599 ± 0.00004`` m (iterations 1–3), position RMSE 4.08e-3 m for the guesses and
+3.16e-5 m (max 1.33e-4) after learning; the reference table has 0.2298 ± 0.0003 m,
+0.0360 m, 3.98e-3 m and 2.92e-5 m. On the kinematic plant with r, l off the learned wheels
+remove more than 98 % of the mismatch's error for every controller; the MuJoCo numbers and
+their caveats are in ``docs/reproducing.rst``.
+
 Command line::
 
     gmpc experiment lie_learning [--quick] --out DIR     (or python -m analysis.learning)
@@ -56,6 +63,7 @@ from gmpc.learning.data import WHEEL_INPUTS
 from gmpc.learning.qlearning import METHODS
 from gmpc.lie import se2
 from gmpc.loop import closed_loop
+from gmpc.plants import KinematicPlant
 from gmpc.references import Reference, butterfly
 from gmpc.robots import Robot, get_robot
 from gmpc.spec import Spec
@@ -170,8 +178,6 @@ def _model(mc: dict[str, Any]) -> ErrorModel:
 def _make_plant(kind: str, robot: Robot, dt: float) -> Any:
     """A plant of ``kind`` whose wheels are ``robot``'s."""
     if kind == "kinematic":
-        from gmpc.plants import KinematicPlant
-
         return KinematicPlant(robot, dt=dt)
     from dm_tasks.plant import MujocoPlant  # MuJoCo is an extra: imported when used
 
