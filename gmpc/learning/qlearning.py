@@ -7,7 +7,7 @@ enters through it) and the policy's average cost ``λ``::
     Q(x, u) = zᵀ H z + 2 gᵀ z,   Q(z_i) − Q(z'_i) = x_iᵀ Q x_i + v_iᵀ R v_i − λ,
     z'_i = [x_{i+1}; K x_{i+1}]
 
-(``docs/theory/learning.rst``, eqs. (4)–(7)). :func:`fit_q_kernel` solves this Bellman
+(derivation: ``docs/theory/learning.rst``). :func:`fit_q_kernel` solves this Bellman
 equation for ``(H, g, λ)`` by linear least squares over the samples,
 :func:`policy_iteration` improves the policy ``K = −H₂₂⁻¹ H₁₂ᵀ``, recovers
 ``B = A (H₁₁ − Q)⁻¹ H₁₂`` and projects it onto the wheels, repeating on the same data
@@ -174,6 +174,8 @@ class LearningIteration:
         inner_iterations: Kernel fits of the iteration's policy iteration (0 at iteration 0).
         converged: Whether that policy iteration converged (true at iteration 0).
         saturation_fraction: Fraction of the iteration's data steps the plant saturated.
+        extra: Diagnostics of the Q-learning fit: ``average_cost`` (λ) and
+            ``bellman_residual_rms`` of the last kernel.
 
     """
 
