@@ -18,7 +18,12 @@ ALL    := .[all,dev,docs]
 DEMO   := .[mujoco,dask,parquet]
 # the extras `make lock` resolves (everything; the lock then pins any subset)
 LOCK_EXTRAS := --extra all --extra dev --extra docs
+# pytest-xdist runs the fast tests on every core; each worker's BLAS keeps one thread (two
+# workers with a threaded OpenBLAS each on 2 cores spent most of their time contending:
+# a 2000x21 SVD took 0.3 s instead of 2 ms). Only the thread count is set here: the BLAS
+# kernel (OPENBLAS_CORETYPE, OPENBLAS_L2_SIZE) is the machine's own.
 PYTEST := -m pytest -q -m "not slow" -n auto --durations=25
+TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
 
 .PHONY: demo test test-slow test-core test-min test-py lint bench headline docs lock sysdeps clean
 
@@ -46,7 +51,7 @@ sysdeps:
 test: $(DEVSTAMP) sysdeps
 	@$(MAKE) --no-print-directory lint
 	@echo "[test] pytest (not slow)"
-	$(PY) $(PYTEST)
+	$(TEST_ENV) $(PY) $(PYTEST)
 	@if [ -f docs/conf.py ]; then echo "[test] docs"; $(MAKE) --no-print-directory docs && \
 	  echo "[test] the built docs load nothing from another host" && \
 	  $(PY) -m pytest -q -p no:cacheprovider tests/test_docs_offline.py; fi
@@ -61,12 +66,12 @@ test-slow: $(DEVSTAMP)
 # tests of the extras skip, naming the extra.
 test-core: pyproject.toml $(LOCK)
 	@$(INSTALL) .venv-core $(PYTHON) $(LOCK) '.[dev]'
-	.venv-core/bin/python $(PYTEST)
+	$(TEST_ENV) .venv-core/bin/python $(PYTEST)
 
 # Exactly the lower bounds of pyproject.toml (constraints/floors.txt) in .venv-min.
 test-min: pyproject.toml $(FLOORS)
 	@$(INSTALL) .venv-min $(PYTHON) $(FLOORS) '.[all,dev]'
-	.venv-min/bin/python $(PYTEST)
+	$(TEST_ENV) .venv-min/bin/python $(PYTEST)
 
 # The fast tests under another interpreter, e.g. `make test-py PY=python3.12` (.venv-python3.12).
 # Without dm-control on Python >= 3.13 (labmaze has no wheel there): the MuJoCo tests skip.
@@ -75,7 +80,7 @@ test-py:
 	@if [ "$(PY)" = "$(VENV)/bin/python" ]; then echo "usage: make test-py PY=python3.12"; exit 2; fi
 	@extras=$$($(PY) -c 'import sys; print("dask,parquet,dev" if sys.version_info >= (3, 13) else "all,dev")') && \
 	  $(INSTALL) .venv-$(notdir $(PY)) $(PY) $(LOCK) ".[$$extras]"
-	.venv-$(notdir $(PY))/bin/python $(PYTEST)
+	$(TEST_ENV) .venv-$(notdir $(PY))/bin/python $(PYTEST)
 
 lint: $(DEVSTAMP)
 	@echo "[lint] ruff"
