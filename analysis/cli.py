@@ -16,6 +16,13 @@ Examples::
     gmpc sweep fig5 --out out/h --grid horizon=5:20:5 --grid integrator=euler,rk4 --seeds 2
     gmpc sweep fig6 --out out/s --grid backend/solver=casadi/daqp,cvxpy/clarabel
         --controllers GMPC --executor dask --workers 2    (one line)
+    gmpc sweep fig5 --out out/p --grid start.pose.1=-0.1,0.1 --grid reference.mu=0.1,0.2
+    gmpc experiment fig6 --out out/d --set plant.kinematic.delay=2 --set Q.0=1e4
+
+``--grid`` and ``--set`` name any experiment key by its dotted path (Hydra's spelling,
+lists by index: ``start.pose.1`` or ``start.pose[1]``; :mod:`analysis.paths`): the
+experiment's tables (``reference.*``, ``start.*``, ``plant.*``) or a spec field of every
+MPC controller, whole or inside (``horizon``, ``Q.0``, ``constraints.2.radius``).
     gmpc plot out/run_a out/run_b --out out/figs
     gmpc plot out/fig6 --group-by label --out out/fig6_figs
     gmpc animate out/run_a --out out/run_a.gif --every 5
@@ -131,6 +138,16 @@ def _status(res: Any) -> int:
     return 0
 
 
+def _settings(items: list[str] | None) -> dict[str, Any]:
+    """``--set PATH=VALUE`` options: path -> value (a list for several values)."""
+    fixed: dict[str, Any] = {}
+    for item in items or []:
+        name, text = parse_assignment(item, "--set")
+        vals = parse_values(f"--set {name}", text)
+        fixed[name] = vals[0] if len(vals) == 1 else vals
+    return fixed
+
+
 def _experiment(args: argparse.Namespace) -> int:
 
     if args.list or not args.name:
@@ -147,6 +164,8 @@ def _experiment(args: argparse.Namespace) -> int:
         config = ["--config", str(EXPERIMENTS_DIR / f"{args.name}.toml")]
         return int(runner(["--out", str(out)] + config + (["--quick"] if args.quick else [])))
     exp = load_experiment(args.name)
+    if args.set:
+        exp = exp.with_settings(_settings(args.set))
     seeds = _seeds(args.seeds)
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
@@ -162,11 +181,7 @@ def _sweep(args: argparse.Namespace) -> int:
     _limits(args)
     out = check_output("--out", args.out)  # before any work
     grid = parse_grid(args.grid or [])
-    fixed: dict[str, Any] = {}
-    for item in args.set or []:
-        name, text = parse_assignment(item, "--set")
-        vals = parse_values(f"--set {name}", text)
-        fixed[name] = vals[0] if len(vals) == 1 else vals
+    fixed = _settings(args.set)
     controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
     exp = sweep_experiment(args.base, grid, fixed=fixed, seeds=_seeds(args.seeds),
                            controllers=controllers)
@@ -227,17 +242,24 @@ def register(subparsers: Any) -> None:
                            "report")
     e.add_argument("name", nargs="?", help="experiment name (see --list) or TOML path")
     e.add_argument("--list", action="store_true", help="list the experiments")
+    e.add_argument("--set", action="append", metavar="PATH=VALUE",
+                   help="set a key by its dotted path (reference.mu, start.pose.1, "
+                        "plant.kinematic.delay, a spec field such as horizon or Q.0 on every "
+                        "MPC controller); repeat for more")
     _common(e, out_required=False)  # not needed with --list; checked in the handler
     e.set_defaults(func=_experiment)
     s = subparsers.add_parser(
         "sweep", help="sweep spec fields (cartesian product x seeds) on a base experiment")
     s.add_argument("base", help="base experiment name or TOML path (reference, robot, plant, "
                                 "start, seeds, controllers)")
-    s.add_argument("--grid", action="append", metavar="FIELD=VALUES",
-                   help="a sweep axis: 5,10,20 | 5:20:5 (stop included) | linspace(a,b,n) | "
+    s.add_argument("--grid", action="append", metavar="PATH=VALUES",
+                   help="a sweep axis: a spec field or a dotted path (reference.mu, "
+                        "start.pose.1, plant.kinematic.delay, Q.0, constraints.2.radius); "
+                        "values 5,10,20 | 5:20:5 (stop included) | linspace(a,b,n) | "
                         "joint F1/F2=a1/b1,a2/b2; repeat for more axes")
-    s.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="a spec field fixed on every swept controller")
+    s.add_argument("--set", action="append", metavar="PATH=VALUE",
+                   help="a key fixed by its dotted path (a spec field on every swept "
+                        "controller, or reference.mu, start.pose.1, ...)")
     s.add_argument("--controllers", help="comma-separated labels of the base controllers to "
                                          "sweep (default: every MPC controller)")
     _common(s)

@@ -1,7 +1,9 @@
-"""Grids over spec fields: axis values from lists, ranges and joint tables, and their parsing.
+"""Grids over experiment keys: axis values from lists, ranges and joint tables, and parsing.
 
 A grid maps an *axis* to its values; the runs are the cartesian product of the axes. An
-axis is a :class:`~gmpc.spec.Spec` field (``horizon``, ``integrator``, ``Q``, ...) whose
+axis is a :class:`~gmpc.spec.Spec` field (``horizon``, ``integrator``, ``Q``, ...) or a
+dotted path into the experiment (``reference.mu``, ``start.pose.1``, ``Q.0``,
+``constraints.2.radius``; :mod:`analysis.paths`) whose
 values are given as a list (``horizon = [5, 10, 20]``, CLI ``horizon=5,10,20``), a range with
 the stop included (``{range = [5, 20, 5]}``, ``horizon=5:20:5``), evenly spaced
 (``{linspace = [0.1, 1.0, 4]}``, ``dt=linspace(0.01,0.04,4)``), or a *joint* axis whose
@@ -13,8 +15,6 @@ Used by the experiment schema (:mod:`analysis.schema`) and by sweeps
 from __future__ import annotations
 
 import ast
-import dataclasses
-import difflib
 import itertools
 import math
 import operator
@@ -24,15 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from analysis.paths import SPEC_FIELDS as _SPEC_FIELDS
+from analysis.paths import check_root, normalize
 from gmpc.budget import check_grid_points
 from gmpc.errors import ValidationError
-from gmpc.spec import Spec
 
 __all__ = ["SPEC_FIELDS", "axis_values", "expand_grid", "parse_values", "parse_grid",
            "parse_assignment", "number", "display_value"]
 
-#: Fields a sweep axis may set.
-SPEC_FIELDS = tuple(f.name for f in dataclasses.fields(Spec))
+#: Spec fields a sweep axis may set (besides dotted paths, :mod:`analysis.paths`).
+SPEC_FIELDS = _SPEC_FIELDS
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
         ast.Div: operator.truediv, ast.Pow: operator.pow}
@@ -68,7 +69,11 @@ def number(field: str, value: Any) -> float:
 
         try:
             v = ev(ast.parse(value.strip(), mode="eval"))
-        except (SyntaxError, ValueError, ZeroDivisionError) as exc:
+        except OverflowError as exc:  # "10**10**10": too large for a float
+            raise ValidationError(field, f"{value!r} overflows: the value must be a finite "
+                                         "float") from exc
+        except (SyntaxError, ValueError, ZeroDivisionError, RecursionError,
+                MemoryError) as exc:
             raise ValidationError(field, f"cannot read {value!r} as a number (numbers, pi, "
                                          "+ - * / ** and parentheses)") from exc
     else:
@@ -82,7 +87,10 @@ def _inclusive_range(field: str, start: Any, stop: Any, step: Any) -> list[Any]:
     a, b, s = (number(field, v) for v in (start, stop, step))
     if s == 0 or (b - a) * s < 0:
         raise ValidationError(field, f"range {start}:{stop}:{step} is empty or endless")
-    n = int(math.floor((b - a) / s + 1e-9)) + 1
+    span = (b - a) / s
+    if not math.isfinite(span):
+        raise ValidationError(field, f"range {start}:{stop}:{step} has too many points")
+    n = int(math.floor(span + 1e-9)) + 1
     check_grid_points(field, n)  # counted before the values exist
     vals = [a + i * s for i in range(n)]
     if all(float(v).is_integer() for v in (a, b, s)) and not any(
@@ -114,6 +122,8 @@ def axis_values(axis: str, spec: Any) -> list[Any]:
             raise ValidationError(field, "expected a list, or a table with one key of "
                                          "range, linspace, values")
         kind, arg = keys[0], spec[keys[0]]
+        if not isinstance(arg, (list, tuple)):
+            raise ValidationError(f"{field}.{kind}", f"expected a list, got {arg!r}")
         if kind == "values":
             vals = list(arg)
         elif kind == "range":
@@ -121,11 +131,15 @@ def axis_values(axis: str, spec: Any) -> list[Any]:
                 raise ValidationError(field, "range = [start, stop, step] (stop included)")
             vals = _inclusive_range(field, *arg)
         else:
-            if len(arg) != 3 or not float(number(field, arg[2])).is_integer() or arg[2] < 1:
-                raise ValidationError(field, "linspace = [start, stop, n] with n >= 1")
+            n = arg[2] if len(arg) == 3 else None
+            if isinstance(n, bool) or not isinstance(n, (int, float)) or not math.isfinite(
+                    n) or not float(n).is_integer() or n < 1:
+                raise ValidationError(f"{field}.linspace", "linspace = [start, stop, n] with "
+                                      f"n an integer >= 1 (a number, not a string), got "
+                                      f"{list(arg)!r}")
             vals = [float(v) for v in np.linspace(number(field, arg[0]),
                                                   number(field, arg[1]),
-                                                  check_grid_points(field, int(arg[2])))]
+                                                  check_grid_points(field, int(n)))]
     elif isinstance(spec, (list, tuple)):
         vals = list(spec)
     else:
@@ -146,11 +160,12 @@ def axis_values(axis: str, spec: Any) -> list[Any]:
 
 
 def _check_field(where: str, name: str) -> None:
-    if name not in SPEC_FIELDS:
-        close = difflib.get_close_matches(name, SPEC_FIELDS, n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise ValidationError(where, f"unknown spec field {name!r}; valid: "
-                                     f"{', '.join(SPEC_FIELDS)}.{hint}")
+    """A spec field or a dotted path into the experiment (:mod:`analysis.paths`).
+
+    Only the path's root is checked here; the experiment checks the rest when it expands
+    its grid (the keys of a reference kind, list lengths, ...).
+    """
+    check_root(where, name)
 
 
 def display_value(value: Any) -> Any:
@@ -182,10 +197,11 @@ def expand_grid(grid: Mapping[str, Any]) -> list[tuple[dict[str, Any], dict[str,
         params: dict[str, Any] = {}
         for axis, value in zip(axes, combo, strict=True):
             if isinstance(value, Mapping):
-                fields.update(value)
+                fields.update({normalize(k): v for k, v in value.items()})
             else:
-                fields[axis] = value
-            params[axis] = display_value(value)
+                fields[normalize(axis)] = value
+            params[axis if isinstance(value, Mapping) else normalize(axis)] = \
+                display_value(value)
         out.append((fields, params))
     return out
 

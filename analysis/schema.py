@@ -81,6 +81,7 @@ import dataclasses
 import difflib
 import functools
 import hashlib
+import itertools
 import json
 import math
 import re
@@ -99,12 +100,22 @@ import gmpc
 import problems
 from analysis import mismatch
 from analysis.grid import SPEC_FIELDS, axis_values, expand_grid, number
+from analysis.paths import EXPERIMENT_ROOTS, check_root, normalize, set_path
 from analysis.plots import FIGURE_KINDS
+from analysis.reference_sources import (
+    GENERATED,
+    REFERENCE_PARAMS,
+    ReferenceSource,
+    build_reference,
+    file_sha256,
+    plain,
+    reference_sha256,
+)
 from analysis.tables import (
+    DESCRIPTOR_COLUMNS,
     METRIC_COLUMNS,
     SUMMARY_METRICS,
 )
-from gmpc import references
 from gmpc.budget import check_experiment_steps, check_runs, check_steps
 from gmpc.controllers import FEEDBACK, MPC, controller_names
 from gmpc.errors import (
@@ -115,6 +126,7 @@ from gmpc.errors import (
     unknown_name,
 )
 from gmpc.lie import se2
+from gmpc.reference_files import read_reference
 from gmpc.references import Reference, circle
 from gmpc.robots import get_robot
 from gmpc.spec import PRESETS, Spec
@@ -130,15 +142,15 @@ EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
 
 TOP_KEYS = ("name", "title", "paper", "description", "robot", "dt", "reference", "plant",
             "start", "seeds", "controllers", "sweep", "report", "quick")
-REFERENCE_PARAMS: dict[str, dict[str, Any]] = {
-    "circle": {"mu": 0.15, "omega": 0.2, "start": (0.0, 0.0, 0.0)},
-    "butterfly": {"scale": 0.2, "period": 50.0, "start": None, "official_feedforward": False},
-    "pose_regulation": {"goal": (0.0, 0.0, 0.0)},
-}
+#: Reference kinds of an experiment: the generators, a file, a Python object.
+REFERENCE_KINDS = (*GENERATED, "file", "object")
+#: Keys of a ``file`` / ``object`` reference table (besides ``kind``).
+FILE_KEYS = ("path", "duration", "steps", "start")
+OBJECT_KEYS = ("object", "duration", "steps")
 PLANT_KINDS = ("kinematic", "mujoco")
 KINEMATIC_KEYS = ("twist_noise_std", "delay", "gain", "input_lag", "obstacles")
 MUJOCO_KEYS = ("model_params",)
-START_KEYS = ("pose", "x", "y", "theta", "relative")
+START_KEYS = ("pose", "poses", "grid", "x", "y", "theta", "relative")
 ENTRY_KEYS = ("label", "controller", "preset", "options", "sweep")
 REPORT_KEYS = ("group_by", "metrics", "figures", "ss_last", "converge_e_p", "converge_e_R",
                "log_errors", "ablation_axes", "ablation_metric", "ablation_hue", "claims")
@@ -236,26 +248,6 @@ def _slug(text: str) -> str:
 
 
 # ---------------------------------------------------------------------- references
-def build_reference(ref: Mapping[str, Any]) -> Reference:
-    """The :class:`~gmpc.references.Reference` of a resolved reference table.
-
-    Args:
-        ref: ``kind``, ``dt`` (s), ``steps`` and the kind's parameters (see
-            :data:`REFERENCE_PARAMS`).
-
-    """
-    kind, dt, steps = ref["kind"], float(ref["dt"]), int(ref["steps"])
-    p = {**REFERENCE_PARAMS[kind], **{k: v for k, v in ref.items()
-                                     if k not in ("kind", "dt", "steps")}}
-    if kind == "circle":
-        return references.circle(p["mu"], p["omega"], dt, steps, start=p["start"])
-    if kind == "butterfly":
-        return references.butterfly(p["scale"], dt, steps, period=p["period"],
-                                    start=p["start"],
-                                    official_feedforward=p["official_feedforward"])
-    return references.pose_regulation(p["goal"], dt, steps)
-
-
 _local = threading.local()
 
 
@@ -270,7 +262,8 @@ def _cache(name: str, maxsize: int) -> OrderedDict[str, Any]:
 
 
 def _reference(ref: Mapping[str, Any]) -> Reference:
-    key = json.dumps(ref, sort_keys=True, default=str)
+    """:func:`~analysis.reference_sources.build_reference`, cached per thread by content."""
+    key = json.dumps(plain(ref), sort_keys=True, default=str)
     cache = _cache("references", 32)
     if key not in cache:
         cache[key] = build_reference(ref)
@@ -291,6 +284,11 @@ class Variant:
         options: Controller keyword arguments.
         params: Sweep axis -> value of this grid point.
         dt: Control period (s).
+        reference: The parsed ``[reference]`` table of this grid point (the experiment's
+            unless a ``reference.*`` axis changes it).
+        start: The parsed ``[start]`` table of this grid point.
+        plant: The parsed ``[plant]`` table of this grid point.
+        slug: Filesystem-safe form of the label (the run ids' prefix).
 
     """
 
@@ -301,6 +299,10 @@ class Variant:
     options: dict[str, Any]
     params: dict[str, Any]
     dt: float
+    reference: dict[str, Any] = field(default_factory=dict)
+    start: dict[str, Any] = field(default_factory=dict)
+    plant: dict[str, Any] = field(default_factory=dict)
+    slug: str = ""
 
 
 @dataclass(frozen=True)
@@ -315,7 +317,9 @@ class RunTask:
         controller: Controller name.
         spec: Resolved spec dict (``None`` for feedback laws).
         options: Controller keyword arguments.
-        reference: Resolved reference table (``kind``, ``dt``, ``steps``, parameters).
+        reference: Resolved reference table (``kind``, ``dt``, ``steps``, parameters; a
+            file's or a Python object's content hash ``sha256``, see
+            :mod:`analysis.reference_sources`).
         robot: Robot name.
         plant: ``{"kind": ..., **options}``.
         start: Start pose ``(x, y, θ)`` (m, m, rad).
@@ -339,9 +343,10 @@ class RunTask:
     params: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (lists for tuples)."""
-        d = dataclasses.asdict(self)
+        """Plain data (lists for tuples; a Python reference object by its description)."""
+        d = {f.name: copy.deepcopy(getattr(self, f.name)) for f in dataclasses.fields(self)}
         d["start"] = list(self.start)
+        d["reference"] = plain(self.reference)
         return d
 
     @property
@@ -360,7 +365,8 @@ class RunTask:
         """Content hash of the task and of :attr:`code`.
 
         A stored run is reused only if its task hash matches, so a run made by other code
-        (another version, changed sources) is redone, never reused.
+        (another version, changed sources) or from another reference (a file or object
+        reference enters by its content hash) is redone, never reused.
         """
         text = json.dumps({**self.to_dict(), "code": self.code}, sort_keys=True, default=str)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
@@ -378,7 +384,7 @@ class RunTask:
         return {**self.meta(), "controller": name, "spec": self.spec,
                 "backend": spec.get("backend"), "solver": spec.get("solver"),
                 "robot": self.robot, "reference": self.reference["kind"],
-                "reference_params": self.reference, "dt": self.reference["dt"],
+                "reference_params": plain(self.reference), "dt": self.reference["dt"],
                 "start": list(self.start)}
 
 
@@ -435,6 +441,39 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _start_set(start: Mapping[str, Any]) -> list[list[float | None]] | None:
+    """The poses of a start *set* (``poses`` or ``grid``), else None.
+
+    A grid is the cartesian product of its coordinates, the last varying fastest;
+    a coordinate it leaves out is ``None`` (the reference start's, or 0 if relative).
+    """
+    if "poses" in start:
+        return [list(q) for q in start["poses"]]
+    if "grid" in start:
+        g = start["grid"]
+        axes = [g.get(c, [None]) for c in ("x", "y", "theta")]
+        return [list(q) for q in itertools.product(*axes)]
+    return None
+
+
+def _is_spec(path: str) -> bool:
+    """Whether a (normalized) path sets a spec field rather than an experiment table."""
+    return path.split(".")[0] in SPEC_FIELDS
+
+
+def _axis_keys(axis: str, values: Sequence[Any]) -> list[str]:
+    """The paths an axis sets: its own name, or the keys of its joint tables."""
+    if values and isinstance(values[0], Mapping):
+        return sorted({normalize(k) for v in values for k in v})
+    return [normalize(axis)]
+
+
+def _start_count(start: Mapping[str, Any]) -> int | None:
+    """Number of starts of a start set, else None."""
+    poses = _start_set(start)
+    return None if poses is None else len(poses)
+
+
 class Experiment:
     """A parsed, validated experiment file.
 
@@ -464,6 +503,10 @@ class Experiment:
         data = dict(data)
         _check_keys("", data, TOP_KEYS)
         self.source = source
+        src = Path(source) if source and not source.startswith("<") else None
+        #: Folder a relative ``reference.path`` is resolved against: the TOML's, else cwd.
+        self.base_dir = src.parent if src is not None and src.suffix == ".toml" else Path.cwd()
+        self._files: dict[str, tuple[float, int, str]] = {}
         self.name = _str("name", data.get("name", "experiment"))
         if not re.fullmatch(r"[A-Za-z0-9_.+-]+", self.name):
             raise ValidationError("name", f"{self.name!r}: use letters, digits, _ . + -")
@@ -471,12 +514,22 @@ class Experiment:
         self.paper = str(data.get("paper", ""))
         self.description = str(data.get("description", ""))
         self.robot = get_robot(data.get("robot", "turtlebot3")).name
-        self.dt = check_positive("dt", data.get("dt", get_robot(self.robot).dt))
-        self.reference = self._parse_reference(_table("reference", data.get("reference")))
+        data["reference"] = self._normalize_reference(data.get("reference"))
+        self.reference = self._parse_reference(copy.deepcopy(data["reference"]))
+        if self.reference["kind"] == "file":  # kept absolute: copies need no base folder
+            data["reference"]["path"] = self.reference["path"]
+        self.dt = check_positive("dt", data["dt"]) if "dt" in data else self._default_dt()
         self.plant = self._parse_plant(_table("plant", data.get("plant", {})))
         self.start = self._parse_start(_table("start", data.get("start", {})))
         self.seeds = self._parse_seeds(data.get("seeds", 1))
-        self.sweep = {a: axis_values(a, v) for a, v in
+        n_starts = _start_count(self.start)
+        if n_starts is not None and "seeds" not in data:
+            self.seeds = tuple(range(n_starts))  # one run per start of the set
+        elif n_starts is not None and len(self.seeds) != n_starts:
+            raise ValidationError("seeds", f"the start set has {n_starts} poses: give "
+                                           f"{n_starts} seeds (one per start) or leave seeds "
+                                           f"out, got {len(self.seeds)}")
+        self.sweep = {normalize(a, f"sweep.{a}"): axis_values(a, v) for a, v in
                       _table("sweep", data.get("sweep", {})).items()}
         self._entries = self._parse_entries(data.get("controllers"))
         self._data = copy.deepcopy(data)
@@ -495,28 +548,65 @@ class Experiment:
         field = "reference.steps" if "steps" in self.reference else "reference.duration"
         total = 0
         for v in self._variants:
-            steps = self.reference_table(v.dt)["steps"]
+            steps = self.reference_table(v.dt, v.reference)["steps"]
             check_steps(field, steps, v.dt)
             total += steps * len(self.seeds)
         check_experiment_steps("seeds", len(self._variants) * len(self.seeds), total)
 
     # -------------------------------------------------------------- parsing
     @staticmethod
-    def _parse_reference(ref: dict[str, Any]) -> dict[str, Any]:
+    def _normalize_reference(ref: Any) -> dict[str, Any]:
+        """The ``reference`` value as a table (a Reference or a callable: an ``object``)."""
+        if ref is None:
+            raise ValidationError("reference", "required: a table (kind = circle, butterfly, "
+                                               "pose_regulation or file), a Reference or a "
+                                               "callable of dt returning one")
+        if isinstance(ref, (Reference, ReferenceSource)) or (callable(ref) and not isinstance(
+                ref, Mapping)):
+            ref = {"kind": "object", "object": ref}
+        ref = _table("reference", ref)
+        if ref.get("kind") == "object" and "object" in ref and not isinstance(
+                ref["object"], ReferenceSource):
+            ref["object"] = ReferenceSource(ref["object"], "reference.object")
+        return ref
+
+    def _file_info(self, path: str) -> tuple[float, int, str]:
+        """``(dt, steps, sha256)`` of a reference file, read once per experiment."""
+        if path not in self._files:
+            sha = file_sha256(path)
+            try:
+                ref = read_reference(path)
+            except ValidationError as exc:
+                raise ValidationError("reference.path", str(exc)) from exc
+            self._files[path] = (ref.dt, ref.steps, sha)
+        return self._files[path]
+
+    def _default_dt(self) -> float:
+        """The default period (s): a file's ``t`` spacing, a Reference's, or the robot's."""
+        kind = self.reference["kind"]
+        if kind == "file":
+            return self._file_info(self.reference["path"])[0]
+        if kind == "object" and isinstance(self.reference["object"].source, Reference):
+            return self.reference["object"].source.dt
+        return get_robot(self.robot).dt
+
+    def _parse_reference(self, ref: dict[str, Any]) -> dict[str, Any]:
         if "kind" not in ref:
             raise ValidationError("reference.kind", "required: one of "
-                                                    f"{', '.join(REFERENCE_PARAMS)}")
+                                                    f"{', '.join(REFERENCE_KINDS)}")
         kind = ref["kind"]
-        if kind not in REFERENCE_PARAMS:
-            raise unknown_name("reference.kind", kind, REFERENCE_PARAMS)
-        _check_keys("reference", ref, ["kind", "duration", "steps"] + list(REFERENCE_PARAMS[kind]))
+        if kind not in REFERENCE_KINDS:
+            raise unknown_name("reference.kind", kind, REFERENCE_KINDS)
+        own = {"file": FILE_KEYS, "object": OBJECT_KEYS}.get(kind) or (
+            "duration", "steps", *REFERENCE_PARAMS[kind])
+        _check_keys("reference", ref, ["kind", *own])
         if "duration" in ref and "steps" in ref:
             raise ValidationError("reference.duration", "give duration (s) or steps, not both")
         if "duration" in ref:
             check_positive("reference.duration", ref["duration"])
         elif "steps" in ref:
             check_positive("reference.steps", ref["steps"], integer=True)
-        elif kind != "butterfly":
+        elif kind in ("circle", "pose_regulation"):
             raise ValidationError("reference.duration", "required (s), or steps")
         for k in ("mu", "omega", "scale", "period"):
             if k in ref:
@@ -529,6 +619,23 @@ class Experiment:
                 raise ValidationError("reference.official_feedforward", "expected true or false")
             check_positive("reference.scale", ref.get("scale", 0.2))
             check_positive("reference.period", ref.get("period", 50.0))
+        if kind == "file":
+            if "path" not in ref:
+                raise ValidationError("reference.path", "required: a CSV or parquet file of "
+                                                        "t, x, y, theta (poses) or t, mu, omega "
+                                                        "(inputs), relative to the TOML file")
+            path = Path(_str("reference.path", ref["path"])).expanduser()
+            path = (path if path.is_absolute() else self.base_dir / path).resolve()
+            ref["path"] = str(path)
+            ref["sha256"] = self._file_info(str(path))[2]
+            if "start" in ref:  # an inputs file's start pose: checked by reading it once
+                try:
+                    read_reference(path, start=ref["start"])
+                except ValidationError as exc:
+                    raise ValidationError("reference.start", str(exc)) from exc
+        if kind == "object" and "object" not in ref:
+            raise ValidationError("reference.object", "required: a Reference or a callable "
+                                                      "of dt returning one")
         return ref
 
     @staticmethod
@@ -580,13 +687,31 @@ class Experiment:
     @staticmethod
     def _parse_start(start: dict[str, Any]) -> dict[str, Any]:
         _check_keys("start", start, START_KEYS)
+        given = [k for k in ("pose", "poses", "grid") if k in start]
+        coords = [c for c in ("x", "y", "theta") if c in start]
+        if len(given) > 1 or (given and coords):
+            raise ValidationError(f"start.{given[-1]}", "give one of pose, poses, grid or "
+                                                        "x / y / theta")
         if "pose" in start:
-            if any(c in start for c in ("x", "y", "theta")):
-                raise ValidationError("start.pose", "give pose or x / y / theta, not both")
             start["pose"] = list(_pose("start.pose", start["pose"]))
-        for c in ("x", "y", "theta"):
-            if c not in start:
-                continue
+        if "poses" in start:
+            poses = start["poses"]
+            if not isinstance(poses, (list, tuple)) or not poses:
+                raise ValidationError("start.poses", "expected a non-empty list of poses "
+                                                     "[[x, y, theta], ...]")
+            start["poses"] = [list(_pose(f"start.poses.{i}", q)) for i, q in enumerate(poses)]
+            check_runs("start.poses", len(start["poses"]))
+        if "grid" in start:
+            grid = _table("start.grid", start["grid"])
+            _check_keys("start.grid", grid, ("x", "y", "theta"))
+            if not grid:
+                raise ValidationError("start.grid", "give the values of x, y and/or theta")
+            for c, v in grid.items():
+                vals = axis_values(f"start.grid.{c}", v)
+                grid[c] = [number(f"start.grid.{c}.{i}", x) for i, x in enumerate(vals)]
+            check_runs("start.grid", math.prod(len(v) for v in grid.values()))
+            start["grid"] = grid
+        for c in coords:
             v = start[c]
             if isinstance(v, Mapping):
                 _check_keys(f"start.{c}", v, ("uniform", "normal"))
@@ -634,6 +759,15 @@ class Experiment:
         for i, raw in enumerate(entries):
             where = f"controllers[{i}]"
             e = _table(where, raw)
+            paths = {}
+            for k in [k for k in e if isinstance(k, str) and ("." in k or "[" in k)]:
+                path = check_root(f"{where}.{k}", k)
+                if path.split(".")[0] not in SPEC_FIELDS:
+                    raise ValidationError(f"{where}.{k}", "a controller sets spec fields only; "
+                                          "set the experiment's own tables "
+                                          f"({', '.join(EXPERIMENT_ROOTS)}) at the top level "
+                                          "or sweep them in [sweep]")
+                paths[path] = e.pop(k)
             _check_keys(where, e, ENTRY_KEYS + tuple(spec_keys))
             if "controller" not in e:
                 raise ValidationError(f"{where}.controller", "required: one of "
@@ -645,24 +779,28 @@ class Experiment:
             fields = {k: v for k, v in e.items() if k in spec_keys}
             if not mpc:
                 extra = [k for k in fields if k != "dt"] + (["preset"] if "preset" in e else [])
+                extra += list(paths)
                 if extra:
                     raise ValidationError(f"{where}.{extra[0]}", f"{name!r} is a feedback law; "
                                           "only MPC formulations take spec fields (dt allowed)")
             if "preset" in e and e["preset"] not in PRESETS:
                 raise unknown_name(f"{where}.preset", e["preset"], PRESETS)
-            sweep = {a: axis_values(a, v) for a, v in _table(f"{where}.sweep",
-                                                             e.get("sweep", {})).items()}
+            sweep = {normalize(a, f"{where}.sweep.{a}"): axis_values(a, v) for a, v in
+                     _table(f"{where}.sweep", e.get("sweep", {})).items()}
             if not mpc:
-                bad = [a for a, vals in sweep.items() if a != "dt" or isinstance(vals[0],
-                                                                                   Mapping)]
+                bad = [a for a, vals in sweep.items() if any(
+                    _is_spec(k) and k != "dt" for k in _axis_keys(a, vals))]
                 if bad:
                     raise ValidationError(f"{where}.sweep.{bad[0]}", "feedback laws sweep "
-                                                                     "dt only")
+                                                                     "dt and the experiment's "
+                                                                     "tables only (reference, "
+                                                                     "start, plant)")
             options = _controller_options(f"{where}.options", name, mpc,
                                           _table(f"{where}.options", e.get("options", {})))
             out.append({"index": i, "label": _str(f"{where}.label", e.get("label", name)),
                         "controller": name, "mpc": mpc, "preset": e.get("preset"),
-                        "fields": fields, "options": options, "sweep": sweep})
+                        "fields": fields, "paths": paths, "options": options,
+                        "sweep": sweep})
         labels = [e["label"] for e in out]
         dup = sorted({lab for lab in labels if labels.count(lab) > 1})
         if dup:
@@ -672,73 +810,129 @@ class Experiment:
     def _expand(self) -> list[Variant]:
 
         variants: list[Variant] = []
+        points: dict[str, tuple[dict[str, Any], dict[str, Any], dict[str, Any]]] = {}
         for e in self._entries:
-            grid = {**(self.sweep if e["mpc"] else {}), **e["sweep"]}
+            own = self.sweep if e["mpc"] else {  # feedback laws: the experiment's tables only
+                a: v for a, v in self.sweep.items()
+                if not any(_is_spec(k) for k in _axis_keys(a, v))}
+            grid = {**own, **e["sweep"]}
             for fields, params in expand_grid(grid):
                 where = f"controllers[{e['index']}]"
-                base = {"robot": self.robot, "dt": self.dt, **e["fields"], **fields}
                 label = e["label"]
                 if params:
                     label += " " + ", ".join(f"{a}={v}" for a, v in params.items())
+                setting = {k: v for k, v in fields.items() if not _is_spec(k)}
+                key = json.dumps(setting, sort_keys=True, default=str)
+                if key not in points:
+                    points[key] = self._point(setting)
+                reference, start, plant = points[key]
+                whole = {k: v for k, v in fields.items() if _is_spec(k) and "." not in k}
+                inside = {**e["paths"], **{k: v for k, v in fields.items()
+                                           if _is_spec(k) and "." in k}}
+                base = {"robot": self.robot, "dt": self.dt, **e["fields"], **whole}
                 if e["mpc"]:
                     try:
                         if e["preset"]:
                             spec = Spec.preset(e["preset"], formulation=e["controller"], **base)
                         else:
                             spec = Spec.from_dict({"formulation": e["controller"], **base})
+                        r = spec.resolved()
+                        if inside:  # paths into the resolved spec: Q.0, constraints.2.radius
+                            d = r.to_dict()
+                            for path, value in inside.items():
+                                set_path(d, path, value, create=False)
+                            r = Spec.from_dict(d).resolved()
                     except ValidationError as exc:
                         raise ValidationError(f"{where} ({label})", str(exc)) from exc
-                    r = spec.resolved()
                     spec_d: dict[str, Any] | None = r.to_dict()
                     dt = r.dt
                     if obstacles_of(r.constraints):
-                        for seed, start in self._starts(dt):
+                        for seed, x0 in self._starts(dt, reference, start):
                             try:
-                                r.check_start(start)
+                                r.check_start(x0)
                             except ValidationError as exc:
                                 raise ValidationError(
                                     f"{where}.{exc.field}", f"{label}, "
-                                    f"{self._start_name(seed)}: "
+                                    f"{self._start_name(seed, start)}: "
                                     f"{str(exc)[len(exc.field) + 2:]}") from None
                 else:
                     spec_d, dt = None, check_positive(f"{where}.dt", base["dt"])
+                n = _start_count(start)
+                if n is not None and n != len(self.seeds):
+                    raise ValidationError(f"{where} ({label})", f"its start set has {n} poses "
+                                          f"and the experiment {len(self.seeds)} seeds: a "
+                                          "sweep may not change the number of starts")
                 variants.append(Variant(len(variants), label, e["controller"], spec_d,
-                                        dict(e["options"]), dict(params), float(dt)))
+                                        dict(e["options"]), dict(params), float(dt),
+                                        reference=reference, start=start, plant=plant))
         slugs: dict[str, str] = {}
+        out = []
         for v in variants:
             s = _slug(v.label)
+            if s in slugs:  # labels that differ only in signs or punctuation
+                s = f"{s}-{hashlib.sha1(v.label.encode()).hexdigest()[:6]}"
             if s in slugs:
                 raise ValidationError("controllers.label", f"labels {slugs[s]!r} and "
                                                            f"{v.label!r} give the same run id")
             slugs[s] = v.label
-        return variants
+            out.append(dataclasses.replace(v, slug=s))
+        return out
 
-    def _starts(self, dt: float) -> list[tuple[int, tuple[float, float, float]]]:
+    def _point(self, setting: Mapping[str, Any]
+               ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+        """Reference, start and plant tables of a grid point setting experiment paths.
+
+        ``setting`` maps paths into the experiment's tables (``reference.mu``,
+        ``start.pose.1``, ...) to values; they are set into copies of the tables as
+        written, which are then validated whole (so an unknown key is reported with the
+        valid ones).
+        """
+        if not setting:
+            return self.reference, self.start, self.plant
+        raw = {k: copy.deepcopy(self._data.get(k, {})) for k in EXPERIMENT_ROOTS}
+        for path, value in setting.items():
+            set_path(raw, path, value, where=f"sweep.{path}")
+        reference = self._parse_reference(self._normalize_reference(raw["reference"]))
+        start = self._parse_start(_table("start", raw["start"]))
+        plant = self._parse_plant(_table("plant", raw["plant"]))
+        return reference, start, plant
+
+    def _starts(self, dt: float, reference: Mapping[str, Any] | None = None,
+                start: Mapping[str, Any] | None = None
+                ) -> list[tuple[int, tuple[float, float, float]]]:
         """``(seed, start pose)`` of every seed, as :meth:`tasks` draws them (period dt)."""
-        X0 = _reference(self.reference_table(dt)).poses[0]
-        return [(seed, self.sample_start(seed, X0)) for seed in self.seeds]
+        X0 = _reference(self.reference_table(dt, reference)).poses[0]
+        return [(seed, self.sample_start(seed, X0, start)) for seed in self.seeds]
 
-    def _start_name(self, seed: int) -> str:
-        """The start of a seed in words: the fixed ``start.pose`` or the seed's sample."""
-        s = self.start
+    def _start_name(self, seed: int, start: Mapping[str, Any] | None = None) -> str:
+        """The start of a seed in words: the fixed pose, a start of a set, or a sample."""
+        s = self.start if start is None else start
+        if _start_set(s) is not None:
+            i = self.seeds.index(seed)
+            return f"start {i} of start.{'poses' if 'poses' in s else 'grid'}"
         fixed = "pose" in s or not any(isinstance(s.get(c), Mapping)
                                        for c in ("x", "y", "theta"))
         return "the fixed start" if fixed else f"the start of seed {seed}"
 
     def _check_plant_obstacles(self) -> None:
         """Refuse a start inside an obstacle of the kinematic plant (radius + margin)."""
-        kin = self.plant["kinematic"]
-        if not kin.get("obstacles"):
-            return
-        decls = parse_constraints(kin["obstacles"])
-        for dt in sorted({v.dt for v in self._variants}):
-            for seed, start in self._starts(dt):
+        seen = set()
+        for v in self._variants:
+            kin = v.plant["kinematic"]
+            key = json.dumps([v.dt, plain(v.reference), v.start, kin], sort_keys=True,
+                             default=str)
+            if not kin.get("obstacles") or key in seen:
+                continue
+            seen.add(key)
+            decls = parse_constraints(kin["obstacles"])
+            for seed, start in self._starts(v.dt, v.reference, v.start):
                 try:
                     check_start(decls, start[:2])
                 except ValidationError as exc:
                     raise ValidationError(
                         f"plant.kinematic.obstacles{exc.field[len('constraints'):]}",
-                        f"{self._start_name(seed)}: {str(exc)[len(exc.field) + 2:]}"
+                        f"{self._start_name(seed, v.start)}: "
+                        f"{str(exc)[len(exc.field) + 2:]}"
                     ) from None
 
     def _parse_report(self, rep: dict[str, Any]) -> ReportConfig:
@@ -757,6 +951,10 @@ class Experiment:
             return tuple(v)
 
         labels = [v.label for v in self._variants]
+        columns = [*DESCRIPTOR_COLUMNS, *[a for a in self.axes if a not in DESCRIPTOR_COLUMNS]]
+        hue = rep.get("ablation_hue")
+        if hue is not None and (not isinstance(hue, str) or hue not in columns):
+            raise unknown_name("report.ablation_hue", str(hue), columns)
         claims = []
         for i, c in enumerate(rep.get("claims", [])):
             where = f"report.claims[{i}]"
@@ -790,14 +988,14 @@ class Experiment:
         if not isinstance(rep.get("log_errors", False), bool):
             raise ValidationError("report.log_errors", "must be true or false")
         return ReportConfig(
-            group_by=names("group_by", None) or ("label",),
+            group_by=names("group_by", columns) or ("label",),
             metrics=names("metrics", METRIC_COLUMNS) or SUMMARY_METRICS,
             figures=names("figures", FIGURE_KINDS),
             ss_last=float(rep.get("ss_last", 2.0)),
             converge_e_p=float(rep.get("converge_e_p", 0.01)),
             converge_e_R=float(rep.get("converge_e_R", 0.05)),
             log_errors=bool(rep.get("log_errors", False)),
-            ablation_axes=names("ablation_axes", None),
+            ablation_axes=names("ablation_axes", columns),
             ablation_metrics=tuple(abl),
             ablation_hue=rep.get("ablation_hue"),
             claims=tuple(claims),
@@ -832,9 +1030,37 @@ class Experiment:
         """A new experiment with ``overrides`` merged in.
 
         Overrides are deep-merged into the reference, plant, start, sweep and report
-        tables; other keys are replaced.
+        tables; other keys are replaced. For keys named by dotted paths see
+        :meth:`with_settings`.
         """
         return Experiment(_merge(self._data, overrides), self.source)
+
+    def with_settings(self, settings: Mapping[str, Any]) -> Experiment:
+        """A new experiment with keys set by their dotted paths (``--set``).
+
+        Args:
+            settings: Path -> value. A path into the experiment's tables
+                (``reference.mu``, ``start.pose.1``, ``plant.kinematic.delay``) sets it
+                there; a spec field (``horizon``) or a path into one (``Q.0``,
+                ``constraints.2.radius``) is set on every MPC controller.
+
+        Raises:
+            ValidationError: An unknown path (the valid roots and the nearest path), or
+                a value the experiment refuses.
+
+        """
+        data = self.to_dict()
+        for raw, value in settings.items():
+            path = check_root(f"--set {raw}", raw)
+            if not _is_spec(path):
+                set_path(data, path, value, where=f"--set {path}")
+                continue
+            entries = [dict(c) for c in data["controllers"]]
+            for c in entries:
+                if c.get("controller") in problems.FORMULATIONS:
+                    c[path] = value
+            data["controllers"] = entries
+        return Experiment(data, self.source)
 
     def quick_version(self) -> Experiment:
         """The experiment with its ``[quick]`` overrides applied (itself if none)."""
@@ -856,29 +1082,77 @@ class Experiment:
         """Variant labels, in order."""
         return [v.label for v in self._variants]
 
-    def reference_table(self, dt: float) -> dict[str, Any]:
-        """The resolved reference table for a control period ``dt`` (s)."""
-        ref = {k: v for k, v in self.reference.items() if k not in ("duration", "steps")}
-        if "steps" in self.reference:
-            steps = int(self.reference["steps"])
+    def reference_table(self, dt: float, reference: Mapping[str, Any] | None = None
+                        ) -> dict[str, Any]:
+        """The resolved reference table for a control period ``dt`` (s).
+
+        Args:
+            dt: Control period (s).
+            reference: A parsed reference table (default: the experiment's; a variant's
+                own when a sweep axis changes it).
+
+        Raises:
+            ValidationError: A file or object reference of another period, or shorter
+                than the ``duration`` / ``steps`` asked for.
+
+        """
+        src = self.reference if reference is None else reference
+        kind = src["kind"]
+        ref = {k: v for k, v in src.items() if k not in ("duration", "steps")}
+        if kind in GENERATED:
+            if "steps" in src:
+                steps = int(src["steps"])
+            else:
+                duration = src.get("duration", ref.get("period", 50.0))
+                steps = max(1, int(round(float(duration) / dt)))
+            return {**ref, "dt": float(dt), "steps": steps}
+        if kind == "file":
+            file_dt, available, _ = self._file_info(src["path"])
+            if not np.isclose(dt, file_dt, rtol=1e-9, atol=0):
+                raise ValidationError("dt", f"{dt!r} s differs from the spacing of column 't' "
+                                            f"of the reference file {src['path']!r} "
+                                            f"({file_dt!r} s); leave dt unset to take the "
+                                            "file's")
+            what = f"the file {src['path']!r}"
         else:
-            duration = self.reference.get("duration", ref.get("period", 50.0))
-            steps = max(1, int(round(float(duration) / dt)))
+            r = src["object"].at(dt)
+            available, what = r.steps, f"the reference {src['object'].name!r}"
+            ref.update(object=ReferenceSource(r), name=r.name, sha256=reference_sha256(r))
+        if "steps" in src:
+            steps, field = int(src["steps"]), "reference.steps"
+        elif "duration" in src:
+            steps = max(1, int(round(float(src["duration"]) / dt)))
+            field = "reference.duration"
+        else:
+            steps, field = available, ""
+        if steps > available:
+            raise ValidationError(field, f"{steps} steps exceed the {available} steps of "
+                                         f"{what}")
         return {**ref, "dt": float(dt), "steps": steps}
 
-    def sample_start(self, seed: int, reference_start: np.ndarray) -> tuple[float, float, float]:
+    def sample_start(self, seed: int, reference_start: np.ndarray,
+                     start: Mapping[str, Any] | None = None) -> tuple[float, float, float]:
         """Start pose ``(x, y, θ)`` of the run with ``seed``.
 
         Args:
             seed: Seed of :func:`numpy.random.default_rng`; coordinates drawn in order
-                x, y, θ (only those given as distributions).
+                x, y, θ (only those given as distributions). With a start set
+                (``poses`` or ``grid``) the seed's position in :attr:`seeds` picks the
+                pose.
             reference_start: The reference's first pose, 3x3.
+            start: A parsed start table (default: the experiment's).
 
         """
-        s = self.start
+        s = self.start if start is None else start
         rel = bool(s.get("relative", False))
         base = np.zeros(3) if rel else se2.to_xytheta(reference_start)
-        if "pose" in s:
+        poses = _start_set(s)
+        if poses is not None:
+            q = base.copy()
+            for i, v in enumerate(poses[self.seeds.index(seed)]):
+                if v is not None:
+                    q[i] = v
+        elif "pose" in s:
             q = np.asarray(s["pose"], float)
         else:
             rng = np.random.default_rng(seed)
@@ -902,22 +1176,30 @@ class Experiment:
             plant: Override of the plant kind (``kinematic`` | ``mujoco``).
 
         """
-        kind = plant or self.plant["kind"]
-        if kind not in PLANT_KINDS:
-            raise unknown_name("plant", kind, PLANT_KINDS)
-        plant_d = {"kind": kind, **self.plant[kind]}
+        if plant is not None and plant not in PLANT_KINDS:
+            raise unknown_name("plant", plant, PLANT_KINDS)
         tasks = []
         for v in self._variants:
-            ref_d = self.reference_table(v.dt)
+            kind = plant or v.plant["kind"]
+            plant_d = {"kind": kind, **v.plant[kind]}
+            ref_d = self.reference_table(v.dt, v.reference)
             X0 = _reference(ref_d).poses[0]
             for seed in self.seeds:
                 tasks.append(RunTask(
-                    run_id=f"{_slug(v.label)}__s{seed:03d}", experiment=self.name,
+                    run_id=f"{v.slug or _slug(v.label)}__s{seed:03d}", experiment=self.name,
                     label=v.label, variant=v.index, controller=v.controller, spec=v.spec,
                     options=dict(v.options), reference=dict(ref_d), robot=self.robot,
-                    plant=dict(plant_d), start=self.sample_start(seed, X0), seed=int(seed),
-                    params=dict(v.params)))
+                    plant=dict(plant_d), start=self.sample_start(seed, X0, v.start),
+                    seed=int(seed), params=dict(v.params)))
         return tasks
+
+    @property
+    def axes(self) -> list[str]:
+        """Every sweep axis of the experiment (columns of its run table), in order."""
+        out: list[str] = []
+        for v in self._variants:
+            out += [a for a in v.params if a not in out]
+        return out
 
     def __repr__(self) -> str:
         return (f"Experiment({self.name!r}, {len(self._variants)} variants x "

@@ -1,8 +1,13 @@
-"""Sweeps: an experiment's MPC controllers over a grid of spec fields, times the seeds.
+"""Sweeps: an experiment's controllers over a grid of experiment keys, times the seeds.
 
 A grid maps an *axis* to its values; the runs are the cartesian product of the axes
 (times the seeds). An axis is a :class:`~gmpc.spec.Spec` field (``horizon``,
-``integrator``, ``Q``, ...) whose values are given
+``integrator``, ``Q``, ...) or any key of the experiment by its dotted path, lists by
+index as in Hydra's override grammar (:mod:`analysis.paths`): ``reference.mu``,
+``reference.omega``, ``start.pose.1`` (``start.pose[1]`` reads the same),
+``start.x.uniform.1``, ``plant.kinematic.delay``, or a path into every MPC spec such as
+``Q.0`` or ``constraints.2.radius``. An unknown path is refused with the valid ones and
+the nearest. The values are given
 
 * as a list: ``horizon = [5, 10, 20]`` (TOML) or ``--grid horizon=5,10,20`` (CLI);
 * as a range, stop included: ``{range = [5, 20, 5]}`` or ``horizon=5:20:5``;
@@ -15,8 +20,9 @@ backend and solver (a solver belongs to its backend):
 
 :func:`sweep_experiment` turns a base experiment (its reference, robot, plant, start
 distribution and seeds) into a sweep; :func:`run_sweep` runs it like any experiment
-(``gmpc sweep``). The grid itself (axes, ranges, parsing) is :mod:`analysis.grid`,
-re-exported here.
+(``gmpc sweep``). Every axis is a column of ``runs.parquet``, ``steps.parquet`` and the
+summary, and the default ablation figure's panels. The grid itself (axes, ranges,
+parsing) is :mod:`analysis.grid`, re-exported here.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from analysis.grid import (
     parse_grid,
     parse_values,
 )
+from analysis.paths import is_spec_path, normalize
 from analysis.runner import ExperimentResult, run_experiment
 from analysis.schema import Experiment, load_experiment
 from gmpc.errors import ValidationError
@@ -56,7 +63,8 @@ def sweep_experiment(base: Experiment | str | Path, grid: Mapping[str, Any], *,
         base: Experiment (or its name / TOML path): reference, robot, plant, start
             distribution, seeds and controllers.
         grid: Axis -> values (replaces the base's sweep).
-        fixed: Spec fields set on every swept controller.
+        fixed: Keys set on the sweep by dotted path (:meth:`Experiment.with_settings`:
+            spec fields on every swept controller, experiment paths once).
         seeds: Override of the base's seeds (a count or a list).
         controllers: Labels of the base controllers to sweep (default: every MPC one).
         name: Experiment name (default ``<base>-sweep``).
@@ -66,7 +74,9 @@ def sweep_experiment(base: Experiment | str | Path, grid: Mapping[str, Any], *,
         figure over the grid axes.
 
     Raises:
-        ValidationError: No MPC controller to sweep, unknown labels, bad grid.
+        ValidationError: No controller to sweep (feedback laws only when every axis is
+            a path into the experiment's tables and they are named in ``controllers``),
+            unknown labels, bad grid or unknown path.
 
     """
     exp = base if isinstance(base, Experiment) else load_experiment(base)
@@ -82,14 +92,16 @@ def sweep_experiment(base: Experiment | str | Path, grid: Mapping[str, Any], *,
                                                      f"valid: {', '.join(labels)}.{hint}")
         entries = [c for c in entries if c["label"] in controllers]
 
-    entries = [dict(c) for c in entries if c["controller"] in problems.FORMULATIONS]
+    grid = {normalize(a, f"--grid {a}"): axis_values(a, v) for a, v in grid.items()}
+    own_tables = all(not is_spec_path(k) for a, v in grid.items() for k in (
+        list(v[0]) if v and isinstance(v[0], Mapping) else [a]))
+    entries = [dict(c) for c in entries if c["controller"] in problems.FORMULATIONS
+               or (controllers and own_tables)]
     if not entries:
         raise ValidationError("controllers", "no MPC controller to sweep (feedback laws "
                                              "have no spec)")
     for c in entries:
-        c.update(dict(fixed or {}))
         c.pop("sweep", None)
-    grid = {a: axis_values(a, v) for a, v in grid.items()}
     data.update(name=name or f"{exp.name}-sweep", controllers=entries, sweep=dict(grid),
                 title=f"{exp.title}: sweep over {', '.join(grid) or 'nothing'}")
     if seeds is not None:
@@ -100,7 +112,8 @@ def sweep_experiment(base: Experiment | str | Path, grid: Mapping[str, Any], *,
     data["report"] = report
     data["quick"] = {k: v for k, v in data.get("quick", {}).items()
                      if k not in ("controllers", "sweep", "report")}
-    return Experiment.from_dict(data, source=f"sweep of {exp.source or exp.name}")
+    out = Experiment.from_dict(data, source=f"sweep of {exp.source or exp.name}")
+    return out.with_settings(fixed) if fixed else out
 
 
 def run_sweep(base: Experiment | str | Path, grid: Mapping[str, Any], out: str | Path, *,
