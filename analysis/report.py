@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
+from analysis.reference_sources import plain
 from analysis.tables import markdown_table, table_format
 
 if TYPE_CHECKING:
@@ -29,10 +30,21 @@ _FIGURE_TITLES = {
 
 
 def _describe_start(start: Mapping[str, Any]) -> str:
-    if not start:
+    rel = " (relative to the reference start)" if start.get("relative") else ""
+    if not start or list(start) == ["relative"]:
         return "on the reference"
     if "pose" in start:
-        return f"pose {start['pose']}"
+        return f"pose {start['pose']}{rel}"
+    if "poses" in start:
+        shown = "; ".join(str(q) for q in start["poses"][:5])
+        more = ", ..." if len(start["poses"]) > 5 else ""
+        return f"{len(start['poses'])} poses ({shown}{more}){rel}"
+    if "grid" in start:
+        axes = ", ".join(f"{c} in {v}" for c, v in start["grid"].items())
+        n = 1
+        for v in start["grid"].values():
+            n *= len(v)
+        return f"a grid of {n} poses: {axes}{rel}"
     parts = []
     for c in ("x", "y", "theta"):
         v = start.get(c)
@@ -41,8 +53,17 @@ def _describe_start(start: Mapping[str, Any]) -> str:
             parts.append(f"{c} ~ {'U' if kind == 'uniform' else 'N'}[{a:.4g}, {b:.4g}]")
         elif v is not None:
             parts.append(f"{c} = {v:.4g}")
-    rel = " (relative to the reference start)" if start.get("relative") else ""
     return ", ".join(parts) + rel
+
+
+def _describe_reference(ref: Mapping[str, Any]) -> str:
+    """The reference table in words (a content hash shortened to 12 digits)."""
+    parts = []
+    for k, v in ref.items():
+        if k == "sha256":
+            v = f"{v[:12]}…"
+        parts.append(f"{k} = {v}")
+    return ", ".join(parts)
 
 
 def report_markdown(out: str | Path, exp: Experiment, runs: pd.DataFrame, summary_md: str,
@@ -62,8 +83,8 @@ def report_markdown(out: str | Path, exp: Experiment, runs: pd.DataFrame, summar
 
     """
     out = Path(out)
-    ref = dict(exp.reference)
-    ref_txt = ", ".join(f"{k} = {v}" for k, v in ref.items())
+    ref_txt = _describe_reference(plain(exp.reference))
+    axes = exp.axes
     n_err = int((runs["status"] != "ok").sum())
     lines = [f"# {exp.title}", ""]
     if exp.paper:
@@ -76,6 +97,8 @@ def report_markdown(out: str | Path, exp: Experiment, runs: pd.DataFrame, summar
         f"- robot: {exp.robot}; plant: {info.get('plant')}",
         f"- reference: {ref_txt}",
         f"- start: {_describe_start(exp.start)}",
+        *([f"- swept: {', '.join(f'`{a}`' for a in axes)} (one column each in the "
+           "tables)"] if axes else []),
         f"- seeds: {len(exp.seeds)} ({', '.join(map(str, exp.seeds[:10]))}"
         f"{', ...' if len(exp.seeds) > 10 else ''})",
         f"- controllers: {', '.join(exp.labels)}",

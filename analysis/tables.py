@@ -420,7 +420,8 @@ def summarize(runs: pd.DataFrame, by: Sequence[str] = ("label",),
     Returns:
         One row per group, in the order of the ``variant`` column if present, else of
         first appearance: the ``by`` columns, the descriptors constant within every group
-        (formulation, scheme, solver, ...), ``n_runs``, ``n_errors``, then
+        (formulation, scheme, solver, ...), the sweep axes constant within the group
+        (``reference.mu``, ``start.pose.1``, ...), ``n_runs``, ``n_errors``, then
         ``<metric>_mean`` and ``<metric>_std``. Errored runs are counted in ``n_errors``
         and left out of the statistics; so are runs that never converged from the
         ``t_conv_*`` statistics (``<metric>_n`` counts the runs that did).
@@ -437,6 +438,7 @@ def summarize(runs: pd.DataFrame, by: Sequence[str] = ("label",),
         raise ValidationError("metrics", f"unknown metric(s) {bad}; valid: "
                                          f"{', '.join(METRIC_COLUMNS)}")
     df = runs.copy()
+    axes = [c for c in df.columns if c not in RUN_COLUMNS and c not in by]  # sweep axes
     order_key = "variant" if "variant" in df and df["variant"].notna().all() else None
     df["_first"] = np.arange(len(df))
     groups = df.groupby(by, sort=False, dropna=False)
@@ -452,6 +454,10 @@ def summarize(runs: pd.DataFrame, by: Sequence[str] = ("label",),
             vals = described[col].dropna().unique() if col in g else []
             if len(vals) == 1:
                 row[col] = vals[0]
+        for col in axes:
+            vals = g[col].dropna().unique()
+            if len(vals) == 1:
+                row[col] = vals[0]
         row["n_runs"] = len(g)
         row["n_errors"] = int((g["status"] != "ok").sum())
         for m in mets:
@@ -463,7 +469,7 @@ def summarize(runs: pd.DataFrame, by: Sequence[str] = ("label",),
         row["_order"] = (g[order_key].min() if order_key else 0, g["_first"].min())
         rows.append(row)
     out = pd.DataFrame(rows).sort_values("_order", kind="stable").drop(columns="_order")
-    lead = by + [c for c in DESCRIPTOR_COLUMNS if c in out.columns and c not in by]
+    lead = by + [c for c in (*DESCRIPTOR_COLUMNS, *axes) if c in out.columns and c not in by]
     rest = [c for c in out.columns if c not in lead]
     out = _fix_dtypes(out[lead + rest].reset_index(drop=True))
     out.attrs["by"] = by
