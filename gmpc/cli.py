@@ -12,7 +12,9 @@ as ``spec.toml``: the complete controller spec (:meth:`gmpc.spec.Spec.resolved`:
 default filled in, so it pins weights, bounds and solver) and a ``[run]`` table with the
 reference, its parameters, the step count, the plant and the start pose when one was
 given. ``gmpc run --spec RUN/spec.toml --out OTHER`` repeats the run: every column of
-``steps.csv`` except the wall-clock times comes out bit-identical. When ``--reference``
+``steps.csv`` except the wall-clock times comes out bit-identical. A file reference is
+pinned by its content too (``reference_sha256``, the SHA-256 of its bytes): a repeat
+refuses a file that changed since, naming both hashes. When ``--reference``
 names another kind than the file's, the file's reference parameters and step count are
 not used.
 
@@ -39,6 +41,7 @@ import tomli_w
 
 import problems
 from analysis.cli import register as register_analysis
+from analysis.reference_sources import file_sha256
 from analysis.schema import REFERENCE_PARAMS, build_reference
 from gmpc import references
 from gmpc.backends.registry import available_solvers
@@ -88,7 +91,7 @@ _RUN_KEYS: dict[str, str] = {
     "reference": "str", "mu": "number", "omega": "number", "scale": "number",
     "period": "number", "official_feedforward": "bool", "goal": "pose", "ref_start": "pose",
     "inputs": "pairs", "steps": "int", "x0": "pose", "plant": "str", "strict": "bool",
-    "time_budget": "number", "no_limits": "bool",
+    "time_budget": "number", "no_limits": "bool", "reference_sha256": "str",
 }
 _REF_PARAMS = {p for ps in REFERENCE_KINDS.values() for p in ps}
 #: Spec fields ``gmpc run`` sets from options (``--record-predictions`` too).
@@ -215,7 +218,7 @@ def _cli_values(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any
                                          "(each of mu, omega: u_min <= u_max)")
     run: dict[str, Any] = {}
     for name, kind in _RUN_KEYS.items():
-        v = getattr(args, name)
+        v = getattr(args, name, None)  # reference_sha256: spec files only
         if v is None:
             continue
         if kind == "pose":
@@ -259,7 +262,8 @@ def resolve_run(args: argparse.Namespace) -> RunSettings:
     kind_cli, kind_file = cli_run.get("reference"), file_run.get("reference")
     if kind_cli is not None and kind_file is not None and kind_cli != kind_file:
         # another kind: the file's parameters and length were the old kind's
-        file_run = {k: v for k, v in file_run.items() if k not in _REF_PARAMS | {"steps"}}
+        file_run = {k: v for k, v in file_run.items()
+                    if k not in _REF_PARAMS | {"steps", "reference_sha256"}}
     run = {**file_run, **cli_run}
     formulation = cli_spec.get("formulation", file_spec.get("formulation", "gmpc"))
     if not isinstance(formulation, str) or formulation not in controller_names():
@@ -329,8 +333,20 @@ def _build_reference(settings: RunSettings) -> references.Reference:
         name = settings.where.get(foreign[0], _option(foreign[0]))
         raise ValidationError(name, f"the reference {kind!r} does not take it; its "
                                     f"parameters: {takes}")
+    pinned = run.get("reference_sha256")
+    if pinned is not None and not kind.startswith(_FILE):
+        raise ValidationError(settings.where.get("reference_sha256", "reference_sha256"),
+                              f"pins a reference file's content; the reference {kind!r} is "
+                              "not a file")
     if kind.startswith(_FILE):
         path = Path(kind[len(_FILE):]).expanduser()
+        sha = file_sha256(path) if path.is_file() else None
+        if pinned is not None and sha is not None and sha != pinned:
+            raise ValidationError(settings.where.get("reference_sha256", "reference_sha256"),
+                                  f"the reference file {str(path)!r} changed since the run: "
+                                  f"its sha256 is {sha}, the run was made with {pinned}; "
+                                  "restore the file or drop reference_sha256 from the spec "
+                                  "file to run on the new content")
         try:
             ref = read_reference(path, settings.dt, start=run.get("x0"))
         except ValidationError as exc:  # name the option where the CLI's own is meant
@@ -340,6 +356,12 @@ def _build_reference(settings: RunSettings) -> references.Reference:
                 raise
             raise ValidationError(ours[exc.field], str(exc).split(": ", 1)[1]) from exc
         run["reference"] = f"{_FILE}{path.resolve()}"
+        if sha is not None:
+            after = file_sha256(path)
+            if after != sha:
+                raise ValidationError(settings.where.get("reference", "--reference"),
+                                      f"{str(path)!r} changed while it was read; run again")
+            run["reference_sha256"] = sha  # spec.toml pins the content, not only the path
         if steps is not None and steps > ref.steps:
             raise ValidationError(settings.where.get("steps", "--steps"),
                                   f"{steps} exceeds the file's {ref.steps} steps")
