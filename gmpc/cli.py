@@ -42,6 +42,7 @@ import tomli_w
 import problems
 from analysis.cli import register as register_analysis
 from analysis.reference_sources import file_sha256
+from analysis.result_schema import schema_text
 from analysis.schema import REFERENCE_PARAMS, build_reference
 from gmpc import references
 from gmpc.backends.registry import available_solvers
@@ -470,7 +471,10 @@ def _reference_help() -> list[str]:
     return lines
 
 
-def _list(_: argparse.Namespace) -> int:
+def _list(args: argparse.Namespace) -> int:
+    if getattr(args, "what", None) == "columns":  # the result schema, from its definitions
+        print(schema_text())
+        return 0
 
     print("formulations:")
     for name in problems.names():
@@ -619,8 +623,13 @@ def _parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_run_options(r)
     r.set_defaults(func=_run)
-    sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
-        func=_list)
+    lst = sub.add_parser("list", help="formulations, solvers, robots, references; "
+                                      "'gmpc list columns': every output column and key")
+    lst.add_argument("what", nargs="?", choices=["columns"],
+                     help="columns: the result schema (every column of steps.csv, "
+                          "summary.json, steps/runs.parquet and summary.csv: unit, meaning, "
+                          "which runs fill it)")
+    lst.set_defaults(func=_list)
     d = sub.add_parser("demo", help="the README demo")
     d.add_argument("--record", metavar="FILE.json", help="also write the summary tables "
                    "and claims (gmpc headline renders the README's demo tables from "

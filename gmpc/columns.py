@@ -26,7 +26,8 @@ from importlib import metadata
 
 __all__ = [
     "SCHEMA_VERSION", "Column", "STEP", "SUMMARY", "DESCRIPTORS", "RUN_METRICS",
-    "STEP_CONSTRAINT", "SUMMARY_CONSTRAINT", "RENAMED", "units", "parquet_metadata", "schema_table",
+    "STEP_CONSTRAINT", "SUMMARY_CONSTRAINT", "SUMMARY_FILE", "RENAMED", "units",
+    "parquet_metadata", "schema_table",
 ]
 
 #: Version of the column schema; bumped when a name or unit changes. 2: the per-step
@@ -45,15 +46,24 @@ class Column:
     Attributes:
         unit: SI unit (``"-"``: dimensionless, a count, a flag or a label).
         description: What the column holds.
+        filled: Which runs fill it (the others leave it out, or hold the stated
+            placeholder).
 
     """
 
     unit: str
     description: str
+    filled: str = "every run"
 
 
-def _cols(*rows: tuple[str, str, str]) -> dict[str, Column]:
-    return {name: Column(unit, text) for name, unit, text in rows}
+#: Who fills the columns of declared constraints.
+_CONSTRAINED = "runs with declared constraints (absent otherwise; NaN in the experiment tables)"
+_OBSTACLES = "runs with obstacles (absent otherwise; NaN in the experiment tables)"
+_MPC = "MPC runs ('-' or empty for a feedback law)"
+
+
+def _cols(*rows: tuple[str, ...]) -> dict[str, Column]:
+    return {row[0]: Column(*row[1:]) for row in rows}
 
 
 #: Per-step columns of ``steps.csv`` / :meth:`~gmpc.record.RunRecord.to_frame`, in order.
@@ -78,17 +88,21 @@ STEP = _cols(
     ("fallback", "-", "fallback used on a failed step ('' if none)"),
     ("saturated", "-", "the command was clipped to the robot's limits (bool)"),
     ("controller_time_s", "s", "wall time of the whole controller call"),
-    ("solver_time_s", "s", "time the solver itself reports (NaN where it reports none)"),
-    ("iterations", "-", "solver iterations (-1 where unknown)"),
+    ("solver_time_s", "s", "time the solver itself reports (NaN where it reports none)",
+     "every run; NaN for a feedback law and a solver that reports no time"),
+    ("iterations", "-", "solver iterations (-1 where unknown)",
+     "every run; -1 for a feedback law and a solver that reports none"),
 )
 
 #: Per-step columns added when constraints are declared (``clearance_j`` per obstacle j).
 STEP_CONSTRAINT = _cols(
-    ("clearance_j", "m", "distance to obstacle j minus its radius and margin (< 0: collision)"),
-    ("clearance", "m", "minimum over the obstacles"),
-    ("violation", "-", "largest violation of a declared constraint, in its own unit"),
-    ("rate_limit_active", "-", "an input rate limit is active (bool)"),
-    ("slack", "-", "largest slack of a soft constraint, in its own unit"),
+    ("clearance_j", "m", "distance to obstacle j minus its radius and margin (< 0: collision)",
+     "runs with obstacles: one column per obstacle j = 0, 1, ..."),
+    ("clearance", "m", "minimum over the obstacles", _OBSTACLES),
+    ("violation", "-", "largest violation of a declared constraint, in its own unit",
+     _CONSTRAINED),
+    ("rate_limit_active", "-", "an input rate limit is active (bool)", _CONSTRAINED),
+    ("slack", "-", "largest slack of a soft constraint, in its own unit", _CONSTRAINED),
 )
 
 #: Keys of ``summary.json`` / :meth:`~gmpc.record.RunRecord.summary` (with
@@ -104,50 +118,71 @@ SUMMARY = _cols(
     ("controller_time_median_s", "s", "median controller wall time per step"),
     ("controller_time_p95_s", "s", "95th percentile of the controller wall time"),
     ("controller_time_max_s", "s", "largest controller wall time"),
-    ("failures", "-", "steps that fell back (solver failed)"),
+    ("failures", "-", "steps that fell back (solver failed)", "every run (0 for a feedback law)"),
     ("inaccurate", "-", "steps applied with status optimal_inaccurate"),
-    ("fallbacks", "-", "fallback name -> count"),
+    ("fallbacks", "-", "fallback name -> count",
+     "summary.json of every run (a table; {} without fallbacks); not in the experiment tables"),
     ("saturation_fraction", "-", "fraction of steps whose command was clipped (0..1)"),
-    ("build_time_s", "s", "time to build the controller"),
+    ("build_time_s", "s", "time to build the controller", "every run (0 for a reused one)"),
     ("steps", "-", "number of control steps T"),
 )
 
 #: Keys added to :data:`SUMMARY` when constraints are declared.
 SUMMARY_CONSTRAINT = _cols(
-    ("clearance_min", "m", "smallest clearance over obstacles and steps"),
-    ("clearance_min_per_obstacle", "m", "smallest clearance per obstacle"),
-    ("collision_steps", "-", "steps with a clearance < 0"),
-    ("constraint_violation_max", "-", "largest constraint violation"),
-    ("constraint_violation_count", "-", "steps violating a constraint by more than 1e-6"),
-    ("slack_max", "-", "largest slack used"),
-    ("rate_limit_active_fraction", "-", "fraction of steps with an active rate limit"),
-    ("rate_limit_violation_max", "1/s", "largest rate-limit violation (input unit per s)"),
-    ("contact_steps", "-", "MuJoCo: steps with a contact with an obstacle"),
+    ("clearance_min", "m", "smallest clearance over obstacles and steps", _OBSTACLES),
+    ("clearance_min_per_obstacle", "m", "smallest clearance per obstacle",
+     "summary.json of runs with obstacles (a list, one per obstacle)"),
+    ("collision_steps", "-", "steps with a clearance < 0", _OBSTACLES),
+    ("constraint_violation_max", "-", "largest constraint violation", _CONSTRAINED),
+    ("constraint_violation_count", "-", "steps violating a constraint by more than 1e-6",
+     _CONSTRAINED),
+    ("slack_max", "-", "largest slack used", _CONSTRAINED),
+    ("rate_limit_active_fraction", "-", "fraction of steps with an active rate limit",
+     _CONSTRAINED),
+    ("rate_limit_violation_max", "1/s", "largest rate-limit violation (input unit per s)",
+     "summary.json of runs with a declared rate limit"),
+    ("contact_steps", "-", "MuJoCo: steps with a contact with an obstacle",
+     "summary.json of MuJoCo runs with obstacles"),
+)
+
+#: Keys of ``summary.json`` besides :data:`SUMMARY` and :data:`SUMMARY_CONSTRAINT`.
+SUMMARY_FILE = _cols(
+    ("spec", "-", "the resolved controller spec (a table; null for a feedback law)"),
+    ("controller", "-", "controller name (formulation/scheme, or the feedback law)"),
+    ("schema_version", "-", "version of this column schema (SCHEMA_VERSION)"),
 )
 
 #: Columns naming what a run is: the first columns of the experiment tables.
 DESCRIPTORS = _cols(
-    ("run_id", "-", "run identifier"), ("experiment", "-", "experiment name"),
-    ("label", "-", "controller label"), ("variant", "-", "variant index of a sweep"),
+    ("run_id", "-", "run identifier (the folder runs/<run_id>)"),
+    ("experiment", "-", "experiment name"),
+    ("label", "-", "controller label (with axis=value for a swept variant)"),
+    ("variant", "-", "variant index of a sweep"),
     ("controller", "-", "controller name"), ("formulation", "-", "MPC formulation"),
-    ("scheme", "-", "linearization scheme"), ("integrator", "-", "integrator"),
-    ("horizon", "-", "prediction horizon N"), ("dt", "s", "control period"),
-    ("backend", "-", "cvxpy or casadi"), ("solver", "-", "solver name"),
+    ("scheme", "-", "linearization scheme", _MPC),
+    ("integrator", "-", "integrator", _MPC),
+    ("horizon", "-", "prediction horizon N", _MPC), ("dt", "s", "control period"),
+    ("backend", "-", "cvxpy or casadi", _MPC), ("solver", "-", "solver name", _MPC),
     ("robot", "-", "robot name"), ("plant", "-", "kinematic or mujoco"),
-    ("reference", "-", "reference kind"), ("seed", "-", "seed of start and noise"),
+    ("reference", "-", "reference kind (circle, butterfly, pose_regulation, file, or a "
+                       "Python reference's name)"),
+    ("seed", "-", "seed of the start sample and the plant noise (a start set: its index)"),
 )
 
 #: Per-run metrics of ``runs.parquet`` besides the :data:`SUMMARY` keys they share.
 RUN_METRICS = _cols(
     ("duration_s", "s", "run length T dt"),
-    ("t_conv_e_p_s", "s", "time after which e_p stays below the threshold (NaN: never)"),
-    ("t_conv_e_R_s", "s", "same for e_R"),
-    ("e_p_decay_rate", "1/s", "fitted exponential decay rate of e_p"),
+    ("t_conv_e_p_s", "s", "time after which e_p stays below the threshold (NaN: never)",
+     "runs that converge (NaN otherwise)"),
+    ("t_conv_e_R_s", "s", "same for e_R", "runs that converge (NaN otherwise)"),
+    ("e_p_decay_rate", "1/s", "fitted exponential decay rate of e_p",
+     "every run; NaN when too few samples from 5 s on are above 1e-10 m"),
     ("effort_mu", "m^2/s", "sum of mu^2 dt"),
     ("effort_omega", "rad^2/s", "sum of omega^2 dt"),
     ("tv_mu", "m/s", "total variation of the applied mu"),
     ("tv_omega", "rad/s", "total variation of the applied omega"),
-    ("status", "-", "ok or error"), ("error", "-", "one-line error of a failed run"),
+    ("status", "-", "ok or error", "every run; a failed run has NaN metrics and steps 0"),
+    ("error", "-", "one-line error of a failed run", "failed runs ('' otherwise)"),
 )
 
 
