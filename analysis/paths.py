@@ -125,7 +125,8 @@ def _show(parts: tuple[str | int, ...]) -> str:
 
 
 def set_path(data: MutableMapping[str, Any], path: str | tuple[str | int, ...], value: Any,
-             *, where: str | None = None, create: bool = True) -> None:
+             *, where: str | None = None, create: bool = True,
+             what: str = "the experiment") -> None:
     """Set ``value`` at a dotted path of nested tables and lists, in place.
 
     Missing tables on the way are created (when ``create``) so that ``plant.kinematic.delay``
@@ -138,6 +139,7 @@ def set_path(data: MutableMapping[str, Any], path: str | tuple[str | int, ...], 
         value: New value (deep-copied).
         where: Field named by an error (default: the path).
         create: Create missing tables.
+        what: What ``data`` is, for errors at its top level.
 
     Raises:
         ValidationError: An index into a value that is not a list, an index out of range,
@@ -149,7 +151,7 @@ def set_path(data: MutableMapping[str, Any], path: str | tuple[str | int, ...], 
     node: Any = data
     for i, p in enumerate(parts):
         last = i == len(parts) - 1
-        at = _show(parts[:i]) or "the experiment"
+        at = _show(parts[:i]) or what
         if isinstance(p, int):
             if not isinstance(node, list):
                 raise ValidationError(where, f"{at} is {_kind(node)}, not a list: it has no "

@@ -11,14 +11,19 @@ Schema (every key optional unless marked; an unknown key is a
     paper = "Fig. 6"                  # what it reproduces
     description = "..."
     robot = "turtlebot3"              # limits and default spec robot
-    dt = 0.02                         # s; default 1 / robot rate; a spec's dt overrides
+    dt = 0.02                         # s; default 1 / robot rate (a file's t spacing);
+                                      # a spec's dt overrides
 
     [reference]                       # required
-    kind = "circle"                   # circle | butterfly | pose_regulation
+    kind = "circle"                   # circle | butterfly | pose_regulation | file
     duration = 20.0                   # s (or steps = 1000); butterfly: one period
     mu = 0.15                         # circle: m/s; omega (rad/s); start = [x, y, θ]
     # butterfly: scale (m), period (s), start, official_feedforward (bool: the official
     # code's zero-first, one-sample-lagged inputs); pose_regulation: goal = [x, y, θ]
+    # file: path = "lemniscate.csv" (relative to this TOML), a CSV or parquet file of
+    # t, x, y, theta (poses) or t, mu, omega (inputs), read as `gmpc run --reference
+    # file:PATH` reads it; start = [x, y, θ] for an inputs file; duration / steps
+    # default to the whole file, whose t spacing is the period
 
     [plant]
     kind = "kinematic"                # kinematic | mujoco (CLI --plant overrides)
@@ -31,6 +36,9 @@ Schema (every key optional unless marked; an unknown key is a
     theta = { uniform = ["-pi/6", 0.0] }
     relative = false                  # true: offset in the reference's start frame
     # or: pose = [-0.06, -0.06, 0.0]
+    # or a start set, one run per pose (seeds default to 0 .. n-1, one per start):
+    # poses = [[-0.1, 0.0, 0.0], [0.0, -0.1, 0.3]]
+    # grid = { x = { linspace = [-0.1, 0.1, 3] }, theta = [0.0, 0.5] }   # a product
 
     seeds = 50                        # count (0 .. n-1) or a list; seed = start sample
                                       # and plant noise; default 1
@@ -42,8 +50,13 @@ Schema (every key optional unless marked; an unknown key is a
     options = { strict = false }      # keyword arguments of the controller
     sweep = { horizon = [5, 10] }     # a sweep of this controller only
 
-    [sweep]                           # grid over Spec fields for every MPC controller
-    horizon = [5, 10, 20]             # see analysis.sweep for ranges and joint axes
+    [sweep]                           # a grid over any key, named by its dotted path
+    horizon = [5, 10, 20]             # a Spec field of every MPC controller
+    "start.pose.1" = [-0.1, 0.1]      # the experiment's own tables (every controller)
+    "reference.mu" = { linspace = [0.1, 0.2, 3] }   # see analysis.sweep for the forms
+    # also "Q.0", "constraints.2.radius" (inside every MPC spec, resolved),
+    # "plant.kinematic.delay", "start.x.uniform.1"; a [[controllers]] table may set
+    # "Q.0" = 1e4 the same way
 
     [report]
     group_by = ["label"]              # summary groups (mean ± std over the rest)
@@ -67,6 +80,10 @@ Schema (every key optional unless marked; an unknown key is a
     [quick]                           # overrides for --quick (same keys as the top level)
     seeds = 4
     reference = { duration = 10.0 }
+
+In Python, ``reference`` may also be a :class:`~gmpc.references.Reference` or a callable
+``dt -> Reference`` (:mod:`analysis.reference_sources`). A file's or an object's content
+hash is part of each run's task, so resume redoes the runs of a changed file.
 
 Runs are deterministic given their task: the start pose is drawn from
 ``numpy.random.default_rng(seed)`` (the same for every controller: paired comparisons),
@@ -840,7 +857,8 @@ class Experiment:
                         if inside:  # paths into the resolved spec: Q.0, constraints.2.radius
                             d = r.to_dict()
                             for path, value in inside.items():
-                                set_path(d, path, value, create=False)
+                                set_path(d, path, value, create=False,
+                                         what="the resolved spec")
                             r = Spec.from_dict(d).resolved()
                     except ValidationError as exc:
                         raise ValidationError(f"{where} ({label})", str(exc)) from exc
