@@ -170,10 +170,14 @@ def set_path(data: MutableMapping[str, Any], path: str | tuple[str | int, ...], 
                                                  f"{', '.join(map(str, node)) or 'none'}")
                 if not last:
                     if isinstance(parts[i + 1], int):
+                        have = [str(k) for k in node]
+                        close = difflib.get_close_matches(p, have, n=1)
+                        hint = f" Did you mean {close[0]!r}?" if close else ""
                         raise ValidationError(where, f"{_show(parts[:i + 1])} is not set in "
-                                                     "this experiment: there is no list to "
-                                                     f"index (set {_show(parts[:i + 1])} "
-                                                     "itself)")
+                                                     f"{what}: there is no list to index "
+                                                     f"(set {_show(parts[:i + 1])} itself); "
+                                                     f"{at} has: {', '.join(have) or 'none'}."
+                                                     f"{hint}")
                     node[p] = {}
         if last:
             node[p] = copy.deepcopy(value)

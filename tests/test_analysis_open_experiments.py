@@ -12,6 +12,7 @@ import pytest
 
 from analysis import paths
 from analysis.experiment import Experiment, build_reference, load_experiment, run_experiment
+from analysis.plots import run_figures
 from analysis.result_schema import schema_rst, sections
 from analysis.sweep import sweep_experiment
 from analysis.tables import deterministic, read_table
@@ -113,6 +114,28 @@ def test_own_csv_reference_sweeps_the_start_and_the_horizon(own):
     assert (folder / "out" / "figures" / "ablation.png").is_file()
     task = json.loads(next((folder / "out" / "runs").glob("*/task.json")).read_text())
     assert len(task["task"]["reference"]["sha256"]) == 64
+    # Figures group by a swept value (one series per start, pooled over the horizons).
+    with pytest.warns(UserWarning, match="horizon differ"):
+        figs = run_figures([folder / "out"], folder / "by_start", group_by="start.pose.1",
+                           kinds=("errors",))
+    assert figs["errors"][0].is_file()
+
+
+def test_gmpc_experiment_sets_any_key_by_path(tmp_path, capsys):
+    toml = tmp_path / "tiny.toml"
+    toml.write_text('[reference]\nkind = "circle"\nduration = 0.2\n[start]\npose = [0.0, '
+                    '0.0, 0.0]\n[[controllers]]\ncontroller = "gmpc"\nsolver = "daqp"\n')
+    out = tmp_path / "out"
+    assert gmpc_main(["experiment", str(toml), "--out", str(out), "--no-progress",
+                      "--no-figures", "--set", "start.pose[1]=0.05", "--set", "horizon=4",
+                      "--set", "plant.kinematic.delay=1"]) == 0
+    capsys.readouterr()
+    task = json.loads(next((out / "runs").glob("*/task.json")).read_text())["task"]
+    assert task["start"] == [0.0, 0.05, 0.0] and task["spec"]["horizon"] == 4
+    assert task["plant"]["delay"] == 1
+    assert gmpc_main(["experiment", str(toml), "--out", str(out), "--set",
+                      "start.pos[1]=0.05"]) == 2
+    assert "start has: pose. Did you mean 'pose'?" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("name", "kwargs"), [
