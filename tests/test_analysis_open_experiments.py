@@ -3,6 +3,7 @@ sweeps and ``--set``, start sets, and the result schema documented from the code
 
 import json
 import math
+import pickle
 import re
 from pathlib import Path
 
@@ -11,11 +12,17 @@ import pandas as pd
 import pytest
 
 from analysis import paths
-from analysis.experiment import Experiment, build_reference, load_experiment, run_experiment
+from analysis.experiment import (
+    Experiment,
+    build_reference,
+    execute,
+    load_experiment,
+    run_experiment,
+)
 from analysis.plots import run_figures
 from analysis.result_schema import schema_rst, sections
 from analysis.sweep import sweep_experiment
-from analysis.tables import deterministic, read_table
+from analysis.tables import deterministic, read_table, run_table, step_table
 from gmpc.cli import main as gmpc_main
 from gmpc.errors import ValidationError
 from gmpc.reference_files import write_reference
@@ -139,9 +146,9 @@ def test_gmpc_experiment_sets_any_key_by_path(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("name", "kwargs"), [
-    ("process", {}),
+    pytest.param("process", {}, marks=pytest.mark.slow),  # ~10 s of worker start-up
     pytest.param("dask", {"executor_options": {"processes": False}},
-                 marks=[pytest.mark.extra("dask"), pytest.mark.slow]),
+                 marks=pytest.mark.extra("dask")),
 ], ids=["process-pool", "dask-threads"])
 def test_own_reference_on_other_executors_gives_the_same_tables(own, tmp_path, name, kwargs):
     """Two points of the same dotted sweep on a pool: the same rows as in process."""
@@ -155,6 +162,25 @@ def test_own_reference_on_other_executors_gives_the_same_tables(own, tmp_path, n
     pd.testing.assert_frame_equal(deterministic(again.runs).drop(columns="variant"),
                                   deterministic(local).drop(columns="variant"),
                                   check_exact=True)
+
+
+def test_tasks_of_own_references_travel_to_worker_processes(own, tmp_path):
+    """What a process pool or a Dask worker does with a task: unpickle it and run it. A
+    file task and a Python-object task (a callable's sample) give the same run."""
+    _, toml, res = own
+    file_task = load_experiment(toml).tasks()[0]
+    obj = Experiment.from_dict({"reference": lambda dt: lemniscate(dt=dt),
+                                "start": {"pose": [-0.05, STARTS[0], 0.0]},
+                                "controllers": [{"controller": "gmpc", "solver": "daqp",
+                                                 "horizon": 4}]}).tasks()[0]
+    for task in (file_task, obj):
+        moved = pickle.loads(pickle.dumps(task))
+        assert moved.hash == task.hash
+        a, b = execute(task), execute(moved)
+        pd.testing.assert_frame_equal(deterministic(step_table([a])),
+                                      deterministic(step_table([b])), check_exact=True)
+    e_file = res.runs.set_index("run_id").loc[file_task.run_id, "e_p_rmse"]
+    assert run_table([execute(obj)])["e_p_rmse"].iloc[0] == pytest.approx(e_file, rel=1e-12)
 
 
 def test_resume_redoes_the_runs_of_a_changed_file(tmp_path):
