@@ -122,7 +122,7 @@ def test_own_csv_reference_sweeps_the_start_and_the_horizon(own):
     task = json.loads(next((folder / "out" / "runs").glob("*/task.json")).read_text())
     assert len(task["task"]["reference"]["sha256"]) == 64
     # Figures group by a swept value (one series per start, pooled over the horizons).
-    with pytest.warns(UserWarning, match="horizon differ"):
+    with pytest.warns(UserWarning, match="pools 2 runs"):  # the horizons differ
         figs = run_figures([folder / "out"], folder / "by_start", group_by="start.pose.1",
                            kinds=("errors",))
     assert figs["errors"][0].is_file()
