@@ -473,6 +473,19 @@ def _start_set(start: Mapping[str, Any]) -> list[list[float | None]] | None:
     return None
 
 
+def _axes(where: str, table: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """Sweep axes by their normalized paths; two spellings of one path are an error."""
+    out: dict[str, list[Any]] = {}
+    spelled: dict[str, str] = {}
+    for a, v in table.items():
+        path = normalize(a, f"{where}.{a}")
+        if path in out:
+            raise ValidationError(f"{where}.{a}", f"the same axis as {spelled[path]!r}; "
+                                                  "give it once")
+        out[path], spelled[path] = axis_values(a, v), a
+    return out
+
+
 def _is_spec(path: str) -> bool:
     """Whether a (normalized) path sets a spec field rather than an experiment table."""
     return path.split(".")[0] in SPEC_FIELDS
@@ -546,8 +559,7 @@ class Experiment:
             raise ValidationError("seeds", f"the start set has {n_starts} poses: give "
                                            f"{n_starts} seeds (one per start) or leave seeds "
                                            f"out, got {len(self.seeds)}")
-        self.sweep = {normalize(a, f"sweep.{a}"): axis_values(a, v) for a, v in
-                      _table("sweep", data.get("sweep", {})).items()}
+        self.sweep = _axes("sweep", _table("sweep", data.get("sweep", {})))
         self._entries = self._parse_entries(data.get("controllers"))
         self._data = copy.deepcopy(data)
         self._data["name"] = self.name
@@ -802,8 +814,7 @@ class Experiment:
                                           "only MPC formulations take spec fields (dt allowed)")
             if "preset" in e and e["preset"] not in PRESETS:
                 raise unknown_name(f"{where}.preset", e["preset"], PRESETS)
-            sweep = {normalize(a, f"{where}.sweep.{a}"): axis_values(a, v) for a, v in
-                     _table(f"{where}.sweep", e.get("sweep", {})).items()}
+            sweep = _axes(f"{where}.sweep", _table(f"{where}.sweep", e.get("sweep", {})))
             if not mpc:
                 bad = [a for a, vals in sweep.items() if any(
                     _is_spec(k) and k != "dt" for k in _axis_keys(a, vals))]

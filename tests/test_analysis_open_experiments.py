@@ -327,6 +327,9 @@ def test_bad_values_are_validation_errors():
         Experiment.from_dict({**base, "sweep": {"dt": {"range": [0.01, "10**10**10", 1]}}})
     with pytest.raises(ValidationError, match=r"report.group_by.*Did you mean 'horizon'"):
         Experiment.from_dict({**base, "report": {"group_by": ["horizn"]}})
+    with pytest.raises(ValidationError, match="the same axis as 'start.pose.1'"):
+        Experiment.from_dict({**base, "start": {"pose": [0.0, 0.0, 0.0]},
+                              "sweep": {"start.pose.1": [0.1], "start.pose[1]": [0.2]}})
     ok = Experiment.from_dict({**base, "sweep": {"reference.mu": [0.1, 0.2]},
                                "report": {"group_by": ["reference.mu"]}})
     assert ok.report.group_by == ("reference.mu",)
