@@ -11,9 +11,13 @@ package builds on them:
 * :mod:`analysis.style` — figure sizes, fonts and colours, in one place;
 * :mod:`analysis.experiment` — the paper's experiments as TOML files
   (``experiments/*.toml``): expansion into runs, execution, report;
-* :mod:`analysis.sweep` — grids over spec fields; :mod:`analysis.executors` — in
-  process, process pool or Dask; :mod:`analysis.cli` — ``gmpc experiment`` / ``gmpc sweep``
-  / ``gmpc plot`` / ``gmpc animate``.
+* :mod:`analysis.sweep` — grids over any experiment key by its dotted path
+  (:mod:`analysis.paths`); :mod:`analysis.reference_sources` — generated, file and Python
+  references with their content hashes; :mod:`analysis.executors` — in process, process
+  pool or Dask; :mod:`analysis.cli` — ``gmpc experiment`` / ``gmpc sweep`` / ``gmpc plot``
+  / ``gmpc animate``;
+* :mod:`analysis.result_schema` — every output column and key, the docs page and
+  ``gmpc list columns``.
 
 Import the modules explicitly.
 """
