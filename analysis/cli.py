@@ -245,8 +245,10 @@ def register(subparsers: Any) -> None:
     e.add_argument("name", nargs="?", help="experiment name (see --list) or TOML path")
     e.add_argument("--list", action="store_true", help="list the experiments")
     e.add_argument("--perturb-start", type=float, metavar="METRES",
-                   help="move every start by this much along x and y (e.g. 1e-9): a claim "
-                        "that holds on one rounding path only fails here, not on another CPU")
+                   help="move every start by this much along x and y (e.g. 1e-9; a negative "
+                        "one as --perturb-start=-1e-9): a claim that holds on one rounding "
+                        "path only fails here, not on another CPU (same as --set "
+                        "start.offset=VALUE)")
     e.add_argument("--set", action="append", metavar="PATH=VALUE",
                    help="set a key by its dotted path (reference.mu, start.pose.1, "
                         "plant.kinematic.delay, a spec field such as horizon or Q.0 on every "
