@@ -70,6 +70,9 @@ def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
     p.add_argument("--seeds", help="override the seeds: a count N (0..N-1) or a list 1,5,9 "
                                    "(wins over --quick)")
     p.add_argument("--no-resume", action="store_true", help="redo finished runs")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even when it holds figures/, report.md, ... that "
+                        "gmpc did not write, or is a gmpc run folder (they are replaced)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     _progress_options(p)
     p.add_argument("--no-limits", action="store_true",
@@ -151,7 +154,7 @@ def _experiment(args: argparse.Namespace) -> int:
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=_progress(args),
-                         figures=not args.no_figures,
+                         figures=not args.no_figures, force=args.force,
                          overrides={"seeds": seeds} if seeds is not None else None)
     _print_result(res)
     return _status(res)
@@ -173,7 +176,7 @@ def _sweep(args: argparse.Namespace) -> int:
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=_progress(args),
-                         figures=not args.no_figures)
+                         figures=not args.no_figures, force=args.force)
     _print_result(res)
     return _status(res)
 

@@ -32,7 +32,7 @@ from analysis.schema import (
     evaluate_claims,
     load_experiment,
 )
-from analysis.store import LOCK_FILE, clean_for_parquet, finished, load, store
+from analysis.store import check_experiment_out, clean_for_parquet, finished, load, store
 from analysis.tables import (
     RunFailure,
     run_table,
@@ -193,6 +193,7 @@ def run_experiment(
     figures: bool = True,
     overrides: Mapping[str, Any] | None = None,
     executor_options: Mapping[str, Any] | None = None,
+    force: bool = False,
 ) -> ExperimentResult:
     """Run an experiment and write its tables, figures and report into ``out``.
 
@@ -219,6 +220,9 @@ def run_experiment(
         overrides: Applied after ``quick``, so explicit options win over the quick
             table (see :meth:`Experiment.with_overrides`).
         executor_options: More arguments of the executor class.
+        force: Write into ``out`` even when it holds entries the experiment publishes
+            that gmpc did not write, or is a ``gmpc run`` folder
+            (:func:`~analysis.store.check_experiment_out`).
 
     Returns:
         :class:`ExperimentResult`.
@@ -226,6 +230,7 @@ def run_experiment(
     """
     t0 = time.perf_counter()
     out = check_output("out", out)  # before any work
+    check_experiment_out(out, "out", force=force)
     if not isinstance(executor, Executor) and executor not in EXECUTORS:
         raise unknown_name("executor", str(executor), EXECUTORS)
     exp = load_experiment(experiment)
@@ -237,7 +242,8 @@ def run_experiment(
     if any(t.plant["kind"] == "mujoco" for t in tasks):
         require_extra("mujoco", "plant 'mujoco'")
     out.mkdir(parents=True, exist_ok=True)
-    with OutputLock(out / LOCK_FILE, "out"):
+    with OutputLock.of(out, "out"):  # the lock file every writer of a folder takes
+        check_experiment_out(out, "out", force=force)  # again, now that no one else writes
         return _run_locked(exp, tasks, out, t0, executor=executor, workers=workers,
                            scheduler=scheduler, quick=quick, resume=resume,
                            progress=progress, figures=figures,

@@ -4,8 +4,10 @@ Each finished task lives in ``OUT/runs/<task hash>/`` (a :class:`~gmpc.record.Ru
 folder, or the ``error.json`` of a failed run), written through :mod:`gmpc.fsio` (a
 temporary sibling renamed into place, with a manifest that reload checks). A task counts
 as finished only when its folder reloads and was made by the same code
-(:func:`analysis.schema.code_fingerprint`). :data:`LOCK_FILE` in ``OUT`` keeps a second
-process off the same output folder.
+(:func:`analysis.schema.code_fingerprint`). The folder's lock (:func:`gmpc.fsio.lock_path`,
+the hidden sibling ``.<OUT>.gmpc.lock``, the same file ``gmpc run`` takes) keeps a second
+process off it. :func:`check_experiment_out` refuses an output folder whose content an
+experiment would replace although gmpc did not write it.
 """
 
 from __future__ import annotations
@@ -21,13 +23,48 @@ from analysis.tables import (
     RunFailure,
     read_record,
 )
-from gmpc.fsio import TornFolderError, dumps, verify_manifest
+from gmpc.errors import ValidationError
+from gmpc.fsio import LOCK_SUFFIX, TornFolderError, dumps, foreign_entries, verify_manifest
 from gmpc.record import RunRecord
 
-__all__ = ["LOCK_FILE", "finished", "store", "load", "clean_for_parquet"]
+__all__ = ["LOCK_FILE", "PUBLISHED", "check_experiment_out", "finished", "store", "load",
+           "clean_for_parquet"]
 
-#: Lock file of an output folder (:class:`gmpc.fsio.OutputLock`): one process at a time.
-LOCK_FILE = ".gmpc.lock"
+#: Suffix of an output folder's lock file (:func:`gmpc.fsio.lock_path`: ``.<OUT>.gmpc.lock``
+#: beside ``OUT``, for every writer).
+LOCK_FILE = LOCK_SUFFIX
+
+#: Entries an experiment publishes into its folder (each replaced whole when republished).
+PUBLISHED = ("runs.parquet", "steps.parquet", "runs.csv", "steps.csv", "summary.csv",
+             "summary.md", "experiment.json", "figures", "report.md")
+
+
+def check_experiment_out(out: Path, field: str = "--out", *, force: bool = False) -> None:
+    """Refuse an output folder an experiment would overwrite although gmpc did not write it.
+
+    Passes: a missing or empty folder, an experiment's folder (its ``runs/``, or tables
+    listed in its manifest), or any folder with ``force``. Refused: a ``gmpc run`` folder
+    (the experiment's tables would be mixed into a run's files), and a folder holding an
+    entry the experiment publishes (:data:`PUBLISHED`: ``figures/``, ``report.md``, ...)
+    that no gmpc write listed. Other files of the folder are never touched.
+
+    Raises:
+        ValidationError: Naming ``field``, the entries and ``--force``.
+
+    """
+    if force or not out.is_dir() or (out / "runs").is_dir():
+        return
+    if (out / "steps.csv").is_file() and (out / "meta.json").is_file():
+        raise ValidationError(field, f"{str(out)!r} is a gmpc run folder, not an experiment's; "
+                                     "choose another folder, or pass --force to write the "
+                                     "experiment into it")
+    foreign = set(foreign_entries(out))
+    clash = [n for n in PUBLISHED if (out / n).exists() and (
+        n in foreign or any(f.startswith(f"{n}/") for f in foreign))]
+    if clash:
+        raise ValidationError(field, f"{str(out)!r} holds {', '.join(clash)}, which gmpc did "
+                                     "not write and the experiment would replace; choose "
+                                     "another folder, or pass --force to replace them")
 
 
 def finished(folder: Path, task: RunTask) -> bool:
@@ -44,8 +81,9 @@ def finished(folder: Path, task: RunTask) -> bool:
 
 def store(folder: Path, task: RunTask, item: RunRecord | RunFailure) -> None:
     """Write a run folder as a whole (a temporary sibling renamed into place)."""
+    # force: runs/ is the experiment's own (locked) folder; a stale entry is gmpc's
     item.save(folder, extra={"task.json": dumps({"hash": task.hash, "task": task.to_dict(),
-                                                 "code": task.code})})
+                                                 "code": task.code})}, force=True)
 
 
 def load(folder: Path) -> RunRecord | RunFailure:

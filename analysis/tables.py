@@ -23,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import math
@@ -39,7 +40,13 @@ from gmpc import columns
 from gmpc import metrics as mt
 from gmpc.columns import parquet_metadata
 from gmpc.errors import MissingExtraError, ValidationError, require_extra
-from gmpc.fsio import dumps, verify_manifest, write_folder
+from gmpc.fsio import (
+    TornFolderError,
+    check_replaceable,
+    dumps,
+    read_verified,
+    write_folder,
+)
 from gmpc.record import EXACT_FLOATS, RunRecord
 
 __all__ = [
@@ -155,23 +162,41 @@ class RunFailure:
     error: str = ""
     traceback: str = ""
 
-    def save(self, out: str | Path, extra: dict[str, str] | None = None) -> Path:
+    def save(self, out: str | Path, extra: dict[str, str] | None = None, *,
+             force: bool = False) -> Path:
         """Write the folder ``out`` as a whole.
 
         Files: ``error.json`` (meta, error, traceback; strict JSON), ``manifest.json`` and
         ``extra`` files (name -> text). Same whole-or-nothing rule as
-        :meth:`gmpc.record.RunRecord.save`.
+        :meth:`gmpc.record.RunRecord.save` (a folder holding files gmpc did not write is
+        refused unless ``force``).
         """
+        check_replaceable(out, "out", force=force)
         text = dumps({"meta": self.meta, "error": self.error, "traceback": self.traceback})
         return write_folder(out, {"error.json": text, **(extra or {})})
 
     @classmethod
     def load(cls, path: str | Path) -> RunFailure:
-        """Reload from a folder written by :meth:`save` (its manifest checked)."""
-        verify_manifest(path, what="run folder")
-        data = json.loads((Path(path) / "error.json").read_text())
-        return cls(meta=data.get("meta", {}), error=data.get("error", ""),
-                   traceback=data.get("traceback", ""))
+        """Reload from a folder written by :meth:`save` (a verified read, as a record's).
+
+        Raises:
+            gmpc.fsio.TornFolderError: The folder does not match its manifest.
+            ValidationError: ``error.json`` is not a JSON object (the field is its path).
+
+        """
+        where = Path(path) / "error.json"
+        _, files = read_verified(path, ("error.json",), what="run folder")
+        try:
+            data = json.loads(files["error.json"].decode("utf-8"))
+        except KeyError as exc:
+            raise ValidationError(str(where), "is not in the folder's manifest") from exc
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise ValidationError(str(where), f"is not JSON ({exc})") from exc
+        if not isinstance(data, dict) or not isinstance(data.get("meta", {}), dict):
+            raise ValidationError(str(where), "is not a gmpc failure record (a JSON object "
+                                              "with meta, error, traceback)")
+        return cls(meta=data.get("meta", {}), error=str(data.get("error", "")),
+                   traceback=str(data.get("traceback", "")))
 
 
 RunItem = RunRecord | RunFailure | str | Path
@@ -229,10 +254,17 @@ def load_tables(out: str | Path) -> dict[str, pd.DataFrame]:
 
     """
     out = Path(out)
-    verify_manifest(out, what="experiment tables in")
-    return {"runs": pd.read_parquet(out / "runs.parquet"),
-            "steps": pd.read_parquet(out / "steps.parquet"),
-            "summary": pd.read_csv(out / "summary.csv")}
+    names = ("runs.parquet", "steps.parquet", "summary.csv")
+    # the bytes parsed are the bytes checked against one manifest: a republish racing
+    # this read is retried, never returned as a mix (gmpc.fsio.read_verified)
+    _, files = read_verified(out, names, what="experiment tables in")
+    missing = [n for n in names if n not in files]
+    if missing:
+        raise TornFolderError(f"experiment tables in {str(out)!r}: {', '.join(missing)} not "
+                              "in its manifest (written without the parquet extra?)")
+    return {"runs": pd.read_parquet(io.BytesIO(files["runs.parquet"])),
+            "steps": pd.read_parquet(io.BytesIO(files["steps.parquet"])),
+            "summary": pd.read_csv(io.BytesIO(files["summary.csv"]))}
 
 
 def _expand(items: Iterable[RunItem] | RunItem) -> list[RunRecord | RunFailure]:

@@ -55,7 +55,7 @@ from gmpc.errors import (
     check_positive,
     unknown_name,
 )
-from gmpc.fsio import OutputLock
+from gmpc.fsio import OutputLock, check_replaceable, lock_path
 from gmpc.headline import register as register_headline
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
@@ -398,8 +398,33 @@ def build_run(args: argparse.Namespace | RunSettings
 
 
 def run_lock(out: Path) -> Path:
-    """Lock file of a ``gmpc run`` folder: a hidden sibling (the folder is replaced whole)."""
-    return out.parent / f".{out.name}.gmpc.lock"
+    """Lock file of a ``gmpc run`` folder: :func:`gmpc.fsio.lock_path`, as every writer's."""
+    return lock_path(out)
+
+
+def check_run_out(out: Path, force: bool = False) -> None:
+    """Refuse ``--out`` when replacing it whole would delete what ``gmpc run`` did not write.
+
+    A missing or empty folder, or a run folder written whole by gmpc, passes. Refused
+    unless ``force``: a folder holding the user's own files, an experiment's folder (its
+    ``runs/`` and tables) or its ``runs/``, and one run folder of an experiment (its
+    ``task.json``: the experiment owns it).
+
+    Raises:
+        ValidationError: Naming ``--out``, what it holds and ``--force``.
+
+    """
+    if force or not out.is_dir():
+        return
+    if (out / "task.json").is_file():
+        raise ValidationError("--out", f"{str(out)!r} is a run of an experiment (task.json); "
+                                       "gmpc run would replace it: choose another folder, or "
+                                       "pass --force to replace it")
+    if (out / "runs").is_dir() or (out / "experiment.json").is_file():
+        raise ValidationError("--out", f"{str(out)!r} is an experiment's folder; gmpc run "
+                                       "would replace it whole, deleting its runs/ and tables: "
+                                       "choose another folder, or pass --force to replace it")
+    check_replaceable(out, "--out")
 
 
 def _show_progress(flag: bool | None) -> bool:
@@ -412,16 +437,19 @@ def _show_progress(flag: bool | None) -> bool:
 def _run(args: argparse.Namespace) -> int:
 
     out = check_output("--out", args.out)  # before any work
+    check_run_out(out, force=bool(args.force))
     settings = resolve_run(args)
     if settings.run.get("no_limits"):
 
         lift_limits()
-    with OutputLock(run_lock(out.resolve()), "--out"):
+    with OutputLock.of(out, "--out"):
+        check_run_out(out, force=bool(args.force))  # again, now that no one else writes
         controller, plant, ref, info = build_run(settings)
         rec = closed_loop(controller, plant, ref, steps=settings.run.get("steps"),
                           start=info["start"], progress=_show_progress(args.progress),
                           predictions=settings.record_predictions)
-        out = rec.save(out, extra={"spec.toml": settings.spec_toml(ref, rec.steps)})
+        out = rec.save(out, extra={"spec.toml": settings.spec_toml(ref, rec.steps)},
+                       force=True)  # checked above
     s = rec.summary()
     print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
@@ -581,7 +609,12 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
     r.add_argument("--no-limits", action="store_const", const=True, dest="no_limits",
                    help="lift the caps on run length and horizon (gmpc.budget; default: "
                         "capped)")
-    r.add_argument("--out", required=True, help="output folder (required; replaced whole)")
+    r.add_argument("--out", required=True, help="output folder (required; replaced whole: "
+                                                "a folder holding files gmpc run did not "
+                                                "write is refused)")
+    r.add_argument("--force", action="store_true",
+                   help="replace --out even when it holds files gmpc run did not write (a "
+                        "folder of your own, an experiment's folder): they are deleted")
 
 
 #: ``gmpc run --help``'s description: the module docstring from its third paragraph on.

@@ -16,11 +16,24 @@ Everything gmpc writes goes through here:
   things (an experiment's tables beside its ``runs/``): staged in a hidden subfolder,
   then the folder's manifest is removed, the files are moved in, and the new manifest is
   written last, so an interrupted publish leaves no manifest rather than a mix.
-* :func:`verify_manifest` — the check a reload runs: a missing manifest, a missing file or
+* :func:`verify_manifest` — the check a resume runs: a missing manifest, a missing file or
   a file whose size or hash differs raises one :class:`TornFolderError`.
+* :func:`read_verified` — the read a reload runs: the manifest and the files are read,
+  and the bytes returned are the bytes whose SHA-256 was checked against that manifest,
+  so a reader racing a writer never gets the files of two writes. When the check fails
+  and the manifest changed meanwhile (a writer is at work) the read is retried a bounded
+  number of times, then one :class:`TornFolderError` says the folder kept changing.
+* :func:`foreign_entries` — what a folder holds that its manifest does not list (the
+  files a replacement by :func:`write_folder` would delete although gmpc did not write
+  them).
+* :func:`staged` — a file written by another library (an animation) under a temporary
+  name and renamed over the target only when complete.
 * :class:`OutputLock` — an advisory lock (``fcntl.flock``) on an output folder; a second
   process on the same folder stops with one line naming the holder's pid and command.
-  The kernel drops the lock when its process dies, so a killed run leaves no stale lock.
+  Every writer (``gmpc run``, ``gmpc experiment``, ``gmpc sweep``) locks a folder through
+  the same file, :func:`lock_path` (a hidden sibling ``.<name>.gmpc.lock``: it survives
+  the folder being replaced whole). The kernel drops the lock when its process dies, so a
+  killed run leaves no stale lock.
 """
 
 from __future__ import annotations
@@ -37,7 +50,7 @@ import shutil
 import sys
 import time
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +68,12 @@ __all__ = [
     "write_folder",
     "publish_files",
     "verify_manifest",
+    "read_verified",
+    "foreign_entries",
+    "check_replaceable",
+    "staged",
+    "LOCK_SUFFIX",
+    "lock_path",
     "OutputLock",
     "fault_hook",
 ]
@@ -191,6 +210,34 @@ def write_file(path: str | Path, data: str | bytes) -> Path:
     return path
 
 
+@contextlib.contextmanager
+def staged(path: str | Path) -> Iterator[Path]:
+    """A temporary sibling of ``path`` to write; renamed over ``path`` when the block ends.
+
+    The temporary name keeps the suffix (``.<name>.tmp-<id><suffix>``), so a writer that
+    picks its format from the suffix (matplotlib's movie writers) still sees it. If the
+    block raises, or the process is killed, ``path`` is left as it was; the temporary file
+    is removed (a killed writer's is swept by the next write of ``path``).
+
+    Example:
+        >>> with staged(tmp / "run.mp4") as part:           # doctest: +SKIP
+        ...     anim.save(part)
+
+    """
+    path = Path(path)
+    for stale in path.parent.glob(f".{path.name}.tmp-*"):
+        _remove(stale)  # left by a killed writer
+    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:12]}{path.suffix}"
+    try:
+        yield tmp
+        if not tmp.is_file():
+            raise FileNotFoundError(errno.ENOENT, "the writer wrote nothing", str(tmp))
+        _step(f"rename {path.name}")
+        os.replace(tmp, path)
+    finally:
+        _remove(tmp)
+
+
 def _write_files(target: Path, files: Mapping[str, Any]) -> None:
     """Write ``files`` (name -> text, bytes or ``writer(path)``) into the directory ``target``."""
     for name, data in files.items():
@@ -318,15 +365,181 @@ def verify_manifest(folder: str | Path, *, manifest: str = MANIFEST,
     return dict(man)
 
 
+#: Reads of :func:`read_verified` before it gives up on a folder that keeps changing.
+READ_ATTEMPTS = 100
+
+
+def _read_bytes(path: Path) -> bytes | None:
+    try:
+        return path.read_bytes()
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError):
+        return None
+
+
+def _writer_at_work(folder: Path) -> bool:
+    """Whether a write of ``folder`` is under way (or was killed).
+
+    Signs: a publish's stage, or the old folder moved aside by :func:`write_folder` where
+    there is no atomic exchange.
+    """
+    return any(folder.glob(".stage-*")) or any(folder.parent.glob(f".{folder.name}.old-*"))
+
+
+def read_verified(folder: str | Path, names: Sequence[str] | None = None, *,
+                  manifest: str = MANIFEST, what: str = "folder",
+                  attempts: int = READ_ATTEMPTS) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Read files of ``folder`` that all belong to one write; return them with the manifest.
+
+    The manifest is read, then each file; a file's bytes are returned only when their size
+    and SHA-256 are the ones that manifest lists, so the files returned always come from
+    one write even while another process replaces the folder (:func:`write_folder`) or
+    republishes into it (:func:`publish_files`). A failed check is a writer at work when
+    the manifest changed meanwhile (or a publish is under way): the read starts again,
+    at most ``attempts`` times, a few milliseconds apart. A check that fails against an
+    unchanged manifest is a torn folder.
+
+    Args:
+        folder: The folder.
+        names: Files to read (relative names); default: every file of the manifest. A
+            name the manifest does not list is left out of the result.
+        manifest: Manifest file name.
+        what: What the folder is, for the messages (``run folder``).
+        attempts: Reads before giving up on a folder that keeps changing.
+
+    Returns:
+        ``(manifest, {name: bytes})``.
+
+    Raises:
+        TornFolderError: No manifest, an unreadable one, a file missing or differing from
+            an unchanged manifest, or a folder still changing after ``attempts`` reads.
+
+    """
+    folder = Path(folder)
+    last: bytes | None = None
+    for attempt in range(max(1, attempts)):
+        if attempt:
+            time.sleep(min(0.02, 0.001 * attempt))
+        raw = _read_bytes(folder / manifest)
+        if raw is None:
+            if _writer_at_work(folder) or last is not None:
+                last = None
+                continue  # a publish removed the manifest and is moving files in
+            raise TornFolderError(f"{what} {str(folder)!r} has no {manifest}: it is "
+                                  "incomplete (interrupted write) or not written by gmpc; "
+                                  "write it again")
+        try:
+            man = json.loads(raw.decode("utf-8"))
+            listed = man["files"]
+            if not isinstance(listed, dict):
+                raise TypeError("files")
+        except (ValueError, KeyError, TypeError) as exc:
+            if raw != last:
+                last = raw
+                continue  # read while it was being written? read it once more
+            raise TornFolderError(f"{what} {str(folder)!r}: unreadable {manifest}") from exc
+        wanted = list(listed) if names is None else [n for n in names if n in listed]
+        data: dict[str, bytes] = {}
+        problem = ""
+        for rel in wanted:
+            info = listed[rel]
+            body = _read_bytes(folder / rel)
+            if body is None:
+                problem = f"is torn: {rel} is missing"
+                break
+            if not isinstance(info, dict) or len(body) != info.get("bytes") or \
+                    hashlib.sha256(body).hexdigest() != info.get("sha256"):
+                problem = (f"is torn or mixed: {rel} differs from its manifest (another "
+                           "write replaced it)")
+                break
+            data[rel] = body
+        if not problem:
+            return dict(man), data
+        if _read_bytes(folder / manifest) == raw and not _writer_at_work(folder):
+            raise TornFolderError(f"{what} {str(folder)!r} {problem}")
+        last = raw  # a writer replaced the folder while it was read: read it again
+    raise TornFolderError(f"{what} {str(folder)!r} kept changing while it was read "
+                          f"({attempts} reads): another process is writing it; read it "
+                          "again once that process has finished")
+
+
+def foreign_entries(folder: str | Path, *, manifest: str = MANIFEST) -> list[str]:
+    """Entries of ``folder`` that its manifest does not list (relative names, sorted).
+
+    These are what replacing the folder with :func:`write_folder` would delete although
+    no gmpc write made them: a user's own files, an experiment's ``runs/``, or everything
+    when the folder has no readable manifest. Empty for a missing or empty folder and
+    for a folder written whole by :func:`write_folder`.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    try:
+        listed = json.loads((folder / manifest).read_text(encoding="utf-8"))["files"]
+        listed = set(listed) if isinstance(listed, dict) else set()
+    except (OSError, ValueError, KeyError, TypeError):
+        listed = set()
+    out = []
+    for p in sorted(folder.rglob("*")):
+        rel = p.relative_to(folder).as_posix()
+        if rel == manifest:
+            continue
+        if p.is_dir() and not p.is_symlink():
+            if not any(p.iterdir()):
+                out.append(rel + "/")  # an empty folder is nobody's file, but it would go
+            continue
+        if rel not in listed:
+            out.append(rel)
+    return out
+
+
 # ------------------------------------------------------------------------------- lock
+def check_replaceable(folder: str | Path, field: str = "out", *, force: bool = False) -> None:
+    """Refuse to replace ``folder`` whole when that would delete what gmpc did not write.
+
+    Passes for a missing or empty folder and for one written whole by :func:`write_folder`
+    (every entry in its manifest), or always with ``force``.
+
+    Raises:
+        ValidationError: Naming ``field``, the folder, the first entries it would delete
+            (:func:`foreign_entries`) and the way out (another folder, or ``--force``).
+
+    """
+    if force:
+        return
+    foreign = foreign_entries(folder)
+    if not foreign:
+        return
+    shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3
+                                      else "")
+    raise ValidationError(field, f"{str(folder)!r} is not a folder gmpc wrote whole (it holds "
+                                 f"{shown}, which no gmpc write listed) and would be replaced "
+                                 "whole, deleting them; choose another folder, or pass "
+                                 "--force (force=True) to replace it")
+
+
+#: Suffix of the lock file of an output folder (:func:`lock_path`).
+LOCK_SUFFIX = ".gmpc.lock"
+
+
+def lock_path(folder: str | Path) -> Path:
+    """The lock file of the output folder ``folder``: the hidden sibling ``.<name>.gmpc.lock``.
+
+    One file for every writer of the folder (a run replaces its folder whole, so the lock
+    cannot live inside it); the path is resolved, so two spellings of one folder share it.
+    """
+    folder = Path(folder).expanduser().resolve()
+    return folder.parent / f".{folder.name}{LOCK_SUFFIX}"
+
+
 class OutputLock:
     """Advisory lock on an output folder for one process (a context manager).
 
     The lock file (``lock_path``) holds the holder's pid, host and command line. A second
     process raises :class:`LockedError` (a :class:`~gmpc.errors.ValidationError`, so the
-    CLI prints one line and exits 2) naming them. ``fcntl.flock`` is released by the
-    kernel when the holder exits or is killed, so there are no stale locks; the small
-    hidden lock file stays.
+    CLI prints one line and exits 2) naming them. Writers take it with
+    :meth:`OutputLock.of`, so every writer of a folder uses the same file.
+    ``fcntl.flock`` is released by the kernel when the holder exits or is killed, so there
+    are no stale locks; the small hidden lock file stays.
 
     Args:
         lock_path: The lock file (created).
@@ -338,6 +551,11 @@ class OutputLock:
         self.path = Path(lock_path)
         self.field = field
         self._fd: int | None = None
+
+    @classmethod
+    def of(cls, folder: str | Path, field: str = "--out") -> OutputLock:
+        """The lock of the output folder ``folder`` (its :func:`lock_path`)."""
+        return cls(lock_path(folder), field)
 
     def acquire(self) -> OutputLock:
         """Take the lock or raise :class:`LockedError`."""
@@ -352,7 +570,9 @@ class OutputLock:
                 holder = os.read(fd, 4096).decode("utf-8", "replace").strip() or "unknown"
             finally:
                 os.close(fd)
-            raise LockedError(self.field, f"{str(self.path.parent)!r} is in use by another "
+            target = self.path.parent / self.path.name.removeprefix(".").removesuffix(
+                LOCK_SUFFIX) if self.path.name.endswith(LOCK_SUFFIX) else self.path.parent
+            raise LockedError(self.field, f"{str(target)!r} is in use by another "
                                           f"gmpc process ({holder}); wait for it to finish "
                                           "or choose another folder") from None
         os.ftruncate(fd, 0)

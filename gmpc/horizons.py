@@ -122,8 +122,13 @@ class Predictions:
         return buf.getvalue()
 
     @classmethod
-    def from_file(cls, path: str | Path) -> Predictions:
+    def from_file(cls, path: str | Path, data: bytes | None = None) -> Predictions:
         """Read a ``predictions.npz`` (no pickles are loaded).
+
+        Args:
+            path: The file (named in the messages).
+            data: Its bytes when already read (a verified read of a run folder); default:
+                read ``path``.
 
         Raises:
             ValidationError: The file is missing, unreadable or lacks an array.
@@ -131,20 +136,20 @@ class Predictions:
         """
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(path if data is None else io.BytesIO(data), allow_pickle=False) as z:
                 missing = [n for n in _ARRAYS if n not in z.files]
                 if missing:
                     raise ValidationError("predictions", f"{str(path)!r} lacks "
                                                          f"{', '.join(missing)}")
-                data = {n: z[n] for n in _ARRAYS}
+                arrays = {n: z[n] for n in _ARRAYS}
         except FileNotFoundError as exc:
             raise ValidationError("predictions", f"{str(path)!r} does not exist") from exc
         except (OSError, ValueError, zipfile.BadZipFile) as exc:
             if isinstance(exc, ValidationError):
                 raise
             raise ValidationError("predictions", f"cannot read {str(path)!r}: {exc}") from exc
-        return cls(t=data["t"], x_pred=data["x_pred"], u_pred=data["u_pred"],
-                   status=data["status"].astype(str))
+        return cls(t=arrays["t"], x_pred=arrays["x_pred"], u_pred=arrays["u_pred"],
+                   status=arrays["status"].astype(str))
 
 
 def load_predictions(run_dir: str | Path) -> Predictions:

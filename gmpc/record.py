@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -12,7 +13,14 @@ import numpy as np
 import pandas as pd
 
 from gmpc import columns, metrics
-from gmpc.fsio import dumps, verify_manifest, write_folder
+from gmpc.errors import ValidationError
+from gmpc.fsio import (
+    TornFolderError,
+    check_replaceable,
+    dumps,
+    read_verified,
+    write_folder,
+)
 from gmpc.horizons import FILE as PREDICTIONS_FILE
 from gmpc.horizons import Predictions
 from problems import constraints as constraint_decls
@@ -220,7 +228,8 @@ class RunRecord:
         })
 
     # ------------------------------------------------------------------ persistence
-    def save(self, out: str | Path, extra: Mapping[str, str | bytes] | None = None) -> Path:
+    def save(self, out: str | Path, extra: Mapping[str, str | bytes] | None = None, *,
+             force: bool = False) -> Path:
         """Write the run folder ``out`` as a whole.
 
         Files: ``steps.csv`` (17 significant digits), ``summary.json``, ``meta.json``
@@ -232,10 +241,17 @@ class RunRecord:
         previous folder intact and no temporary files.
 
         Args:
-            out: The run folder.
+            out: The run folder. An existing folder is replaced only when gmpc wrote it
+                whole (:func:`gmpc.fsio.check_replaceable`): a folder holding other files
+                (a user's, an experiment's ``runs/``) is refused.
             extra: More files (name -> text or bytes) to write into the same folder.
+            force: Replace ``out`` whatever it holds.
+
+        Raises:
+            ValidationError: ``out`` holds files gmpc did not write (and not ``force``).
 
         """
+        check_replaceable(out, "out", force=force)
         summary = dict(self.summary(), spec=self.meta.get("spec"),
                        controller=self.meta.get("controller"),
                        schema_version=columns.SCHEMA_VERSION)
@@ -252,20 +268,29 @@ class RunRecord:
     def load(cls, path: str | Path) -> RunRecord:
         """Reload a run saved by :meth:`save` (arrays bit-identical, predictions included).
 
+        The files are read through :func:`gmpc.fsio.read_verified`: what is parsed are
+        the bytes checked against the folder's manifest, so a save racing this load never
+        gives the steps of one run with the metadata of another (the read is retried, then
+        refused). Their content is checked before use: a ``meta.json`` that is not a JSON
+        object or a ``steps.csv`` without the columns of a run is one error naming the
+        file.
+
         Raises:
             gmpc.fsio.TornFolderError: The folder is incomplete or mixes two saves (its
-                files do not match its manifest).
+                files do not match its manifest), or kept changing while it was read.
+            ValidationError: ``meta.json`` or ``steps.csv`` is not a gmpc run's (the
+                field is the file's path).
 
         """
         path = Path(path)
-        verify_manifest(path, what="run folder")
-        floats = [c for c in STEP_COLUMNS
-                  if c not in ("k", "status", "fallback", "saturated", "iterations")]
-        # strings keep "" (no fallback); float columns read "" / "nan" as NaN
-        df = pd.read_csv(path / "steps.csv", keep_default_na=False, **EXACT_FLOATS,
-                         na_values={c: ["", "nan", "NaN"] for c in floats + ["slack"]},
-                         dtype={"status": str, "fallback": str}).rename(columns=columns.RENAMED)
-        meta = json.loads((path / "meta.json").read_text())
+        _, files = read_verified(path, ("steps.csv", "meta.json", PREDICTIONS_FILE),
+                                 what="run folder")
+        for name in ("steps.csv", "meta.json"):
+            if name not in files:
+                raise TornFolderError(f"run folder {str(path)!r} has no {name} in its "
+                                      "manifest: it is not a gmpc run folder")
+        meta = _read_meta(path / "meta.json", files["meta.json"])
+        df = _read_steps(path / "steps.csv", files["steps.csv"])
 
         def cols(*names: str) -> np.ndarray:
             return df[list(names)].to_numpy(dtype=float)
@@ -281,6 +306,60 @@ class RunRecord:
             solver_time_s=df["solver_time_s"].to_numpy(float),
             iterations=df["iterations"].to_numpy(int), meta=meta,
             slack=df["slack"].to_numpy(float) if "slack" in df else None,
-            predictions=(Predictions.from_file(path / PREDICTIONS_FILE)
-                         if (path / PREDICTIONS_FILE).is_file() else None),
+            predictions=(Predictions.from_file(path / PREDICTIONS_FILE,
+                                               files[PREDICTIONS_FILE])
+                         if PREDICTIONS_FILE in files else None),
         )
+
+
+#: ``steps.csv`` columns a reload needs, by kind (the derived ``k``, ``e_p``, ``e_R`` are not).
+_FLOAT_COLUMNS = ("t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "omega",
+                  "mu_cmd", "omega_cmd", "mu_ref", "omega_ref", "controller_time_s",
+                  "solver_time_s")
+_TEXT_COLUMNS = ("status", "fallback")
+
+
+def _read_meta(where: Path, data: bytes) -> dict[str, Any]:
+    """``meta.json``'s object, or one error naming the file."""
+    try:
+        meta = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ValidationError(str(where), f"is not JSON ({exc}); not a gmpc run's "
+                                          "metadata") from exc
+    if not isinstance(meta, dict):
+        raise ValidationError(str(where), f"holds a JSON {type(meta).__name__}, expected an "
+                                          "object (a gmpc run's metadata)")
+    return meta
+
+
+def _read_steps(where: Path, data: bytes) -> pd.DataFrame:
+    """``steps.csv``'s table with its columns checked, or one error naming the file."""
+    floats = list(_FLOAT_COLUMNS)
+    try:
+        # strings keep "" (no fallback); float columns read "" / "nan" as NaN
+        df = pd.read_csv(io.BytesIO(data), keep_default_na=False, **EXACT_FLOATS,
+                         na_values={c: ["", "nan", "NaN"] for c in floats + ["slack"]},
+                         dtype={c: str for c in _TEXT_COLUMNS}).rename(
+                             columns=columns.RENAMED)
+    except pd.errors.EmptyDataError as exc:
+        raise ValidationError(str(where), "has no columns; not a gmpc run's step table") \
+            from exc
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise ValidationError(str(where), f"is not a readable CSV table ({exc})") from exc
+    needed = (*_FLOAT_COLUMNS, *_TEXT_COLUMNS, "saturated", "iterations")
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise ValidationError(str(where), f"lacks the column(s) {', '.join(missing)}; not a "
+                                          "gmpc run's step table (gmpc run --out, an "
+                                          "experiment's runs/<id>)")
+    for c in (*floats, *(["slack"] if "slack" in df else [])):
+        if not pd.api.types.is_numeric_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c]):
+            raise ValidationError(str(where), f"column {c!r} is not numeric")
+    if not (pd.api.types.is_bool_dtype(df["saturated"]) or (
+            pd.api.types.is_integer_dtype(df["saturated"])
+            and df["saturated"].isin([0, 1]).all())):
+        raise ValidationError(str(where), "column 'saturated' is not True/False")
+    if not pd.api.types.is_integer_dtype(df["iterations"]) or \
+            pd.api.types.is_bool_dtype(df["iterations"]):
+        raise ValidationError(str(where), "column 'iterations' is not integer")
+    return df

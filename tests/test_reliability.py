@@ -438,7 +438,7 @@ def test_a_second_process_on_the_same_out_stops_naming_the_first(tmp_path, capsy
 
 
 def test_experiment_lock(tmp_path):
-    with fsio.OutputLock(tmp_path / ex.LOCK_FILE):
+    with fsio.OutputLock.of(tmp_path):
         with pytest.raises(fsio.LockedError, match=f"in use by another gmpc process \\(pid "
                                                    f"{os.getpid()} on "):
             ex.run_experiment(ex.Experiment.from_dict(_small()), tmp_path, progress=False,
