@@ -79,7 +79,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
-import functools
 import hashlib
 import json
 import math
@@ -95,9 +94,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-import gmpc
 import problems
-from analysis import mismatch
+from analysis import fingerprint, mismatch
 from analysis.grid import SPEC_FIELDS, axis_values, expand_grid, number
 from analysis.plots import FIGURE_KINDS
 from analysis.tables import (
@@ -348,8 +346,8 @@ class RunTask:
     def code(self) -> dict[str, str]:
         """The code this run depends on (:func:`code_fingerprint`).
 
-        The package version and a hash of the sources of its formulation, backend,
-        controller, loop and plant.
+        The package version, a hash of the sources of the runner's import closure and a
+        hash of the dependencies' versions.
         """
         spec = self.spec or {}
         return code_fingerprint(spec.get("formulation"), spec.get("backend"),
@@ -382,35 +380,17 @@ class RunTask:
                 "start": list(self.start)}
 
 
-@functools.lru_cache(maxsize=64)
-def code_fingerprint(formulation: str | None, backend: str | None, plant: str
-                     ) -> dict[str, str]:
-    """``{"version": gmpc.__version__, "sources": sha256[:16]}`` of the code a run uses.
+def code_fingerprint(formulation: str | None = None, backend: str | None = None,
+                     plant: str = "kinematic") -> dict[str, str]:
+    """The code a run depends on: :func:`analysis.fingerprint.code_fingerprint`.
 
-    Sources hashed: the formulation's module and ``problems/base.py``, the backend package
-    ``gmpc/backends/`` (MPC runs), ``gmpc/controllers/``, ``gmpc/loop.py``,
-    ``gmpc/lie/``, ``gmpc/references.py``, and the plant (``gmpc/plants/`` and, for
-    MuJoCo, ``dm_tasks/``). Read once per process.
+    The import closure of the runner (every module of gmpc, problems, dm_tasks and
+    analysis a run can execute, found by following its imports) and the versions of the
+    dependencies it imports. The arguments are accepted for callers that name a task's
+    parts; every task gets the fingerprint of the whole closure (a formulation reaches
+    the others through the registry, so none can be left out safely).
     """
-    import inspect
-
-
-    root = Path(gmpc.__file__).resolve().parent
-    files = [root / "loop.py", root / "references.py", *sorted((root / "controllers").glob(
-        "*.py")), *sorted((root / "lie").glob("*.py")), *sorted((root / "plants").glob("*.py"))]
-    if formulation is not None:
-        form_file = inspect.getsourcefile(type(problems.get(formulation)))
-        files += [Path(form_file or ""), Path(problems.__file__).resolve().parent / "base.py"]
-    if backend is not None:
-        files += sorted((root / "backends").glob("*.py"))
-    if plant == "mujoco":
-        files += sorted((root.parent / "dm_tasks").rglob("*.py"))
-    h = hashlib.sha256()
-    for f in files:
-        if f.is_file():
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
-    return {"version": gmpc.__version__, "sources": h.hexdigest()[:16]}
+    return dict(fingerprint.code_fingerprint())
 
 
 # ---------------------------------------------------------------------- experiments
