@@ -12,10 +12,18 @@ the controller planned at that step. Without predictions no horizon is drawn.
 
 It is a :class:`matplotlib.animation.FuncAnimation` written by
 
-* ``*.gif``: matplotlib's Pillow writer (no ffmpeg needed);
+* ``*.gif``: :class:`analysis.gif_stream.StreamingGifWriter` (Pillow, no ffmpeg needed),
+  which writes each frame as it is drawn;
 * ``*.mp4``: matplotlib's ffmpeg writer with the ffmpeg binary shipped by the PyPI
   package ``imageio-ffmpeg`` (``pip install 'gmpc[video]'``); without it an MP4 fails
   with one :class:`~gmpc.errors.MissingExtraError` naming the extra and the package.
+
+Both stream: no frame is kept once it is written. Both are staged
+(:func:`gmpc.fsio.staged`): the file is written under a temporary name and renamed over
+``out`` only when complete, so an interrupted animation leaves a previous file intact.
+By default at most :data:`MAX_FRAMES` frames are drawn (spread over the run, with a
+warning naming ``--frames`` / ``--every``); ``frames=`` draws as many as asked. A run
+whose poses are not finite is refused before any drawing.
 
 MuJoCo runs are drawn the same way (from their recorded poses), not from MuJoCo's
 renderer.
@@ -27,28 +35,35 @@ Example:
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 import matplotlib
 import numpy as np
-from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.animation import FFMpegWriter, FuncAnimation
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
 from analysis import style
+from analysis.gif_stream import StreamingGifWriter
 from analysis.tables import read_record
 from gmpc.errors import ValidationError, check_output, require_extra
+from gmpc.fsio import staged
 from gmpc.horizons import Predictions
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
 from problems.constraints import obstacles_of
 
-__all__ = ["FORMATS", "animate_run", "frame_steps", "footprint", "ffmpeg_exe"]
+__all__ = ["FORMATS", "MAX_FRAMES", "animate_run", "frame_steps", "footprint", "ffmpeg_exe",
+           "check_drawable"]
 
 #: Output formats by file suffix.
 FORMATS = (".gif", ".mp4")
+
+#: Frames drawn at most when ``frames`` is not given (``--frames`` draws more).
+MAX_FRAMES = 2000
 
 
 def ffmpeg_exe() -> str:
@@ -74,6 +89,8 @@ def frame_steps(steps: int, every: int | None = None, frames: int | None = None,
         every: Draw every ``every``-th step; default: real time at ``fps``
             (``round(1 / (fps dt))``, at least 1).
         frames: At most this many frames, spread evenly over the run (wins over ``every``).
+            Without it at most :data:`MAX_FRAMES` are drawn: more are spread over the run
+            with a :class:`UserWarning` naming ``--frames`` and ``--every``.
         dt: Control period (s).
         fps: Frames per second of the output.
 
@@ -94,10 +111,16 @@ def frame_steps(steps: int, every: int | None = None, frames: int | None = None,
         raise ValidationError("run", "has no step to draw")
     if every is None:
         every = max(1, round(1.0 / (fps * dt)))
-    ks = np.arange(0, steps, every)
-    if frames is not None and frames < len(ks):
-        ks = np.unique(np.linspace(0, steps - 1, frames).round().astype(int))
-    return ks
+    count = -(-steps // every)  # frames at every-th step, counted before any allocation
+    if frames is None and count > MAX_FRAMES:
+        warnings.warn(f"{count} frames ({steps} steps, every {every}-th) is above the default "
+                      f"cap of {MAX_FRAMES}: drawing {MAX_FRAMES} spread over the run; pass "
+                      "--frames N (frames=N) for more, or --every K for a chosen spacing "
+                      "within the cap", UserWarning, stacklevel=2)
+        frames = MAX_FRAMES
+    if frames is not None and frames < count:
+        return np.unique(np.linspace(0, steps - 1, frames).round().astype(int))
+    return np.arange(0, steps, every)
 
 
 def footprint(pose: np.ndarray, length: float, width: float) -> np.ndarray:
@@ -114,6 +137,26 @@ def footprint(pose: np.ndarray, length: float, width: float) -> np.ndarray:
                       [-0.4 * length, -0.5 * width]])
     c, s = np.cos(th), np.sin(th)
     return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+
+
+def check_drawable(record: RunRecord, where: str) -> None:
+    """Refuse a run that cannot be drawn: non-finite poses or reference poses.
+
+    Args:
+        record: The run.
+        where: Its folder (or a name), for the message.
+
+    Raises:
+        ValidationError: Naming ``where``, the first bad step and how many there are.
+
+    """
+    for name, arr in (("pose", record.pose), ("pose_ref", record.pose_ref)):
+        bad = ~np.all(np.isfinite(np.asarray(arr, dtype=float)[:, :2]), axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValidationError(where, f"{name} (x, y) is not finite at step {k} "
+                                         f"({int(bad.sum())} of {len(bad)} steps): a run with "
+                                         "non-finite poses cannot be drawn")
 
 
 def _robot_size(record: RunRecord, extent: float) -> tuple[float, float]:
@@ -167,8 +210,8 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
         ``out``.
 
     Raises:
-        ValidationError: Bad suffix, ``fps``, ``every`` or ``frames``, checked before any
-            drawing.
+        ValidationError: Bad suffix, ``fps``, ``every`` or ``frames``, or non-finite
+            poses, checked before any drawing.
         gmpc.errors.MissingExtraError: An MP4 without ``imageio-ffmpeg``.
 
     """
@@ -180,25 +223,26 @@ def animate_run(run: str | Path | RunRecord, out: str | Path, *, fps: int = 25,
         raise ValidationError("run", f"{str(run)!r} is not a run folder (steps.csv, "
                                      "meta.json: gmpc run --out, an experiment's runs/<id>)")
     record = run if isinstance(run, RunRecord) else read_record(run)
+    check_drawable(record, "run" if isinstance(run, RunRecord) else str(run))
     ks = frame_steps(record.steps, every, frames, record.dt, fps)
     mp4 = path.suffix.lower() == ".mp4"
     writer: Any = (FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
-                   if mp4 else PillowWriter(fps=fps))
+                   if mp4 else StreamingGifWriter(fps=fps))
     exe = ffmpeg_exe() if mp4 else None  # before any drawing
     pred = record.predictions if predictions is True else (
         None if predictions is False else predictions)
     rows = _prediction_rows(record, pred, ks)
     if progress is None:
         progress = sys.stdout.isatty()
-    with style.rc():
-        fig = _draw(record, ks, rows, dpi, title, writer, exe, path, progress)
+    with style.rc(), staged(path) as part:  # renamed over ``path`` only when complete
+        fig = _draw(record, ks, rows, dpi, title, writer, exe, part, progress, path.name)
     fig.clear()
     return path
 
 
 def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi: int,
           title: str | None, writer: Any, exe: str | None, path: Path,
-          progress: bool) -> Figure:
+          progress: bool, name: str) -> Figure:
     from tqdm.auto import tqdm
 
     pose, ref, e_p = record.pose, record.pose_ref, record.e_p
@@ -260,7 +304,7 @@ def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi:
     fig.canvas.draw()  # lay out once (constrained), then keep the layout for every frame
     fig.set_layout_engine("none")
     anim = FuncAnimation(fig, update, frames=len(ks), blit=False, repeat=False)
-    bar = tqdm(total=len(ks), desc=f"animate {path.name}", unit="frame",
+    bar = tqdm(total=len(ks), desc=f"animate {name}", unit="frame",
                disable=not progress, file=sys.stderr)
     try:
         with matplotlib.rc_context({"animation.ffmpeg_path": exe} if exe else {}):
