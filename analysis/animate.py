@@ -48,6 +48,7 @@ from matplotlib.patches import Circle, Polygon
 
 from analysis import style
 from analysis.gif_stream import StreamingGifWriter
+from analysis.plots import check_drawable
 from analysis.tables import read_record
 from gmpc.errors import ValidationError, check_output, require_extra
 from gmpc.fsio import staged
@@ -56,8 +57,7 @@ from gmpc.record import RunRecord
 from gmpc.robots import get_robot
 from problems.constraints import obstacles_of
 
-__all__ = ["FORMATS", "MAX_FRAMES", "animate_run", "frame_steps", "footprint", "ffmpeg_exe",
-           "check_drawable"]
+__all__ = ["FORMATS", "MAX_FRAMES", "animate_run", "frame_steps", "footprint", "ffmpeg_exe"]
 
 #: Output formats by file suffix.
 FORMATS = (".gif", ".mp4")
@@ -113,7 +113,7 @@ def frame_steps(steps: int, every: int | None = None, frames: int | None = None,
         every = max(1, round(1.0 / (fps * dt)))
     count = -(-steps // every)  # frames at every-th step, counted before any allocation
     if frames is None and count > MAX_FRAMES:
-        warnings.warn(f"{count} frames ({steps} steps, every {every}-th) is above the default "
+        warnings.warn(f"{count} frames ({steps} steps, a frame every {every}) is above the default "
                       f"cap of {MAX_FRAMES}: drawing {MAX_FRAMES} spread over the run; pass "
                       "--frames N (frames=N) for more, or --every K for a chosen spacing "
                       "within the cap", UserWarning, stacklevel=2)
@@ -137,26 +137,6 @@ def footprint(pose: np.ndarray, length: float, width: float) -> np.ndarray:
                       [-0.4 * length, -0.5 * width]])
     c, s = np.cos(th), np.sin(th)
     return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
-
-
-def check_drawable(record: RunRecord, where: str) -> None:
-    """Refuse a run that cannot be drawn: non-finite poses or reference poses.
-
-    Args:
-        record: The run.
-        where: Its folder (or a name), for the message.
-
-    Raises:
-        ValidationError: Naming ``where``, the first bad step and how many there are.
-
-    """
-    for name, arr in (("pose", record.pose), ("pose_ref", record.pose_ref)):
-        bad = ~np.all(np.isfinite(np.asarray(arr, dtype=float)[:, :2]), axis=1)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise ValidationError(where, f"{name} (x, y) is not finite at step {k} "
-                                         f"({int(bad.sum())} of {len(bad)} steps): a run with "
-                                         "non-finite poses cannot be drawn")
 
 
 def _robot_size(record: RunRecord, extent: float) -> tuple[float, float]:

@@ -34,6 +34,7 @@ from analysis.grid import parse_assignment, parse_grid, parse_values
 from analysis.plots import RUN_FIGURE_KINDS, run_figures
 from analysis.runner import run_experiment
 from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
+from analysis.store import check_experiment_out
 from analysis.sweep import sweep_experiment
 from analysis.tables import table_format
 from gmpc.budget import lift_limits
@@ -145,6 +146,7 @@ def _experiment(args: argparse.Namespace) -> int:
         raise ValidationError("--out", "required: the output folder")
     _limits(args)
     out = check_output("--out", args.out)  # before any work
+    check_experiment_out(out, "--out", force=args.force)
     runner = study_runner(args.name)
     if runner is not None:  # a study with its own schema (e.g. mismatch)
         config = ["--config", str(EXPERIMENTS_DIR / f"{args.name}.toml")]
@@ -164,6 +166,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     _limits(args)
     out = check_output("--out", args.out)  # before any work
+    check_experiment_out(out, "--out", force=args.force)
     grid = parse_grid(args.grid or [])
     fixed: dict[str, Any] = {}
     for item in args.set or []:
@@ -216,9 +219,13 @@ def _animate(args: argparse.Namespace) -> int:
     if Path(args.out).suffix.lower() not in FORMATS:
         raise ValidationError("--out", f"unknown format {Path(args.out).suffix or '(none)'!r}; "
                                        f"valid: {', '.join(FORMATS)}")
-    path = animate_run(args.run_dir, out, fps=args.fps, every=args.every, frames=args.frames,
-                       predictions=not args.no_predictions, dpi=args.dpi,
-                       progress=_progress(args))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        path = animate_run(args.run_dir, out, fps=args.fps, every=args.every,
+                           frames=args.frames, predictions=not args.no_predictions,
+                           dpi=args.dpi, progress=_progress(args))
+    for w in caught:  # e.g. the frame cap, with its --frames / --every hint
+        print(f"gmpc: warning: {w.message}", file=sys.stderr)
     print(f"animation: {path}")
     return 0
 

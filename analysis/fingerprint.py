@@ -99,6 +99,12 @@ def _statements(source: bytes) -> Iterable[str]:
         yield line.decode("utf-8", "replace").strip().split(";")[0]
 
 
+@functools.lru_cache(maxsize=1024)
+def _imports(name: str, source: bytes, is_package: bool) -> frozenset[str]:
+    """:func:`imported_modules`, memoized on the source (a walk re-parses changed files only)."""
+    return frozenset(imported_modules(name, source, is_package=is_package))
+
+
 def imported_modules(name: str, source: bytes, *, is_package: bool) -> set[str]:
     """Every module name an ``import`` statement of ``source`` may load.
 
@@ -173,7 +179,7 @@ def _walk(roots: tuple[str, ...], root: Path, read: Reader
         sources[name] = read(path)
         parts = name.split(".")
         todo += [".".join(parts[:i]) for i in range(1, len(parts))]  # parents run first
-        todo += imported_modules(name, sources[name], is_package=path.name == "__init__.py")
+        todo += _imports(name, sources[name], path.name == "__init__.py")
     return seen, external, sources
 
 
@@ -266,7 +272,13 @@ def compute_fingerprint(roots: Iterable[str] = RUN_ROOTS, *, root: Path = SOURCE
     _, external, sources = _walk(tuple(roots), root, read)
     return {"version": gmpc.__version__,
             "sources": _digest(dict(sorted(sources.items()))),
-            "dependencies": _digest(dependency_versions(external))}
+            "dependencies": _dependency_digest(frozenset(external))}
+
+
+@functools.lru_cache(maxsize=8)
+def _dependency_digest(external: frozenset[str]) -> str:
+    """Digest of :func:`dependency_versions` (the installed set does not change in a process)."""
+    return _digest(dependency_versions(sorted(external)))
 
 
 @functools.lru_cache(maxsize=1)
@@ -277,4 +289,4 @@ def code_fingerprint() -> dict[str, str]:
         ``{"version", "sources", "dependencies"}`` (short SHA-256 hex digests).
 
     """
-    return compute_fingerprint()
+    return compute_fingerprint(read=_read)  # looked up now: a test may substitute it

@@ -58,6 +58,7 @@ __all__ = [
     "palette",
     "InputLimits",
     "input_limits",
+    "check_drawable",
     "plot_paths",
     "plot_band",
     "plot_errors",
@@ -995,14 +996,23 @@ def load_run_folders(paths: Sequence[str | Path]) -> list[RunRecord]:
     folder contributes all its runs under their own labels. Failed runs are skipped.
 
     Raises:
-        ValidationError: A path holds no run.
+        ValidationError: A path holds no run, two paths hold the same run folder (the
+            same folder twice, or an experiment folder and one of its runs), or a run
+            cannot be drawn (non-finite poses, a label with a NUL character).
 
     """
     items: list[tuple[Path, RunRecord, bool]] = []
+    given: dict[Path, str] = {}  # run folder (resolved) -> the argument that holds it
     for p in paths:
         path = Path(p)
         if not path.exists():
             raise ValidationError("RUN_DIR", f"{str(p)!r} does not exist")
+        for folder in _run_folders_of(path):
+            if folder in given:
+                raise ValidationError("RUN_DIR", f"{str(p)!r} and {given[folder]!r} hold the "
+                                                 f"same run folder {str(folder)!r}: give each "
+                                                 "run once (it would be pooled twice)")
+            given[folder] = str(p)
         recs = [r for r in load_runs(path) if isinstance(r, RunRecord)]
         single = (path / "steps.csv").is_file()
         items += [(path, r, single) for r in recs]
@@ -1020,8 +1030,45 @@ def load_run_folders(paths: Sequence[str | Path]) -> list[RunRecord]:
         else:
             meta["run_id"] = f"{i:03d}:{meta.get('run_id', i)}"
         meta["folder"] = str(path)
-        out.append(dataclasses.replace(rec, meta=meta))
+        rec = dataclasses.replace(rec, meta=meta)
+        check_drawable(rec, str(path))
+        out.append(rec)
     return out
+
+
+def _run_folders_of(path: Path) -> set[Path]:
+    """The run folders (resolved) that :func:`analysis.tables.load_runs` reads under ``path``."""
+    if (path / "steps.csv").is_file() or (path / "error.json").is_file():
+        return {path.resolve()}
+    base = path / "runs" if (path / "runs").is_dir() else path
+    if not base.is_dir():
+        return set()
+    return {d.resolve() for d in base.iterdir() if d.is_dir() and not d.name.startswith(".")}
+
+
+def check_drawable(record: RunRecord, where: str) -> None:
+    """Refuse a run that cannot be drawn (rather than empty axes or a crash).
+
+    Args:
+        record: The run.
+        where: Its folder (or a name): the field of the error.
+
+    Raises:
+        ValidationError: Non-finite poses or reference poses (the first bad step and the
+            count), or a label, controller or run id holding a NUL character.
+
+    """
+    for key in ("label", "controller", "run_id"):
+        if "\0" in str(record.meta.get(key, "")):
+            raise ValidationError(where, f"the run's {key} {str(record.meta[key])!r} holds a "
+                                         "NUL character; labels must be printable text")
+    for name, arr in (("pose", record.pose), ("pose_ref", record.pose_ref)):
+        bad = ~np.all(np.isfinite(np.asarray(arr, dtype=float)[:, :2]), axis=1)
+        if bad.any():
+            raise ValidationError(where, f"{name} (x, y) is not finite at step "
+                                         f"{int(np.argmax(bad))} ({int(bad.sum())} of "
+                                         f"{len(bad)} steps): a run with non-finite poses "
+                                         "cannot be drawn")
 
 
 #: Step-table columns that may differ between the runs of one band (a Monte Carlo group).
@@ -1108,12 +1155,15 @@ def run_figures(paths: Sequence[str | Path], out: str | Path, group_by: str | No
         Kind -> written files.
 
     Raises:
-        ValidationError: Unknown kind or ``group_by`` column, or no run.
+        ValidationError: Unknown kind or ``group_by`` column, no run, a run given twice,
+            or a run that cannot be drawn (:func:`load_run_folders`).
 
     """
     unknown = [k for k in kinds if k not in RUN_FIGURE_KINDS]
     if unknown:
         raise ValidationError("kinds", f"unknown {unknown}; valid: {', '.join(RUN_FIGURE_KINDS)}")
+    if "\0" in title:
+        raise ValidationError("--title", "holds a NUL character; give printable text")
     records = load_run_folders(paths)
     steps = step_table(records)
     hue = group_by or "label"

@@ -421,8 +421,7 @@ def read_verified(folder: str | Path, names: Sequence[str] | None = None, *,
             time.sleep(min(0.02, 0.001 * attempt))
         raw = _read_bytes(folder / manifest)
         if raw is None:
-            if _writer_at_work(folder) or last is not None:
-                last = None
+            if _writer_at_work(folder) or _read_bytes(folder / manifest) is not None:
                 continue  # a publish removed the manifest and is moving files in
             raise TornFolderError(f"{what} {str(folder)!r} has no {manifest}: it is "
                                   "incomplete (interrupted write) or not written by gmpc; "
