@@ -614,7 +614,8 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
                                                 "write is refused)")
     r.add_argument("--force", action="store_true",
                    help="replace --out even when it holds files gmpc run did not write (a "
-                        "folder of your own, an experiment's folder): they are deleted")
+                        "folder of your own, an experiment's folder): they are deleted "
+                        "(default: off: such a folder is refused)")
 
 
 #: ``gmpc run --help``'s description: the module docstring from its third paragraph on.
