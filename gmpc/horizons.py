@@ -44,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc.errors import GMPCError, ValidationError
-from gmpc.fsio import verify_manifest
+from gmpc.fsio import TornFolderError, read_verified
 from gmpc.references import Reference
 
 __all__ = ["FILE", "Predictions", "PredictionRecorder", "StatePoses", "horizon_of",
@@ -171,8 +171,10 @@ def load_predictions(run_dir: str | Path) -> Predictions:
         raise ValidationError("run_dir", f"{str(run_dir)!r} has no {FILE}: the run was "
                                          "recorded without predictions; rerun it with "
                                          "--record-predictions (Spec(record_predictions=True))")
-    verify_manifest(run_dir, what="run folder")
-    return Predictions.from_file(run_dir / FILE)
+    _, files = read_verified(run_dir, (FILE,), what="run folder")  # one write's bytes
+    if FILE not in files:
+        raise TornFolderError(f"run folder {str(run_dir)!r}: {FILE} is not in its manifest")
+    return Predictions.from_file(run_dir / FILE, files[FILE])
 
 
 class PredictionRecorder:
