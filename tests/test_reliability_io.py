@@ -369,6 +369,8 @@ def test_a_keep_out_change_in_constraints_makes_resume_rerun(tmp_path, monkeypat
     first = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     again = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     assert (first.executed, again.executed, again.reused) == (1, 0, 1)
+    task_json = next((tmp_path / "runs").glob("*/task.json"))
+    before = json.loads(task_json.read_text())["code"]
     target = fingerprint.import_closure()["problems.constraints"]
     real = fingerprint._read
     monkeypatch.setattr(fingerprint, "_read", lambda p: real(p) + (
@@ -376,8 +378,10 @@ def test_a_keep_out_change_in_constraints_makes_resume_rerun(tmp_path, monkeypat
     fingerprint.code_fingerprint.cache_clear()
     changed = ex.run_experiment(exp, tmp_path, progress=False, figures=False)
     assert (changed.executed, changed.reused) == (1, 0)
-    stored = json.loads(next((tmp_path / "runs").glob("*/task.json")).read_text())
-    assert stored["code"] == fingerprint.code_fingerprint() != first.runs.attrs.get("code")
+    after = json.loads(task_json.read_text())["code"]
+    assert after == fingerprint.code_fingerprint()
+    assert after["sources"] != before["sources"]
+    assert after["dependencies"] == before["dependencies"]
 
 
 # ------------------------------------------------------------- readers racing writers
