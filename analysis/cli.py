@@ -41,6 +41,7 @@ from analysis.grid import parse_assignment, parse_grid, parse_values
 from analysis.plots import RUN_FIGURE_KINDS, run_figures
 from analysis.runner import run_experiment
 from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
+from analysis.store import check_experiment_out
 from analysis.sweep import sweep_experiment
 from analysis.tables import table_format
 from gmpc.budget import lift_limits
@@ -77,6 +78,9 @@ def _common(p: argparse.ArgumentParser, out_required: bool = True) -> None:
     p.add_argument("--seeds", help="override the seeds: a count N (0..N-1) or a list 1,5,9 "
                                    "(wins over --quick)")
     p.add_argument("--no-resume", action="store_true", help="redo finished runs")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even when it holds figures/, report.md, ... that "
+                        "gmpc did not write, or is a gmpc run folder (they are replaced)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     _progress_options(p)
     p.add_argument("--no-limits", action="store_true",
@@ -159,6 +163,7 @@ def _experiment(args: argparse.Namespace) -> int:
         raise ValidationError("--out", "required: the output folder")
     _limits(args)
     out = check_output("--out", args.out)  # before any work
+    check_experiment_out(out, "--out", force=args.force)
     runner = study_runner(args.name)
     if runner is not None:  # a study with its own schema (e.g. mismatch)
         config = ["--config", str(EXPERIMENTS_DIR / f"{args.name}.toml")]
@@ -173,7 +178,8 @@ def _experiment(args: argparse.Namespace) -> int:
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=_progress(args),
-                         figures=not args.no_figures, overrides=overrides or None)
+                         figures=not args.no_figures, force=args.force,
+                         overrides=overrides or None)
     _print_result(res)
     return _status(res)
 
@@ -182,6 +188,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     _limits(args)
     out = check_output("--out", args.out)  # before any work
+    check_experiment_out(out, "--out", force=args.force)
     grid = parse_grid(args.grid or [])
     fixed = _settings(args.set)
     controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
@@ -190,7 +197,7 @@ def _sweep(args: argparse.Namespace) -> int:
     res = run_experiment(exp, out, plant=args.plant, executor=_executor(args),
                          workers=args.workers, scheduler=args.scheduler, quick=args.quick,
                          resume=not args.no_resume, progress=_progress(args),
-                         figures=not args.no_figures)
+                         figures=not args.no_figures, force=args.force)
     _print_result(res)
     return _status(res)
 
@@ -230,9 +237,13 @@ def _animate(args: argparse.Namespace) -> int:
     if Path(args.out).suffix.lower() not in FORMATS:
         raise ValidationError("--out", f"unknown format {Path(args.out).suffix or '(none)'!r}; "
                                        f"valid: {', '.join(FORMATS)}")
-    path = animate_run(args.run_dir, out, fps=args.fps, every=args.every, frames=args.frames,
-                       predictions=not args.no_predictions, dpi=args.dpi,
-                       progress=_progress(args))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        path = animate_run(args.run_dir, out, fps=args.fps, every=args.every,
+                           frames=args.frames, predictions=not args.no_predictions,
+                           dpi=args.dpi, progress=_progress(args))
+    for w in caught:  # e.g. the frame cap, with its --frames / --every hint
+        print(f"gmpc: warning: {w.message}", file=sys.stderr)
     print(f"animation: {path}")
     return 0
 

@@ -44,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc.errors import GMPCError, ValidationError
-from gmpc.fsio import verify_manifest
+from gmpc.fsio import TornFolderError, read_verified
 from gmpc.references import Reference
 
 __all__ = ["FILE", "Predictions", "PredictionRecorder", "StatePoses", "horizon_of",
@@ -122,8 +122,13 @@ class Predictions:
         return buf.getvalue()
 
     @classmethod
-    def from_file(cls, path: str | Path) -> Predictions:
+    def from_file(cls, path: str | Path, data: bytes | None = None) -> Predictions:
         """Read a ``predictions.npz`` (no pickles are loaded).
+
+        Args:
+            path: The file (named in the messages).
+            data: Its bytes when already read (a verified read of a run folder); default:
+                read ``path``.
 
         Raises:
             ValidationError: The file is missing, unreadable or lacks an array.
@@ -131,20 +136,20 @@ class Predictions:
         """
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(path if data is None else io.BytesIO(data), allow_pickle=False) as z:
                 missing = [n for n in _ARRAYS if n not in z.files]
                 if missing:
                     raise ValidationError("predictions", f"{str(path)!r} lacks "
                                                          f"{', '.join(missing)}")
-                data = {n: z[n] for n in _ARRAYS}
+                arrays = {n: z[n] for n in _ARRAYS}
         except FileNotFoundError as exc:
             raise ValidationError("predictions", f"{str(path)!r} does not exist") from exc
         except (OSError, ValueError, zipfile.BadZipFile) as exc:
             if isinstance(exc, ValidationError):
                 raise
             raise ValidationError("predictions", f"cannot read {str(path)!r}: {exc}") from exc
-        return cls(t=data["t"], x_pred=data["x_pred"], u_pred=data["u_pred"],
-                   status=data["status"].astype(str))
+        return cls(t=arrays["t"], x_pred=arrays["x_pred"], u_pred=arrays["u_pred"],
+                   status=arrays["status"].astype(str))
 
 
 def load_predictions(run_dir: str | Path) -> Predictions:
@@ -166,8 +171,10 @@ def load_predictions(run_dir: str | Path) -> Predictions:
         raise ValidationError("run_dir", f"{str(run_dir)!r} has no {FILE}: the run was "
                                          "recorded without predictions; rerun it with "
                                          "--record-predictions (Spec(record_predictions=True))")
-    verify_manifest(run_dir, what="run folder")
-    return Predictions.from_file(run_dir / FILE)
+    _, files = read_verified(run_dir, (FILE,), what="run folder")  # one write's bytes
+    if FILE not in files:
+        raise TornFolderError(f"run folder {str(run_dir)!r}: {FILE} is not in its manifest")
+    return Predictions.from_file(run_dir / FILE, files[FILE])
 
 
 class PredictionRecorder:
