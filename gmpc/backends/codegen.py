@@ -7,7 +7,11 @@ library is cached under ``$GMPC_CACHE`` (default ``~/.cache/gmpc``) in ``codegen
 by the SHA-256 of the generated source, the compiler command, the CasADi version and the
 CPU (the code is compiled for the machine's own instruction set, :data:`CFLAGS`), so
 one problem is compiled once per machine; a build, a test or a benchmark that compiles
-the same problem again only loads it.
+the same problem again only loads it. The cache is private and every library is checked
+against the SHA-256 recorded when it was built before it is loaded
+(:mod:`gmpc.backends.codecache`): an entry that fails the check is rebuilt, a cache
+location that cannot be used or is not private gets one line on stderr and the
+interpreted functions.
 
 Without a compiler, when generation or compilation fails (a plugin without code
 generation, e.g.) or when the source is too large to pay (:data:`MAX_SOURCE_BYTES`), it
@@ -29,7 +33,9 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compiled", "cache_dir", "CFLAGS", "FALLBACK_CFLAGS", "PORTABLE_CFLAGS",
+from gmpc.backends import codecache
+
+__all__ = ["compiled", "cache_dir", "cache_root", "CFLAGS", "FALLBACK_CFLAGS", "PORTABLE_CFLAGS",
            "MAX_SOURCE_BYTES"]
 
 #: Compiler flags of the generated code. ``-march=native`` (the machine's instruction set)
@@ -57,18 +63,60 @@ MAX_SOURCE_BYTES = 1_000_000
 _NOTICED: set[str] = set()
 
 
-def cache_dir() -> Path:
-    """Where compiled libraries are kept (``$GMPC_CACHE/codegen``, default ``~/.cache/gmpc``)."""
+def cache_root() -> Path:
+    """The cache root: ``$GMPC_CACHE``, default ``~/.cache/gmpc``."""
     root = os.environ.get("GMPC_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
                                                         "gmpc")
-    return Path(root) / "codegen"
+    return Path(root)
 
 
-def _notice(message: str) -> None:
+def cache_dir() -> Path:
+    """Where compiled libraries are kept (``cache_root() / "codegen"``)."""
+    return cache_root() / "codegen"
+
+
+def _notice(message: str, then: str = "using the interpreted CasADi function") -> None:
     """One line to stderr, once per message and process."""
     if message not in _NOTICED:
         _NOTICED.add(message)
-        print(f"gmpc: {message}; using the interpreted CasADi function", file=sys.stderr)
+        print(f"gmpc: {message}; {then}", file=sys.stderr)
+
+
+def _cached(folder: Path, stem: str, key: str) -> bytes | None:
+    """The verified library of entry ``stem``, or ``None`` (to be built).
+
+    ``None`` also when the entry failed its check: a notice says which check, and the
+    caller rebuilds it.
+    """
+    try:
+        return codecache.verified(folder, stem, key)
+    except codecache.CacheMismatch as exc:
+        _notice(f"compiled-code cache: {exc}", "rebuilding it")
+        return None
+
+
+def _build(cc: str, include: str, libs: list[str], base: str, source: str, name: str
+           ) -> bytes | None:
+    """The library compiled from ``source`` (bytes), or ``None`` with a notice.
+
+    The compiler runs in a temporary folder on relative file names, so the same source
+    gives the same bytes wherever it is built.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        Path(tmp, f"{base}.c").write_text(source)
+        args = [f"{base}.c", "-o", "lib.so", *libs]
+        proc = subprocess.run([cc, *CFLAGS, include, *args], capture_output=True, text=True,
+                              check=False, cwd=tmp)
+        for flags in FALLBACK_CFLAGS:  # a compiler without the x86 or native flags
+            if proc.returncode == 0:
+                break
+            proc = subprocess.run([cc, *flags, include, *args], capture_output=True, text=True,
+                                  check=False, cwd=tmp)
+        if proc.returncode != 0:
+            first = (proc.stderr.strip().splitlines() or ["?"])[0][:100]
+            _notice(f"compiling {name!r} failed ({first})")
+            return None
+        return Path(tmp, "lib.so").read_bytes()
 
 
 def _cpu_id() -> str:
@@ -120,43 +168,36 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
                 f"{MAX_SOURCE_BYTES / 1e6:.0f} MB): not compiled, it would not pay")
         return None
     cdir = _casadi_dir()
-    cmd = [cc, *CFLAGS, f"-I{cdir / 'include'}"]
+    include = f"-I{cdir / 'include'}"
+    cmd = [cc, *CFLAGS, include]
     libs: list[str] = []
     if "daqp/api.h" in source:  # the QP solver the generated code calls
         libs += [f"-L{cdir}", "-ldaqp", f"-Wl,-rpath,{cdir}"]
     libs.append("-lm")
     version = str(getattr(ca, "__version__", "?"))
     key = hashlib.sha256("\n".join([source, " ".join(cmd + libs), version, _cpu_id()])
-                         .encode())
-    lib = cache_dir() / f"{base}_{key.hexdigest()[:20]}.so"
-    if not lib.exists():
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as tmp:
-            src = Path(tmp, f"{base}.c")
-            src.write_text(source)
-            out = Path(tmp, "lib.so")
-            proc = subprocess.run([*cmd, str(src), "-o", str(out), *libs], capture_output=True,
-                                  text=True, check=False)
-            for flags in FALLBACK_CFLAGS:  # a compiler without the x86 or native flags
-                if proc.returncode == 0:
-                    break
-                plain = [cc, *flags, f"-I{cdir / 'include'}"]
-                proc = subprocess.run([*plain, str(src), "-o", str(out), *libs],
-                                      capture_output=True, text=True, check=False)
-            if proc.returncode != 0:
-                first = (proc.stderr.strip().splitlines() or ["?"])[0][:100]
-                _notice(f"compiling {names[0]!r} failed ({first})")
+                         .encode()).hexdigest()
+    stem = f"{base}_{key[:20]}"
+    try:
+        folder = codecache.private_folder(cache_root())
+        data = _cached(folder, stem, key)
+        if data is None:
+            built = _build(cc, include, libs, base, source, names[0])
+            if built is None:
                 return None
-            tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
-            shutil.copyfile(out, tmp_lib)
-            os.replace(tmp_lib, lib)  # atomic: concurrent builds never load a partial file
-    if instance:
-        copy = lib.with_name(f"{lib.stem}.{instance}.so")
-        if not copy.exists():
-            tmp_copy = copy.with_suffix(f".{os.getpid()}.tmp")
-            shutil.copyfile(lib, tmp_copy)
-            os.replace(tmp_copy, copy)
-        lib = copy
+            codecache.publish(folder, stem, key, built)
+            data = codecache.verified(folder, stem, key)  # what is loaded is what was checked
+            if data is None:
+                raise codecache.CacheMismatch(f"{stem}.json vanished after it was written")
+        lib = (codecache.instance_copy(folder, stem, data, instance) if instance
+               else folder / f"{stem}.so")
+    except (codecache.CacheUnusable, codecache.CacheMismatch) as exc:
+        _notice(f"compiled-code cache: {exc}")
+        return None
+    except OSError as exc:
+        _notice(f"compiled-code cache {str(cache_dir())!r} cannot be used "
+                f"({exc.strerror or exc})")
+        return None
     try:
         return [ca.external(n, str(lib)) for n in names]
     except RuntimeError as exc:
