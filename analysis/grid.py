@@ -26,7 +26,7 @@ import numpy as np
 
 from gmpc.budget import check_grid_points
 from gmpc.errors import ValidationError
-from gmpc.spec import Spec
+from gmpc.spec import MAX_TOML_DEPTH, Spec
 
 __all__ = ["SPEC_FIELDS", "axis_values", "expand_grid", "parse_values", "parse_grid",
            "parse_assignment", "number", "display_value"]
@@ -218,6 +218,9 @@ def _scalar(field: str, text: str) -> Any:
     """A TOML value (number, bool, string, array, inline table), else the bare string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
+    except RecursionError:
+        raise ValidationError(field, f"{text[:40]!r}... nests too deep; allowed: at most "
+                                     f"{MAX_TOML_DEPTH} levels of arrays and tables") from None
     except tomllib.TOMLDecodeError:
         if any(c in text for c in "[]{}=\""):
             raise ValidationError(field, f"cannot parse {text!r}") from None

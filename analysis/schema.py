@@ -117,7 +117,7 @@ from gmpc.errors import (
 from gmpc.lie import se2
 from gmpc.references import Reference, circle
 from gmpc.robots import get_robot
-from gmpc.spec import PRESETS, Spec
+from gmpc.spec import PRESETS, Spec, parse_toml
 from problems.constraints import check_start, obstacles_of
 from problems.constraints import parse as parse_constraints
 
@@ -816,10 +816,7 @@ class Experiment:
         if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
             path = Path(text_or_path)
             text, source, name = read_text("experiment", path), str(path), path.stem
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValidationError("toml", f"cannot parse {source}: {exc}") from exc
+        data = parse_toml(text, source)  # a deep nesting is one error, not a RecursionError
         if name and "name" not in data:
             data["name"] = name
         return cls(data, source)

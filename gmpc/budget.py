@@ -15,10 +15,15 @@ chosen so that a default run stays far below them and a typo (``--steps 10000000
 * :data:`MAX_RUNS` — runs of one experiment (a seed count is checked before its list
   is made);
 * :data:`MAX_EXPERIMENT_STEPS` — control steps of a whole experiment (variants × seeds ×
-  steps), about 14 h at the typical 0.2 ms per step.
+  steps), about 14 h at the typical 0.2 ms per step;
+* reference files — checked before they are read (:func:`check_file_bytes`: the file's size
+  against :func:`max_steps` rows of :data:`FILE_BYTES_PER_STEP` bytes; then the row count,
+  from a parquet file's metadata or by counting a CSV file's lines, against the step cap).
 
 Lifting the caps, for users who mean it: ``gmpc ... --no-limits``, the environment variable
-``GMPC_NO_LIMITS=1`` (inherited by worker processes) or :func:`lift_limits`.
+``GMPC_NO_LIMITS=1`` (inherited by worker processes) or :func:`lift_limits`. Only these
+lift them: a ``no_limits`` key in a spec or experiment file is refused (a file copied from
+someone else must not lift the caps of the one who runs it).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from gmpc.errors import BoundError
 __all__ = ["MAX_RUN_BYTES", "MAX_HORIZON", "MAX_GRID_POINTS", "MAX_EXPERIMENT_STEPS",
            "BYTES_PER_STEP", "run_bytes", "limits_lifted", "lift_limits", "check_steps",
            "check_horizon", "check_grid_points", "check_runs", "check_experiment_steps",
-           "MAX_RUNS"]
+           "MAX_RUNS", "FILE_BYTES_PER_STEP", "max_steps", "check_file_bytes"]
 
 #: Memory cap of one run (bytes).
 MAX_RUN_BYTES = 2 * 1024**3
@@ -46,6 +51,9 @@ MAX_GRID_POINTS = 10_000
 MAX_RUNS = 1_000_000
 #: Cap of the control steps of one experiment (all its runs).
 MAX_EXPERIMENT_STEPS = 250_000_000
+#: Largest bytes per row of a reference file within the step cap (a row ``t, x, y, theta``
+#: written with 17 digits is about 90 B; the rest leaves room for other columns).
+FILE_BYTES_PER_STEP = 512
 
 _ENV = "GMPC_NO_LIMITS"
 _HOW = "pass --no-limits (or set GMPC_NO_LIMITS=1) to lift it"
@@ -69,19 +77,50 @@ def run_bytes(steps: int) -> int:
     return int(steps) * BYTES_PER_STEP
 
 
+def max_steps() -> int:
+    """The step cap of one run: the steps :data:`MAX_RUN_BYTES` allows."""
+    return MAX_RUN_BYTES // BYTES_PER_STEP
+
+
 def _refuse(field: str, message: str) -> None:
     if not limits_lifted():
         raise BoundError(field, f"{message}; {_HOW}")
 
 
-def check_steps(field: str, steps: int, dt: float | None = None) -> int:
-    """Refuse a run longer than :data:`MAX_RUN_BYTES` allows; returns ``steps``."""
+def check_steps(field: str, steps: int, dt: float | None = None, *, source: str = "") -> int:
+    """Refuse a run longer than :data:`MAX_RUN_BYTES` allows; returns ``steps``.
+
+    Args:
+        field: Field named in the error.
+        steps: Control steps.
+        dt: Control period (s), for the message.
+        source: What holds the steps (e.g. a file), for the message.
+
+    """
     if run_bytes(steps) > MAX_RUN_BYTES:
-        cap = MAX_RUN_BYTES // BYTES_PER_STEP
+        cap = max_steps()
         at = f" ({steps * dt:.3g} s at dt = {dt:g} s)" if dt else ""
-        _refuse(field, f"{steps} steps{at} need about {run_bytes(steps) / 1024**3:.3g} GiB, "
-                       f"above the cap of {MAX_RUN_BYTES / 1024**3:g} GiB ({cap} steps)")
+        of, which = (f"{source} holds at least ", ", which") if source else ("", "")
+        _refuse(field, f"{of}{steps} steps{at}{which} need about {run_bytes(steps) / 1024**3:.3g} "
+                       f"GiB, above the cap of {MAX_RUN_BYTES / 1024**3:g} GiB ({cap} steps)")
     return steps
+
+
+def check_file_bytes(field: str, source: str, size: int) -> int:
+    """Refuse a reference file larger than the step cap's rows can be; returns ``size``.
+
+    Args:
+        field: Field named in the error.
+        source: The file, for the message.
+        size: Its size (bytes), e.g. from ``os.stat`` (a sparse file counts its length).
+
+    """
+    limit = max_steps() * FILE_BYTES_PER_STEP
+    if size > limit:
+        _refuse(field, f"{source} is {size / 1e6:.4g} MB, more than a reference within the "
+                       f"step cap can take ({max_steps()} rows of at most "
+                       f"{FILE_BYTES_PER_STEP} B: {limit / 1e6:.4g} MB); it is not read")
+    return size
 
 
 def check_horizon(field: str, horizon: int) -> int:

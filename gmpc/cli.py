@@ -63,7 +63,8 @@ from gmpc.reference_files import read_reference
 from gmpc.robots import ROBOTS, Robot, get_robot
 from gmpc.spec import RUN_TABLE, Spec, load_toml, preset_fields
 
-__all__ = ["main", "build_run", "resolve_run", "RunSettings", "REFERENCE_KINDS"]
+__all__ = ["main", "build_run", "resolve_run", "RunSettings", "REFERENCE_KINDS", "DT_RANGE",
+           "MAX_MAGNITUDE", "check_dt"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -98,6 +99,15 @@ _SPEC_KEYS = ("formulation", "scheme", "integrator", "horizon", "robot", "dt", "
 _FEEDBACK_KEYS = ("formulation", "robot", "dt", "record_predictions")
 #: Options that only an MPC takes (a feedback law rejects them).
 _MPC_ONLY_RUN = ("strict", "time_budget")
+#: Allowed control period (s): from 1 us to 10 s (outside, the products with dt in the
+#: model and the cost underflow or overflow; a reference file's spacing is checked too).
+DT_RANGE = (1e-6, 10.0)
+#: Largest magnitude of a coordinate or velocity given as a run option (m, rad, m/s,
+#: rad/s, s: ``--x0``, ``--ref-start``, ``--goal``, ``--inputs``, ``--mu``, ``--omega``,
+#: ``--scale``, ``--period``).
+MAX_MAGNITUDE = 1e6
+#: Run options that a spec file may not set (only the command line may).
+_CLI_ONLY_RUN = ("no_limits",)
 
 
 def _option(name: str) -> str:
@@ -132,6 +142,21 @@ def _pairs(text: str, field: str) -> list[tuple[float, ...]]:
     return [_floats(part, 2, field) for part in text.split(";") if part.strip()]
 
 
+def check_dt(field: str, dt: Any) -> float:
+    """A control period (s) within :data:`DT_RANGE`; an error names ``field`` and the range."""
+    dt = check_positive(field, dt)
+    lo, hi = DT_RANGE
+    if not lo <= dt <= hi:
+        raise ValidationError(field, f"{dt!r} s is outside the allowed range [{lo:g}, {hi:g}] s")
+    return dt
+
+
+def _check_magnitude(where: str, value: Any, arr: np.ndarray) -> None:
+    if arr.size and float(np.max(np.abs(arr))) > MAX_MAGNITUDE:
+        raise ValidationError(where, f"{value!r} is outside the allowed range: every value "
+                                     f"within +-{MAX_MAGNITUDE:g}")
+
+
 def _check_run_value(name: str, value: Any, where: str) -> Any:
     """A run option's value of the right kind (from the command line or a spec file)."""
     kind = _RUN_KEYS[name]
@@ -146,8 +171,12 @@ def _check_run_value(name: str, value: Any, where: str) -> Any:
     if kind == "int":
         return check_positive(where, value, integer=True)
     if kind == "number":
-        return check_number(where, value)
+        v = check_number(where, value)
+        if name != "time_budget":
+            _check_magnitude(where, value, np.array([v]))
+        return v
     arr = check_numbers(where, value)
+    _check_magnitude(where, value, arr)
     if kind == "pose" and arr.shape != (3,):
         raise ValidationError(where, f"expected a pose [x, y, theta], got {value!r}")
     if kind == "pairs" and (arr.ndim != 2 or arr.shape[1] != 2 or not len(arr)):
@@ -167,8 +196,9 @@ class RunSettings:
             ``t`` spacing.
         spec: The MPC spec (``None`` for a feedback law).
         run: Run options: ``reference`` (a kind or ``file:PATH``), the kind's parameters,
-            ``steps``, ``x0`` (when given), ``plant``, ``strict``, ``time_budget``,
-            ``no_limits`` (the spec file's ``[run]`` table).
+            ``steps``, ``x0`` (when given), ``plant``, ``strict``, ``time_budget`` (the
+            spec file's ``[run]`` table) and ``no_limits`` (the command line only; not
+            written to ``spec.toml``).
         record_predictions: Keep the predicted horizons (:mod:`gmpc.horizons`).
         where: Option or spec-file key each run option came from, for errors.
 
@@ -184,7 +214,8 @@ class RunSettings:
 
     def spec_toml(self, reference: references.Reference, steps: int) -> str:
         """The run folder's ``spec.toml``: the resolved spec and the ``[run]`` table."""
-        run = {k: v for k, v in self.run.items() if v is not None and v is not False}
+        run = {k: v for k, v in self.run.items()
+               if v is not None and v is not False and k not in _CLI_ONLY_RUN}
         run["steps"] = steps
         if not run.get("reference", "").startswith(_FILE):
             kind = run.setdefault("reference", "circle")
@@ -236,8 +267,13 @@ def _read_spec_file(path: str) -> tuple[dict[str, Any], dict[str, Any]]:
     if not isinstance(run, dict):
         raise ValidationError(RUN_TABLE, f"expected a table of run options, got {run!r}")
     for key, value in run.items():
+        if key in _CLI_ONLY_RUN:
+            raise ValidationError(f"{RUN_TABLE}.{key} (--spec {path})",
+                                  "a spec file cannot lift the caps; only the command line "
+                                  "can (--no-limits, or GMPC_NO_LIMITS=1): remove the key")
         if key not in _RUN_KEYS:
-            raise unknown_name(f"{RUN_TABLE}.{key} (--spec {path})", key, _RUN_KEYS)
+            raise unknown_name(f"{RUN_TABLE}.{key} (--spec {path})", key,
+                               [k for k in _RUN_KEYS if k not in _CLI_ONLY_RUN])
         run[key] = _check_run_value(key, value, f"{RUN_TABLE}.{key}")
     ref = run.get("reference", "")
     if ref.startswith(_FILE) and not Path(ref[len(_FILE):]).expanduser().is_absolute():
@@ -268,7 +304,7 @@ def resolve_run(args: argparse.Namespace) -> RunSettings:
     dt = cli_spec.get("dt", file_spec.get("dt"))
     if dt is not None:
         where["dt"] = "--dt" if "dt" in cli_spec else f"dt (--spec {args.spec})"
-        dt = check_positive(where["dt"], dt)
+        dt = check_dt(where["dt"], dt)
     record = cli_spec.get("record_predictions", file_spec.get("record_predictions", False))
     if not isinstance(record, bool):
         raise ValidationError("record_predictions", f"must be true or false, got {record!r}")
@@ -339,6 +375,8 @@ def _build_reference(settings: RunSettings) -> references.Reference:
             if exc.field not in ours:
                 raise
             raise ValidationError(ours[exc.field], str(exc).split(": ", 1)[1]) from exc
+        check_dt(settings.where.get("reference", "--reference") + " (the spacing of its t)",
+                 ref.dt)
         run["reference"] = f"{_FILE}{path.resolve()}"
         if steps is not None and steps > ref.steps:
             raise ValidationError(settings.where.get("steps", "--steps"),
@@ -413,8 +451,7 @@ def _run(args: argparse.Namespace) -> int:
 
     out = check_output("--out", args.out)  # before any work
     settings = resolve_run(args)
-    if settings.run.get("no_limits"):
-
+    if args.no_limits:  # the command line only: a spec file's no_limits is refused
         lift_limits()
     with OutputLock(run_lock(out.resolve()), "--out"):
         controller, plant, ref, info = build_run(settings)
@@ -537,7 +574,7 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
                         ">= 1)")
     r.add_argument("--dt", type=float,
                    help="control period (s; default: the robot's, a reference file's t "
-                        "spacing; valid: > 0)")
+                        f"spacing; valid: {DT_RANGE[0]:g} to {DT_RANGE[1]:g})")
     r.add_argument("--Q", metavar="S|QX,QY,QTHETA",
                    help="state weight: one number s (s I) or the 3 diagonal entries; default: "
                         "the formulation's (gmpc: "

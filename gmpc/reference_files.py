@@ -25,8 +25,16 @@ spaced; other columns are ignored):
   other poses differ from the integrated ones by more than 1e-6).
 
 The sample period ``dt`` is the spacing of ``t`` (``(t[-1] - t[0]) / (rows - 1)``); every
-step must agree with it to 1e-9 relative, and a ``dt`` passed in must equal it (or is
-taken from it when ``None``). Parquet needs the ``parquet`` extra (pyarrow).
+step must agree with it to :data:`SPACING_RTOL` of ``dt`` (plus the rounding of ``t``
+itself), and a ``dt`` passed in must equal it (or is taken from it when ``None``). Parquet
+needs the ``parquet`` extra (pyarrow).
+
+Columns are taken as they are typed, not coerced: ``t`` and the pose or input columns
+must be integer or float columns (a text, true/false, date-time or dictionary-encoded
+column is refused, naming it). A file is checked against the step cap before it is read
+(:mod:`gmpc.budget`): its size first, then its rows (a parquet file's metadata, a CSV
+file's lines counted without parsing); a CSV file must be text with lines of at most
+:data:`MAX_LINE_BYTES` bytes.
 
 Example:
     >>> import tempfile, pathlib
@@ -48,13 +56,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gmpc.budget import check_file_bytes, check_steps, limits_lifted, max_steps
 from gmpc.errors import ValidationError, check_positive, require_extra, unknown_name
 from gmpc.fsio import write_file
 from gmpc.lie import se2
 from gmpc.references import Reference, as_pose, from_inputs
 
-__all__ = ["POSE_COLUMNS", "INPUT_COLUMNS", "SUFFIXES", "LATERAL_TOL", "read_reference",
-           "inputs_from_poses", "reference_frame", "write_reference"]
+__all__ = ["POSE_COLUMNS", "INPUT_COLUMNS", "SUFFIXES", "LATERAL_TOL", "SPACING_RTOL",
+           "MAX_LINE_BYTES", "read_reference", "inputs_from_poses", "reference_frame",
+           "write_reference"]
 
 #: Columns of a pose file (after ``t``).
 POSE_COLUMNS = ("x", "y", "theta")
@@ -64,51 +74,135 @@ INPUT_COLUMNS = ("mu", "omega")
 SUFFIXES = (".csv", ".parquet", ".pq")
 #: Largest lateral body velocity (m/s) of a pose file accepted without a warning.
 LATERAL_TOL = 1e-6
+#: Tolerance of the uniform spacing of ``t``, relative to the step (:func:`_spacing`).
+SPACING_RTOL = 1e-9
+#: Longest line of a CSV reference file (bytes).
+MAX_LINE_BYTES = 64 * 1024
+
+
+def _csv_lines(path: Path, where: str) -> int:
+    """Lines of a CSV file, counted without parsing it (bounded memory).
+
+    Stops once the count is above what the step cap allows (unless the caps are lifted).
+
+    Raises:
+        ValidationError: A NUL byte (not text) or a line longer than
+            :data:`MAX_LINE_BYTES` (field ``reference``).
+
+    """
+    limit = None if limits_lifted() else max_steps() + 2
+    lines, run, offset = 0, 0, 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            nul = chunk.find(b"\0")
+            if nul >= 0:
+                raise ValidationError("reference", f"{where} is not a text file (a NUL byte at "
+                                                   f"byte {offset + nul}); allowed: CSV text")
+            n = chunk.count(b"\n")
+            run = run + len(chunk) if n == 0 else len(chunk) - 1 - chunk.rindex(b"\n")
+            if run > MAX_LINE_BYTES:
+                raise ValidationError("reference", f"{where} has a line longer than "
+                                                   f"{MAX_LINE_BYTES} bytes (line {lines + 1}); "
+                                                   "allowed: one sample per line")
+            lines += n
+            offset += len(chunk)
+            if limit is not None and lines > limit:
+                break
+        if run:
+            lines += 1  # a last line without a newline
+    return lines
+
+
+def _parquet_rows(path: Path, where: str) -> int:
+    """Rows of a parquet file, from its metadata (the data is not read)."""
+    import pyarrow.parquet as pq
+
+    try:
+        return int(pq.ParquetFile(path).metadata.num_rows)
+    except (OSError, ValueError) as exc:  # ArrowInvalid is a ValueError
+        raise ValidationError("reference", f"cannot read {where}: {exc}") from exc
 
 
 def _table(path: Path) -> pd.DataFrame:
+    """The table of a reference file, after its size and row count passed the step cap."""
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise unknown_name("reference file suffix", suffix or "(none)", SUFFIXES)
     if not path.is_file():
         raise ValidationError("reference", f"{str(path)!r} does not exist")
-    try:
-        if suffix == ".csv":
-            return pd.read_csv(path)
+    where = repr(str(path))
+    check_file_bytes("reference", where, path.stat().st_size)
+    if suffix != ".csv":
         require_extra("parquet", "parquet reference files")
-        return pd.read_parquet(path)
+    rows = _csv_lines(path, where) - 1 if suffix == ".csv" else _parquet_rows(path, where)
+    # poses: rows - 1 steps, inputs: rows steps, so a file holds at least rows - 1 steps
+    check_steps("reference", rows - 1, source=where)
+    try:
+        return pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
     except (ValueError, OSError, pd.errors.ParserError) as exc:
         if isinstance(exc, ValidationError):
             raise
-        raise ValidationError("reference", f"cannot read {str(path)!r}: {exc}") from exc
+        raise ValidationError("reference", f"cannot read {where}: {exc}") from exc
+
+
+#: What a column holds, by NumPy dtype kind (the ones that are not numbers).
+_KINDS = {"b": "true/false", "M": "date-time", "m": "time-delta", "O": "text",
+          "U": "text", "S": "bytes", "c": "complex", "V": "raw"}
 
 
 def _column(df: pd.DataFrame, name: str, where: str) -> np.ndarray:
-    try:
-        col = pd.to_numeric(df[name], errors="raise").to_numpy(dtype=float)
-    except (ValueError, TypeError) as exc:
-        raise ValidationError(name, f"column {name!r} of {where} holds a non-number") from exc
-    bad = np.flatnonzero(~np.isfinite(col))
+    """Column ``name`` as floats: only integer or float columns, no coercion."""
+    col = df[name]
+    if isinstance(col.dtype, pd.CategoricalDtype):
+        raise ValidationError(name, f"column {name!r} of {where} is dictionary-encoded "
+                                    "(categorical); allowed: float or integer numbers in a plain "
+                                    "column")
+    kind = col.dtype.kind
+    if kind not in "iuf":
+        what = _KINDS.get(kind, str(col.dtype))
+        first = ""
+        if kind in "OUS":
+            bad_rows = np.flatnonzero(pd.to_numeric(col, errors="coerce").isna()
+                                      & col.notna())
+            if bad_rows.size:
+                first = f" (row {int(bad_rows[0])}: {col.iloc[int(bad_rows[0])]!r})"
+        raise ValidationError(name, f"column {name!r} of {where} holds a non-number: "
+                                    f"{what} values{first}; allowed: float or integer "
+                                    "numbers")
+    values = col.to_numpy(dtype=float)
+    bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
         raise ValidationError(name, f"column {name!r} of {where} is not finite at row "
-                                    f"{int(bad[0])} ({col[bad[0]]!r})")
-    return col
+                                    f"{int(bad[0])} ({values[bad[0]]!r})")
+    return values
 
 
 def _spacing(t: np.ndarray, where: str) -> float:
-    """The uniform spacing of ``t`` (s); an error names the column and the first bad row."""
+    """The uniform spacing of ``t`` (s); an error names the column and the first bad row.
+
+    Each step must equal the mean step ``dt`` to :data:`SPACING_RTOL` ``· dt`` plus the
+    rounding of ``t`` itself (4 units in the last place of ``max |t|``: Unix-second
+    times at 50 Hz pass, a jump of a tenth of a step does not).
+    """
     if t.size < 2:
         raise ValidationError("t", f"column 't' of {where} needs at least 2 rows, got {t.size}")
     dt = float(t[-1] - t[0]) / (t.size - 1)
     if not dt > 0:
         raise ValidationError("t", f"column 't' of {where} must increase")
+    resolution = 4 * float(np.spacing(float(np.max(np.abs(t)))))
+    if resolution > 1e-3 * dt:
+        raise ValidationError("t", f"column 't' of {where} is too large for its step: at "
+                                   f"|t| = {float(np.max(np.abs(t))):.6g} s float64 resolves "
+                                   f"{resolution:.3g} s, more than 1e-3 of the step {dt!r} s; "
+                                   "allowed: times relative to the start")
     steps = np.diff(t)
-    bad = np.flatnonzero(np.abs(steps - dt) > 1e-9 * max(1.0, float(np.max(np.abs(t)))))
+    bad = np.flatnonzero(np.abs(steps - dt) > SPACING_RTOL * dt + resolution)
     if bad.size:
         i = int(bad[0])
         raise ValidationError("t", f"column 't' of {where} is not uniformly spaced: rows "
                                    f"{i}..{i + 1} step {float(steps[i])!r} s, the mean step is "
-                                   f"{dt!r} s")
+                                   f"{dt!r} s (allowed: every step within {SPACING_RTOL:g} dt "
+                                   "of it)")
     return dt
 
 

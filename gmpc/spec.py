@@ -49,7 +49,8 @@ from gmpc.references import as_pose
 from gmpc.robots import get_robot
 from problems import constraints as constraint_decls
 
-__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields", "check_solver_options"]
+__all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "parse_toml", "MAX_TOML_DEPTH",
+           "preset_fields", "check_solver_options"]
 
 #: A weight as given: a scalar s (s I), the diagonal, or the matrix (stored as tuples).
 Weight = float | tuple[float, ...] | tuple[tuple[float, ...], ...]
@@ -441,6 +442,10 @@ class Spec:
             raise ValidationError("spec", f"expected a table of spec fields, got {data!r}")
         valid = [f.name for f in dataclasses.fields(cls)]
         for key in data:
+            if not isinstance(key, str):
+                raise ValidationError("spec", f"keys are field names (strings), got {key!r} "
+                                              f"({type(key).__name__}); valid: "
+                                              f"{', '.join(valid)}")
             if key not in valid:
                 close = difflib.get_close_matches(key, valid, n=1)
                 hint = f" Did you mean {close[0]!r}?" if close else ""
@@ -482,20 +487,74 @@ class Spec:
 RUN_TABLE = "run"
 
 
+#: Deepest nesting of tables and arrays accepted in a TOML file (a spec or an experiment
+#: needs about 6: ``variants.x.spec.constraints[0].vertices[1]``).
+MAX_TOML_DEPTH = 32
+
+
+def _nesting(data: Any) -> tuple[int, str]:
+    """Depth of nested tables and arrays in ``data`` and the key path of the deepest.
+
+    Stops beyond :data:`MAX_TOML_DEPTH` (no recursion: any depth is safe to measure).
+    """
+    deepest, where = 0, ""
+    stack: list[tuple[Any, int, str]] = [(data, 0, "")]
+    while stack:
+        v, depth, path = stack.pop()
+        if depth > deepest:
+            deepest, where = depth, path
+            if deepest > MAX_TOML_DEPTH:
+                break
+        if isinstance(v, dict):
+            stack.extend((x, depth + 1, f"{path}.{k}" if path else str(k)) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend((x, depth + 1, f"{path}[{i}]") for i, x in enumerate(v))
+    return deepest, where
+
+
+def parse_toml(text: str, source: str = "") -> dict[str, Any]:
+    """The tables of TOML ``text``, nested at most :data:`MAX_TOML_DEPTH` levels.
+
+    Args:
+        text: TOML text.
+        source: Where the text comes from (a file name), for errors.
+
+    Raises:
+        ValidationError: The text does not parse, or nests too deep (field ``toml``; a
+            deep nesting is refused, never a ``RecursionError``).
+
+    """
+    of = f" {source}" if source else ""
+    allowed = f"allowed: at most {MAX_TOML_DEPTH} levels of tables and arrays"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError("toml", f"cannot parse{of}: {exc}") from exc
+    except RecursionError:
+        raise ValidationError("toml", f"cannot parse{of}: tables or arrays nest too deep; "
+                                      f"{allowed}") from None
+    depth, where = _nesting(data)
+    if depth > MAX_TOML_DEPTH:
+        shown = where if len(where) <= 60 else where[:57] + "..."
+        raise ValidationError("toml", f"{source or 'the text'} nests more than {MAX_TOML_DEPTH} "
+                                      f"levels (at {shown}); {allowed}")
+    return data
+
+
 def load_toml(text_or_path: str | Path) -> dict[str, Any]:
     """The tables of TOML text or of a ``.toml`` file (a path ending in ``.toml``).
 
     Raises:
-        ValidationError: The file cannot be read or parsed (field ``toml``).
+        ValidationError: The file cannot be read or parsed, or nests deeper than
+            :data:`MAX_TOML_DEPTH` (field ``toml``).
 
     """
     text = str(text_or_path)
+    source = ""
     if isinstance(text_or_path, Path) or (text.endswith(".toml") and "\n" not in text):
         text = read_text("toml", Path(text_or_path))
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValidationError("toml", f"cannot parse: {exc}") from exc
+        source = repr(str(text_or_path))
+    return parse_toml(text, source)
 
 
 def preset_fields(name: str, formulation: str = "gmpc") -> dict[str, Any]:

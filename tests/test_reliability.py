@@ -450,8 +450,8 @@ def test_experiment_lock(tmp_path):
 # ---------------------------------------------------------------------------- bounded work
 @pytest.mark.parametrize("argv, field, cap", [
     (["run", "--formulation", "gmpc", "--steps", "1000000000"], "steps:", "cap of 2 GiB"),
-    (["run", "--formulation", "gmpc", "--reference", "butterfly", "--dt", "1e-12"], "steps:",
-     "50 s at dt = 1e-12 s"),
+    (["run", "--formulation", "gmpc", "--reference", "butterfly", "--dt", "1e-05"], "steps:",
+     "50 s at dt = 1e-05 s"),
     (["run", "--formulation", "gmpc", "--horizon", "100000"], "horizon:", "cap of 1000"),
     (["sweep", "fig5", "--grid", "horizon=1:1000000000:1"], "--grid horizon:",
      "cap of 10000"),
