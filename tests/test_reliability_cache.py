@@ -203,6 +203,23 @@ def test_a_symlinked_library_is_refused(tmp_path, monkeypatch, capsys, fresh):
     _refused(capsys, "symbolic link")
 
 
+@pytest.mark.parametrize("what", ["fifo", "folder"])
+def test_a_fifo_or_folder_at_the_library_path_is_refused_without_waiting(
+        tmp_path, monkeypatch, capsys, fresh, what):
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path))
+    f = _function()
+    assert codegen.compiled([f]) is not None
+    lib, _ = _entry(tmp_path / "codegen")
+    lib.unlink()
+    if what == "fifo":
+        os.mkfifo(lib, 0o600)  # opening it to read would block without O_NONBLOCK
+    else:
+        lib.mkdir(mode=0o700)
+    capsys.readouterr()
+    assert codegen.compiled([f]) is None
+    _refused(capsys, "not a regular file")
+
+
 # --------------------------------------------- tampered entries: checked in a fresh process
 #: Loads only codegen and codecache (stub parent packages: the rest of gmpc is not needed),
 #: then, per cache root, compiles the function and reports its value and the notices.

@@ -47,7 +47,9 @@ __all__ = ["FORMAT", "CacheUnusable", "CacheMismatch", "private_folder", "verifi
 FORMAT = 1
 #: Largest record read (bytes); a real one is about 300.
 _MAX_RECORD_BYTES = 64 * 1024
-_OPEN_FLAGS = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+#: Opening a cache file: no symlink followed, no wait on a FIFO planted at its name.
+_OPEN_FLAGS = (os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+               | getattr(os, "O_NONBLOCK", 0))
 
 
 class CacheUnusable(Exception):  # noqa: N818 - a condition, not a user error
@@ -149,14 +151,18 @@ def _read_private(path: Path, what: str, limit: int | None = None) -> bytes | No
         if os.path.islink(path):
             raise CacheUnusable(f"{what} {str(path)!r} is a symbolic link") from exc
         raise
-    with os.fdopen(fd, "rb") as fh:
-        st = os.fstat(fh.fileno())
+    try:
+        st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise CacheUnusable(f"{what} {str(path)!r} is not a regular file")
         _check_private(path, st, what)
         if limit is not None and st.st_size > limit:
             raise CacheMismatch(f"record {path.name} is {st.st_size} bytes, more than a "
                                 f"record holds ({limit})")
+    except BaseException:
+        os.close(fd)
+        raise
+    with os.fdopen(fd, "rb") as fh:
         return fh.read()
 
 
