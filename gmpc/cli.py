@@ -567,7 +567,8 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
                         "rad; default: 0,0,0; butterfly: the curve's own, heading "
                         "atan2(1, 2))")
     r.add_argument("--x0", help="robot start pose X,Y,THETA (m, m, rad; default: the "
-                                "reference's first pose; an inputs file: also its start)")
+                                "reference's first pose; an inputs file: also its start; "
+                                f"valid: each within +-{MAX_MAGNITUDE:g})")
     r.add_argument("--steps", type=int,
                    help="control steps (default: circle 1000, butterfly one period, "
                         "pose_regulation 500, from_inputs 1000, a file its length; valid: "
