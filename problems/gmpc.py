@@ -5,11 +5,12 @@ linearized error dynamics ``ψ̇ = A ψ + B u + c`` with ``B = C``, ``c = -ζ_d`
 
 * ``improved`` (paper eqs. 17-18): ``A = adm(ζ_d) = -ad(ζ_d)``
   ``= [[0, ω_d, -v_yd], [-ω_d, 0, v_xd], [0, 0, 0]]``;
-* ``naive`` (paper eq. 16): drops ``ψ^ζ^`` and keeps ``-ζ_d^ψ^``, which is not in se(2).
-  Its orthogonal (Frobenius) projection onto se(2) keeps the translation column
-  ``ω_d J ρ`` and the skew part of the rotation block ``-ω_d φ I`` (which is zero), so
+* ``naive`` (paper eq. 16): drops ``ψ^ζ^`` and keeps ``-ζ_d^ψ^``, which is not in se(2):
+  with ``ψ = (ρ, φ)``, ``-ζ_d^ψ^ = [[ω_d φ I, -ω_d J ρ], [0, 0]]`` (``J`` the rotation by
+  +90°). Its orthogonal (Frobenius) projection onto se(2) keeps the translation column
+  ``-ω_d J ρ`` and the skew part of the rotation block ``+ω_d φ I``, which is zero, so
   ``A = [[0, ω_d, 0], [-ω_d, 0, 0], [0, 0, 0]]``: the heading error no longer drives
-  the position error;
+  the position error (derivation: docs theory page "Linearization");
 * ``naive-code`` (the official code): ``A = -hat(ζ_d) = [[0, ω_d, -v_xd], [-ω_d, 0, -v_yd],
   [0, 0, 0]]``.
 
@@ -17,6 +18,20 @@ Residuals ``r_x = ψ`` and ``r_u = u - u_d``: cost ``ψᵀQψ + (u - u_d)ᵀR(u 
 ``ψᵀQ_fψ``. Discretized by :func:`problems.base.integrate` (``euler`` as in the paper,
 ``rk4``, or exact ``zoh``, which equals ``Ad(Exp(-ζ_d dt)) ψ + dt Jr(ζ_d dt)(C u - ζ_d)``
 for the improved scheme).
+
+The signs of the naive projection, checked against the code:
+
+>>> import numpy as np
+>>> from gmpc.lie import se2
+>>> zeta_d, psi = np.array([0.15, 0.0, 0.2]), np.array([0.03, -0.02, 0.1])
+>>> M = -se2.hat(zeta_d) @ se2.hat(psi)                     # the term eq. 16 keeps
+>>> J = np.array([[0.0, -1.0], [1.0, 0.0]])
+>>> bool(np.allclose(M[:2, 2], -zeta_d[2] * J @ psi[:2]))    # translation column -ω_d J ρ
+True
+>>> bool(np.allclose(M[:2, :2], +zeta_d[2] * psi[2] * np.eye(2)))  # rotation block +ω_d φ I
+True
+>>> bool(np.allclose(a_matrix(zeta_d, "naive") @ psi, [*M[:2, 2], 0.0]))  # A ψ = Π(M)
+True
 """
 
 from __future__ import annotations
