@@ -7,11 +7,14 @@ linearization (eq. 16) the position error converges slowly and a non-negligible
 steady-state error remains; the improved linearization (eq. 17) converges much faster and
 removes the steady-state error.
 
-**Experiment** ``experiments/fig5.toml``, run here at full size (it is cheap): circle
-:math:`\\mu = 0.15` m/s, :math:`\\omega = 0.15` rad/s for 33 s at 50 Hz, Turtlebot 3 limits,
-start :math:`(-0.06, -0.06, 0)`, GMPC with the official code's settings; only the
-linearization changes. Besides the paper's two schemes we run the official code's variant
-of the naive one (``naive-code``, :ref:`theory-linearization`).
+**Experiment** ``experiments/fig5.toml``: circle :math:`\\mu = 0.15` m/s,
+:math:`\\omega = 0.15` rad/s for 33 s at 50 Hz, Turtlebot 3 limits, start
+:math:`(-0.06, -0.06, 0)`, GMPC with the official code's settings; only the linearization
+changes. A fresh docs build shows the experiment's ``[quick]`` form (15 s; the long run
+100 s instead of 150 s); ``gmpc experiment fig5 --out docs/_build/experiments/fig5`` (and
+the same for ``fig5_long``) makes the next build show the full runs, read from those
+outputs (``docs/examples/paper/_results.py``). Besides the paper's two schemes we run the
+official code's variant of the naive one (``naive-code``, :ref:`theory-linearization`).
 
 A 33 s run cannot tell a slow decay from a biased orbit, so the schemes are also compared
 by their **exponential decay rate** :math:`\\lambda` of :math:`e_p \approx c\\,e^{-\\lambda t}`
@@ -21,20 +24,16 @@ the start transient, leaving out errors below the 1e-10 m numerical floor), here
 """
 
 # %%
-import tempfile
-
 import matplotlib.pyplot as plt
 import pandas as pd
+from _results import results
 
 from analysis import plots, tables
-from analysis.experiment import load_experiment, run_experiment
 
-exp = load_experiment("fig5")
+res = results("fig5")
+exp = res.experiment
 print(exp.title)
-print(exp.labels)
-
-with tempfile.TemporaryDirectory() as out:
-    res = run_experiment(exp, out, progress=False, figures=False)
+print(exp.labels, f"{res.steps.t.max():.0f} s, from {res.out.name}")
 
 # %%
 # Results
@@ -48,18 +47,19 @@ summary = tables.means(res.summary, metrics)
 summary
 
 # %%
-# The same loop run for 150 s: the fitted rates agree with the 33 s ones, and the naive
-# errors keep decaying (no biased orbit). Time constants :math:`1/\lambda` in s:
+# The same loop run longer (150 s, 100 s in the quick form): the fitted rates agree with
+# the short run's, and the naive errors keep decaying (no biased orbit). Time constants
+# :math:`1/\lambda` in s:
 
-with tempfile.TemporaryDirectory() as out:
-    long = run_experiment(load_experiment("fig5_long"), out, progress=False, figures=False)
+long = results("fig5_long")
+t_short, t_long = round(res.steps.t.max()), round(long.steps.t.max())
 rates = pd.DataFrame({
-    "rate, 33 s run [1/s]": tables.means(res.summary, ["e_p_decay_rate"]).iloc[:, 0],
-    "rate, 150 s run [1/s]": tables.means(long.summary, ["e_p_decay_rate"]).iloc[:, 0],
-    "e_p at 33 s [m]": tables.means(res.summary, ["e_p_ss"]).iloc[:, 0],
-    "e_p at 150 s [m]": tables.means(long.summary, ["e_p_ss"]).iloc[:, 0],
+    f"rate, {t_short} s run [1/s]": tables.means(res.summary, ["e_p_decay_rate"]).iloc[:, 0],
+    f"rate, {t_long} s run [1/s]": tables.means(long.summary, ["e_p_decay_rate"]).iloc[:, 0],
+    f"e_p at {t_short} s [m]": tables.means(res.summary, ["e_p_ss"]).iloc[:, 0],
+    f"e_p at {t_long} s [m]": tables.means(long.summary, ["e_p_ss"]).iloc[:, 0],
 })
-rates["time constant [s]"] = 1.0 / rates["rate, 150 s run [1/s]"]
+rates["time constant [s]"] = 1.0 / rates[f"rate, {t_long} s run [1/s]"]
 rates
 
 # %%
@@ -78,8 +78,9 @@ axes[2].set_title("heading error")
 plt.show()
 
 # %%
-# Zoom on the last 10 s of the paths: the naive schemes settle on an orbit offset from the
-# reference circle, the improved one on the circle itself.
+# Zoom on the last 10 s of the paths: the naive schemes still run beside the reference
+# circle, by an offset that shrinks only slowly (the slow mode above), the improved one on
+# the circle itself.
 
 late = res.steps[res.steps.t > res.steps.t.max() - 10.0]
 fig, ax = plt.subplots(figsize=(5, 4.2), layout="constrained")

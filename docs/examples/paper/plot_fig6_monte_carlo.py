@@ -11,25 +11,23 @@ when :math:`\\theta` crosses :math:`\\pm\\pi` (:math:`t \\approx 16` s).
 **Experiment** ``experiments/fig6.toml``: circle :math:`\\mu = 0.15` m/s,
 :math:`\\omega = 0.2` rad/s for 20 s, starts :math:`x, y \\sim U[-0.2, 0]` m,
 :math:`\\theta \\sim U[-\\pi/6, 0]` (the same starts for every controller), GMPC and the
-Euler NMPC with the official settings, and the official FBC. The paper uses 50 starts;
-the documentation build runs **4** (``gmpc experiment fig6`` runs all 50).
+Euler NMPC with the official settings, and the official FBC. The paper uses 50 starts; a
+fresh documentation build runs the quick form, **5** (``gmpc experiment fig6 --out
+docs/_build/experiments/fig6`` runs all 50, and the next build shows them).
 """
 
 # %%
-import tempfile
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from _results import results
 
 from analysis import plots, tables
-from analysis.experiment import load_experiment, run_experiment
 
-SEEDS = 4
-exp = load_experiment("fig6").with_overrides({"seeds": SEEDS})
-with tempfile.TemporaryDirectory() as out:
-    res = run_experiment(exp, out, progress=False, figures=False)
-print(f"{len(res.runs)} runs, {res.failed} failed, {res.wall_time_s:.1f} s")
+res = results("fig6")
+exp = res.experiment
+print(f"{len(res.runs)} runs, {res.failed} failed, {res.executed} executed now, "
+      f"{res.reused} reused from {res.out.name}")
 
 # %%
 # Results (mean over the starts)

@@ -14,7 +14,9 @@ its path is smooth.
 Turtlebot 3, 1.8 m for the Scout mini), starting on the reference. On the exact kinematic
 plant every controller tracks a reference it starts on perfectly, so the comparison is run
 on the **MuJoCo** models of :mod:`dm_tasks` (wheel servos, tyre contacts, skid steering),
-which play the role of the paper's robots.
+which play the role of the paper's robots. A fresh docs build runs the experiments'
+``[quick]`` form (the first 12.5 s of the period); a build with ``GMPC_DOCS_FULL=1`` runs
+the whole period once and later builds reuse it (``docs/examples/paper/_results.py``).
 """
 
 # %%
@@ -23,14 +25,14 @@ which play the role of the paper's robots.
 # prediction model (``Spec(input_lag=τ)``, τ identified from a simulated step response by
 # :func:`dm_tasks.identify.input_lag`), and with a 100× larger input weight,
 # :math:`R = 30\,I`, by adding controller entries to the experiment's TOML data.
-import tempfile
 import tomllib
 
 import matplotlib.pyplot as plt
 import pandas as pd
+from _results import results as experiment_results
 
 from analysis import plots, style, tables
-from analysis.experiment import EXPERIMENTS_DIR, Experiment, run_experiment
+from analysis.experiment import EXPERIMENTS_DIR, Experiment
 from dm_tasks.identify import input_lag
 
 results = {}
@@ -43,10 +45,11 @@ for name in ("fig7", "fig8"):
          "input_lag": round(tau, 4)},
         {"label": "GMPC R=30", "controller": "gmpc", "preset": "official", "R": [30.0, 30.0]},
     ]
-    with tempfile.TemporaryDirectory() as out:
-        results[name] = run_experiment(Experiment.from_dict(data), out, plant="mujoco",
-                                       progress=False, figures=False)
-    print(results[name].experiment.title, f"({results[name].wall_time_s:.1f} s)")
+    results[name] = experiment_results(Experiment.from_dict(data), plant="mujoco",
+                                       tag="variants")
+    res = results[name]
+    print(res.experiment.title, f"({res.steps.t.max():.1f} s of the butterfly, "
+          f"{res.executed} runs executed now, {res.reused} reused)")
 
 # %%
 # Results

@@ -6,27 +6,24 @@ Fig. 9: controller time
 solved with IPOPT, with a smaller variance.
 
 **Experiment** ``experiments/fig9.toml`` at quick size (10 s of the butterfly instead of
-50 s): GMPC and the Euler NMPC with the official settings at 50 Hz and at 5 Hz. The times
-are wall times of the whole controller call (parameter update, solve, fallback logic) on
-the machine that built this page, while other examples may be running; the benchmark
-table on :doc:`/reproducing` is the careful measurement.
+50 s) unless its full run is stored (``docs/examples/paper/_results.py``): GMPC and the
+Euler NMPC with the official settings at 50 Hz and at 5 Hz. The times are wall times of
+the whole controller call (parameter update, solve, fallback logic) on the machine that
+ran the experiment, while other work may have been running; the benchmark table on
+:doc:`/benchmarks` is the careful measurement.
 
 The paper's official code rebuilds its problem at every step; this library builds it
 once and only updates parameters, which is a large part of the difference below.
 """
 
 # %%
-import tempfile
-
 import matplotlib.pyplot as plt
 import pandas as pd
+from _results import results
 
 from analysis import plots, tables
-from analysis.experiment import load_experiment, run_experiment
 
-with tempfile.TemporaryDirectory() as out:
-    res = run_experiment(load_experiment("fig9"), out, quick=True, progress=False,
-                         figures=False)
+res = results("fig9")
 
 metrics = ["controller_time_median_s", "controller_time_p95_s", "controller_time_max_s",
            "build_time_s", "e_p_rmse", "e_R_rmse"]

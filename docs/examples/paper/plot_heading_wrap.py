@@ -7,26 +7,22 @@ the singularity of the angle representation, while the Lie-group error
 :math:`\\psi = \\mathrm{Log}(X_d^{-1}X)` does not.
 
 **Experiment** ``experiments/heading_wrap.toml`` (a stress test of ours, not a figure of
-the paper), quick size: a tight circle (:math:`\\omega = 0.5` rad/s) whose reference starts
-at heading 3.0 rad, with the robot started 0.25–0.35 rad further round, i.e. on the other
-side of the :math:`\\pm\\pi` cut. The Euler NMPCs weight heading here
-(:math:`Q = \\mathrm{diag}(200, 200, 20)`) so that the angle error matters, with the three
-angle errors of :ref:`theory-nmpc` (``raw``, ``wrapped``, ``1-cos``); FBC with the raw and
-the wrapped heading difference.
+the paper), quick size unless its full run is stored: a tight circle
+(:math:`\\omega = 0.5` rad/s) whose reference starts at heading 3.0 rad, with the robot
+started 0.25–0.35 rad further round, i.e. on the other side of the :math:`\\pm\\pi` cut.
+The Euler NMPCs weight heading here (:math:`Q = \\mathrm{diag}(200, 200, 20)`) so that
+the angle error matters, with the three angle errors of :ref:`theory-nmpc` (``raw``,
+``wrapped``, ``1-cos``); FBC with the raw and the wrapped heading difference.
 """
 
 # %%
-import tempfile
-
 import matplotlib.pyplot as plt
 import pandas as pd
+from _results import results
 
 from analysis import plots, tables
-from analysis.experiment import load_experiment, run_experiment
 
-exp = load_experiment("heading_wrap")
-with tempfile.TemporaryDirectory() as out:
-    res = run_experiment(exp, out, quick=True, progress=False, figures=False)
+res = results("heading_wrap")
 print(res.experiment.title, "-", len(res.runs), "runs")
 
 # %%

@@ -33,9 +33,10 @@ import tempfile
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from _results import results as experiment_results
 
 from analysis import plots, tables
-from analysis.experiment import EXPERIMENTS_DIR, load_experiment, run_experiment
+from analysis.experiment import EXPERIMENTS_DIR
 from analysis.mismatch import heatmap, load_config, run_mismatch
 from dm_tasks.identify import step_gain, step_response
 
@@ -81,9 +82,7 @@ plt.show()
 # ``official_turtlebot``; the paper's simulator gives e_p RMSE 14.75 mm (GMPC), 14.81 mm
 # (NMPC), 23.7 mm (FBC) and command-limit shares 0.045, 0.037, 0.027.
 
-with tempfile.TemporaryDirectory() as out:
-    cal = run_experiment(load_experiment("official_calibration"), out, progress=False,
-                         figures=False)
+cal = experiment_results("official_calibration")
 c = tables.means(cal.summary, ["e_p_rmse", "e_p_ss", "e_p_max", "saturation_fraction"])
 c.insert(1, "simulator e_p RMSE", pd.Series({"GMPC": 0.01475, "NMPC": 0.01481,
                                              "FBC": 0.0237}))
@@ -93,13 +92,13 @@ c
 # Figs. 7 and 8 on the paper's robots
 # -----------------------------------
 # One 50 s period of the butterfly (0.2 m on the Kobuki, 1.8 m on the Scout mini),
-# starting on the reference, official weights, MuJoCo.
+# starting on the reference, official weights, MuJoCo; a fresh docs build runs the
+# experiments' ``[quick]`` form, its first 12.5 s (printed below), and shows the full
+# period once it is stored (``gmpc experiment fig7_official --out
+# docs/_build/experiments/fig7_official``, the same for ``fig8_official``).
 
-results = {}
-for name in ("fig7_official", "fig8_official"):
-    with tempfile.TemporaryDirectory() as out:
-        results[name] = run_experiment(load_experiment(name), out, progress=False,
-                                       figures=False)
+results = {name: experiment_results(name) for name in ("fig7_official", "fig8_official")}
+print({name: f"{r.steps.t.max():.1f} s" for name, r in results.items()})
 metrics = ["e_p_rmse", "e_p_max", "e_R_rmse", "saturation_fraction"]
 pd.concat({n: tables.means(r.summary, metrics) for n, r in results.items()})
 
