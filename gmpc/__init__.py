@@ -3,8 +3,10 @@
 Data flow::
 
     reference (circle | butterfly | ...) -> Reference(poses X_d[k], twists ζ_d[k], dt)
-    Spec (frozen dataclass) -> problems.<formulation>.model(spec) -> symbolic StageModel (SX)
-    StageModel -> backends.compile_problem(spec)   (built once, parameters per step)
+    spec = Spec(...).resolved()                 (frozen dataclass, every default filled in)
+    ocp = problems.get(spec.formulation).ocp(spec)  -> OCP: StageModel (SX) + costs, constraints
+    gmpc.backends.compile_ocp(ocp, spec.backend, spec.solver)  (built once, parameters per step)
+        the same from a spec in one call: gmpc.compile.compile_problem(spec)
     controller = MPC(spec, reference) | ErrorFeedback | DynamicFeedbackLinearization
     plant = KinematicPlant | MujocoPlant
     closed_loop(controller, plant, reference) -> RunRecord -> analysis tables and plots

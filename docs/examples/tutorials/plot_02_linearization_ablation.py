@@ -44,13 +44,28 @@ ax.legend()
 plt.show()
 
 # %%
-# The improved scheme drives the error towards zero; the two naive ones settle at a
-# steady-state position error of several centimetres, because their model of how the
-# heading error moves the position is wrong (``naive``: not at all; ``naive-code``: along
-# the wrong axis).
+# The improved scheme drives the error to the solver's tolerance within seconds. The two
+# naive ones still keep a few centimetres after 20 s, but that is not a steady state:
+# their error **decays, slowly** — the slow mode of the paper's Fig. 5, a time constant of
+# 20–30 s instead of about 2 s — because their model of how the heading error moves the
+# position is wrong (``naive``: not at all; ``naive-code``: along the wrong axis), so the
+# heading is hardly used to correct the lateral error. The fitted exponential rate
+# :math:`\lambda` of :math:`e_p \approx c\,e^{-\lambda t}` (:func:`analysis.decay.decay_rate`)
+# says it in one number per scheme:
 
+from analysis.decay import decay_rate  # noqa: E402
+
+rates = pd.Series({name: decay_rate(r.e_p, ref.dt) for name, r in runs.items()},
+                  name="e_p decay rate [1/s]")
+print((1.0 / rates).round(1).rename("time constant [s]").to_dict())
 ss = table["e_p_ss"]
 assert ss["naive"] > 1e-2 and ss["naive-code"] > 1e-2 and ss["improved"] < 1e-2 * ss["naive"]
+# decaying, not settled: a positive rate, the error at 20 s clearly below the one at 5 s,
+# and the improved scheme more than 5x faster
+for name in ("naive", "naive-code"):
+    e = runs[name].e_p
+    assert rates[name] > 0.02 and e[-1] < 0.7 * e[round(5.0 / ref.dt)], name
+    assert rates["improved"] > 5 * rates[name]
 
 # %%
 # The same pattern for the integrator
