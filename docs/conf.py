@@ -42,6 +42,7 @@ root_doc = "index"
 templates_path = ["_templates"]
 exclude_patterns = [
     "_build",
+    "_includes",  # Markdown fragments included by other pages, not pages themselves
     "**/GALLERY_HEADER.rst",
     "auto_examples/**/*.ipynb",
     "auto_examples/**/*.py",
@@ -50,6 +51,11 @@ exclude_patterns = [
     "auto_examples/**/*.md5",
 ]
 nitpicky = False
+# Objects (functions, classes) are not entries of the table of contents: the theme
+# resolves the whole toctree for every page, and the API pages' thousands of object
+# entries made that most of a build's time. The API pages still document every object;
+# only their side table of contents no longer lists them.
+toc_object_entries = False
 
 # -- autodoc / autosummary / napoleon ---------------------------------------------------
 autosummary_generate = True

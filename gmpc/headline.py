@@ -2,11 +2,13 @@
 
 ``gmpc bench`` writes ``benchmarks/results.json`` and ``gmpc demo --record
 benchmarks/demo.json`` the demo's summary tables and claims; this module turns them into
-the Markdown blocks the README shows between ``<!-- headline:NAME -->`` and
-``<!-- /headline:NAME -->`` (the docs include the same blocks from the README), so the
-prose cannot quote a number the benchmark did not print. ``gmpc headline`` rewrites the
-blocks after a new benchmark run; ``gmpc headline --check`` (and a test) fails when the
-README is stale.
+the Markdown blocks shown between ``<!-- headline:NAME -->`` and
+``<!-- /headline:NAME -->``, so the prose cannot quote a number the benchmark did not
+print. A block may stand in the README or in a Markdown page of the docs
+(``docs/**/*.md``, e.g. the full benchmark table on ``docs/benchmarks.md``), and in more
+than one of them; every block must stand somewhere. ``gmpc headline`` rewrites the blocks
+of every such file after a new benchmark run; ``gmpc headline --check`` (and a test)
+fails when one is stale.
 
 Blocks: ``bench-table`` (the curated per-step table), ``bench-scaling`` (GMPC's growth
 from N = 10 to 50 per QP solver), ``bench-summary`` (speed-up over the
@@ -29,8 +31,8 @@ import pandas as pd
 from analysis.tables import summary_markdown
 from gmpc.errors import ValidationError
 
-__all__ = ["BLOCKS", "DEMO_METRICS", "demo_record", "render", "update", "main_headline",
-           "register"]
+__all__ = ["BLOCKS", "DEMO_METRICS", "demo_record", "render", "update", "targets",
+           "main_headline", "register"]
 
 #: Rows of the README's benchmark table: (formulation, backend, solver, transcription,
 #: extra key filter, label). A row absent from the results is left out.
@@ -263,17 +265,29 @@ def render(results: Mapping[str, Any] | str | Path,
     return out
 
 
-def update(text: str, blocks: Mapping[str, str]) -> str:
+def _pattern(name: str) -> re.Pattern[str]:
+    return re.compile(re.escape(_BEGIN.format(name)) + r"\n.*?" + re.escape(_END.format(name)),
+                      re.S)
+
+
+def update(text: str, blocks: Mapping[str, str], *, missing_ok: bool = False) -> str:
     """``text`` with each ``<!-- headline:NAME -->`` block replaced by ``blocks[NAME]``.
 
+    Args:
+        text: A README or docs page.
+        blocks: Block name -> rendered Markdown (:func:`render`).
+        missing_ok: Leave out blocks whose markers are not in ``text`` (a file holds only
+            some of them) instead of raising.
+
     Raises:
-        ValidationError: A block's markers are missing.
+        ValidationError: A block's markers are missing (unless ``missing_ok``).
 
     """
     for name, body in blocks.items():
-        pat = re.compile(re.escape(_BEGIN.format(name)) + r"\n.*?" + re.escape(
-            _END.format(name)), re.S)
+        pat = _pattern(name)
         if not pat.search(text):
+            if missing_ok:
+                continue
             raise ValidationError("headline", f"no {_BEGIN.format(name)} ... "
                                               f"{_END.format(name)} block in the README")
         block = f"{_BEGIN.format(name)}\n{body}\n{_END.format(name)}"
@@ -281,35 +295,67 @@ def update(text: str, blocks: Mapping[str, str]) -> str:
     return text
 
 
+def targets(readme: str | Path) -> list[Path]:
+    """The files whose blocks ``gmpc headline`` renders.
+
+    The README, then the Markdown pages of the ``docs`` folder beside it that hold a
+    block (built output left out).
+    """
+    readme = Path(readme)
+    docs = readme.parent / "docs"
+    pages = sorted(p for p in docs.rglob("*.md") if "_build" not in p.relative_to(docs).parts
+                   and "<!-- headline:" in p.read_text(encoding="utf-8")) if docs.is_dir() else []
+    return [readme, *pages]
+
+
 def main_headline(readme: str | Path = "README.md",
                   results: str | Path = "benchmarks/results.json",
                   demo: str | Path | None = "benchmarks/demo.json", check: bool = False) -> int:
-    """Rewrite (or with ``check``, verify) the README's headline blocks; exit status."""
+    """Rewrite (or with ``check``, verify) the headline blocks of the README and the docs.
+
+    The files are :func:`targets` ``(readme)``; exit status 0, or 1 when ``check`` finds a
+    stale block.
+
+    Raises:
+        ValidationError: An input file is missing, or a block stands in none of the files.
+
+    """
     readme, results = Path(readme), Path(results)
     demo = Path(demo) if demo is not None else None
     for p, field in ((readme, "readme"), (results, "results"), (demo, "demo")):
         if p is not None and not p.is_file():
             raise ValidationError(field, f"{p} does not exist")
-    old = readme.read_text(encoding="utf-8")
     blocks = render(results, demo)
-    new = update(old, blocks)
+    files = targets(readme)
+    old = {p: p.read_text(encoding="utf-8") for p in files}
+    placed = {name for name in blocks if any(_pattern(name).search(t) for t in old.values())}
+    if placed != set(blocks):  # before anything is written
+        missing = ", ".join(sorted(set(blocks) - placed))
+        raise ValidationError("headline", f"no block for {missing} in {readme} or the "
+                                          "Markdown pages of docs/")
+    new = {p: update(t, blocks, missing_ok=True) for p, t in old.items()}
+    stale = [p for p in files if new[p] != old[p]]
     if check:
-        if new != old:
-            print(f"{readme}: headline numbers differ from {results}; run `gmpc headline`")
+        if stale:
+            print(f"{', '.join(map(str, stale))}: headline numbers differ from {results}; "
+                  "run `gmpc headline`")
             return 1
-        print(f"{readme}: headline numbers match {results}")
+        print(f"{', '.join(map(str, files))}: headline numbers match {results}")
         return 0
-    readme.write_text(new, encoding="utf-8")
-    print(f"{readme}: {len(blocks)} headline blocks rendered from {results}"
-          + (f" and {demo}" if demo else ""))
+    for p in stale:
+        p.write_text(new[p], encoding="utf-8")
+    print(f"{len(blocks)} headline blocks rendered from {results}"
+          + (f" and {demo}" if demo else "") + f" into {', '.join(map(str, files))}")
     return 0
 
 
 def register(subparsers: Any) -> None:
     """Add ``gmpc headline`` to the CLI."""
-    p = subparsers.add_parser("headline", help="render the README's headline numbers from "
-                              "benchmarks/results.json (--check: verify only)")
-    p.add_argument("--readme", default="README.md", help="README to update (default: %(default)s)")
+    p = subparsers.add_parser("headline", help="render the headline numbers of the README and "
+                              "the docs from benchmarks/results.json (--check: verify only)")
+    p.add_argument("--readme", default="README.md",
+                   help="README to update, with the docs/*.md pages beside it that hold "
+                        "blocks (default: %(default)s)")
     p.add_argument("--results", default="benchmarks/results.json",
                    help="gmpc bench output (default: %(default)s)")
     p.add_argument("--demo", default="benchmarks/demo.json",

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from gmpc.errors import ValidationError
-from gmpc.headline import BLOCKS, main_headline, render, update
+from gmpc.headline import BLOCKS, main_headline, render, targets, update
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,9 +48,34 @@ def test_readme_blocks_match_the_committed_benchmark_output(capsys):
     assert main_headline(ROOT / "README.md", ROOT / "benchmarks" / "results.json",
                          ROOT / "benchmarks" / "demo.json", check=True) == 0, \
         capsys.readouterr().out
-    text = (ROOT / "README.md").read_text()
+    files = targets(ROOT / "README.md")
+    assert files[0] == ROOT / "README.md" and ROOT / "docs" / "benchmarks.md" in files
+    text = "".join(p.read_text() for p in files)
     for name in [*BLOCKS, "demo-fig5", "demo-fig6"]:
         assert f"<!-- headline:{name} -->" in text
+    readme = (ROOT / "README.md").read_text()  # the README's own headline numbers
+    assert all(f"<!-- headline:{n} -->" in readme for n in ("demo-fig5", "bench-summary"))
+
+
+def test_blocks_spread_over_the_readme_and_docs_pages(tmp_path, capsys):
+    res = tmp_path / "results.json"
+    res.write_text(json.dumps(SYNTHETIC))
+    names = list(BLOCKS)
+    readme, page = tmp_path / "README.md", tmp_path / "docs" / "benchmarks.md"
+    page.parent.mkdir()
+    readme.write_text(f"# r\n<!-- headline:{names[0]} -->\nold\n<!-- /headline:{names[0]} -->\n")
+    with pytest.raises(ValidationError, match="no block for"):  # the others stand nowhere
+        main_headline(readme, res, None)
+    assert "old" in readme.read_text()  # nothing written before the check
+    page.write_text("\n".join(f"<!-- headline:{n} -->\nold\n<!-- /headline:{n} -->"
+                              for n in names))  # the first block in both files
+    assert main_headline(readme, res, None, check=True) == 1
+    assert main_headline(readme, res, None) == 0
+    blocks = render(SYNTHETIC)
+    assert blocks[names[0]] in readme.read_text() and blocks[names[0]] in page.read_text()
+    assert all(blocks[n] in page.read_text() for n in names)
+    assert main_headline(readme, res, None, check=True) == 0
+    assert "match" in capsys.readouterr().out
 
 
 def test_stale_or_missing_blocks_are_reported(tmp_path, capsys):
