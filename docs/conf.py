@@ -160,6 +160,8 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "capture_repr": ("_repr_html_", "__repr__"),
     "matplotlib_animations": False,
+    # examples run in as many processes as sphinx-build's -j (``make docs``: -j auto)
+    "parallel": True,
 }
 
 # -- html --------------------------------------------------------------------------------

@@ -64,3 +64,21 @@ def test_readme_python_runs_as_one_script(tmp_path: Path, monkeypatch: pytest.Mo
     assert improved < 1e-4 < 1e-2 < naive
     assert len(namespace["df"]) == 1000  # type: ignore[arg-type]
     assert list(tmp_path.iterdir()) == []
+
+
+#: Markdown pages of the docs whose ``python`` blocks are one script each.
+DOC_PAGES = sorted(p for p in (ROOT / "docs").rglob("*.md")
+                   if "_build" not in p.parts and python_blocks(p.read_text(encoding="utf-8")))
+
+
+def test_docs_pages_with_python_are_found() -> None:
+    names = {p.name for p in DOC_PAGES}
+    assert {"quickstart.md", "constraints_obstacles.md"} <= names
+
+
+@pytest.mark.parametrize("page", DOC_PAGES, ids=[p.name for p in DOC_PAGES])
+def test_docs_page_python_runs_as_one_script(page: Path, tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code = "\n".join(python_blocks(page.read_text(encoding="utf-8")))
+    exec(compile(code, str(page), "exec"), {"__name__": "__docs__"})  # noqa: S102

@@ -78,9 +78,9 @@ plt.show()
 # %%
 # ``gmpc animate``
 # ----------------
-# A GIF of every tenth step (Pillow, no ffmpeg needed); a few of its frames:
+# A GIF of every 20th step (Pillow, no ffmpeg needed); a few of its frames:
 
-gif = animate.animate_run(tmp / "GMPC", tmp / "gmpc.gif", every=10, fps=10)
+gif = animate.animate_run(tmp / "GMPC", tmp / "gmpc.gif", every=20, fps=5)
 im = Image.open(gif)
 print(f"{gif.name}: {im.n_frames} frames of {im.size[0]}x{im.size[1]} px")
 fig, axes = plt.subplots(1, 4, figsize=(12, 3.2), layout="constrained")
