@@ -52,7 +52,7 @@ test: $(DEVSTAMP) sysdeps
 	  $(PY) -m pytest -q -p no:cacheprovider tests/test_docs_offline.py; fi
 
 docs: $(DEVSTAMP)
-	MUJOCO_GL=egl $(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+	MUJOCO_GL=egl $(VENV)/bin/sphinx-build -j auto -W --keep-going -q -b html docs docs/_build/html
 
 test-slow: $(DEVSTAMP)
 	$(PY) -m pytest -q -m slow

@@ -1,6 +1,6 @@
 """Sphinx configuration of the gmpc documentation.
 
-Build with ``make docs`` (``sphinx-build -W --keep-going -q -b html docs docs/_build/html``).
+Build with ``make docs`` (``sphinx-build -j auto -W --keep-going -q -b html docs docs/_build/html``).
 Generated sources land in ``docs/auto_examples`` (sphinx-gallery) and ``docs/api/_generated``
 (autosummary); both are build artefacts.
 """
@@ -147,7 +147,7 @@ sphinx_gallery_conf = {
     "examples_dirs": ["examples"],
     "gallery_dirs": ["auto_examples"],
     "filename_pattern": r"/plot_",
-    "ignore_pattern": r"__init__\.py|/_",
+    "ignore_pattern": r"__init__\.py|(^|/)_",  # _results.py: a helper, not a page
     "subsection_order": ["examples/tutorials", "examples/paper", "*"],
     "within_subsection_order": "FileNameSortKey",
     "nested_sections": True,
@@ -218,6 +218,11 @@ def _drop_object_base(app, name, obj, options, bases):  # noqa: ANN001
 
 
 def setup(app):  # noqa: D103
+    # sphinx-mathjax-offline only copies MathJax into _static when the build has finished;
+    # it does not declare that it is safe for parallel builds, which makes `-j` read
+    # serially (and warn, an error under -W)
+    mathjax = app.extensions["sphinx-mathjax-offline"]
+    mathjax.parallel_read_safe = mathjax.parallel_write_safe = True
     app.add_directive("benchmark-results", BenchmarkResults)
     app.add_directive("column-schema", ColumnSchema)
     app.connect("autodoc-process-bases", _drop_object_base)

@@ -10,8 +10,8 @@ removes the steady-state error.
 **Experiment** ``experiments/fig5.toml``: circle :math:`\\mu = 0.15` m/s,
 :math:`\\omega = 0.15` rad/s for 33 s at 50 Hz, Turtlebot 3 limits, start
 :math:`(-0.06, -0.06, 0)`, GMPC with the official code's settings; only the linearization
-changes. A fresh docs build shows the experiment's ``[quick]`` form (15 s; the long run
-100 s instead of 150 s); ``gmpc experiment fig5 --out docs/_build/experiments/fig5`` (and
+changes. A first docs build shows the experiment's ``[quick]`` form (15 s; the long run
+100 s instead of 150 s); ``gmpc experiment fig5 --out ~/.cache/gmpc/docs-results/fig5`` (and
 the same for ``fig5_long``) makes the next build show the full runs, read from those
 outputs (``docs/examples/paper/_results.py``). Besides the paper's two schemes we run the
 official code's variant of the naive one (``naive-code``, :ref:`theory-linearization`).

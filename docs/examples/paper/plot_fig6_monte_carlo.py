@@ -12,8 +12,8 @@ when :math:`\\theta` crosses :math:`\\pm\\pi` (:math:`t \\approx 16` s).
 :math:`\\omega = 0.2` rad/s for 20 s, starts :math:`x, y \\sim U[-0.2, 0]` m,
 :math:`\\theta \\sim U[-\\pi/6, 0]` (the same starts for every controller), GMPC and the
 Euler NMPC with the official settings, and the official FBC. The paper uses 50 starts; a
-fresh documentation build runs the quick form, **5** (``gmpc experiment fig6 --out
-docs/_build/experiments/fig6`` runs all 50, and the next build shows them).
+first documentation build on a machine runs **3** (``gmpc experiment fig6 --out
+~/.cache/gmpc/docs-results/fig6`` runs all 50, and the next build shows them).
 """
 
 # %%
@@ -24,7 +24,7 @@ from _results import results
 
 from analysis import plots, tables
 
-res = results("fig6")
+res = results("fig6", quick_overrides={"seeds": 3})
 exp = res.experiment
 print(f"{len(res.runs)} runs, {res.failed} failed, {res.executed} executed now, "
       f"{res.reused} reused from {res.out.name}")

@@ -14,7 +14,7 @@ its path is smooth.
 Turtlebot 3, 1.8 m for the Scout mini), starting on the reference. On the exact kinematic
 plant every controller tracks a reference it starts on perfectly, so the comparison is run
 on the **MuJoCo** models of :mod:`dm_tasks` (wheel servos, tyre contacts, skid steering),
-which play the role of the paper's robots. A fresh docs build runs the experiments'
+which play the role of the paper's robots. A first docs build runs the experiments'
 ``[quick]`` form (the first 12.5 s of the period); a build with ``GMPC_DOCS_FULL=1`` runs
 the whole period once and later builds reuse it (``docs/examples/paper/_results.py``).
 """
@@ -45,6 +45,7 @@ for name in ("fig7", "fig8"):
          "input_lag": round(tau, 4)},
         {"label": "GMPC R=30", "controller": "gmpc", "preset": "official", "R": [30.0, 30.0]},
     ]
+    data["name"] = name  # the results folder: fig7-variants, fig8-variants
     results[name] = experiment_results(Experiment.from_dict(data), plant="mujoco",
                                        tag="variants")
     res = results[name]

@@ -33,11 +33,12 @@ import tempfile
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from _results import mismatch_study
 from _results import results as experiment_results
 
 from analysis import plots, tables
 from analysis.experiment import EXPERIMENTS_DIR
-from analysis.mismatch import heatmap, load_config, run_mismatch
+from analysis.mismatch import heatmap, load_config
 from dm_tasks.identify import step_gain, step_response
 
 cases = [  # robot, before, command, channel, the simulator's gain
@@ -95,7 +96,7 @@ c
 # starting on the reference, official weights, MuJoCo; a fresh docs build runs the
 # experiments' ``[quick]`` form, its first 12.5 s (printed below), and shows the full
 # period once it is stored (``gmpc experiment fig7_official --out
-# docs/_build/experiments/fig7_official``, the same for ``fig8_official``).
+# ~/.cache/gmpc/docs-results/fig7_official``, the same for ``fig8_official``).
 
 results = {name: experiment_results(name) for name in ("fig7_official", "fig8_official")}
 print({name: f"{r.steps.t.max():.1f} s" for name, r in results.items()})
@@ -121,7 +122,7 @@ plt.show()
 # g_\\omega \\bar\\omega)` and optionally a first-order input lag. The paper's Scout mini is
 # :math:`(g_\\mu, g_\\omega) \\approx (0.46, 0.1)`.
 
-mm = run_mismatch(load_config(quick=True))
+mm = mismatch_study(load_config(quick=True))
 mm.pivot_table(index=["gain_mu", "gain_omega", "lag"], columns="controller",
                values="e_p_rmse")
 
@@ -141,7 +142,7 @@ plt.show()
 # effective gains (the model's own are 0.463 and 0.112). Reduced here to its ``[quick]``
 # grid (10 s, forward gain restored to 1): the model's own yaw gain against a restored one.
 
-mmj = run_mismatch(load_config(EXPERIMENTS_DIR / "mismatch_mujoco.toml", quick=True))
+mmj = mismatch_study(load_config(EXPERIMENTS_DIR / "mismatch_mujoco.toml", quick=True))
 mmj.pivot_table(index=["gain_mu", "gain_omega", "lag"], columns="controller",
                 values="e_p_rmse")
 
