@@ -1,6 +1,7 @@
 """Sphinx configuration of the gmpc documentation.
 
-Build with ``make docs`` (``sphinx-build -j auto -W --keep-going -q -b html docs docs/_build/html``).
+Build with ``make docs``
+(``sphinx-build -j auto -W --keep-going -q -b html docs docs/_build/html``).
 Generated sources land in ``docs/auto_examples`` (sphinx-gallery) and ``docs/api/_generated``
 (autosummary); both are build artefacts.
 """
