@@ -1,6 +1,7 @@
 """Sphinx configuration of the gmpc documentation.
 
-Build with ``make docs`` (``sphinx-build -W --keep-going -q -b html docs docs/_build/html``).
+Build with ``make docs``
+(``sphinx-build -j auto -W --keep-going -q -b html docs docs/_build/html``).
 Generated sources land in ``docs/auto_examples`` (sphinx-gallery) and ``docs/api/_generated``
 (autosummary); both are build artefacts.
 """
@@ -42,6 +43,7 @@ root_doc = "index"
 templates_path = ["_templates"]
 exclude_patterns = [
     "_build",
+    "_includes",  # Markdown fragments included by other pages, not pages themselves
     "**/GALLERY_HEADER.rst",
     "auto_examples/**/*.ipynb",
     "auto_examples/**/*.py",
@@ -50,6 +52,11 @@ exclude_patterns = [
     "auto_examples/**/*.md5",
 ]
 nitpicky = False
+# Objects (functions, classes) are not entries of the table of contents: the theme
+# resolves the whole toctree for every page, and the API pages' thousands of object
+# entries made that most of a build's time. The API pages still document every object;
+# only their side table of contents no longer lists them.
+toc_object_entries = False
 
 # -- autodoc / autosummary / napoleon ---------------------------------------------------
 autosummary_generate = True
@@ -141,7 +148,7 @@ sphinx_gallery_conf = {
     "examples_dirs": ["examples"],
     "gallery_dirs": ["auto_examples"],
     "filename_pattern": r"/plot_",
-    "ignore_pattern": r"__init__\.py|/_",
+    "ignore_pattern": r"__init__\.py|(^|/)_",  # _results.py: a helper, not a page
     "subsection_order": ["examples/tutorials", "examples/paper", "*"],
     "within_subsection_order": "FileNameSortKey",
     "nested_sections": True,
@@ -154,6 +161,8 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "capture_repr": ("_repr_html_", "__repr__"),
     "matplotlib_animations": False,
+    # examples run in as many processes as sphinx-build's -j (``make docs``: -j auto)
+    "parallel": True,
 }
 
 # -- html --------------------------------------------------------------------------------
@@ -210,6 +219,11 @@ def _drop_object_base(app, name, obj, options, bases):  # noqa: ANN001
 
 
 def setup(app):  # noqa: D103
+    # sphinx-mathjax-offline only copies MathJax into _static when the build has finished;
+    # it does not declare that it is safe for parallel builds, which makes `-j` read
+    # serially (and warn, an error under -W)
+    mathjax = app.extensions["sphinx-mathjax-offline"]
+    mathjax.parallel_read_safe = mathjax.parallel_write_safe = True
     app.add_directive("benchmark-results", BenchmarkResults)
     app.add_directive("column-schema", ColumnSchema)
     app.connect("autodoc-process-bases", _drop_object_base)
