@@ -225,7 +225,9 @@ def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Refer
     robot = get_robot(r.robot)
     N, nu = r.horizon, P.nu
     ref = ReferenceWindows(form, reference, N)
-    Fm = fs.F.map(B, "thread", threads) if threads > 1 else fs.F.map(B, "serial")
+    # generated C is mapped serially (its memory checkout is not thread-safe)
+    Fm = (fs.F.map(B, "thread", threads) if threads > 1 and not fs.compiled
+          else fs.F.map(B, "serial"))
     ins = [np.zeros((B, Fm.size1_in(i))) for i in range(Fm.n_in())]
     outs = [np.zeros((B, Fm.size1_out(i))) for i in range(Fm.n_out())]
     pose_in, ref_in, par_in, w0_in = ins[:4]

@@ -423,7 +423,9 @@ def _run(args: argparse.Namespace) -> int:
                           predictions=settings.record_predictions)
         out = rec.save(out, extra={"spec.toml": settings.spec_toml(ref, rec.steps)})
     s = rec.summary()
-    print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
+    kind = getattr(controller, "step_kind", None)  # MPC: compiled / interpreted / steps
+    step = f", {kind} step" if kind else ""
+    print(f"{controller.name}{step} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
           f"e_R RMSE {s['e_R_rmse']:.3e} rad, controller median "
           f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")

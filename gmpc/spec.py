@@ -29,6 +29,7 @@ import numpy as np
 import tomli_w
 
 import problems
+from gmpc.backends.codegen_policy import CODEGEN_OPTION, split_codegen
 from gmpc.backends.registry import (
     CASADI_QP_SOLVERS,
     default_solver,
@@ -175,8 +176,9 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
 
     ``rti`` takes the keys of :data:`gmpc.backends.rti.RTI_OPTIONS`; a CasADi plugin
     (``sqp_rti`` is ``sqpmethod``) the options in CasADi's own tables (its plugin's and
-    those every plugin takes); CVXPY options go to the solver unchecked (``fast`` and
-    the solver's keyword arguments).
+    those every plugin takes), a QP plugin also ``codegen`` (a boolean: compile the fused
+    step to C, :mod:`gmpc.backends.codegen_policy`); CVXPY options go to the solver
+    unchecked (``fast`` and the solver's keyword arguments).
 
     Raises:
         ValidationError: An unknown key, naming it (``solver_options.<key>``) and listing
@@ -192,6 +194,9 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
     family = "conic" if solver in CASADI_QP_SOLVERS else "nlpsol"
     plugin = "sqpmethod" if solver == "sqp_rti" else solver
     for key in options:
+        if key == CODEGEN_OPTION and family == "conic":  # the library's, not the plugin's
+            split_codegen(options)  # a boolean
+            continue
         if _casadi_option_known(family, plugin, key) is False:
             own = sorted((ca.conic_options if family == "conic" else ca.nlpsol_options)(plugin))
             valid = sorted({*own, *_COMMON_CASADI_OPTIONS})

@@ -93,7 +93,10 @@ def test_fused_step_equals_the_unfused_path(spec):
     np.testing.assert_allclose(a.u, b.u, atol=1e-9)
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
     assert a.cost == pytest.approx(b.cost, rel=1e-9, abs=1e-12)
-    assert np.isfinite(fast.solver_time_s).all()  # solver-reported time kept on the fused path
+    if fast_ctrl.compiled:  # generated C reports no solver statistics
+        assert np.isnan(fast.solver_time_s).all()
+    else:  # solver-reported time kept on the interpreted fused path
+        assert np.isfinite(fast.solver_time_s).all()
 
 
 def test_fused_step_reports_real_solver_failures_like_the_unfused_path():

@@ -24,6 +24,8 @@ import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult, unsupported
 from gmpc.backends.buffers import BufferedStep, bind
+from gmpc.backends.codegen import compiled
+from gmpc.backends.codegen_policy import COMPILED_BY_DEFAULT, split_codegen, wants_codegen
 from gmpc.backends.condensing import _slack_maker, affine_rollout, condensed_qp, rollout
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
 from gmpc.backends.terms import TermFunctions
@@ -246,7 +248,12 @@ class CasadiProblem(CompiledProblem):
             # ADMM alone leaves ~1e-6 errors on active general constraints; the
             # active-set polish recovers the exact solution
             defaults = _merge(defaults, {"osqp": {"polishing": True}})
-        opts = _merge(defaults, self.options)
+        codegen, plugin_options = split_codegen(self.options)
+        #: whether the fused step is compiled to C (``solver_options.codegen``; by default
+        #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
+        self.codegen = wants_codegen(codegen, solver in COMPILED_BY_DEFAULT
+                                     and transcription == "condensed")
+        opts = _merge(defaults, plugin_options)
         if (solver in ("sqpmethod", "sqp_rti") and not convex
                 and opts.get("qpsol") in self.NEEDS_CONVEX_QP
                 and "convexify_strategy" not in opts):
@@ -285,19 +292,23 @@ class CasadiProblem(CompiledProblem):
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
 
-    def _new_solver(self, name: str, dyn: bool = False) -> tuple[ca.Function, ca.Function]:
+    def _new_solver(self, name: str, dyn: bool = False,
+                    error_on_fail: bool | None = None) -> tuple[ca.Function, ca.Function]:
         """A fresh solver with the ``qpsol`` signature, and the function with its stats.
 
         The stats come from the same function, or from the conic inside the dense QP.
         ``dyn``: the dense QP's solver also outputs the dynamics' coefficients ``dyn``
-        (for :attr:`_affine_rollout` in a fused step).
+        (for :attr:`_affine_rollout` in a fused step). ``error_on_fail``: override of the
+        plugin option (a failed solve raises, or in generated C returns a nonzero code).
         """
+        opts = (self._opts if error_on_fail is None
+                else {**self._opts, "error_on_fail": error_on_fail})
         with quiet_stdout():
             if self._qp_data is None:
                 make = ca.qpsol if self.qp else ca.nlpsol
-                S = make(name, self._plugin, self._prob, self._opts)
+                S = make(name, self._plugin, self._prob, opts)
                 return S, S
-            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, self._opts, dyn)
+            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, opts, dyn)
 
     def _bind(self) -> None:
         """Bind the numpy arrays to a buffered call of the current solver object."""
@@ -589,9 +600,14 @@ class FusedStep(BufferedStep):
         self.condensed = P.transcription == "condensed"
         self.block = nu if self.condensed else nx + nu
 
-        def make() -> ca.Function:
+        def make(checked: bool = False) -> ca.Function:
+            """The step; ``checked``: its QP with ``error_on_fail`` (for the C step)."""
             roll = P._affine_rollout
-            S, self.S = P._new_solver(f"{P._name}_fused", dyn=roll is not None)
+            tag = "_checked" if checked else ""
+            S, stats = P._new_solver(f"{P._name}_fused{tag}", dyn=roll is not None,
+                                     error_on_fail=True if checked else None)
+            if not checked:
+                self.S = stats
             sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
             states: Any
@@ -601,7 +617,8 @@ class FusedStep(BufferedStep):
                 states = P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
             else:
                 states = ca.DM(0, 1)
-            return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
+            return ca.Function(f"{P._name}_step{tag}", ins,
+                               [sol["x"], ca.vec(states), sol["f"]])
 
         self._make = make
         self._has_u_prev = P._has_u_prev
@@ -623,11 +640,31 @@ class FusedStep(BufferedStep):
         self.solver_time_s, self.iterations, self.native_status = float("nan"), -1, ""
 
     def _build(self) -> None:
+        """Build the step (compiled to C when the problem asks and it can), bind it.
+
+        Compiled, two functions come from one library: the step whose QP returns a
+        nonzero code on a failed solve (evaluated per step) and the plain one (:attr:`F`,
+        which :func:`gmpc.batch.batch_closed_loop` maps over a batch). The interpreted
+        step stays bound to the same buffers: a failed compiled solve is evaluated again
+        by it, so the status, solver time and iterations of such a step are the solver's
+        own, as on the interpreted path.
+        """
+        P = self.problem
         with quiet_stdout():
-            self.F = self._make()
-            args = [self.pose, self.ref_inv, self.params, self.w0]
-            self._buf, self._eval = bind(self.F, args + ([self.extra] if self.extra.size else []),
-                                         (self.w, self._states, self._cost))
+            self.F = self.F_interpreted = self._make()
+            args = [self.pose, self.ref_inv, self.params, self.w0] + (
+                [self.extra] if self.extra.size else [])
+            outs = (self.w, self._states, self._cost)
+            self._buf_i, self._eval_i = bind(self.F, args, outs)
+        self.compiled = False
+        self._buf, self._eval = self._buf_i, self._eval_i
+        if P.codegen:
+            fns = compiled([self._make(checked=True), self.F])
+            if fns is not None:
+                checked, self.F = fns
+                self.compiled = True
+                with quiet_stdout():
+                    self._buf, self._eval = bind(checked, args, outs)
         self._mem = -1
 
     def reset(self) -> None:
@@ -667,13 +704,26 @@ class FusedStep(BufferedStep):
             self.problem._set_params(self.params, params, u_prev)
         else:
             self.params[:] = params.ravel()
+        if self.compiled:
+            cost = self._cost
+            cost[0] = math.nan  # written only by a finished call
+            self._eval()
+            if cost[0] == cost[0] or self._buf.ret() == 0:  # NaN: read the return code
+                self.solver_time_s, self.iterations, self.native_status = math.nan, -1, ""
+                return Status.OPTIMAL if math.isfinite(cost[0]) else Status.NUMERICAL_ERROR
+            # the QP failed: the interpreted step again, for the solver's own statistics
+        return self._solve_interpreted()
+
+    def _solve_interpreted(self) -> Status:
+        """Evaluate the interpreted step on the bound inputs; its status from the stats."""
+        evaluate = self._eval_i
         try:
             if self._mem < 0:
                 with quiet_stdout():
-                    self._eval()
+                    evaluate()
                 self._mem = _find_memory(self.S)
             else:
-                self._eval()
+                evaluate()
         except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
             self.w[:] = np.nan
             self.solver_time_s, self.iterations = float("nan"), -1

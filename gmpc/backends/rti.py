@@ -80,7 +80,9 @@ Options (``solver_options`` of the spec, solver ``rti``):
   N = 50); ``clip`` ends it in the feasible point of one more solve whose forward sweep
   keeps the feedback law in the box (bounded work per step, not the minimizer; such steps
   are counted in :attr:`RTIStep.capped`);
-* ``codegen`` — generate and compile C for the fused step (default ``False``; the first
+* ``codegen`` — generate and compile C for the fused step (default: ``True`` when a C
+  compiler is found, :mod:`gmpc.backends.codegen_policy`; the compiled step equals the
+  interpreted one to 1e-12; ``False`` keeps the interpreted CasADi call; the first
   compilation takes seconds at N = 10 and about a minute at N = 20 with DAQP, larger
   dense steps are not compiled; the Riccati step compiles in about 2 s at N = 50; cached
   by a hash of the problem, see :mod:`gmpc.backends.codegen`);
@@ -150,6 +152,7 @@ from gmpc.backends.casadi_backend import (
     traceable,
 )
 from gmpc.backends.codegen import compiled
+from gmpc.backends.codegen_policy import compiler_found, wants_codegen
 from gmpc.backends.registry import CASADI_QP_SOLVERS
 from gmpc.backends.riccati import RiccatiQP, unsupported_reason
 from gmpc.errors import ValidationError, unknown_name
@@ -170,7 +173,7 @@ __all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOL
 RTI_OPTIONS: dict[str, Any] = {"qpsol": "auto", "qpsol_options": {}, "iterations": None,
                                "cold_iterations": None, "tol": None,
                                "warm_active_set": True, "active_set_sweeps": None,
-                               "unsettled": "sparse_qp", "codegen": False,
+                               "unsettled": "sparse_qp", "codegen": None,
                                "solver_stats": False}
 #: What the Riccati step does with a QP whose active set is still changing after its
 #: sweeps: hand the step to the sparse QP (exact), or end it in the feasible point of one
@@ -313,7 +316,8 @@ class RTIProblem(CompiledProblem):
         kind = "qp" if ocp.is_qp else "nonlinear"
         self.tol = float(opts["tol"] if opts["tol"] is not None else DEFAULT_TOL[kind])
         self.sqp_iterations = 0
-        self.codegen = bool(opts["codegen"])
+        # compiled by default: the C step is pinned to the interpreted one (1e-12)
+        self.codegen = wants_codegen(opts["codegen"], True) and compiler_found()
         self.solver_stats = bool(opts["solver_stats"])
         qpsol = str(opts["qpsol"])
         why = unsupported_reason(ocp)

@@ -291,7 +291,18 @@ class MPC:
             return x
         return np.hstack([x, self._u_d[k:k + len(x)]])
 
+    @property
+    def compiled(self) -> bool:
+        """Whether a step is one call of generated C (:mod:`gmpc.backends.codegen_policy`)."""
+        return bool(getattr(self.problem.fused_step, "compiled", False))
+
+    @property
+    def step_kind(self) -> str:
+        """How a step runs: ``compiled`` (C), ``interpreted`` (one CasADi call) or ``steps``."""
+        return "compiled" if self.compiled else "interpreted" if self.fused else "steps"
+
     def describe(self) -> dict[str, Any]:
-        """Metadata for run records."""
+        """Metadata for run records (``step``: :attr:`step_kind`)."""
         return {"controller": self.name, "spec": self.spec.to_dict(),
-                "backend": self.spec.backend, "solver": self.spec.solver}
+                "backend": self.spec.backend, "solver": self.spec.solver,
+                "step": self.step_kind}
