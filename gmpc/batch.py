@@ -231,6 +231,9 @@ def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Refer
     ins = [np.zeros((B, Fm.size1_in(i))) for i in range(Fm.n_in())]
     outs = [np.zeros((B, Fm.size1_out(i))) for i in range(Fm.n_out())]
     pose_in, ref_in, par_in, w0_in = ins[:4]
+    for i, name in enumerate(Fm.name_in()):  # the problem's data: the same for every run
+        if name in ("theta", "lbx", "ubx"):
+            ins[i][:] = getattr(fs, name)
     w_out = outs[0]
     with quiet_stdout():
         buf, ev = bind(Fm, ins, outs)
@@ -315,6 +318,7 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
     ins = [np.zeros((B, Fw.size1_in(i))) for i in range(Fw.n_in())]
     outs = [np.zeros((B, Fw.size1_out(i))) for i in range(Fw.n_out())]
     pose_in, ref_in, par_in, z0_in, shift_in = ins[:5]
+    ins[Fw.name_in().index("theta")][:] = fs.theta  # the weights: the same for every run
     z_out = outs[0]
     # one set of bound buffers at a time: two live buffers of threaded maps that share
     # inner functions crashed CasADi 3.8 here; a cold step (rare) rebinds

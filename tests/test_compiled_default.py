@@ -95,3 +95,23 @@ def test_codegen_is_not_an_option_of_an_nlp_plugin():
 def test_other_qp_plugins_stay_interpreted_by_default():
     assert not MPC(Spec(solver="qpoases"), REF).compiled
     assert not MPC(Spec(solver="daqp", transcription="multiple"), REF).compiled
+
+
+def test_a_five_value_weight_sweep_compiles_one_library(monkeypatch, tmp_path):
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path))
+    ref = circle(0.15, 0.2, 0.02, 60)
+    qs = [1e3, 3e3, 1e4, 2e4, 5e4]
+    runs = []
+    for q in qs:
+        ctrl = MPC(Spec(Q=(q, q, q / 10)), ref)
+        assert ctrl.compiled
+        runs.append(_loop(ctrl, steps=30, ref=ref))
+    libraries = [p for p in (tmp_path / "codegen").glob("*.so") if p.stem.count(".") == 0]
+    assert len(libraries) == 1  # the weights are data of the compiled step, not constants
+    # each run used its own weight: equal to the interpreted step of that weight, and the
+    # runs differ from each other
+    for q, rec in zip(qs[::2], runs[::2], strict=True):
+        want = _loop(MPC(Spec(Q=(q, q, q / 10), solver_options={"codegen": False}), ref),
+                     steps=30, ref=ref)
+        np.testing.assert_allclose(rec.u, want.u, atol=1e-12, rtol=0)
+    assert np.abs(runs[0].u - runs[-1].u).max() > 1e-3

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gmpc.backends.lifting import lift_weights
 from gmpc.errors import NotConvexError
 from gmpc.ocp import OCP
 from gmpc.status import Status
@@ -106,6 +107,31 @@ class CompiledProblem(ABC):
         self.options = dict(options)
         self._initial_state: InitialState | None = None
         self._last: SolveResult | None = None
+
+    #: Stage-parameter values the problem appends to the caller's, the same at every
+    #: stage: its diagonal cost weights (:func:`gmpc.backends.lifting.lift_weights`);
+    #: empty when the weights are constants of the compiled graph.
+    theta: np.ndarray = np.zeros(0)
+
+    def _lift(self, ocp: OCP) -> OCP:
+        """Compile ``ocp`` with its diagonal weights as stage data (see :attr:`theta`)."""
+        lifted = lift_weights(ocp)
+        self.ocp, self.model = lifted.ocp, lifted.ocp.model
+        self.np, self.theta = lifted.ocp.model.np, lifted.theta
+        return lifted.ocp
+
+    @property
+    def np_data(self) -> int:
+        """Stage parameters a caller gives per stage (:attr:`np` without :attr:`theta`)."""
+        return self.np - int(self.theta.size)
+
+    def full_params(self, params: np.ndarray) -> np.ndarray:
+        """The caller's stage parameters ``(N + 1, np_data)`` with :attr:`theta` appended."""
+        params = np.asarray(params, dtype=float)
+        if not self.theta.size:
+            return params
+        rows = params.reshape(-1, self.np_data)
+        return np.hstack([rows, np.broadcast_to(self.theta, (len(rows), self.theta.size))])
 
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:

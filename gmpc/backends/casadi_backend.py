@@ -149,7 +149,7 @@ class CasadiProblem(CompiledProblem):
     backend = "casadi"
 
     def __init__(self, ocp: OCP, solver: str, options: dict[str, Any], *,
-                 transcription: str | None = None) -> None:
+                 transcription: str | None = None, lift: bool | None = None) -> None:
         t0 = time.perf_counter()
         super().__init__(ocp, solver, options)
         name = ocp.name
@@ -177,6 +177,15 @@ class CasadiProblem(CompiledProblem):
             raise NotConvexError("transcription", f"{solver!r} needs the multiple-shooting "
                                                   "structure; use transcription 'multiple'")
         self.transcription = transcription
+        codegen, plugin_options = split_codegen(self.options)
+        by_default = solver in COMPILED_BY_DEFAULT and transcription == "condensed"
+        #: whether the fused step is compiled to C (``solver_options.codegen``; by default
+        #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
+        self.codegen = wants_codegen(codegen, by_default)
+        if lift if lift is not None else (by_default or self.codegen):
+            # the weights as data: one compiled library serves every weight (the
+            # interpreted step, codegen off, is the same graph)
+            ocp = self._lift(ocp)
         N, nx, nu, npar = self.horizon, self.nx, self.nu, self.np
         F = self.model.functions()["f"]
         terms = TermFunctions(ocp)
@@ -248,11 +257,6 @@ class CasadiProblem(CompiledProblem):
             # ADMM alone leaves ~1e-6 errors on active general constraints; the
             # active-set polish recovers the exact solution
             defaults = _merge(defaults, {"osqp": {"polishing": True}})
-        codegen, plugin_options = split_codegen(self.options)
-        #: whether the fused step is compiled to C (``solver_options.codegen``; by default
-        #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
-        self.codegen = wants_codegen(codegen, solver in COMPILED_BY_DEFAULT
-                                     and transcription == "condensed")
         opts = _merge(defaults, plugin_options)
         if (solver in ("sqpmethod", "sqp_rti") and not convex
                 and opts.get("qpsol") in self.NEEDS_CONVEX_QP
@@ -422,7 +426,12 @@ class CasadiProblem(CompiledProblem):
                     u_prev: np.ndarray | None) -> None:
         """Write the stage parameters (and ``u_prev``) into a parameter buffer."""
         n = self._n_par
-        target[:n] = params.ravel()
+        if self.theta.size:  # the caller's columns, then the weights (lifting)
+            stages = target[:n].reshape(self.horizon + 1, self.np)
+            stages[:, :self.np_data] = params
+            stages[:, self.np_data:] = self.theta
+        else:
+            target[:n] = params.ravel()
         if self._has_u_prev:
             target[n:] = self._u_prev(u_prev)
 
@@ -584,7 +593,20 @@ class FusedStep(BufferedStep):
         x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
         self._initial_state = x_init_fn
         pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
-        par, w0 = ca.MX.sym("params", P._in["p"].size - nx), ca.MX.sym("w0", nw)
+        # the caller's stage parameters (and u_prev); the problem's data (the weights'
+        # stage parameters, the box) are inputs of their own, bound once: a compiled
+        # step's source depends on the problem's structure only
+        n_data = (N + 1) * P.np_data
+        n_u_prev = P._in["p"].size - nx - P._n_par
+        par, w0 = ca.MX.sym("params", n_data + n_u_prev), ca.MX.sym("w0", nw)
+        theta = ca.MX.sym("theta", P.theta.size)
+        lbx, ubx = ca.MX.sym("lbx", nw), ca.MX.sym("ubx", nw)
+        if P.theta.size:
+            cols = ca.vertcat(ca.reshape(par[:n_data], P.np_data, N + 1),
+                              ca.repmat(theta, 1, N + 1))
+            p_full = ca.vertcat(ca.vec(cols), par[n_data:])
+        else:
+            p_full = par
         x_init = x_init_fn(ca.reshape(pose, 3, 3).T, ca.reshape(ref_inv, 3, 3).T)
         # states the pose does not give (e.g. the applied input of a lag model) come in
         # through their own input, set per step in :attr:`extra`
@@ -596,7 +618,9 @@ class FusedStep(BufferedStep):
         self.extra = np.zeros(n_extra)
         if n_extra:
             x_init = ca.vertcat(x_init, extra)
-        ins = [pose, ref_inv, par, w0] + ([extra] if n_extra else [])
+        ins = [pose, ref_inv, par, w0] + ([extra] if n_extra else []) + [theta, lbx, ubx]
+        names = (["pose", "ref_inv", "params", "w0"] + (["extra"] if n_extra else [])
+                 + ["theta", "lbx", "ubx"])
         self.condensed = P.transcription == "condensed"
         self.block = nu if self.condensed else nx + nu
 
@@ -608,20 +632,24 @@ class FusedStep(BufferedStep):
                                      error_on_fail=True if checked else None)
             if not checked:
                 self.S = stats
-            sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
+            sol = S(x0=w0, p=ca.vertcat(x_init, p_full), lbx=lbx, ubx=ubx,
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
             states: Any
             if roll is not None:  # the coefficients from the QP data: no second model call
                 states = roll(x_init, sol["x"][:P.nw_core], sol["dyn"])
             elif self.condensed:
-                states = P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
+                states = P._rollout(x_init, sol["x"][:P.nw_core], p_full[:P._n_par])
             else:
                 states = ca.DM(0, 1)
             return ca.Function(f"{P._name}_step{tag}", ins,
-                               [sol["x"], ca.vec(states), sol["f"]])
+                               [sol["x"], ca.vec(states), sol["f"]],
+                               names, ["w", "states", "cost"])
 
         self._make = make
         self._has_u_prev = P._has_u_prev
+        self._n_data = n_data
+        #: the problem's data, bound once to the last inputs of the step
+        self.theta, self.lbx, self.ubx = P.theta.copy(), P._in["lbx"], P._in["ubx"]
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
         self.params, self.w0 = np.zeros(par.numel()), np.zeros(nw)
         # multiple shooting: w padded to full stages (slacks, if any, follow x_N)
@@ -653,7 +681,7 @@ class FusedStep(BufferedStep):
         with quiet_stdout():
             self.F = self.F_interpreted = self._make()
             args = [self.pose, self.ref_inv, self.params, self.w0] + (
-                [self.extra] if self.extra.size else [])
+                [self.extra] if self.extra.size else []) + [self.theta, self.lbx, self.ubx]
             outs = (self.w, self._states, self._cost)
             self._buf_i, self._eval_i = bind(self.F, args, outs)
         self.compiled = False
@@ -701,7 +729,8 @@ class FusedStep(BufferedStep):
         self.pose[:] = pose.ravel()
         self.ref_inv[:] = ref_pose_inv.ravel()
         if self._has_u_prev:
-            self.problem._set_params(self.params, params, u_prev)
+            self.params[:self._n_data] = params.ravel()
+            self.params[self._n_data:] = self.problem._u_prev(u_prev)
         else:
             self.params[:] = params.ravel()
         if self.compiled:

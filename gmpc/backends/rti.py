@@ -303,6 +303,9 @@ class RTIProblem(CompiledProblem):
         t0 = time.perf_counter()
         super().__init__(ocp, solver, options)
         opts = _rti_options(self.options)
+        # the weights as data (compiled or not: the same graph), so one compiled library
+        # serves every weight (:mod:`gmpc.backends.lifting`)
+        ocp = self._lift(ocp)
         warm, cold = DEFAULT_ITERATIONS["qp" if ocp.is_qp else "nonlinear"]
         self.iterations = int(opts["iterations"] if opts["iterations"] is not None else warm)
         self.cold_iterations = int(opts["cold_iterations"] if opts["cold_iterations"]
@@ -371,7 +374,8 @@ class RTIProblem(CompiledProblem):
         """
         if self._qp is None:
             qpsol, qpopts, transcription = self._qp_args
-            self._qp = CasadiProblem(self.lin, qpsol, qpopts, transcription=transcription)
+            self._qp = CasadiProblem(self.lin, qpsol, {**qpopts, "codegen": False},
+                                     transcription=transcription, lift=False)
         return self._qp
 
     # ------------------------------------------------------------------ step by step
@@ -399,6 +403,7 @@ class RTIProblem(CompiledProblem):
         t0 = time.perf_counter()
         N = self.horizon
         x_init = np.asarray(x_init, dtype=float)
+        params = self.full_params(params)
         if guess is None:
             x_bar, u_bar = np.tile(x_init, (N + 1, 1)), np.zeros((N, self.nu))
         else:
@@ -519,7 +524,10 @@ class RTIStep(BufferedStep):
             raise ValueError(f"initial_state gives {x_init_fn.numel_out(0)} states, the "
                              f"problem has {nx}")
         pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
-        par = ca.MX.sym("params", (N + 1) * npar)
+        # the caller's stage parameters; the weights' (the problem's data, the same at
+        # every stage) are an input of their own, bound once
+        par = ca.MX.sym("params", (N + 1) * P.np_data)
+        theta = ca.MX.sym("theta", P.theta.size)
         nz = (N + 1) * nx + N * nu
         z0, shift = ca.MX.sym("z0", nz), ca.MX.sym("shift")
         u_prev = ca.MX.sym("u_prev", nu if P.ocp.needs_u_prev else 0)
@@ -531,7 +539,9 @@ class RTIStep(BufferedStep):
         Ug = ca.reshape(z0[(N + 1) * nx:], nu, N)
         Xs = shift * ca.horzcat(Xg[:, 1:], Xg[:, N]) + (1 - shift) * Xg
         Us = shift * ca.horzcat(Ug[:, 1:], Ug[:, N - 1]) + (1 - shift) * Ug
-        Pm = ca.reshape(par, npar, N + 1)
+        Pm = ca.reshape(par, P.np_data, N + 1)
+        if P.theta.size:
+            Pm = ca.vertcat(Pm, ca.repmat(theta, 1, N + 1))
         ins = [pose, ref_inv, par, z0, shift, u_prev, extra]
         names = ["pose", "ref_inv", "params", "z0", "shift", "u_prev", "extra"]
 
@@ -613,8 +623,8 @@ class RTIStep(BufferedStep):
                     X, U, w, cost, _ = one(X, U, x_init, Pm, u_prev)
                 count = iterations
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", ins, [z, w, cost, count], names,
-                               ["z", "w", "cost", "iterations"])
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", [*ins, theta], [z, w, cost, count],
+                               [*names, "theta"], ["z", "w", "cost", "iterations"])
 
         # the Riccati step's active sets: per SQP iteration, the final set of the previous
         # control step (inputs held at the lower / upper bound), shifted by one stage in the
@@ -673,9 +683,9 @@ class RTIStep(BufferedStep):
                 count = iterations
                 out_sets = ca.vertcat(*new_sets, sets[2 * nu * N * iterations:-1], 1)
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", [*ins, sets],
+            return ca.Function(f"{P.ocp.name}_rti_riccati_{tag}", [*ins, sets, theta],
                                [z, ca.vec(U), cost, conv, count, out_sets, sweeps],
-                               [*names, "sets"],
+                               [*names, "sets", "theta"],
                                ["z", "w", "cost", "conv", "iterations", "sets_out", "sweeps"])
 
         self._make = make
@@ -685,7 +695,8 @@ class RTIStep(BufferedStep):
         self.codegen_notice = ""
         # preallocated buffers
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
-        self.params = np.zeros((N + 1) * npar)
+        self.params = np.zeros((N + 1) * P.np_data)
+        self.theta = P.theta.copy()  # bound once (the weights' stage parameters)
         self.z0, self.shift = np.zeros(nz), np.zeros(1)
         self.u_prev, self.extra = np.zeros(u_prev.numel()), np.zeros(n_extra)
         nw = N * nu if self.structured else P.qp.nw
@@ -728,12 +739,18 @@ class RTIStep(BufferedStep):
                 (F, Fc), self.compiled = Fs, True
         self.F, self.F_cold = F, Fc
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
-                self.extra] + ([self._sets_in] if self.structured else [])
+                self.extra] + ([self._sets_in] if self.structured else []) + [self.theta]
         outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
                 + [self._count] + ([self._sets_out, self._sweeps] if self.structured else []))
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
+            # a failed compiled QP is evaluated again by the interpreted step (bound to
+            # the same buffers), whose QP solver's statistics give its own status
+            self._eval_interpreted = (
+                {"warm": bind(self.F_interpreted, args, outs)[1],
+                 "cold": bind(self.F_cold_interpreted, args, outs)[1]}
+                if self.compiled and not self.structured else {})
         self._mems = {"warm": -1, "cold": -1}
         self._use("cold")
 
@@ -829,6 +846,11 @@ class RTIStep(BufferedStep):
         except RuntimeError as exc:  # the QP failed (error_on_fail) or a plugin raised
             return self._failed(str(exc))
         if self.compiled and z[-1] != z[-1] and self._buf.ret() != 0:  # NaN: check the code
+            try:  # the interpreted step on the same inputs raises with the QP's own status
+                with quiet_stdout():
+                    self._eval_interpreted[self._which]()
+            except RuntimeError as exc:
+                return self._failed(str(exc), interpreted=True)
             return self._failed("the compiled QP solve returned failure")
         if self.problem.solver_stats and not self.compiled:
             stats = self.S.stats(self._mem)
@@ -873,21 +895,28 @@ class RTIStep(BufferedStep):
             X[:-1], U[:-1] = X[1:].copy(), U[1:].copy()
         guess = SolveResult(Status.NOT_SOLVED if cold else Status.OPTIMAL_INACCURATE, U, X,
                             0.0, 0.0)
-        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np), guess, u_prev)
+        res = P.solve(x0, np.asarray(params).reshape(N + 1, P.np_data), guess, u_prev)
         res.native_status = f"active set unsettled; {P.qpsol}: {res.native_status}"
         return res
 
-    def _failed(self, message: str) -> Status:
-        """Status of a failed call: the QP solver's own, from its statistics."""
+    def _failed(self, message: str, interpreted: bool = False) -> Status:
+        """Status of a failed call: the QP solver's own, from its statistics.
+
+        ``interpreted``: the failure is that of the interpreted step (also after a failed
+        compiled call), whose QP solver holds the statistics.
+        """
         self.z[:] = np.nan
         self.solver_time_s, self.qp_iterations = float("nan"), -1
         status = Status.ERROR
         self.native_status = message[:200]
-        if not self.compiled:
+        if interpreted or not self.compiled:
             try:
-                if self._mem < 0:
-                    self._mem = self._mems[self._which] = _find_memory(self.S)
-                stats = self.S.stats(self._mem)
+                if interpreted and self.compiled:  # its one memory: the buffered call's
+                    stats = self.S.stats(_find_memory(self.S))
+                else:
+                    if self._mem < 0:
+                        self._mem = self._mems[self._which] = _find_memory(self.S)
+                    stats = self.S.stats(self._mem)
             except RuntimeError:
                 return status
             self.native_status = str(stats.get("return_status", "")) or self.native_status
