@@ -379,6 +379,10 @@ class OCP:
         name: A label for error messages and CasADi function names.
         convex_declared: ``False`` when the formulation declares itself an NLP even if
             its expressions happen to be affine (it is then never sent to a QP solver).
+        weight_params: ``(term name, index)`` pairs: the diagonal of that stage or
+            terminal term's weight (dt scaling applied) is read from the stage parameters
+            ``p[index : index + n]`` instead of its ``weight`` (which keeps the values
+            and the sparsity; see :meth:`weight_at` and :mod:`gmpc.backends.lifting`).
 
     """
 
@@ -389,6 +393,7 @@ class OCP:
     constraints: tuple[Constraint, ...] = ()
     name: str = "mpc"
     convex_declared: bool = True
+    weight_params: tuple[tuple[str, int], ...] = ()
     _check: bool = field(default=True, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -512,6 +517,22 @@ class OCP:
         nr = self.model.nu if isinstance(term, InputRateCost) else int(term.residual.numel())
         W = _weight(term.name, term.weight, nr)
         return W * self.dt if term.scale_by_dt else W
+
+    def weight_at(self, term: CostTerm, p: Any) -> Any:
+        """A cost term's weight at a stage whose parameters are ``p`` (``(np, 1)``).
+
+        The constant weight (:meth:`stage_weight`; a terminal term's own), or, for a term
+        of :attr:`weight_params`, the same matrix with its diagonal read from ``p`` (the
+        same sparsity, so the same arithmetic as the constant: equal numbers).
+        """
+        W = term.weight if isinstance(term, TerminalCost) else self.stage_weight(term)
+        at = dict(self.weight_params).get(term.name)
+        if at is None:
+            return ca.DM(W)
+        M = ca.SX(ca.DM(W))
+        for i in range(W.shape[0]):
+            M[i, i] = p[at + i]
+        return M
 
     @property
     def needs_u_prev(self) -> bool:

@@ -98,12 +98,13 @@ def test_other_qp_plugins_stay_interpreted_by_default():
 
 
 def test_a_five_value_weight_sweep_compiles_one_library(monkeypatch, tmp_path):
+    # the RTI step reads its diagonal weights as data (gmpc.backends.lifting)
     monkeypatch.setenv("GMPC_CACHE", str(tmp_path))
     ref = circle(0.15, 0.2, 0.02, 60)
-    qs = [1e3, 3e3, 1e4, 2e4, 5e4]
+    qs = [50.0, 100.0, 200.0, 400.0, 800.0]
     runs = []
     for q in qs:
-        ctrl = MPC(Spec(Q=(q, q, q / 10)), ref)
+        ctrl = MPC(Spec(formulation="nmpc_euler", solver="rti", Q=(q, q, 1.0)), ref)
         assert ctrl.compiled
         runs.append(_loop(ctrl, steps=30, ref=ref))
     libraries = [p for p in (tmp_path / "codegen").glob("*.so") if p.stem.count(".") == 0]
@@ -111,7 +112,21 @@ def test_a_five_value_weight_sweep_compiles_one_library(monkeypatch, tmp_path):
     # each run used its own weight: equal to the interpreted step of that weight, and the
     # runs differ from each other
     for q, rec in zip(qs[::2], runs[::2], strict=True):
-        want = _loop(MPC(Spec(Q=(q, q, q / 10), solver_options={"codegen": False}), ref),
-                     steps=30, ref=ref)
+        want = _loop(MPC(Spec(formulation="nmpc_euler", solver="rti", Q=(q, q, 1.0),
+                              solver_options={"codegen": False}), ref), steps=30, ref=ref)
         np.testing.assert_allclose(rec.u, want.u, atol=1e-12, rtol=0)
     assert np.abs(runs[0].u - runs[-1].u).max() > 1e-3
+
+
+def test_lifted_weights_are_the_same_problem():
+    # the weights as data change the QP data's last bits only (CasADi groups constant
+    # factors differently), not the problem: the same closed loop to 1e-9
+    from gmpc.backends.casadi_backend import CasadiProblem
+    from gmpc.compile import ocp_of
+
+    spec = Spec(Q=(1e4, 2e4, 3e3), scale_by_dt=True).resolved()
+    lifted = CasadiProblem(ocp_of(spec), "daqp", {}, lift=True)
+    assert lifted.theta.size == 3 + 2 + 3 and lifted.np_data == ocp_of(spec).model.np
+    a = _loop(MPC(spec, REF, problem=lifted), steps=100)
+    b = _loop(MPC(spec, REF), steps=100)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-9, rtol=0)

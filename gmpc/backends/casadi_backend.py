@@ -143,13 +143,17 @@ class CasadiProblem(CompiledProblem):
       (:mod:`gmpc.backends.condensing`).
 
     Parameter vector ``P = [x_init, p_0, ..., p_N]`` (and ``u_prev`` last when the OCP has
-    input-rate terms).
+    input-rate terms). With ``lift`` the OCP's diagonal weights are stage data appended to
+    each ``p_k`` (:mod:`gmpc.backends.lifting`; :meth:`solve` appends them to the
+    caller's); by default they are constants of the graph: lifted, CasADi groups the
+    constant factors of a product differently (a last-bit change of the QP data), and the
+    pinned closed loops are those of the constant weights.
     """
 
     backend = "casadi"
 
     def __init__(self, ocp: OCP, solver: str, options: dict[str, Any], *,
-                 transcription: str | None = None, lift: bool | None = None) -> None:
+                 transcription: str | None = None, lift: bool = False) -> None:
         t0 = time.perf_counter()
         super().__init__(ocp, solver, options)
         name = ocp.name
@@ -182,9 +186,7 @@ class CasadiProblem(CompiledProblem):
         #: whether the fused step is compiled to C (``solver_options.codegen``; by default
         #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
         self.codegen = wants_codegen(codegen, by_default)
-        if lift if lift is not None else (by_default or self.codegen):
-            # the weights as data: one compiled library serves every weight (the
-            # interpreted step, codegen off, is the same graph)
+        if lift:  # the diagonal weights as stage data (gmpc.backends.lifting)
             ocp = self._lift(ocp)
         N, nx, nu, npar = self.horizon, self.nx, self.nu, self.np
         F = self.model.functions()["f"]

@@ -171,9 +171,9 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
     fn = ca.Function("pieces", [m.p], outs)
     stage = [fn(ps[:, k]) for k in range(N + 1)]
     ns, nt = len(state_terms), len(terminal)
-    Ws = [ca.DM(ocp.stage_weight(t)) for t in state_terms]
-    Wt = [ca.DM(t.weight) for t in terminal]
-    Wi = [ca.DM(ocp.stage_weight(t)) for t in input_terms]
+    def weights(terms: list[Any], k: int) -> list[Any]:
+        """The terms' weights at stage ``k`` (constants, or read from ``p_k``)."""
+        return [ocp.weight_at(t, ps[:, k]) for t in terms]
 
     def pieces(k: int, first: int, count: int) -> list[tuple[Any, Any]]:
         return [(stage[k][3 + 2 * (first + i)], stage[k][4 + 2 * (first + i)])
@@ -181,8 +181,8 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
 
     def state_cost(k: int) -> tuple[Any, Any]:
         """``(W_k, w_k)`` of the state terms at stage k (terminal terms at N)."""
-        terms = (zip(pieces(k, ns, nt), Wt, strict=True) if k == N
-                 else zip(pieces(k, 0, ns), Ws, strict=True))
+        terms = (zip(pieces(k, ns, nt), weights(terminal, k), strict=True) if k == N
+                 else zip(pieces(k, 0, ns), weights(state_terms, k), strict=True))
         Wk: Any = None
         wk: Any = None
         for (Ex, ex), W in terms:
@@ -212,7 +212,7 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
     for i in range(N):
         V: Any = ca.SX(nu, nu)
         v: Any = ca.SX(nu, 1)
-        for j, W in enumerate(Wi):
+        for j, W in enumerate(weights(input_terms, i)):
             Eu, eu = stage[i][first_input + 2 * j], stage[i][first_input + 2 * j + 1]
             a, b = ca.mtimes([Eu.T, W, Eu]), ca.mtimes([Eu.T, W, eu])
             V, v = (a, b) if j == 0 else (V + a, v + b)
@@ -232,13 +232,13 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
     H = ca.densify(L + L.T + ca.diagcat(*diag))
     c = ca.SX(0)
     for k in range(N + 1):
-        terms = (zip(pieces(k, ns, nt), Wt, strict=True) if k == N
-                 else zip(pieces(k, 0, ns), Ws, strict=True))
+        terms = (zip(pieces(k, ns, nt), weights(terminal, k), strict=True) if k == N
+                 else zip(pieces(k, 0, ns), weights(state_terms, k), strict=True))
         for (Ex, ex), W in terms:
             rx = ca.mtimes(Ex, xbar[k]) + ex
             c += ca.bilin(W, rx, rx)
     for k in range(N):
-        for j, W in enumerate(Wi):
+        for j, W in enumerate(weights(input_terms, k)):
             ru = stage[k][first_input + 2 * j + 1]
             c += ca.bilin(W, ru, ru)
     gvec = ca.vertcat(*g)

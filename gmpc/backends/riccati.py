@@ -115,7 +115,7 @@ class RiccatiQP:
         c: Any = ca.SX(1, 1)
         for t in ocp.costs:
             if isinstance(t, StageCost):
-                W = ca.DM(ocp.stage_weight(t))
+                W = ocp.weight_at(t, m.p)
                 J = ca.jacobian(t.residual, z)
                 H, h = H + ca.mtimes([J.T, W, J]), h + ca.mtimes([J.T, W, t.residual])
                 c = c + ca.bilin(W, t.residual, t.residual)
@@ -129,7 +129,7 @@ class RiccatiQP:
         cN: Any = ca.SX(1, 1)
         for t in ocp.costs:
             if isinstance(t, TerminalCost):
-                W = ca.DM(t.weight)
+                W = ocp.weight_at(t, m.p)
                 J = ca.jacobian(t.residual, m.x)
                 Q, q = Q + ca.mtimes([J.T, W, J]), q + ca.mtimes([J.T, W, t.residual])
                 cN = cN + ca.bilin(W, t.residual, t.residual)

@@ -375,7 +375,7 @@ class RTIProblem(CompiledProblem):
         if self._qp is None:
             qpsol, qpopts, transcription = self._qp_args
             self._qp = CasadiProblem(self.lin, qpsol, {**qpopts, "codegen": False},
-                                     transcription=transcription, lift=False)
+                                     transcription=transcription)
         return self._qp
 
     # ------------------------------------------------------------------ step by step

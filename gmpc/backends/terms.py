@@ -79,25 +79,26 @@ class TermFunctions:
         self.ocp = ocp
         m = ocp.model
         xup = [m.x, m.u, m.p]
-        self.stage_terms: list[tuple[ca.Function, ca.DM]] = []
+        # (residual function, term): the weight at a stage is ocp.weight_at(term, p_k)
+        self.stage_terms: list[tuple[ca.Function, StageCost]] = []
         self.rate_terms: list[ca.DM] = []
-        self.terminal_terms: list[tuple[ca.Function, ca.DM]] = []
+        self.terminal_terms: list[tuple[ca.Function, TerminalCost]] = []
         for t in ocp.costs:
             if isinstance(t, StageCost):
                 fn = ca.Function(f"r_{t.name}", xup, [t.residual])
-                self.stage_terms.append((fn, ca.DM(ocp.stage_weight(t))))
+                self.stage_terms.append((fn, t))
             elif isinstance(t, InputRateCost):
                 self.rate_terms.append(ca.DM(ocp.stage_weight(t)))
             elif isinstance(t, TerminalCost):
                 fn = ca.Function(f"r_{t.name}", [m.x, m.p], [t.residual])
-                self.terminal_terms.append((fn, ca.DM(t.weight)))
+                self.terminal_terms.append((fn, t))
 
     def stage_cost(self, k: int, x: Any, u: Any, p: Any, u_before: Any = None) -> Any:
         """Stage ``k``'s cost; ``u_before`` is ``u_{k-1}`` (needed by rate terms)."""
         total: Any = None
-        for fn, W in self.stage_terms:
+        for fn, t in self.stage_terms:
             r = fn(x, u, p)
-            term = ca.bilin(W, r, r)
+            term = ca.bilin(self.ocp.weight_at(t, p), r, r)
             total = term if total is None else total + term
         for W in self.rate_terms:
             d = u - u_before
@@ -108,9 +109,9 @@ class TermFunctions:
     def terminal_cost(self, x: Any, p: Any) -> Any:
         """The terminal cost at ``(x_N, p_N)``."""
         total: Any = None
-        for fn, W in self.terminal_terms:
+        for fn, t in self.terminal_terms:
             r = fn(x, p)
-            term = ca.bilin(W, r, r)
+            term = ca.bilin(self.ocp.weight_at(t, p), r, r)
             total = term if total is None else total + term
         return 0 if total is None else total
 
