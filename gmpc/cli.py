@@ -61,7 +61,7 @@ from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
 from gmpc.robots import ROBOTS, Robot, get_robot
-from gmpc.spec import RUN_TABLE, Spec, load_toml, preset_fields
+from gmpc.spec import PRESETS, RUN_TABLE, Spec, load_toml, preset_fields
 
 __all__ = ["main", "build_run", "resolve_run", "RunSettings", "REFERENCE_KINDS"]
 
@@ -489,7 +489,7 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
     schemes = "; ".join(f"{n}: {', '.join(problems.get(n).schemes)}" for n in problems.names())
     r.add_argument("--scheme", help=f"formulation variant (default: the formulation's "
                                     f"first; valid: {schemes})")
-    r.add_argument("--preset", choices=["official", "paper"],
+    r.add_argument("--preset", choices=list(PRESETS),
                    help="named spec preset (default: none; valid: %(choices)s); its fields "
                         "override the --spec file's, other options override it")
     integ = "; ".join(f"{n}: {', '.join(problems.get(n).integrators)}"

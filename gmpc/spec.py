@@ -412,7 +412,20 @@ class Spec:
 
         Presets: ``official`` (the official code: official weights, terminal ``100 Q``, no
         dt scaling, Euler, N = 10, qpOASES for GMPC / IPOPT for NMPC), ``paper`` (as
-        official but stage weights scaled by dt, paper Remark 1).
+        official but stage weights scaled by dt, paper Remark 1), ``realtime`` (the fused
+        real-time iteration, solver ``rti``, compiled to C when a compiler is present:
+        one call of a few tens of microseconds per step, :mod:`gmpc.backends.rti`).
+
+        ``realtime`` against the converged NLP (IPOPT), N = 10, kinematic Turtlebot 3,
+        e_p RMSE of the RTI minus IPOPT's (``python benchmarks/rti_accuracy.py``): Lie
+        NMPC +2.2e-5 m on the Fig. 5 circle (33 s), -6.5e-9 m on the butterfly (20 s),
+        +7.5e-6 m on Fig. 6's mean over its 50 starts (single starts up to 3.7e-4 m, 5
+        of 50 above 1e-4); Euler NMPC +5.8e-6, +6.0e-5 and -4.1e-6 m (single starts up to
+        4.7e-4 m, 1 of 50 above 1e-4). GMPC's QP is convex and its linearization exact:
+        its RTI solves the same QP (equal to the fused DAQP step to ~1e-13). Use it where
+        the per-step time matters (a real robot's loop, batches, long horizons); the
+        NMPCs' default stays the converged NLP, which the experiments' recorded claims
+        and the pinned trajectories are of.
         """
         base = preset_fields(name, formulation)
         base.update(formulation=formulation)
@@ -545,4 +558,6 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                            Q=(200.0, 200.0, 0.0), R=(0.8, 0.8), scale_by_dt=True),
         "*": dict(horizon=10, dt=0.02, scale_by_dt=True),
     },
+    # the fused real-time iteration, compiled by default (accuracy: Spec.preset)
+    "realtime": {"*": dict(solver="rti")},
 }

@@ -130,3 +130,27 @@ def test_lifted_weights_are_the_same_problem():
     a = _loop(MPC(spec, REF, problem=lifted), steps=100)
     b = _loop(MPC(spec, REF), steps=100)
     np.testing.assert_allclose(a.u, b.u, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("form", ["gmpc", "nmpc_lie", "nmpc_euler"])
+def test_the_realtime_preset_is_the_compiled_rti(form):
+    spec = Spec.preset("realtime", formulation=form)
+    assert spec.resolved().solver == "rti"
+    ctrl = MPC(spec, REF)
+    assert ctrl.compiled
+    rec = _loop(ctrl, steps=50)
+    assert rec.summary()["failures"] == 0
+
+
+def test_gmpc_run_names_the_preset_and_the_step_kind(tmp_path, capsys):
+    from gmpc.cli import main
+
+    assert main(["run", "--preset", "realtime", "--formulation", "nmpc_euler", "--steps",
+                 "20", "--no-progress", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "nmpc_euler/raw, compiled step on turtlebot3/circle (20 steps)" in out
+    spec = tmp_path / "interpreted.toml"
+    spec.write_text(Spec(solver_options={"codegen": False}).to_toml())
+    assert main(["run", "--spec", str(spec), "--steps", "20", "--no-progress", "--out",
+                 str(tmp_path / "s")]) == 0
+    assert "gmpc/improved, interpreted step on turtlebot3/circle" in capsys.readouterr().out
