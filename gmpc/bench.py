@@ -75,6 +75,8 @@ def _scenario(steps: int) -> tuple[Reference, np.ndarray]:
     return ref, se2.from_xytheta(rec.pose)
 
 
+#: Runs of the batch targets' workload (100 Fig. 6 runs of 20 s).
+BATCH_TARGET_RUNS = 100
 #: Passes over the poses of a row whose median step is below :data:`REPEAT_BELOW_S`.
 PASSES = 3
 REPEAT_BELOW_S = 1e-3
@@ -181,6 +183,8 @@ def _combos(quick: bool) -> list[tuple[Spec, str]]:
     nlp = [s for s in avail["casadi (NLP)"] if s != "rti"]
     cvx = avail["cvxpy"] if not quick else ["clarabel"]
     out: list[tuple[Spec, str]] = []
+    # what a user gets with no options (variant "defaults"): the gap to the best rows
+    out += [(Spec(formulation=f), "built_once") for f in ("gmpc", "nmpc_lie", "nmpc_euler")]
     out += [(Spec(solver=s), "built_once") for s in qp]
     # sparse (multiple-shooting) QPs for the structure-exploiting solvers: linear in N
     out += [(Spec(solver=s, transcription="multiple"), "built_once")
@@ -371,7 +375,7 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
     # at N = 50 the SQP with dense qpOASES takes seconds per step on hard steps.
     jobs = [(s, m, n) for n in horizons for s, m in _combos(quick)
             if not (m == "official" and n != 10)
-            and not (_variant(s) and n < RICCATI_MIN_HORIZON["compiled"])
+            and not (_variant(s).startswith("clip") and n < RICCATI_MIN_HORIZON["compiled"])
             and (s.is_convex or n <= 20 or s.solver == "rti")]
     it: Any = jobs
     if progress:
@@ -387,17 +391,23 @@ def run(quick: bool = False, horizons: tuple[int, ...] | None = None,
     extra = {"closed_loop_1000_steps_s": closed_loop_wall(1000, 1 if quick else 3),
              "mujoco_turtlebot3_1000_steps_s": mujoco_loop_wall("turtlebot3"),
              "mujoco_scout_mini_1000_steps_s": mujoco_loop_wall("scout_mini"),
-             "batch_monte_carlo": batch_monte_carlo(20 if quick else 100),
+             # the batch targets' workload (100 runs) also in the quick bench: with fewer
+             # runs a batch's fixed cost is a larger share and the rate is not the target's
+             "batch_monte_carlo": batch_monte_carlo(100, repeats=1 if quick else 3),
              "batch_monte_carlo_gmpc_rti": batch_monte_carlo(20 if quick else 100,
                                                              spec=RTI_C_GMPC),
-             "batch_monte_carlo_rti": batch_monte_carlo(20 if quick else 100, spec=RTI_C_LIE),
+             "batch_monte_carlo_rti": batch_monte_carlo(100, spec=RTI_LIE,
+                                                        repeats=1 if quick else 3),
              "step_shares": [step_shares(s, ref, poses, 1 if quick else 3)
                              for s in (RTI_C_LIE, RTI_C_EULER, RTI_C_GMPC)]}
     return {"machine": machine_info(), "results": results, "extra": extra}
 
 
-#: The fused real-time iteration's step compiled to C, Lie-group NMPC (batch target).
+#: The fused real-time iteration's step compiled to C, Lie-group NMPC.
 RTI_C_LIE = Spec(formulation="nmpc_lie", solver="rti", solver_options={"codegen": True})
+#: The Lie-group NMPC's RTI with no options (compiled when a C compiler is present): the
+#: batch target's spec.
+RTI_LIE = Spec(formulation="nmpc_lie", solver="rti")
 #: GMPC's QP through the same fused step compiled to C (its fastest batch setup).
 RTI_C_GMPC = Spec(formulation="gmpc", solver="rti", solver_options={"codegen": True})
 #: The Euler NMPC's fused RTI compiled to C.
@@ -410,10 +420,16 @@ RTI_C_LIE_CLIPPED = Spec(formulation="nmpc_lie", solver="rti",
 
 
 def _variant(spec: Spec) -> str:
-    """A label for setups that differ from a row's (formulation, solver, ...) otherwise."""
+    """A label for setups that differ from a row's (formulation, solver, ...) otherwise.
+
+    ``defaults``: the spec names no solver and no option (what ``MPC(Spec(formulation=f),
+    ref)`` runs).
+    """
     o = spec.solver_options
     if o.get("unsettled") == "clip":
         return f"clip({o.get('active_set_sweeps', 15)})"
+    if spec.solver is None and not o:
+        return "defaults"
     return ""
 
 
@@ -466,6 +482,17 @@ def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
         add(f"{f} RTI N=10 median <= 0.04 ms", _rows(res, 10, f, "rti"), "median_s", 0.04,
             tail=True)
     add("GMPC N=50 median <= 0.2 ms", _rows(res, 50, "gmpc"), "median_s", 0.2, tail=True)
+    # what MPC(Spec(horizon=N), ref) gives with no options (the "defaults" rows, issue 29)
+    d10, d50 = ([r for r in _rows(res, n, "gmpc") if r.get("variant") == "defaults"]
+                for n in (10, 50))
+    add("GMPC defaults N=10 median <= 0.025 ms", d10, "median_s", 0.025)
+    if d10 and d50:
+        ratio = d50[0]["median_s"] / d10[0]["median_s"]
+        out.append({"target": "GMPC defaults N=50 median <= 2.5x N=10", "row": _label(d50[0]),
+                    "value": ratio, "limit": 2.5, "unit": "x", "met": bool(ratio <= 2.5)})
+    else:
+        out.append({"target": "GMPC defaults N=50 median <= 2.5x N=10", "row": "not measured",
+                    "value": float("nan"), "limit": 2.5, "unit": "x", "met": None})
     add("nmpc_lie RTI N=50 median <= 0.25 ms", _rows(res, 50, "nmpc_lie", "rti"), "median_s",
         0.25, tail=True)
     # every formulation's RTI (interpreted) and GMPC's default setup (the fused DAQP QP)
@@ -480,17 +507,21 @@ def targets(data: dict[str, Any]) -> list[dict[str, Any]]:
     add("first call N=50 <= 5 ms CPU, every formulation (RTI; GMPC's default daqp)", rti50,
         "first_call_cpu_s", 5.0, worst=True)
     extra = data.get("extra", {})
-    gmpc_batch = [extra[k] for k in ("batch_monte_carlo", "batch_monte_carlo_gmpc_rti")
-                  if k in extra]
-    best = max(gmpc_batch, key=lambda mc: mc["batch_runs_per_s"]) if gmpc_batch else None
-    for mc, label, limit in ((best, "GMPC ({})", 150.0),
-                             (extra.get("batch_monte_carlo_rti"), "nmpc_lie RTI (C)", 100.0)):
+    # the batch targets are of the default specs (GMPC's Spec(), the Lie NMPC's RTI
+    # with no options)
+    for mc, label, limit in ((extra.get("batch_monte_carlo"), "GMPC defaults ({})", 150.0),
+                             (extra.get("batch_monte_carlo_rti"), "nmpc_lie RTI", 100.0)):
         if mc:
             label = label.format(mc.get("solver", "?"))
             v = mc["batch_runs_per_s"]
+            # judged on the workload the target names only (100 runs: with fewer, the
+            # batch's fixed cost is a larger share of each run)
+            named = mc["runs"] == BATCH_TARGET_RUNS
             out.append({"target": f"batch {label}: 100 Fig. 6 runs of 20 s >= {limit:.0f} runs/s",
-                        "row": f"{mc['runs']} runs", "value": v, "limit": limit,
-                        "unit": "runs/s", "met": bool(v >= limit)})
+                        "row": f"{mc['runs']} runs" + ("" if named else " (not the target's "
+                                                       "workload)"),
+                        "value": v, "limit": limit, "unit": "runs/s",
+                        "met": bool(v >= limit) if named else None})
     return out
 
 

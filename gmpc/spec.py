@@ -239,10 +239,13 @@ class Spec:
         u_max: Upper input bound; ``None`` = the robot's.
         backend: ``casadi`` or ``cvxpy``.
         solver: Solver name for the backend; ``None`` = the default for the backend and
-            the problem class (daqp for a CasADi QP, or piqp on the multiple-shooting QP
-            when ``horizon`` exceeds :data:`gmpc.backends.registry.LONG_HORIZON`; ipopt
-            for an NLP; clarabel for CVXPY; a formulation may prefer another, e.g.
-            sqpmethod for ``nmpc_lie``).
+            the problem class (daqp for a CasADi QP; from N = 20, without
+            ``constraints``, the fused real-time iteration ``rti``, whose QP is then the
+            compiled Riccati step, linear in N,
+            :data:`gmpc.backends.registry.RTI_FROM_HORIZON`; piqp on the
+            multiple-shooting QP when ``horizon`` exceeds
+            :data:`gmpc.backends.registry.LONG_HORIZON`; ipopt for an NLP; clarabel for
+            CVXPY; a formulation may prefer another, e.g. sqpmethod for ``nmpc_lie``).
         solver_options: Options passed to the solver plugin.
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
@@ -342,7 +345,8 @@ class Spec:
         solver, transcription = self.solver, self.transcription
         if solver is None:
             solver = ((form.default_solver if self.backend == "casadi" else None)
-                      or default_solver(self.backend, form.convex, self.horizon))
+                      or default_solver(self.backend, form.convex, self.horizon,
+                                        separable=not self.constraints))
             transcription = transcription or default_transcription(self.backend, solver,
                                                                    self.horizon)
         options = {**form.default_solver_options.get(solver, {}), **self.solver_options}

@@ -131,3 +131,29 @@ def test_a_tail_target_takes_the_setup_with_the_best_tail_within_the_median():
     tail = got["  p95 <= 2x median (nmpc_lie RTI N=50)"]
     assert tail["met"] and tail["row"].endswith("clip(4)")
     assert tail["value"] == pytest.approx(1.4e-4 / 8.7e-5)
+
+
+def test_the_batch_targets_judge_their_own_workload_only_and_the_defaults_rows():
+    from gmpc.bench import _combos, _variant, targets
+
+    def row(n, med, variant):
+        return {"formulation": "gmpc", "solver": "daqp" if n == 10 else "rti",
+                "mode": "built_once", "horizon": n, "median_s": med, "p95_s": med,
+                "build_s": 0.1, "first_call_s": 0.001, "build_cpu_s": 0.05,
+                "first_call_cpu_s": 0.001, "compiled": True, "transcription": "condensed",
+                "variant": variant}
+
+    data = {"results": [row(10, 2e-5, "defaults"), row(50, 6e-5, "defaults")],
+            "extra": {"batch_monte_carlo": {"runs": 20, "batch_runs_per_s": 60.0,
+                                            "solver": "daqp"},
+                      "batch_monte_carlo_rti": {"runs": 100, "batch_runs_per_s": 120.0}}}
+    got = {g["target"]: g for g in targets(data)}
+    gmpc = next(g for k, g in got.items() if k.startswith("batch GMPC"))
+    assert gmpc["met"] is None and "not the target's workload" in gmpc["row"]  # 20 runs
+    assert next(g for k, g in got.items() if k.startswith("batch nmpc_lie"))["met"] is True
+    assert got["GMPC defaults N=10 median <= 0.025 ms"]["met"] is True
+    ratio = got["GMPC defaults N=50 median <= 2.5x N=10"]
+    assert ratio["value"] == pytest.approx(3.0) and ratio["met"] is False
+    # a defaults row for every formulation, in the quick bench too
+    labels = {(s.formulation, _variant(s)) for s, _ in _combos(quick=True)}
+    assert {("gmpc", "defaults"), ("nmpc_lie", "defaults"), ("nmpc_euler", "defaults")} <= labels

@@ -443,7 +443,8 @@ def test_the_riccati_step_warm_starts_each_active_set_from_the_previous_step():
             at_lo, at_hi = sets[:, :N], sets[:, N:]
             prev = (np.hstack([at_lo[:, 1:], at_lo[:, -1:]]),
                     np.hstack([at_hi[:, 1:], at_hi[:, -1:]]))
-            pm = np.asarray(params).reshape(N + 1, P.np).T
+            own = np.asarray(params).reshape(N + 1, P.np_data)  # + the lifted weights:
+            pm = P.full_params(own).T
             res = {}
             for name, v, s in (("plan", 0.0, (np.zeros((nu, N)),) * 2),
                                ("previous", 1.0, prev)):
@@ -451,7 +452,7 @@ def test_the_riccati_step_warm_starts_each_active_set_from_the_previous_step():
                 res[name] = (np.asarray(Un).T, float(conv))
                 settled[name] += int(res[name][1] == 1.0)
             if res["plan"][1] == 0.0 and res["previous"][1] == 1.0:
-                u_ref, _ = reference_rti_step(P.ocp, x0, pm.T, Xs, Us)
+                u_ref, _ = reference_rti_step(P.ocp, x0, own, Xs, Us)
                 np.testing.assert_allclose(res["previous"][0], u_ref, atol=1e-9)
                 checked += 1
         return orig(pose, ref_inv, params, u_prev)
@@ -568,7 +569,8 @@ def test_a_capped_riccati_qp_ends_in_a_feasible_point_of_the_qp():
     u_bar = np.clip(REF.u_d[k:k + N] + np.random.default_rng(1).normal(0, 0.5, (N, 2)),
                     *P.ocp.input_box)
     x_bar = f.initial_guess(x0, params)
-    lin = [np.asarray(v) for v in R.linearization()(x0, x_bar.T, u_bar.T, params.T)]
+    lin = [np.asarray(v) for v in R.linearization()(x0, x_bar.T, u_bar.T,
+                                                     P.full_params(params).T)]
     A, B, d, Hxx, Hxu, Huu, hx, hu, QN, qN, lo, hi, c = lin
     start = (lo >= -1e-6).astype(float), (hi <= 1e-6).astype(float)
     outs = {}

@@ -114,9 +114,13 @@ class CompiledProblem(ABC):
     theta: np.ndarray = np.zeros(0)
 
     def _lift(self, ocp: OCP) -> OCP:
-        """Compile ``ocp`` with its diagonal weights as stage data (see :attr:`theta`)."""
+        """The OCP to compile, its diagonal weights as stage data (see :attr:`theta`).
+
+        :attr:`ocp` stays the OCP given (the caller's stage parameters, constant weights);
+        :attr:`model` and :attr:`np` become the compiled graph's.
+        """
         lifted = lift_weights(ocp)
-        self.ocp, self.model = lifted.ocp, lifted.ocp.model
+        self.model = lifted.ocp.model
         self.np, self.theta = lifted.ocp.model.np, lifted.theta
         return lifted.ocp
 

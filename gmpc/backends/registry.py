@@ -16,6 +16,7 @@ __all__ = [
     "default_solver",
     "default_transcription",
     "LONG_HORIZON",
+    "RTI_FROM_HORIZON",
     "available_solvers",
 ]
 
@@ -76,15 +77,31 @@ def available_solvers() -> dict[str, list[str]]:
 LONG_HORIZON = 50
 
 
-def default_solver(backend: str, convex: bool, horizon: int = 10) -> str:
+#: From this horizon on (to :data:`LONG_HORIZON`) the default CasADi QP of a stage-separable
+#: problem (stage costs and the input box: no ``spec.constraints``) is the fused real-time
+#: iteration ``rti``, whose QP is then the Riccati active-set step compiled to C
+#: (:data:`gmpc.backends.rti.RICCATI_MIN_HORIZON`): its cost grows linearly with N, the
+#: dense condensed QP's with N² to N³ (GMPC, the bench's poses, per step: fused DAQP
+#: 0.47 ms at N = 50 interpreted, the compiled Riccati step 0.047 ms). A convex QP's RTI
+#: is the QP itself (its linearization is exact): the same closed loops as DAQP's to
+#: ~3e-13 (the pinned N = 50 loop).
+RTI_FROM_HORIZON = 20
+
+
+def default_solver(backend: str, convex: bool, horizon: int = 10,
+                   separable: bool = True) -> str:
     """The default solver name.
 
-    CasADi QP: daqp (piqp beyond :data:`LONG_HORIZON`); CasADi NLP: ipopt; CVXPY: clarabel.
+    CasADi QP: daqp; ``rti`` from :data:`RTI_FROM_HORIZON` to :data:`LONG_HORIZON` when
+    ``separable`` (stage costs and the input box only); piqp beyond :data:`LONG_HORIZON`.
+    CasADi NLP: ipopt; CVXPY: clarabel.
     """
     if backend == "casadi":
         if not convex:
             return "ipopt"
-        return "daqp" if horizon <= LONG_HORIZON else "piqp"
+        if horizon > LONG_HORIZON:
+            return "piqp"
+        return "rti" if separable and horizon >= RTI_FROM_HORIZON else "daqp"
     if backend == "cvxpy":
         return "clarabel"
     raise unknown_name("backend", backend, BACKENDS)

@@ -153,7 +153,7 @@ from gmpc.backends.casadi_backend import (
 )
 from gmpc.backends.codegen import compiled
 from gmpc.backends.codegen_policy import compiler_found, wants_codegen
-from gmpc.backends.registry import CASADI_QP_SOLVERS
+from gmpc.backends.registry import CASADI_QP_SOLVERS, RTI_FROM_HORIZON
 from gmpc.backends.riccati import RiccatiQP, unsupported_reason
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.ocp import (
@@ -199,7 +199,7 @@ RTI_QP_SOLVERS = ("auto", "riccati", *CASADI_QP_SOLVERS)
 #: N = 50 GMPC 0.27 vs 0.35, Lie 1.8 vs 3.9. Compiled, the Riccati step takes 0.04-0.06 ms
 #: at N = 20 and builds in seconds, while the dense DAQP step's C takes about a minute to
 #: compile at N = 20 and is not compiled beyond (:data:`~gmpc.backends.codegen.MAX_SOURCE_BYTES`).
-RICCATI_MIN_HORIZON = {"compiled": 20, "interpreted": 50}
+RICCATI_MIN_HORIZON = {"compiled": RTI_FROM_HORIZON, "interpreted": 50}
 #: Active-set iterations of the Riccati step at most, for a warm and a cold step.
 RICCATI_ITERATIONS = {False: 15, True: 30}
 
@@ -403,7 +403,7 @@ class RTIProblem(CompiledProblem):
         t0 = time.perf_counter()
         N = self.horizon
         x_init = np.asarray(x_init, dtype=float)
-        params = self.full_params(params)
+        full = self.full_params(params)  # with the lifted weights
         if guess is None:
             x_bar, u_bar = np.tile(x_init, (N + 1, 1)), np.zeros((N, self.nu))
         else:
@@ -415,7 +415,7 @@ class RTIProblem(CompiledProblem):
             if self.riccati is not None:
                 res = self._sparse_solve(x_init, params, x_bar, u_bar)
             else:
-                pl = self.linearization_params(x_init, params, x_bar, u_bar)
+                pl = self.linearization_params(x_init, full, x_bar, u_bar)
                 qp_guess = SolveResult(Status.NOT_SOLVED, u_bar, x_bar, 0.0, 0.0)
                 res = self.qp.solve(x_init, pl, qp_guess, u_prev)
             self.sqp_iterations += 1
@@ -441,7 +441,7 @@ class RTIProblem(CompiledProblem):
         N, nx, nu = self.horizon, self.nx, self.nu
         X = np.asarray(x_bar, dtype=float).T
         U = np.asarray(u_bar, dtype=float)[:N].T
-        lin = self._lin(x_init, X, U, np.asarray(params, dtype=float).reshape(N + 1, self.np).T)
+        lin = self._lin(x_init, X, U, self.full_params(params).reshape(N + 1, self.np).T)
         t0 = time.perf_counter()
         with quiet_stdout():
             sol = self._sparse(**self._sparse_data(*lin[:12]))
@@ -747,9 +747,10 @@ class RTIStep(BufferedStep):
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
             # a failed compiled QP is evaluated again by the interpreted step (bound to
             # the same buffers), whose QP solver's statistics give its own status
-            self._eval_interpreted = (
-                {"warm": bind(self.F_interpreted, args, outs)[1],
-                 "cold": bind(self.F_cold_interpreted, args, outs)[1]}
+            # (the buffers are kept: an evaluation needs its buffer alive)
+            self._interpreted = (
+                {"warm": bind(self.F_interpreted, args, outs),
+                 "cold": bind(self.F_cold_interpreted, args, outs)}
                 if self.compiled and not self.structured else {})
         self._mems = {"warm": -1, "cold": -1}
         self._use("cold")
@@ -848,7 +849,7 @@ class RTIStep(BufferedStep):
         if self.compiled and z[-1] != z[-1] and self._buf.ret() != 0:  # NaN: check the code
             try:  # the interpreted step on the same inputs raises with the QP's own status
                 with quiet_stdout():
-                    self._eval_interpreted[self._which]()
+                    self._interpreted[self._which][1]()
             except RuntimeError as exc:
                 return self._failed(str(exc), interpreted=True)
             return self._failed("the compiled QP solve returned failure")
