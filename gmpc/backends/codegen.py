@@ -24,6 +24,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -55,6 +56,14 @@ PORTABLE_CFLAGS = FALLBACK_CFLAGS[-1]
 MAX_SOURCE_BYTES = 1_000_000
 
 _NOTICED: set[str] = set()
+#: Wall time (s) of the last compilation in this process (a cached library costs none).
+last_compile_s = 0.0
+
+
+def _progress(message: str) -> None:
+    """A progress line on stderr when it is a terminal (a first compile takes seconds)."""
+    if sys.stderr.isatty():
+        print(f"gmpc: {message}", file=sys.stderr, flush=True)
 
 
 def cache_dir() -> Path:
@@ -131,6 +140,8 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
     lib = cache_dir() / f"{base}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
         lib.parent.mkdir(parents=True, exist_ok=True)
+        started = time.perf_counter()
+        _progress(f"compiling {names[0]!r} to C (once per problem structure) ...")
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp, f"{base}.c")
             src.write_text(source)
@@ -150,6 +161,9 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
             tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
             shutil.copyfile(out, tmp_lib)
             os.replace(tmp_lib, lib)  # atomic: concurrent builds never load a partial file
+        global last_compile_s
+        last_compile_s = time.perf_counter() - started
+        _progress(f"compiled {names[0]!r} in {last_compile_s:.1f} s (cached in {lib.parent})")
     if instance:
         copy = lib.with_name(f"{lib.stem}.{instance}.so")
         if not copy.exists():
