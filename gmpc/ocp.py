@@ -521,9 +521,10 @@ class OCP:
     def weight_at(self, term: CostTerm, p: Any) -> Any:
         """A cost term's weight at a stage whose parameters are ``p`` (``(np, 1)``).
 
-        The constant weight (:meth:`stage_weight`; a terminal term's own), or, for a term
-        of :attr:`weight_params`, the same matrix with its diagonal read from ``p`` (the
-        same sparsity, so the same arithmetic as the constant: equal numbers).
+        The constant weight as a ``casadi.DM`` (:meth:`stage_weight`; a terminal term's
+        own; ``p`` is not read, it may be ``None``), or, for a term of
+        :attr:`weight_params`, the same matrix with its diagonal read from ``p`` (the
+        same sparsity as the constant's).
         """
         W = term.weight if isinstance(term, TerminalCost) else self.stage_weight(term)
         at = dict(self.weight_params).get(term.name)

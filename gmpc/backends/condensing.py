@@ -171,9 +171,13 @@ def condensed_qp(ocp: OCP, x_init: ca.SX, ps: ca.SX, u_prev: ca.SX | None = None
     fn = ca.Function("pieces", [m.p], outs)
     stage = [fn(ps[:, k]) for k in range(N + 1)]
     ns, nt = len(state_terms), len(terminal)
+    lifted = dict(ocp.weight_params)
+    constant = {t.name: ocp.weight_at(t, None) for t in ocp.costs if t.name not in lifted}
+
     def weights(terms: list[Any], k: int) -> list[Any]:
         """The terms' weights at stage ``k`` (constants, or read from ``p_k``)."""
-        return [ocp.weight_at(t, ps[:, k]) for t in terms]
+        return [ocp.weight_at(t, ps[:, k]) if t.name in lifted else constant[t.name]
+                for t in terms]
 
     def pieces(k: int, first: int, count: int) -> list[tuple[Any, Any]]:
         return [(stage[k][3 + 2 * (first + i)], stage[k][4 + 2 * (first + i)])

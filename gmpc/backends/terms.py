@@ -83,6 +83,10 @@ class TermFunctions:
         self.stage_terms: list[tuple[ca.Function, StageCost]] = []
         self.rate_terms: list[ca.DM] = []
         self.terminal_terms: list[tuple[ca.Function, TerminalCost]] = []
+        lifted = dict(ocp.weight_params)
+        #: the constant weights, once (a lifted one is read from each stage's parameters)
+        self._constant = {t.name: ocp.weight_at(t, None) for t in ocp.costs
+                          if t.name not in lifted and not isinstance(t, InputRateCost)}
         for t in ocp.costs:
             if isinstance(t, StageCost):
                 fn = ca.Function(f"r_{t.name}", xup, [t.residual])
@@ -93,12 +97,17 @@ class TermFunctions:
                 fn = ca.Function(f"r_{t.name}", [m.x, m.p], [t.residual])
                 self.terminal_terms.append((fn, t))
 
+    def _weight(self, term: StageCost | TerminalCost, p: Any) -> Any:
+        """The term's weight at a stage with parameters ``p`` (:meth:`OCP.weight_at`)."""
+        W = self._constant.get(term.name)
+        return W if W is not None else self.ocp.weight_at(term, p)
+
     def stage_cost(self, k: int, x: Any, u: Any, p: Any, u_before: Any = None) -> Any:
         """Stage ``k``'s cost; ``u_before`` is ``u_{k-1}`` (needed by rate terms)."""
         total: Any = None
         for fn, t in self.stage_terms:
             r = fn(x, u, p)
-            term = ca.bilin(self.ocp.weight_at(t, p), r, r)
+            term = ca.bilin(self._weight(t, p), r, r)
             total = term if total is None else total + term
         for W in self.rate_terms:
             d = u - u_before
@@ -111,7 +120,7 @@ class TermFunctions:
         total: Any = None
         for fn, t in self.terminal_terms:
             r = fn(x, p)
-            term = ca.bilin(self.ocp.weight_at(t, p), r, r)
+            term = ca.bilin(self._weight(t, p), r, r)
             total = term if total is None else total + term
         return 0 if total is None else total
 
