@@ -109,11 +109,16 @@ def test_cvxpy_refuses_nlp_with_reason():
 
 
 def test_default_qp_solver_follows_the_horizon():
-    from gmpc.backends.registry import LONG_HORIZON
+    from gmpc.backends.registry import LONG_HORIZON, RTI_FROM_HORIZON
 
+    shortest = Spec(horizon=RTI_FROM_HORIZON - 1).resolved()
     short = Spec(horizon=LONG_HORIZON).resolved()
     long = Spec(horizon=LONG_HORIZON + 1).resolved()
-    assert (short.solver, short.transcription) == ("daqp", None)
+    assert (shortest.solver, shortest.transcription) == ("daqp", None)
+    # from N = 20 the RTI (its compiled Riccati step: linear in N), without constraints
+    assert (short.solver, short.transcription) == ("rti", None)
+    rate = {"kind": "rate_limit", "max_rate": [2.0, 20.0]}
+    assert Spec(horizon=LONG_HORIZON, constraints=[rate]).resolved().solver == "daqp"
     assert (long.solver, long.transcription) == ("piqp", "multiple")
     named = Spec(horizon=80, solver="daqp").resolved()  # a named solver is kept as is
     assert (named.solver, named.transcription) == ("daqp", None)
