@@ -27,7 +27,7 @@ from gmpc.backends.buffers import BufferedStep, bind
 from gmpc.backends.codegen import compiled
 from gmpc.backends.codegen_policy import COMPILED_BY_DEFAULT, split_codegen, wants_codegen
 from gmpc.backends.condensing import _slack_maker, affine_rollout, condensed_qp, rollout
-from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
+from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, RTI_FROM_HORIZON
 from gmpc.backends.terms import TermFunctions
 from gmpc.errors import NotConvexError, unknown_name
 from gmpc.ocp import (
@@ -182,7 +182,11 @@ class CasadiProblem(CompiledProblem):
                                                   "structure; use transcription 'multiple'")
         self.transcription = transcription
         codegen, plugin_options = split_codegen(self.options)
-        by_default = solver in COMPILED_BY_DEFAULT and transcription == "condensed"
+        # the dense QP's C grows with N² (a first compile of about 6 s at N = 19, a
+        # minute at N = 30): by default compiled below the horizon from which the
+        # default QP is the RTI's Riccati step
+        by_default = (solver in COMPILED_BY_DEFAULT and transcription == "condensed"
+                      and self.horizon < RTI_FROM_HORIZON)
         #: whether the fused step is compiled to C (``solver_options.codegen``; by default
         #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
         self.codegen = wants_codegen(codegen, by_default)

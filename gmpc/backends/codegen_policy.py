@@ -6,7 +6,10 @@ A fused step (:class:`~gmpc.backends.casadi_backend.FusedStep`,
 default wherever the compiled step is pinned to the interpreted one (to 1e-12, the
 compiler's flags keep every rounding of the interpreted function): the fused real-time
 iteration (solver ``rti``) and the fused condensed QP step of the solvers in
-:data:`COMPILED_BY_DEFAULT`. Elsewhere the default is the interpreted step.
+:data:`COMPILED_BY_DEFAULT` below :data:`~gmpc.backends.registry.RTI_FROM_HORIZON` (the
+dense QP's C grows with N²: its first compilation takes about 1.5 s at N = 10 and 6 s
+at N = 19; from N = 20 the default QP of an unconstrained problem is the RTI's Riccati
+step). Elsewhere the default is the interpreted step.
 ``codegen = false`` opts out. Without a C compiler the step runs interpreted and one
 line on stderr says so (once per process).
 """
