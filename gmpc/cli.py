@@ -65,7 +65,7 @@ from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
 from gmpc.robots import ROBOTS, Robot, get_robot
-from gmpc.spec import RUN_TABLE, Spec, load_toml, preset_fields
+from gmpc.spec import PRESETS, RUN_TABLE, Spec, load_toml, preset_fields
 
 __all__ = ["main", "build_run", "resolve_run", "RunSettings", "REFERENCE_KINDS", "DT_RANGE",
            "MAX_MAGNITUDE", "check_dt"]
@@ -511,7 +511,9 @@ def _run(args: argparse.Namespace) -> int:
         out = rec.save(out, extra={"spec.toml": settings.spec_toml(ref, rec.steps)},
                        force=True)  # checked above
     s = rec.summary()
-    print(f"{controller.name} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
+    kind = getattr(controller, "step_kind", None)  # MPC: compiled / interpreted / steps
+    step = f", {kind} step" if kind else ""
+    print(f"{controller.name}{step} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
           f"e_R RMSE {s['e_R_rmse']:.3e} rad, controller median "
           f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
@@ -578,7 +580,7 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
     schemes = "; ".join(f"{n}: {', '.join(problems.get(n).schemes)}" for n in problems.names())
     r.add_argument("--scheme", help=f"formulation variant (default: the formulation's "
                                     f"first; valid: {schemes})")
-    r.add_argument("--preset", choices=["official", "paper"],
+    r.add_argument("--preset", choices=list(PRESETS),
                    help="named spec preset (default: none; valid: %(choices)s); its fields "
                         "override the --spec file's, other options override it")
     integ = "; ".join(f"{n}: {', '.join(problems.get(n).integrators)}"

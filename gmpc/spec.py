@@ -29,6 +29,7 @@ import numpy as np
 import tomli_w
 
 import problems
+from gmpc.backends.codegen_policy import CODEGEN_OPTION, split_codegen
 from gmpc.backends.registry import (
     CASADI_QP_SOLVERS,
     default_solver,
@@ -176,8 +177,9 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
 
     ``rti`` takes the keys of :data:`gmpc.backends.rti.RTI_OPTIONS`; a CasADi plugin
     (``sqp_rti`` is ``sqpmethod``) the options in CasADi's own tables (its plugin's and
-    those every plugin takes); CVXPY options go to the solver unchecked (``fast`` and
-    the solver's keyword arguments).
+    those every plugin takes), a QP plugin also ``codegen`` (a boolean: compile the fused
+    step to C, :mod:`gmpc.backends.codegen_policy`); CVXPY options go to the solver
+    unchecked (``fast`` and the solver's keyword arguments).
 
     Raises:
         ValidationError: An unknown key, naming it (``solver_options.<key>``) and listing
@@ -193,6 +195,9 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
     family = "conic" if solver in CASADI_QP_SOLVERS else "nlpsol"
     plugin = "sqpmethod" if solver == "sqp_rti" else solver
     for key in options:
+        if key == CODEGEN_OPTION and family == "conic":  # the library's, not the plugin's
+            split_codegen(options)  # a boolean
+            continue
         if _casadi_option_known(family, plugin, key) is False:
             own = sorted((ca.conic_options if family == "conic" else ca.nlpsol_options)(plugin))
             valid = sorted({*own, *_COMMON_CASADI_OPTIONS})
@@ -235,10 +240,13 @@ class Spec:
         u_max: Upper input bound; ``None`` = the robot's.
         backend: ``casadi`` or ``cvxpy``.
         solver: Solver name for the backend; ``None`` = the default for the backend and
-            the problem class (daqp for a CasADi QP, or piqp on the multiple-shooting QP
-            when ``horizon`` exceeds :data:`gmpc.backends.registry.LONG_HORIZON`; ipopt
-            for an NLP; clarabel for CVXPY; a formulation may prefer another, e.g.
-            sqpmethod for ``nmpc_lie``).
+            the problem class (daqp for a CasADi QP; from N = 20, without
+            ``constraints``, the fused real-time iteration ``rti``, whose QP is then the
+            compiled Riccati step, linear in N,
+            :data:`gmpc.backends.registry.RTI_FROM_HORIZON`; piqp on the
+            multiple-shooting QP when ``horizon`` exceeds
+            :data:`gmpc.backends.registry.LONG_HORIZON`; ipopt for an NLP; clarabel for
+            CVXPY; a formulation may prefer another, e.g. sqpmethod for ``nmpc_lie``).
         solver_options: Options passed to the solver plugin.
         warm_start: Warm-start each solve from the shifted previous solution.
         transcription: CasADi only: ``multiple`` shooting or ``condensed`` (states
@@ -338,7 +346,8 @@ class Spec:
         solver, transcription = self.solver, self.transcription
         if solver is None:
             solver = ((form.default_solver if self.backend == "casadi" else None)
-                      or default_solver(self.backend, form.convex, self.horizon))
+                      or default_solver(self.backend, form.convex, self.horizon,
+                                        separable=not self.constraints))
             transcription = transcription or default_transcription(self.backend, solver,
                                                                    self.horizon)
         options = {**form.default_solver_options.get(solver, {}), **self.solver_options}
@@ -408,7 +417,20 @@ class Spec:
 
         Presets: ``official`` (the official code: official weights, terminal ``100 Q``, no
         dt scaling, Euler, N = 10, qpOASES for GMPC / IPOPT for NMPC), ``paper`` (as
-        official but stage weights scaled by dt, paper Remark 1).
+        official but stage weights scaled by dt, paper Remark 1), ``realtime`` (the fused
+        real-time iteration, solver ``rti``, compiled to C when a compiler is present:
+        one call of a few tens of microseconds per step, :mod:`gmpc.backends.rti`).
+
+        ``realtime`` against the converged NLP (IPOPT), N = 10, kinematic Turtlebot 3,
+        e_p RMSE of the RTI minus IPOPT's (``python benchmarks/rti_accuracy.py``): Lie
+        NMPC +2.2e-5 m on the Fig. 5 circle (33 s), -6.5e-9 m on the butterfly (20 s),
+        +7.5e-6 m on Fig. 6's mean over its 50 starts (single starts up to 3.7e-4 m, 5
+        of 50 above 1e-4); Euler NMPC +5.8e-6, +6.0e-5 and -4.1e-6 m (single starts up to
+        4.7e-4 m, 1 of 50 above 1e-4). GMPC's QP is convex and its linearization exact:
+        its RTI solves the same QP (equal to the fused DAQP step to ~1e-13). Use it where
+        the per-step time matters (a real robot's loop, batches, long horizons); the
+        NMPCs' default stays the converged NLP, which the experiments' recorded claims
+        and the pinned trajectories are of.
         """
         base = preset_fields(name, formulation)
         base.update(formulation=formulation)
@@ -599,4 +621,6 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                            Q=(200.0, 200.0, 0.0), R=(0.8, 0.8), scale_by_dt=True),
         "*": dict(horizon=10, dt=0.02, scale_by_dt=True),
     },
+    # the fused real-time iteration, compiled by default (accuracy: Spec.preset)
+    "realtime": {"*": dict(solver="rti")},
 }

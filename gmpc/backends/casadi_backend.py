@@ -24,8 +24,10 @@ import numpy as np
 
 from gmpc.backends.base import CompiledProblem, SolveResult, unsupported
 from gmpc.backends.buffers import BufferedStep, bind
+from gmpc.backends.codegen import compiled
+from gmpc.backends.codegen_policy import COMPILED_BY_DEFAULT, split_codegen, wants_codegen
 from gmpc.backends.condensing import _slack_maker, affine_rollout, condensed_qp, rollout
-from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS
+from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, RTI_FROM_HORIZON
 from gmpc.backends.terms import TermFunctions
 from gmpc.errors import NotConvexError, unknown_name
 from gmpc.ocp import (
@@ -141,13 +143,17 @@ class CasadiProblem(CompiledProblem):
       (:mod:`gmpc.backends.condensing`).
 
     Parameter vector ``P = [x_init, p_0, ..., p_N]`` (and ``u_prev`` last when the OCP has
-    input-rate terms).
+    input-rate terms). With ``lift`` the OCP's diagonal weights are stage data appended to
+    each ``p_k`` (:mod:`gmpc.backends.lifting`; :meth:`solve` appends them to the
+    caller's); by default they are constants of the graph: lifted, CasADi groups the
+    constant factors of a product differently (a last-bit change of the QP data), and the
+    pinned closed loops are those of the constant weights.
     """
 
     backend = "casadi"
 
     def __init__(self, ocp: OCP, solver: str, options: dict[str, Any], *,
-                 transcription: str | None = None) -> None:
+                 transcription: str | None = None, lift: bool = False) -> None:
         t0 = time.perf_counter()
         super().__init__(ocp, solver, options)
         name = ocp.name
@@ -175,6 +181,17 @@ class CasadiProblem(CompiledProblem):
             raise NotConvexError("transcription", f"{solver!r} needs the multiple-shooting "
                                                   "structure; use transcription 'multiple'")
         self.transcription = transcription
+        codegen, plugin_options = split_codegen(self.options)
+        # the dense QP's C grows with N² (a first compile of about 6 s at N = 19, a
+        # minute at N = 30): by default compiled below the horizon from which the
+        # default QP is the RTI's Riccati step
+        by_default = (solver in COMPILED_BY_DEFAULT and transcription == "condensed"
+                      and self.horizon < RTI_FROM_HORIZON)
+        #: whether the fused step is compiled to C (``solver_options.codegen``; by default
+        #: for the condensed QP of the plugins in ``COMPILED_BY_DEFAULT``)
+        self.codegen = wants_codegen(codegen, by_default)
+        if lift:  # the diagonal weights as stage data (gmpc.backends.lifting)
+            ocp = self._lift(ocp)
         N, nx, nu, npar = self.horizon, self.nx, self.nu, self.np
         F = self.model.functions()["f"]
         terms = TermFunctions(ocp)
@@ -246,7 +263,7 @@ class CasadiProblem(CompiledProblem):
             # ADMM alone leaves ~1e-6 errors on active general constraints; the
             # active-set polish recovers the exact solution
             defaults = _merge(defaults, {"osqp": {"polishing": True}})
-        opts = _merge(defaults, self.options)
+        opts = _merge(defaults, plugin_options)
         if str(opts.get("convexify_strategy", "")).lower() == "none":
             # CasADi knows no "none": the exact Hessian is the absence of the option (a
             # formulation's default strategy is switched off with "none")
@@ -289,19 +306,23 @@ class CasadiProblem(CompiledProblem):
         self._mem = -1
         self.build_time_s = time.perf_counter() - t0
 
-    def _new_solver(self, name: str, dyn: bool = False) -> tuple[ca.Function, ca.Function]:
+    def _new_solver(self, name: str, dyn: bool = False,
+                    error_on_fail: bool | None = None) -> tuple[ca.Function, ca.Function]:
         """A fresh solver with the ``qpsol`` signature, and the function with its stats.
 
         The stats come from the same function, or from the conic inside the dense QP.
         ``dyn``: the dense QP's solver also outputs the dynamics' coefficients ``dyn``
-        (for :attr:`_affine_rollout` in a fused step).
+        (for :attr:`_affine_rollout` in a fused step). ``error_on_fail``: override of the
+        plugin option (a failed solve raises, or in generated C returns a nonzero code).
         """
+        opts = (self._opts if error_on_fail is None
+                else {**self._opts, "error_on_fail": error_on_fail})
         with quiet_stdout():
             if self._qp_data is None:
                 make = ca.qpsol if self.qp else ca.nlpsol
-                S = make(name, self._plugin, self._prob, self._opts)
+                S = make(name, self._plugin, self._prob, opts)
                 return S, S
-            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, self._opts, dyn)
+            return _dense_qpsol(name, self._plugin, self._qp_data, self.nw, opts, dyn)
 
     def _bind(self) -> None:
         """Bind the numpy arrays to a buffered call of the current solver object."""
@@ -415,7 +436,12 @@ class CasadiProblem(CompiledProblem):
                     u_prev: np.ndarray | None) -> None:
         """Write the stage parameters (and ``u_prev``) into a parameter buffer."""
         n = self._n_par
-        target[:n] = params.ravel()
+        if self.theta.size:  # the caller's columns, then the weights (lifting)
+            stages = target[:n].reshape(self.horizon + 1, self.np)
+            stages[:, :self.np_data] = params
+            stages[:, self.np_data:] = self.theta
+        else:
+            target[:n] = params.ravel()
         if self._has_u_prev:
             target[n:] = self._u_prev(u_prev)
 
@@ -577,7 +603,20 @@ class FusedStep(BufferedStep):
         x_init_fn = ca.Function("x_init", [X, Ri], [ca.vec(initial_state(X, Ri))])
         self._initial_state = x_init_fn
         pose, ref_inv = ca.MX.sym("pose", 9), ca.MX.sym("ref_inv", 9)  # row-major 3x3
-        par, w0 = ca.MX.sym("params", P._in["p"].size - nx), ca.MX.sym("w0", nw)
+        # the caller's stage parameters (and u_prev); the problem's data (the weights'
+        # stage parameters, the box) are inputs of their own, bound once: a compiled
+        # step's source depends on the problem's structure only
+        n_data = (N + 1) * P.np_data
+        n_u_prev = P._in["p"].size - nx - P._n_par
+        par, w0 = ca.MX.sym("params", n_data + n_u_prev), ca.MX.sym("w0", nw)
+        theta = ca.MX.sym("theta", P.theta.size)
+        lbx, ubx = ca.MX.sym("lbx", nw), ca.MX.sym("ubx", nw)
+        if P.theta.size:
+            cols = ca.vertcat(ca.reshape(par[:n_data], P.np_data, N + 1),
+                              ca.repmat(theta, 1, N + 1))
+            p_full = ca.vertcat(ca.vec(cols), par[n_data:])
+        else:
+            p_full = par
         x_init = x_init_fn(ca.reshape(pose, 3, 3).T, ca.reshape(ref_inv, 3, 3).T)
         # states the pose does not give (e.g. the applied input of a lag model) come in
         # through their own input, set per step in :attr:`extra`
@@ -589,26 +628,38 @@ class FusedStep(BufferedStep):
         self.extra = np.zeros(n_extra)
         if n_extra:
             x_init = ca.vertcat(x_init, extra)
-        ins = [pose, ref_inv, par, w0] + ([extra] if n_extra else [])
+        ins = [pose, ref_inv, par, w0] + ([extra] if n_extra else []) + [theta, lbx, ubx]
+        names = (["pose", "ref_inv", "params", "w0"] + (["extra"] if n_extra else [])
+                 + ["theta", "lbx", "ubx"])
         self.condensed = P.transcription == "condensed"
         self.block = nu if self.condensed else nx + nu
 
-        def make() -> ca.Function:
+        def make(checked: bool = False) -> ca.Function:
+            """The step; ``checked``: its QP with ``error_on_fail`` (for the C step)."""
             roll = P._affine_rollout
-            S, self.S = P._new_solver(f"{P._name}_fused", dyn=roll is not None)
-            sol = S(x0=w0, p=ca.vertcat(x_init, par), lbx=P._in["lbx"], ubx=P._in["ubx"],
+            tag = "_checked" if checked else ""
+            S, stats = P._new_solver(f"{P._name}_fused{tag}", dyn=roll is not None,
+                                     error_on_fail=True if checked else None)
+            if not checked:
+                self.S = stats
+            sol = S(x0=w0, p=ca.vertcat(x_init, p_full), lbx=lbx, ubx=ubx,
                     lbg=P._in["lbg"], ubg=P._in["ubg"])
             states: Any
             if roll is not None:  # the coefficients from the QP data: no second model call
                 states = roll(x_init, sol["x"][:P.nw_core], sol["dyn"])
             elif self.condensed:
-                states = P._rollout(x_init, sol["x"][:P.nw_core], par[:P._n_par])
+                states = P._rollout(x_init, sol["x"][:P.nw_core], p_full[:P._n_par])
             else:
                 states = ca.DM(0, 1)
-            return ca.Function(f"{P._name}_step", ins, [sol["x"], ca.vec(states), sol["f"]])
+            return ca.Function(f"{P._name}_step{tag}", ins,
+                               [sol["x"], ca.vec(states), sol["f"]],
+                               names, ["w", "states", "cost"])
 
         self._make = make
         self._has_u_prev = P._has_u_prev
+        self._n_data = n_data
+        #: the problem's data, bound once to the last inputs of the step
+        self.theta, self.lbx, self.ubx = P.theta.copy(), P._in["lbx"], P._in["ubx"]
         self.pose, self.ref_inv = np.zeros(9), np.zeros(9)
         self.params, self.w0 = np.zeros(par.numel()), np.zeros(nw)
         # multiple shooting: w padded to full stages (slacks, if any, follow x_N)
@@ -627,11 +678,31 @@ class FusedStep(BufferedStep):
         self.solver_time_s, self.iterations, self.native_status = float("nan"), -1, ""
 
     def _build(self) -> None:
+        """Build the step (compiled to C when the problem asks and it can), bind it.
+
+        Compiled, two functions come from one library: the step whose QP returns a
+        nonzero code on a failed solve (evaluated per step) and the plain one (:attr:`F`,
+        which :func:`gmpc.batch.batch_closed_loop` maps over a batch). The interpreted
+        step stays bound to the same buffers: a failed compiled solve is evaluated again
+        by it, so the status, solver time and iterations of such a step are the solver's
+        own, as on the interpreted path.
+        """
+        P = self.problem
         with quiet_stdout():
-            self.F = self._make()
-            args = [self.pose, self.ref_inv, self.params, self.w0]
-            self._buf, self._eval = bind(self.F, args + ([self.extra] if self.extra.size else []),
-                                         (self.w, self._states, self._cost))
+            self.F = self.F_interpreted = self._make()
+            args = [self.pose, self.ref_inv, self.params, self.w0] + (
+                [self.extra] if self.extra.size else []) + [self.theta, self.lbx, self.ubx]
+            outs = (self.w, self._states, self._cost)
+            self._buf_i, self._eval_i = bind(self.F, args, outs)
+        self.compiled = False
+        self._buf, self._eval = self._buf_i, self._eval_i
+        if P.codegen:
+            fns = compiled([self._make(checked=True), self.F])
+            if fns is not None:
+                checked, self.F = fns
+                self.compiled = True
+                with quiet_stdout():
+                    self._buf, self._eval = bind(checked, args, outs)
         self._mem = -1
 
     def reset(self) -> None:
@@ -668,16 +739,30 @@ class FusedStep(BufferedStep):
         self.pose[:] = pose.ravel()
         self.ref_inv[:] = ref_pose_inv.ravel()
         if self._has_u_prev:
-            self.problem._set_params(self.params, params, u_prev)
+            self.params[:self._n_data] = params.ravel()
+            self.params[self._n_data:] = self.problem._u_prev(u_prev)
         else:
             self.params[:] = params.ravel()
+        if self.compiled:
+            cost = self._cost
+            cost[0] = math.nan  # written only by a finished call
+            self._eval()
+            if cost[0] == cost[0] or self._buf.ret() == 0:  # NaN: read the return code
+                self.solver_time_s, self.iterations, self.native_status = math.nan, -1, ""
+                return Status.OPTIMAL if math.isfinite(cost[0]) else Status.NUMERICAL_ERROR
+            # the QP failed: the interpreted step again, for the solver's own statistics
+        return self._solve_interpreted()
+
+    def _solve_interpreted(self) -> Status:
+        """Evaluate the interpreted step on the bound inputs; its status from the stats."""
+        evaluate = self._eval_i
         try:
             if self._mem < 0:
                 with quiet_stdout():
-                    self._eval()
+                    evaluate()
                 self._mem = _find_memory(self.S)
             else:
-                self._eval()
+                evaluate()
         except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
             self.w[:] = np.nan
             self.solver_time_s, self.iterations = float("nan"), -1

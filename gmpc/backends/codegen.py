@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -61,6 +62,14 @@ PORTABLE_CFLAGS = FALLBACK_CFLAGS[-1]
 MAX_SOURCE_BYTES = 1_000_000
 
 _NOTICED: set[str] = set()
+#: Wall time (s) of the last compilation in this process (a cached library costs none).
+last_compile_s = 0.0
+
+
+def _progress(message: str) -> None:
+    """A progress line on stderr when it is a terminal (a first compile takes seconds)."""
+    if sys.stderr.isatty():
+        print(f"gmpc: {message}", file=sys.stderr, flush=True)
 
 
 def cache_root() -> Path:
@@ -182,9 +191,14 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
         folder = codecache.private_folder(cache_root())
         data = _cached(folder, stem, key)
         if data is None:
+            started = time.perf_counter()
+            _progress(f"compiling {names[0]!r} to C (once per problem structure) ...")
             built = _build(cc, include, libs, base, source, names[0])
             if built is None:
                 return None
+            global last_compile_s
+            last_compile_s = time.perf_counter() - started
+            _progress(f"compiled {names[0]!r} in {last_compile_s:.1f} s (cached in {folder})")
             codecache.publish(folder, stem, key, built)
             data = codecache.verified(folder, stem, key)  # what is loaded is what was checked
             if data is None:
