@@ -97,8 +97,10 @@ def test_every_accepted_combination_agrees_with_the_default(name, backend, solve
         assert a.failures == 0
         # (its accuracy against the converged NLP is the RTI benchmark's business). The
         # Gauss-Newton RTI takes one iteration from a saturated start: measured 0.0280 vs
-        # 0.0229 m for nmpc_lie here; the exact-Hessian sqp_rti stays within 2 %.
-        rtol = 0.02 if solver == "sqp_rti" else 0.25
+        # 0.0229 m for nmpc_lie here; sqp_rti stays within 5 % (the Lie NMPC's default,
+        # the eigen-clipped Hessian: 0.0235 m, 2.4 %; the exact, indefinite Hessian was
+        # within 2 % here but chaotic on the obstacle problems, see issue #24).
+        rtol = 0.05 if solver == "sqp_rti" else 0.25
         np.testing.assert_allclose(a.summary()["e_p_rmse"], b.summary()["e_p_rmse"], rtol=rtol)
         return
     res = first_step(spec)

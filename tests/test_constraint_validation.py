@@ -19,6 +19,7 @@ from gmpc.cli import main
 from gmpc.errors import ValidationError
 from gmpc.plants.kinematic import KinematicPlant
 from gmpc.references import circle
+import problems
 from problems import constraints as pc
 
 START = (-0.06, -0.06, 0.0)
@@ -233,7 +234,14 @@ def test_known_solver_options_pass_and_cvxpy_options_go_to_the_solver():
                     "solver_options": {"ipopt": {"tol": 1e-8}, "error_on_fail": False}},
                    {"solver": "osqp", "solver_options": {"osqp": {"eps_abs": 1e-7}}},
                    {"backend": "cvxpy", "solver": "scs", "solver_options": {"max_iters": 5}}):
-        assert Spec(**fields).resolved().solver_options == fields["solver_options"]
+        # the formulation's defaults for the solver (problems.base.Formulation.
+        # default_solver_options) lie under the spec's own
+        form = problems.get(fields.get("formulation", "gmpc"))
+        defaults = form.default_solver_options.get(fields["solver"], {})
+        assert Spec(**fields).resolved().solver_options == {**defaults,
+                                                            **fields["solver_options"]}
+    assert problems.get("nmpc_lie").default_solver_options["sqp_rti"] == {
+        "convexify_strategy": "eigen-clip"}
 
 
 def test_gmpc_run_refuses_an_unknown_solver_option(tmp_path, capsys):
