@@ -41,9 +41,9 @@ from analysis import style
 from analysis.tables import read_record
 from gmpc.errors import ValidationError, check_output, require_extra
 from gmpc.horizons import Predictions
+from gmpc.kinds import keep_outs_of as obstacles_of
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
-from problems.constraints import obstacles_of
 
 __all__ = ["FORMATS", "animate_run", "frame_steps", "footprint", "ffmpeg_exe"]
 

@@ -50,9 +50,10 @@ from analysis.tables import METRIC_INFO, RunFailure, load_runs, step_table
 from gmpc.columns import DESCRIPTORS
 from gmpc.errors import ValidationError
 from gmpc.horizons import Predictions
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
-from problems.constraints import obstacles_of, parse
 
 __all__ = [
     "palette",
@@ -226,7 +227,7 @@ class InputLimits:
         rate = None
         for d in parse(spec.get("constraints") or ()):
             if d.kind == "rate_limit":
-                rate = tuple(float(v) for v in d.max_rate)  # type: ignore[union-attr]
+                rate = tuple(float(v) for v in d.max_rate)  # type: ignore[attr-defined]
         lo, hi = spec.get("u_min"), spec.get("u_max")
         if lo is None or hi is None:
             try:
@@ -624,7 +625,7 @@ def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
 
     Args:
         ax: Axes to draw into.
-        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables).
+        obstacles: :class:`gmpc.kinds.Obstacle` declarations (or their tables).
         t: Time of the drawn positions (moving obstacles).
 
     Returns:

@@ -114,12 +114,13 @@ from gmpc.errors import (
     read_text,
     unknown_name,
 )
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse as parse_constraints
+from gmpc.kinds.keepout import check_start
 from gmpc.lie import se2
 from gmpc.references import Reference, circle
 from gmpc.robots import get_robot
 from gmpc.spec import PRESETS, Spec
-from problems.constraints import check_start, obstacles_of
-from problems.constraints import parse as parse_constraints
 
 __all__ = ["EXPERIMENTS_DIR", "Experiment", "Variant", "RunTask", "ReportConfig",
            "list_experiments", "load_experiment", "build_reference", "evaluate_claims",

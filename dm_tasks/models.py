@@ -90,8 +90,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from gmpc.errors import ValidationError, unknown_name
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse
 from gmpc.robots import Robot
-from problems.constraints import obstacles_of, parse
 
 __all__ = [
     "GRAVITY",
@@ -270,7 +271,7 @@ def obstacle_xml(obstacles: Any) -> str:
     :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the contacts.
 
     Args:
-        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables).
+        obstacles: :class:`gmpc.kinds.Obstacle` declarations (or their tables).
     """
     out = []
     h = 0.5 * OBSTACLE_HEIGHT

@@ -24,11 +24,12 @@ from dm_tasks.official import (
     official_params_for,
 )
 from gmpc.errors import ValidationError
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse
 from gmpc.lag import FirstOrderLag, decay
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot
-from problems.constraints import obstacles_of, parse
 
 __all__ = ["Physics"]
 

@@ -18,9 +18,11 @@ from dm_tasks.physics import Physics
 from dm_tasks.task import TrackTrajectory
 from dm_tasks.tracking import load
 from gmpc.errors import ValidationError, check_finite
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse
+from gmpc.kinds.keepout import clearance_now
 from gmpc.references import Reference, as_pose, pose_regulation
 from gmpc.robots import Robot, get_robot
-from problems.constraints import clearance_now, obstacles_of, parse
 
 if TYPE_CHECKING:
     from dm_control.rl.control import Environment

@@ -91,7 +91,7 @@ def load(
         model_params: Physical model parameters; default per robot.
         environment_kwargs: Extra ``control.Environment`` arguments (e.g.
             ``flat_observation=True``).
-        obstacles: Circular obstacles, static or moving (:class:`problems.constraints.Obstacle` or
+        obstacles: Circular obstacles, static or moving (:class:`gmpc.kinds.Obstacle` or
             tables): cylinder geoms in the world; the observation then has
             ``obstacle_contacts``.
         **task_kwargs: :class:`~dm_tasks.task.TrackTrajectory` arguments: ``random``,

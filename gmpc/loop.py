@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from gmpc import kinds as constraint_decls
 from gmpc.controllers.base import Controller
 from gmpc.errors import ValidationError, check_positive
 from gmpc.horizons import PredictionRecorder, horizon_of
@@ -13,7 +14,6 @@ from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
 from gmpc.references import Reference, as_pose
-from problems import constraints as constraint_decls
 
 __all__ = ["closed_loop"]
 

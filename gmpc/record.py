@@ -12,10 +12,11 @@ import numpy as np
 import pandas as pd
 
 from gmpc import columns, metrics
+from gmpc import kinds as constraint_decls
 from gmpc.fsio import dumps, verify_manifest, write_folder
 from gmpc.horizons import FILE as PREDICTIONS_FILE
 from gmpc.horizons import Predictions
-from problems import constraints as constraint_decls
+from gmpc.kinds.terms import evaluate as evaluate_constraints
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
@@ -130,7 +131,7 @@ class RunRecord:
 
     @property
     def constraints(self) -> tuple[Any, ...]:
-        """The declared constraints of the run (:mod:`problems.constraints`).
+        """The declared constraints of the run (:mod:`gmpc.kinds`).
 
         The spec's, with its obstacles replaced by the plant's when the plant had some
         (``meta["obstacles"]``: a feedback law or an unconstrained MPC is then measured
@@ -142,18 +143,18 @@ class RunRecord:
         plant = constraint_decls.parse(self.meta.get("obstacles", ()))
         if not plant:
             return own
-        return tuple(d for d in own if d.kind not in ("obstacle", "cbf")) + plant
+        return tuple(d for d in own if not d.is_keep_out) + plant
 
     def constraint_report(self) -> dict[str, np.ndarray] | None:
         """The declared constraints measured on the plant's poses, or ``None`` (none declared).
 
-        See :func:`problems.constraints.evaluate` (clearance per obstacle, violation,
+        See :func:`gmpc.kinds.terms.evaluate` (clearance per obstacle, violation,
         rate-limit activity).
         """
         decls = self.constraints
         if not decls:
             return None
-        return constraint_decls.evaluate(decls, self.t, self.pose, self.pose_ref, self.u,
+        return evaluate_constraints(decls, self.t, self.pose, self.pose_ref, self.u,
                                          self.dt)
 
     def constraint_summary(self) -> dict[str, Any]:

@@ -29,6 +29,7 @@ import numpy as np
 import tomli_w
 
 import problems
+from gmpc import kinds as constraint_decls
 from gmpc.backends.registry import (
     CASADI_QP_SOLVERS,
     default_solver,
@@ -45,9 +46,9 @@ from gmpc.errors import (
     read_text,
     unknown_name,
 )
+from gmpc.kinds.keepout import check_start
 from gmpc.references import as_pose
 from gmpc.robots import get_robot
-from problems import constraints as constraint_decls
 
 __all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "preset_fields", "check_solver_options"]
 
@@ -247,9 +248,9 @@ class Spec:
             two more states, :func:`gmpc.lag.with_input_lag`); 0 = no lag. For the
             MuJoCo robots' wheel servos :func:`dm_tasks.identify.input_lag` measures it
             (0.057 s Turtlebot 3, 0.039 s Scout mini).
-        constraints: Constraints beyond the input box (:mod:`problems.constraints`):
-            declarations or tables with a ``kind`` — ``rate_limit``, ``rate_cost``,
-            ``corridor``, ``obstacle``, ``cbf`` — each hard or soft; ``()`` = none.
+        constraints: Constraints beyond the input box (:mod:`gmpc.kinds`): declarations
+            or tables with a ``kind`` of the registry (``gmpc list constraints``), each
+            hard or soft; ``()`` = none.
         record_predictions: Keep every step's planned inputs and predicted poses in the
             run record (:mod:`gmpc.horizons`; ``predictions.npz`` in the run folder).
             Recording only: the controller's numbers are the same either way.
@@ -394,7 +395,7 @@ class Spec:
         """
         pose = as_pose(start, field)
         try:
-            constraint_decls.check_start(self.constraints, pose[:2, 2])
+            check_start(self.constraints, pose[:2, 2])
         except ValidationError as exc:
             if field == "start":
                 raise

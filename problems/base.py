@@ -33,9 +33,11 @@ import casadi as ca
 import numpy as np
 
 from gmpc.errors import GMPCError, unknown_name
+from gmpc.kinds import registry
+from gmpc.kinds import terms as kind_terms
+from gmpc.kinds.linearization import LinearizationUpdate, rollout_function
 from gmpc.lag import with_input_lag
 from gmpc.ocp import OCP, StageModel, is_zero
-from problems import constraints
 
 if TYPE_CHECKING:
     from gmpc.references import Reference
@@ -119,12 +121,22 @@ class Formulation(ABC):
     #: recorded with the run), e.g. the Euler NMPC's adaptive RTI iterations.
     default_solver_options: ClassVar[dict[str, dict[str, Any]]] = {}
     #: Distance (m) outside an obstacle's keep-out within which a real-time iteration's
-    #: hard obstacle takes the line-of-travel branch (:mod:`problems.constraints`); 0 for
+    #: hard obstacle takes the line-of-travel branch (:mod:`gmpc.kinds.obstacle`); 0 for
     #: a state that moves with the reference (the Lie NMPC), 1 cm for the Euler NMPC.
     line_of_travel_band: ClassVar[float] = 0.0
-    #: Kinds of ``spec.constraints`` it can express (:mod:`problems.constraints`); the
-    #: geometric ones (corridor, obstacle, cbf) need :meth:`relative_pose`.
-    constraint_kinds: ClassVar[tuple[str, ...]] = ("rate_limit", "rate_cost")
+    #: What it can take, in one place: the capabilities the declaration kinds and their
+    #: keys need (:data:`gmpc.kinds.registry.CAPABILITIES`): ``geometry`` (it gives
+    #: :meth:`relative_pose`: corridors and keep-outs), ``linearized`` (a convex QP whose
+    #: geometric constraints are expanded about a guess: half-plane options). Which kinds
+    #: and keys that admits is derived from the registry (:meth:`supported_kinds`).
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    @classmethod
+    def supported_kinds(cls, role: str = "constraint") -> tuple[str, ...]:
+        """The declaration kinds of ``role`` it can take (from the registry)."""
+        table = registry.CONSTRAINTS if role == "constraint" else registry.COSTS
+        return tuple(sorted(k for k, c in table.items()
+                            if registry.supports(cls.capabilities, c)))
 
     @abstractmethod
     def model(self, spec: Spec) -> StageModel:
@@ -137,41 +149,41 @@ class Formulation(ABC):
         state, input and terminal residual costs with the spec's weights and the input
         box, on :meth:`model`, with the spec's input lag put into the model
         (:func:`gmpc.lag.with_input_lag`), and the terms of ``spec.constraints``
-        (:func:`problems.constraints.add_terms`; their data appended to the stage
+        (:func:`gmpc.kinds.terms.add_terms`; their data appended to the stage
         parameters). A formulation that wants more terms overrides this and appends them
         with :meth:`gmpc.ocp.OCP.add`.
         """
         Q, R, Qf = spec.weights(unscaled=True)
         model = self.model(spec)
         assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
-        layout = constraints.Layout(spec.constraints, model.np, model.nx, self.convex,
-                                    real_time=spec.solver in constraints.REAL_TIME_SOLVERS)
-        model = constraints.extend_model(model, layout)
+        layout = kind_terms.Layout(spec.constraints, model.np, model.nx, self.convex,
+                                   real_time=spec.solver in kind_terms.REAL_TIME_SOLVERS)
+        model = kind_terms.extend_model(model, layout)
         if spec.input_lag > 0:
             model = with_input_lag(model, spec.input_lag, spec.dt)
         ocp = OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
                            scale_by_dt=spec.scale_by_dt, name=spec.formulation,
                            convex_declared=self.convex)
-        return constraints.add_terms(self, ocp, layout) if spec.constraints else ocp
+        return kind_terms.add_terms(self, ocp, layout) if spec.constraints else ocp
 
-    def constraint_layout(self, spec: Spec) -> constraints.Layout:
+    def constraint_layout(self, spec: Spec) -> kind_terms.Layout:
         """Where ``spec.constraints``' data sit in the stage parameters (after its own)."""
         base = self.model(spec)
-        return constraints.Layout(spec.constraints, base.np, base.nx, self.convex)
+        return kind_terms.Layout(spec.constraints, base.np, base.nx, self.convex)
 
     def stage_params(self, spec: Spec, reference: Reference) -> np.ndarray:
         """Every stage parameter of ``spec``'s OCP for every reference step, ``(K + 1, np)``.
 
         :meth:`reference_params` followed by the constraint columns
-        (:func:`problems.constraints.stage_params`; none without constraints).
+        (:func:`gmpc.kinds.terms.stage_params`; none without constraints).
         """
         own = self.reference_params(reference)
         if not spec.constraints:
             return own
-        return np.hstack([own, constraints.stage_params(self.constraint_layout(spec),
-                                                        reference)])
+        return np.hstack([own, kind_terms.stage_params(self.constraint_layout(spec),
+                                                       reference)])
 
-    def param_update(self, spec: Spec) -> constraints.LinearizationUpdate | None:
+    def param_update(self, spec: Spec) -> LinearizationUpdate | None:
         """The per-step update of the linearization points, or ``None`` when none is needed.
 
         With an :meth:`exact_model` the points come from rolling out the guess on it and
@@ -182,20 +194,20 @@ class Formulation(ABC):
             return None
         exact = self.exact_model(spec)
         if exact is None:
-            return constraints.LinearizationUpdate(layout)
+            return LinearizationUpdate(layout)
         model = self.model(spec)
         if spec.input_lag > 0:
             model = with_input_lag(model, spec.input_lag, spec.dt)
             exact = with_input_lag(exact, spec.input_lag, spec.dt)
-        return constraints.LinearizationUpdate(
-            layout, constraints.rollout_function(
+        return LinearizationUpdate(
+            layout, rollout_function(
                 model, exact, spec.horizon, lambda pose, inv: self.initial_state(pose, None, inv)))
 
     def exact_model(self, spec: Spec) -> StageModel | None:
         """The exact discrete dynamics a convex :meth:`model` approximates, or ``None``.
 
         A convex formulation that has one gets its geometric constraints evaluated along
-        the exact rollout of the guess (:class:`problems.constraints.LinearizationUpdate`).
+        the exact rollout of the guess (:class:`gmpc.kinds.linearization.LinearizationUpdate`).
         """
         return None
 

@@ -74,7 +74,7 @@ class GMPC(Formulation):
     default_Q = (20000.0, 20000.0, 2000.0)
     default_R = (0.3, 0.3)
     summary = "convex error-state MPC on se(2) (paper eqs. 16-18)"
-    constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+    capabilities = frozenset({"geometry", "linearized"})
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``Ψ = Exp(ψ)``: ``t = V(ψ_θ) ψ_ρ``, ``φ = ψ_θ`` (the reference pose is not needed)."""
@@ -101,7 +101,7 @@ class GMPC(Formulation):
         """The exact error dynamics (:func:`exact_step`) on :meth:`model`'s variables.
 
         GMPC's obstacle and corridor half-planes are evaluated along its rollout
-        (:class:`problems.constraints.LinearizationUpdate`).
+        (:class:`gmpc.kinds.linearization.LinearizationUpdate`).
         """
         m = self.model(spec)
         return dataclasses.replace(m, f=exact_step(m.x, m.u, m.p[:3], spec.dt))

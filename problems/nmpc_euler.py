@@ -21,9 +21,9 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from gmpc.kinds import obstacle as kind_obstacle
 from gmpc.lie import se2
 from gmpc.ocp import StageModel
-from problems import constraints
 from problems.base import Formulation, integrate, register
 
 if TYPE_CHECKING:
@@ -56,7 +56,7 @@ class EulerNMPC(Formulation):
     default_Q = (200.0, 200.0, 0.0)
     default_R = (0.8, 0.8)
     summary = "NLP on (x, y, θ) with an Euler-integrated unicycle (the paper's NMPC baseline)"
-    constraint_kinds = ("rate_limit", "rate_cost", "corridor", "obstacle", "cbf")
+    capabilities = frozenset({"geometry"})
     #: The fused RTI iterates each step to a step of 5e-3 (at most 8 SQP iterations): with
     #: no heading weight, driving backwards tracks the positions as well, and two fixed
     #: Gauss-Newton iterations drift onto that branch on the butterfly (1.0e-2 m off the
@@ -65,8 +65,8 @@ class EulerNMPC(Formulation):
     default_solver_options = {"rti": {"tol": 5e-3, "iterations": 8}}
     #: A real-time iteration's hard obstacle takes the line-of-travel branch within this
     #: distance (m) outside the keep-out at stages 1..N-1 (the state is the world pose:
-    #: :func:`problems.constraints._exact_obstacle`).
-    line_of_travel_band = constraints.LINE_OF_TRAVEL_BAND
+    #: :func:`gmpc.kinds.obstacle.exact_obstacle`).
+    line_of_travel_band = kind_obstacle.LINE_OF_TRAVEL_BAND
 
     def relative_pose(self, x: ca.SX, ref: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``t = R_dᵀ (p - p_d)``, ``φ = wrap(θ - θ_d)``."""

@@ -25,6 +25,7 @@ class LieNMPC(GMPC):
     schemes = ("exact",)
     integrators = ("zoh",)
     convex = False
+    capabilities = frozenset({"geometry"})  # exact constraints: no half-plane options
     default_solver = "sqpmethod"
     summary = "NLP on the exact SE(2) error dynamics Log(Exp(-ζ_d dt) Exp(ψ) Exp(C u dt))"
 

@@ -50,7 +50,7 @@ ALL = ({"kind": "rate_limit", "max_rate": [3.0, 20.0]}, {"kind": "rate_cost", "w
     ({"kind": "cbf", "centre": [1, 0], "radius": 0.1}, "constraints[0].gamma"),
     ({"kind": "wall", "x": 1}, "constraints[0].kind"),
     ({"kind": "obstacle", "centre": [1, 0], "radius": 0.1, "colour": "red"}, "constraints[0]"),
-    ({"kind": "obstacle", "radius": 0.1}, "constraints[0]"),
+    ({"kind": "obstacle", "radius": 0.1}, "constraints[0].centre"),  # the missing key
     ({"kind": "obstacle", "centre": [1, np.nan], "radius": 0.1},
      "constraints.obstacle.centre"),
     ({"kind": "corridor", "half_width": 0.1, "soft": "yes"}, "constraints[0].soft"),
@@ -74,7 +74,7 @@ def test_duplicates_and_non_lists_are_refused():
 def test_a_formulation_without_geometry_refuses_obstacles(monkeypatch):
     class Plain(problems.get("gmpc").__class__):
         name = "plain_test"
-        constraint_kinds = ("rate_limit", "rate_cost")
+        capabilities = frozenset()
 
     monkeypatch.setitem(problems.base.FORMULATIONS, "plain_test", Plain())
     Spec(formulation="plain_test", constraints=({"kind": "rate_limit", "max_rate": 1.0},))
@@ -395,8 +395,15 @@ def test_a_detour_is_a_soft_term_of_gmpc_only_and_validated():
     ob = {**OBST, "detour": 0.2}
     names = ocp_of(Spec(horizon=10, constraints=(ob,))).term_names()
     assert "detour_0" in names and ocp_of(Spec(horizon=10, constraints=(ob,))).is_qp
-    assert "detour_0" not in ocp_of(Spec(formulation="nmpc_euler", horizon=10,
-                                         constraints=(ob,))).term_names()
+    # an NMPC's obstacles are exact: a half-plane option is refused, not ignored (#25)
+    for form in ("nmpc_euler", "nmpc_lie"):
+        for key, value in (("detour", 0.2), ("normal", "reference")):
+            with pytest.raises(ValidationError) as exc:
+                Spec(formulation=form, horizon=10, constraints=({**OBST, key: value},))
+            assert exc.value.field == f"constraints[0].{key}"
+            assert form in str(exc.value) and "centre, radius" in str(exc.value)
+    # the default values are what every formulation takes
+    Spec(formulation="nmpc_euler", constraints=({**OBST, "normal": "prediction"},))
     spec = Spec(constraints=(ob, OBST))
     assert Spec.from_toml(spec.to_toml()) == spec
     assert "detour" not in pc.to_dicts(pc.parse([OBST]))[0]

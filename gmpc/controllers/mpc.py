@@ -8,20 +8,20 @@ from typing import Any
 import numpy as np
 
 import problems
-from gmpc import metrics
 from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.horizons import StatePoses
+from gmpc.kinds import RateLimit, keep_outs_of
+from gmpc.kinds.keepout import check_start
 from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
 from gmpc.ocp import OCP
 from gmpc.references import Reference
 from gmpc.spec import Spec
 from gmpc.status import Status
-from problems import constraints
 
 __all__ = ["MPC"]
 
@@ -108,9 +108,8 @@ class MPC:
                                                             and ocp.needs_u_prev)
         # with obstacles an infeasible step's open-loop fallback is checked on the unicycle
         # and replaced by braking (Δu per step: the rate limit, or at once) if it collides
-        self._obstacles = obstacles = constraints.obstacles_of(self.spec.constraints)
-        rates = [d.max_rate for d in self.spec.constraints
-                 if isinstance(d, constraints.RateLimit)]
+        self._obstacles = obstacles = keep_outs_of(self.spec.constraints)
+        rates = [d.max_rate for d in self.spec.constraints if isinstance(d, RateLimit)]
         self._brake = (None if not obstacles else
                        np.asarray(rates[0] if rates else (np.inf, np.inf)) * self.spec.dt)
         self._k = 0
@@ -158,7 +157,7 @@ class MPC:
         params = self._params[k:k + N + 1]
         if self.spec.constraints:
             if k == 0:  # the start pose is known now
-                constraints.check_start(self.spec.constraints, pose[:2, 2])
+                check_start(self.spec.constraints, pose[:2, 2])
         extra = self._lag.value if self._lag is not None else self._no_extra
         if self.spec.constraints and self._param_update is not None:
             params = self._linearization(k, pose, params, extra)
@@ -224,10 +223,8 @@ class MPC:
             X = X @ se2.exp(np.array([mu * dt, 0.0, om * dt]))
             xy[i] = X[:2, 2]
         t = (k + 1 + np.arange(len(u))) * dt
-        obs = self._obstacles
-        cl = metrics.clearance(xy, t, [o.centre for o in obs], [o.velocity for o in obs],
-                               [o.keep_out for o in obs])
-        return float(cl.min()) if cl.size else np.inf
+        cl = [o.distance(xy, t) for o in self._obstacles]
+        return float(min(c.min() for c in cl)) if cl and len(xy) else np.inf
 
     def _brake_profile(self) -> np.ndarray:
         """``(N, 2)``: from the last applied input to rest, each step within the rate limit."""
@@ -260,7 +257,8 @@ class MPC:
         """The window's parameters with the constraint linearization data of step ``k``.
 
         The guess is the stored plan shifted to this step (tail repeated; also after
-        failed steps) or the reference inputs (:class:`problems.constraints.LinearizationUpdate`).
+        failed steps) or the reference inputs
+        (:class:`gmpc.kinds.linearization.LinearizationUpdate`).
         """
         assert self._param_update is not None
         N = self.spec.horizon

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from gmpc import kinds as constraint_decls
 from gmpc.errors import (
     ValidationError,
     check_finite,
@@ -14,12 +15,11 @@ from gmpc.errors import (
     check_shape,
     check_time_constant,
 )
+from gmpc.kinds.keepout import clearance_now
 from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
 from gmpc.references import as_pose
 from gmpc.robots import Robot, get_robot
-from problems import constraints as constraint_decls
-from problems.constraints import clearance_now
 
 __all__ = ["KinematicPlant"]
 
@@ -48,7 +48,7 @@ class KinematicPlant:
             for the applied input ``ū`` — a model mismatch (the paper's simulated Scout
             mini drives at 0.46 and yaws at about 0.1 of its command); ``applied`` stays
             the input the controller's command became after saturation, delay and lag.
-        obstacles: Circular obstacles (:class:`problems.constraints.Obstacle`, or a spec's
+        obstacles: Circular obstacles (:mod:`gmpc.kinds` keep-outs, or a spec's
             ``constraints``, whose obstacles are taken); the plant reports its geometric
             :attr:`clearance` to them (it does not stop the robot).
 
@@ -84,7 +84,7 @@ class KinematicPlant:
             raise ValidationError("gain", f"actuator gains must be > 0, got {g}")
         self.gain = g
         self.seed = seed
-        self.obstacles = constraint_decls.obstacles_of(constraint_decls.parse(obstacles))
+        self.obstacles = constraint_decls.keep_outs_of(constraint_decls.parse(obstacles))
         self.reset(start)
 
     def reset(self, start: Any) -> np.ndarray:

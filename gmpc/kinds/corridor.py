@@ -1,0 +1,79 @@
+"""Kind ``corridor``: ``|e_y| ≤ w`` round the reference path, optionally ``|e_θ| ≤ θ_max``.
+
+``e_y`` is the robot's lateral offset in the reference pose's body frame (m), ``e_θ``
+the heading error (rad); affine for a convex formulation (expanded about the guess,
+:func:`gmpc.kinds.terms.linear`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from gmpc import metrics
+from gmpc.kinds import values
+from gmpc.kinds.registry import Declaration, Key, register
+from gmpc.kinds.terms import Layout, Measured, TermContext
+from gmpc.ocp import PathConstraint, Soft
+from gmpc.references import Reference
+
+__all__ = ["Corridor"]
+
+
+@register
+@dataclass(frozen=True)
+class Corridor(Declaration):
+    """A corridor around the reference path: ``|e_y| ≤ half_width`` (and ``|e_θ| ≤ heading``).
+
+    Attributes:
+        half_width: Half width ``w`` (m), >= 0.
+        heading: Heading bound (rad), >= 0, or ``None`` for none.
+        soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
+    """
+
+    half_width: float
+    heading: float | None = None
+    soft: Soft | None = None
+    kind = "corridor"
+    unique = True
+    needs = ("geometry",)
+    summary = "corridor |e_y| <= half_width round the reference (and |e_theta| <= heading)"
+    keys = (
+        Key("half_width", values.number(), "half width of the corridor (m), >= 0"),
+        Key("heading", values.number(), "bound on the heading error (rad), >= 0; none if "
+                                        "absent", None),
+        Key("soft", values.soft, "hard (false), true (exact L1 penalty) or {l1, l2}", None),
+    )
+
+    def param_width(self, layout: Layout) -> int:
+        """``[w, θ_max]`` per stage."""
+        return 2
+
+    def params(self, reference: Reference, t: np.ndarray, layout: Layout) -> np.ndarray:
+        """The bounds at every step (``θ_max`` = 1e3 rad when none)."""
+        hmax = self.heading if self.heading is not None else 1e3
+        return np.tile([self.half_width, hmax], (len(t), 1))
+
+    def terms(self, ctx: TermContext) -> list[Any]:
+        """``corridor`` (and ``corridor_heading``), expanded about the guess when convex."""
+        _, ty, phi = ctx.world()
+        if ctx.layout.linearize:
+            ty, phi = ctx.linear(ty), ctx.linear(phi)
+        w, hmax = ctx.data()[0], ctx.data()[1]
+        out = [PathConstraint("corridor", ca.vertcat(w - ty, w + ty), lb=0.0, ub=np.inf,
+                              soft=self.soft)]
+        if self.heading is not None:
+            out.append(PathConstraint("corridor_heading", ca.vertcat(hmax - phi, hmax + phi),
+                                      lb=0.0, ub=np.inf, soft=self.soft))
+        return out
+
+    def measure(self, run: Measured) -> dict[str, Any]:
+        """The lateral (m) and heading (rad) excess."""
+        viol = np.abs(metrics.lateral_offset(run.pose, run.pose_ref)) - self.half_width
+        if self.heading is not None:
+            viol = np.maximum(viol, metrics.heading_error(run.pose, run.pose_ref)
+                              - self.heading)
+        return {"violation": viol}
