@@ -57,6 +57,7 @@ from gmpc.errors import (
 )
 from gmpc.fsio import OutputLock
 from gmpc.headline import register as register_headline
+from gmpc.kinds.describe import help_lines as kind_help_lines
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
@@ -448,7 +449,15 @@ def _reference_help() -> list[str]:
     return lines
 
 
-def _list(_: argparse.Namespace) -> int:
+def _list(args: argparse.Namespace) -> int:
+    what = getattr(args, "what", None)
+    if what in ("constraints", "costs"):
+        role = what[:-1]
+        caps = {n: problems.get(n).capabilities for n in problems.names()}
+        print(f"{what} (spec.{what} / [[{what}]] tables: kind, then its keys; "
+              f"key, default, meaning):")
+        print("\n".join(kind_help_lines(role, caps)))
+        return 0
 
     print("formulations:")
     for name in problems.names():
@@ -597,8 +606,12 @@ def _parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_run_options(r)
     r.set_defaults(func=_run)
-    sub.add_parser("list", help="formulations, solvers, robots, references").set_defaults(
-        func=_list)
+    lp = sub.add_parser("list", help="formulations, solvers, robots, references; "
+                                     "'gmpc list constraints' / 'gmpc list costs': the kinds")
+    lp.add_argument("what", nargs="?", choices=["constraints", "costs"],
+                    help="list the constraint or cost kinds with their keys (default: the "
+                         "overview)")
+    lp.set_defaults(func=_list)
     d = sub.add_parser("demo", help="the README demo")
     d.add_argument("--record", metavar="FILE.json", help="also write the summary tables "
                    "and claims (gmpc headline renders the README's demo tables from "

@@ -23,6 +23,7 @@ from gmpc.kinds import rate_cost as rate_cost
 from gmpc.kinds import rate_limit as rate_limit
 from gmpc.kinds.cbf import Cbf as Cbf
 from gmpc.kinds.corridor import Corridor as Corridor
+from gmpc.kinds.describe import describe as describe
 from gmpc.kinds.obstacle import Obstacle as Obstacle
 from gmpc.kinds.rate_cost import RateCost as RateCost
 from gmpc.kinds.rate_limit import RateLimit as RateLimit
@@ -32,7 +33,6 @@ from gmpc.kinds.registry import COSTS as COSTS
 from gmpc.kinds.registry import Declaration as Declaration
 from gmpc.kinds.registry import Key as Key
 from gmpc.kinds.registry import check_formulation as check_formulation
-from gmpc.kinds.registry import describe as describe
 from gmpc.kinds.registry import get_kind as get_kind
 from gmpc.kinds.registry import parse as parse
 from gmpc.kinds.registry import register as register

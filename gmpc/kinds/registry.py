@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from gmpc.references import Reference
 
 __all__ = ["Key", "REQUIRED", "Declaration", "register", "CONSTRAINTS", "COSTS", "CAPABILITIES",
-           "get_kind", "parse", "to_dicts", "check_formulation", "Capable", "describe"]
+           "get_kind", "parse", "to_dicts", "check_formulation", "supports", "Capable",
+           "plain"]
 
 #: Formulation capabilities a kind or key may need:
 #: ``geometry`` — the formulation gives the robot's pose relative to the reference
@@ -164,15 +165,16 @@ class Declaration:
             v = getattr(self, key.name)
             if v is None:
                 continue
-            row[key.name] = _plain(v)
+            row[key.name] = plain(v)
         return row
 
 
-def _plain(v: Any) -> Any:
+def plain(v: Any) -> Any:
+    """A key's value as plain data (lists for tuples, ``{l1, l2}`` for a penalty)."""
     if isinstance(v, Soft):
         return {"l1": v.l1, "l2": v.l2}
     if isinstance(v, tuple):
-        return [_plain(x) for x in v]
+        return [plain(x) for x in v]
     return v
 
 
@@ -217,7 +219,7 @@ def _from_dict(field: str, d: dict[str, Any], role: str) -> Declaration:
     if not isinstance(kind, str):
         table = CONSTRAINTS if role == "constraint" else COSTS
         raise ValidationError(f"{field}.kind", f"expected a kind name, got {kind!r}; valid: "
-                                               f"{', '.join(table)}")
+                                               f"{', '.join(sorted(table))}")
     cls = get_kind(kind, role, f"{field}.kind")
     names = [k.name for k in cls.keys]
     bad = sorted(set(d) - set(names) - {"kind"})
@@ -270,7 +272,7 @@ def parse(value: Any, role: str = "constraint",
             out.append(_from_dict(f"{field}[{i}]", d, role))
         else:
             raise ValidationError(f"{field}[{i}]", f"expected a table with a kind "
-                                                   f"({', '.join(table)}), got {d!r}")
+                                                   f"({', '.join(sorted(table))}), got {d!r}")
     for name, cls in table.items():
         if cls.unique and sum(d.kind == name for d in out) > 1:
             raise ValidationError(field, f"at most one {name!r}")
@@ -313,18 +315,3 @@ def check_formulation(decls: Sequence[Declaration], formulation: Capable,
                     f"formulation {formulation.name!r} does not take {key.name!r} on "
                     f"{d.kind!r} (it needs a formulation that {need}); {d.kind!r} keys it "
                     f"takes: {', '.join(takes)}")
-
-
-def describe(role: str = "constraint") -> list[dict[str, Any]]:
-    """One row per kind of ``role``: name, summary, keys (with defaults), needs."""
-    table = CONSTRAINTS if role == "constraint" else COSTS
-    rows = []
-    for name, cls in table.items():
-        keys = []
-        for k in cls.keys:
-            default = "required" if k.required else repr(_plain(k.default))
-            extra = f"; needs {', '.join(k.needs)}" if k.needs else ""
-            keys.append({"name": k.name, "default": default, "doc": k.doc + extra})
-        rows.append({"kind": name, "summary": cls.summary, "keys": keys,
-                     "needs": list(cls.needs)})
-    return rows
