@@ -35,7 +35,7 @@ import numpy as np
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon
+from matplotlib.patches import Polygon
 
 from analysis import style
 from analysis.tables import read_record
@@ -226,11 +226,13 @@ def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi:
     c = next(iter(colour.values()))
     ax.plot(ref[:, 0], ref[:, 1], **style.REFERENCE_STYLE, label="reference")
     obstacles = obstacles_of(record.constraints)
-    discs = [Circle((float(ob.centre[0]), float(ob.centre[1])), ob.radius, color="0.5",
-                    alpha=0.6, label="obstacle" if j == 0 else None)
-             for j, ob in enumerate(obstacles)]
+    shapes = [ob.patches(color="0.5", alpha=0.6, label="obstacle" if j == 0 else None)[:1]
+              for j, ob in enumerate(obstacles)]
+    discs = [p for ps in shapes for p in ps]
     for disc in discs:
         ax.add_patch(disc)
+    for ob, ps in zip(obstacles, shapes, strict=True):
+        ob.place_patches(ax, ps, float(record.t[0]))
     (path_line,) = ax.plot([], [], color=c, lw=1.2, label="executed")
     (horizon,) = ax.plot([], [], "-", marker=".", ms=3, color="tab:orange", lw=1.0,
                          zorder=6, label="predicted horizon")
@@ -250,9 +252,9 @@ def _draw(record: RunRecord, ks: np.ndarray, rows: list[np.ndarray | None], dpi:
         ref_dot.set_data([ref[k, 0]], [ref[k, 1]])
         row = rows[i]
         horizon.set_data(([], []) if row is None else (row[:, 0], row[:, 1]))
-        for disc, ob in zip(discs, obstacles, strict=True):
-            cx, cy = ob.centre_at(record.t[k])
-            disc.set_center((float(cx), float(cy)))
+        for ob, ps in zip(obstacles, shapes, strict=True):
+            if ob.moving:
+                ob.place_patches(ax, ps, float(record.t[k]))
         clock.set_text(f"t = {record.t[k]:.2f} s, e_p = {e_p[k] * 100:.2f} cm")
         return [path_line, robot, ref_dot, horizon, clock, *discs]
 

@@ -42,7 +42,6 @@ from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 from matplotlib.ticker import FuncFormatter
 
 from analysis import style
@@ -621,7 +620,7 @@ def plot_ablation(ax: Axes, runs: pd.DataFrame, metric: str = "e_p_rmse", by: st
 
 
 def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
-    """Circular obstacles at time ``t`` (s): the disc (grey) and radius + margin (dashed).
+    """Keep-outs at time ``t`` (s): the shape (grey) and the shape grown by its margin (dashed).
 
     Args:
         ax: Axes to draw into.
@@ -633,12 +632,13 @@ def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
 
     """
     for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
-        c = ob.centre_at(t)
-        ax.add_patch(Circle((c[0], c[1]), ob.radius, color="0.5", alpha=0.6, zorder=2,
-                            label="obstacle" if j == 0 else None))
-        if ob.margin > 0:
-            ax.add_patch(Circle((c[0], c[1]), ob.keep_out, fill=False, ls="--", lw=0.7,
-                                color="0.3", zorder=2))
+        patches = ob.patches(color="0.5", alpha=0.6, zorder=2,
+                             label="obstacle" if j == 0 else None)
+        for p in patches:
+            ax.add_patch(p)
+        ob.place_patches(ax, patches, t)
+        o, r = ob.offset_at(t), ob.shape.extent + ob.margin
+        ax.update_datalim([(o[0] - r, o[1] - r), (o[0] + r, o[1] + r)])
     return ax
 
 
@@ -768,9 +768,9 @@ def figure_obstacles(steps: pd.DataFrame, obstacles: Sequence[Any], title: str =
             a = ax[0, 1 + j]
             plot_paths(a, steps, starts=False, **kwargs)
             plot_obstacles(a, obs)
-            w = 4 * ob.keep_out
-            a.set_xlim(ob.centre[0] - w, ob.centre[0] + w)
-            a.set_ylim(ob.centre[1] - w, ob.centre[1] + w)
+            w = 4 * (ob.shape.extent + ob.margin)
+            a.set_xlim(ob.origin[0] - w, ob.origin[0] + w)
+            a.set_ylim(ob.origin[1] - w, ob.origin[1] + w)
             a.set_title(f"obstacle {j}")
         _figure_legend(fig, ax[0], ncol=4)
         _title(fig, title)

@@ -262,29 +262,37 @@ OBSTACLE_HEIGHT = 0.3
 
 
 def obstacle_xml(obstacles: Any) -> str:
-    """Cylinder geoms ``obstacle_j`` for circular obstacles (world frame).
+    """Geoms ``obstacle_j`` for keep-outs (world frame), and the assets they need.
 
-    A static obstacle is a geom of the world body; a moving one (non-zero velocity) the
-    geom of a mocap body ``obstacle_body_j`` at its ``t = 0`` centre, which
-    :meth:`dm_tasks.physics.Physics.move_obstacles` moves along ``c + v t``. They collide
-    with the robot's tyres and caster (``conaffinity`` 1) but not with the floor;
-    :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the contacts.
+    Each keep-out gives its own geom (:meth:`gmpc.kinds.keepout.KeepOut.mjcf`): a
+    cylinder for a circle, an ellipsoid for an ellipse, a prism mesh for a polygon,
+    :data:`OBSTACLE_HEIGHT` tall. A static one is a geom of the world body; a moving one
+    (non-zero velocity) the geom of a mocap body ``obstacle_body_j`` at its ``t = 0``
+    place, which :meth:`dm_tasks.physics.Physics.move_obstacles` moves along
+    ``origin + v t``. They collide with the robot's tyres and caster (``conaffinity`` 1)
+    but not with the floor; :meth:`dm_tasks.physics.Physics.obstacle_contacts` counts the
+    contacts.
 
     Args:
-        obstacles: :class:`gmpc.kinds.Obstacle` declarations (or their tables).
+        obstacles: Keep-out declarations (:mod:`gmpc.kinds`, or their tables).
+
+    Returns:
+        The geoms (for the world body); :func:`obstacle_assets` gives the assets they
+        need (a polygon's mesh), for the top level.
     """
     out = []
-    h = 0.5 * OBSTACLE_HEIGHT
     for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
-        geom = (f'<geom name="obstacle_{j}" type="cylinder" size="{_f(ob.radius, h)}" '
-                f'rgba=".75 .35 .2 1" contype="0" conaffinity="1" condim="3"')
-        pos = _f(ob.centre[0], ob.centre[1], h)
-        if any(ob.velocity):
-            out.append(f'<body name="obstacle_body_{j}" mocap="true" pos="{pos}">'
-                       f'{geom}/></body>')
-        else:
-            out.append(f'{geom} pos="{pos}"/>')
+        _, geom = ob.mjcf(f"obstacle_{j}", 0.5 * OBSTACLE_HEIGHT)
+        out.append(geom)
     return "\n".join(out)
+
+
+def obstacle_assets(obstacles: Any) -> str:
+    """The ``<asset>`` section the keep-outs' geoms need (``""`` when none do)."""
+    assets = [ob.mjcf(f"obstacle_{j}", 0.5 * OBSTACLE_HEIGHT)[0]
+              for j, ob in enumerate(obstacles_of(parse(list(obstacles))))]
+    assets = [a for a in assets if a]
+    return f"<asset>{''.join(assets)}</asset>" if assets else ""
 
 
 def model_xml(robot: Robot, params: ModelParams | None = None, obstacles: Any = ()) -> str:
@@ -293,7 +301,7 @@ def model_xml(robot: Robot, params: ModelParams | None = None, obstacles: Any = 
     Args:
         robot: A robot with wheels (``drive`` differential or skid_steer), mass > 0.
         params: Physical parameters; default :func:`params_for` ``(robot)``.
-        obstacles: Circular obstacles, cylinders in the world (:func:`obstacle_xml`).
+        obstacles: Keep-outs, geoms in the world (:func:`obstacle_xml`).
 
     Returns:
         The MJCF XML string (every element named).
@@ -359,6 +367,7 @@ def model_xml(robot: Robot, params: ModelParams | None = None, obstacles: Any = 
     <material name="caster" rgba=".6 .6 .6 1"/>
     <material name="heading" rgba=".9 .15 .15 1"/>
   </asset>
+  {obstacle_assets(obstacles)}
   <default>
     <default class="tyre">
       <geom type="ellipsoid" condim="3" friction="{fric}" solimp="{solimp}" material="tyre"

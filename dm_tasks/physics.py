@@ -15,7 +15,7 @@ import mujoco as mj
 import numpy as np
 from dm_control import mujoco
 
-from dm_tasks.models import ModelParams, model_xml, obstacle_xml
+from dm_tasks.models import ModelParams, model_xml, obstacle_assets, obstacle_xml
 from dm_tasks.official import (
     OfficialParams,
     is_official,
@@ -78,6 +78,7 @@ class Physics(mujoco.Physics):
             xml = official_model_xml(robot, official)
             if obstacles:
                 xml = xml.replace("</worldbody>", obstacle_xml(obstacles) + "</worldbody>", 1)
+                xml = xml.replace("<worldbody>", obstacle_assets(obstacles) + "<worldbody>", 1)
         else:
             if params is not None and not isinstance(params, ModelParams):
                 raise ValidationError("model_params", f"{robot.name!r} takes ModelParams")
@@ -94,9 +95,9 @@ class Physics(mujoco.Physics):
         m = self.model.ptr
         moving: list[tuple[int, np.ndarray, np.ndarray]] = []
         for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
-            if any(ob.velocity):
+            if ob.moving:
                 body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, f"obstacle_body_{j}")
-                moving.append((int(m.body_mocapid[body]), np.asarray(ob.centre),
+                moving.append((int(m.body_mocapid[body]), np.asarray(ob.origin),
                                np.asarray(ob.velocity)))
         self._moving = moving
 

@@ -271,8 +271,10 @@ def test_plots_validate_inputs(result):
 def test_paths_figure_draws_obstacles(result):
     ob = {"kind": "obstacle", "centre": [0.3, 0.1], "radius": 0.05, "margin": 0.01}
     fig = plots.figure_paths(result.steps, obstacles=[ob])
-    discs = fig.axes[0].patches
-    np.testing.assert_allclose([(*p.center, p.radius) for p in discs],
+    ax = fig.axes[0]
+    discs = ax.patches  # each in the keep-out's own frame, placed by its transform
+    placed = [(p.get_transform() - ax.transData).transform([p.center])[0] for p in discs]
+    np.testing.assert_allclose([(*c, p.radius) for c, p in zip(placed, discs, strict=True)],
                                [(0.3, 0.1, 0.05), (0.3, 0.1, 0.06)])
     assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == "obstacle"
 

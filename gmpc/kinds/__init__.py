@@ -8,7 +8,12 @@ each an instance of a registered kind (:mod:`gmpc.kinds.registry`). The kinds sh
 * ``corridor`` — ``|e_y| ≤ w``, optionally ``|e_θ| ≤ θ_max`` (:mod:`gmpc.kinds.corridor`);
 * ``obstacle`` — a circular keep-out ``‖p - c(t)‖ ≥ r + m`` (:mod:`gmpc.kinds.obstacle`);
 * ``cbf`` — the same keep-out as a discrete-time control barrier function
-  (:mod:`gmpc.kinds.cbf`).
+  (:mod:`gmpc.kinds.cbf`);
+* ``polygon`` — a convex polygonal keep-out (:mod:`gmpc.kinds.polygon`);
+* ``ellipse`` — an elliptical keep-out (:mod:`gmpc.kinds.ellipse`).
+
+Keep-outs share :class:`~gmpc.kinds.keepout.KeepOut` on a convex shape
+(:mod:`gmpc.kinds.shapes`).
 
 A new kind is one module: a frozen dataclass subclassing
 :class:`~gmpc.kinds.registry.Declaration`, decorated with
@@ -18,13 +23,18 @@ constraint").
 
 from gmpc.kinds import cbf as cbf
 from gmpc.kinds import corridor as corridor
+from gmpc.kinds import ellipse as ellipse
 from gmpc.kinds import obstacle as obstacle
+from gmpc.kinds import polygon as polygon
 from gmpc.kinds import rate_cost as rate_cost
 from gmpc.kinds import rate_limit as rate_limit
 from gmpc.kinds.cbf import Cbf as Cbf
 from gmpc.kinds.corridor import Corridor as Corridor
 from gmpc.kinds.describe import describe as describe
+from gmpc.kinds.ellipse import EllipseKeepOut as EllipseKeepOut
+from gmpc.kinds.keepout import KeepOut as KeepOut
 from gmpc.kinds.obstacle import Obstacle as Obstacle
+from gmpc.kinds.polygon import PolygonKeepOut as PolygonKeepOut
 from gmpc.kinds.rate_cost import RateCost as RateCost
 from gmpc.kinds.rate_limit import RateLimit as RateLimit
 from gmpc.kinds.registry import CAPABILITIES as CAPABILITIES
@@ -41,5 +51,6 @@ from gmpc.kinds.terms import keep_outs_of as keep_outs_of
 
 __all__ = ["CAPABILITIES", "CONSTRAINTS", "COSTS", "Declaration", "Key", "check_formulation",
            "describe", "get_kind", "parse", "register", "to_dicts", "keep_outs_of",
-           "Cbf", "Corridor", "Obstacle", "RateCost", "RateLimit",
-           "cbf", "corridor", "obstacle", "rate_cost", "rate_limit"]
+           "Cbf", "Corridor", "EllipseKeepOut", "KeepOut", "Obstacle", "PolygonKeepOut",
+           "RateCost", "RateLimit",
+           "cbf", "corridor", "ellipse", "obstacle", "polygon", "rate_cost", "rate_limit"]

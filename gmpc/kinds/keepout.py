@@ -1,9 +1,17 @@
-"""What every consumer of keep-outs asks: clearance now, the start check.
+r"""Keep-outs: a convex shape (:mod:`gmpc.kinds.shapes`) placed at ``o(t) = centre + v t``.
 
-A keep-out is a declaration whose kind has ``is_keep_out`` (:mod:`gmpc.kinds.registry`);
-it answers ``clearance(xy, t)`` (the signed distance to its shape, m, < 0 = collision)
-and ``distance(xy, t)`` (the same to the shape grown by its margin). The plants, the
-controller's fallback, the run tables and the start check use only these.
+:class:`KeepOut` is the base of every keep-out kind (``obstacle``, ``cbf``, ``polygon``,
+``ellipse``). Every consumer asks it, never the kind: the plants' clearance and collision
+count and the run tables (:meth:`KeepOut.clearance`), the controller's fallback and the
+start check (:meth:`KeepOut.distance`), plots and animations (:meth:`KeepOut.patches`),
+MuJoCo scenes (:meth:`KeepOut.mjcf`).
+
+**Terms.** Its stage parameters are the offset ``o(t_k)``. An NLP formulation gets the
+exact signed distance ``sd(p - o) ≥ m``. A convex formulation (GMPC) gets the supporting
+half-plane of the shape at the point nearest to the guess's position ``p̄``
+(:attr:`normal` ``prediction``) or to the reference position (``reference``):
+``nᵀ(p̄ + P̄(x - x̃) - o) ≥ b + m``, affine in the state, inside the free space because
+the shape is convex: one convex QP per step, as for circles.
 """
 
 from __future__ import annotations
@@ -11,12 +19,137 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from gmpc.errors import ValidationError
-from gmpc.kinds.terms import keep_outs_of
+from gmpc.kinds.registry import Declaration
+from gmpc.kinds.shapes import Shape, mjcf_numbers
+from gmpc.kinds.terms import Layout, StageData, TermContext, keep_outs_of
+from gmpc.ocp import PathConstraint, Soft
+from gmpc.references import Reference
 
-__all__ = ["keep_outs_of", "clearance_now", "check_start"]
+__all__ = ["KeepOut", "keep_outs_of", "clearance_now", "check_start"]
+
+
+class KeepOut(Declaration):
+    """Base of the keep-out kinds: a convex :attr:`shape` at ``origin + velocity t``.
+
+    Subclasses are frozen dataclasses with the fields ``margin`` (m), ``velocity``
+    ``(2,)`` (m/s), ``soft`` and ``normal``, and define :attr:`shape` and :attr:`origin`.
+    """
+
+    is_keep_out = True
+    needs = ("geometry",)
+    #: The key a message about where it is names.
+    anchor_key = "centre"
+    margin: float
+    velocity: tuple[float, float]
+    soft: Soft | None
+    normal: str
+
+    @property
+    def shape(self) -> Shape:
+        """The shape in its own frame (origin at :attr:`origin`)."""
+        raise NotImplementedError
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """Where the shape's own origin is at ``t = 0`` (m, world frame)."""
+        raise NotImplementedError
+
+    @property
+    def moving(self) -> bool:
+        """Whether its velocity is non-zero."""
+        return any(self.velocity)
+
+    def offset_at(self, t: Any) -> np.ndarray:
+        """The shape's origin ``(..., 2)`` at times ``t`` (s): ``origin + velocity t``."""
+        t = np.asarray(t, dtype=float)
+        return np.asarray(self.origin) + t[..., None] * np.asarray(self.velocity)
+
+    # ------------------------------------------------------------------ measurements
+    def clearance(self, xy: Any, t: Any) -> np.ndarray:
+        """Signed distance (m) to the shape (without the margin), ``(T,)``; < 0 collides.
+
+        Args:
+            xy: Positions ``(T, 2)`` (m).
+            t: Times ``(T,)`` (s).
+        """
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return self.shape.signed_distance(xy - self.offset_at(np.asarray(t).reshape(-1)))
+
+    def distance(self, xy: Any, t: Any) -> np.ndarray:
+        """Signed distance (m) to the keep-out (the shape grown by the margin), ``(T,)``."""
+        return self.clearance(xy, t) - self.margin
+
+    def place(self) -> str:
+        """Where it is, in words (messages)."""
+        return (f"{self.kind} at {[round(v, 6) for v in self.origin]} (extent "
+                f"{self.shape.extent:.6g} m + margin {self.margin:.6g} m)")
+
+    def patches(self, **kwargs: Any) -> list[Any]:
+        """Matplotlib patches: the shape and, with a margin, its grown outline (dashed).
+
+        Returns:
+            ``[shape patch, margin patch]`` (the second only with a margin), in the
+            shape's own frame; add them to an axes with ``set_transform``
+            (:meth:`place_patches`).
+        """
+        out = [self.shape.patch(0.0, **kwargs)]
+        if self.margin > 0:
+            out.append(self.shape.patch(self.margin, fill=False, ls="--", lw=0.7,
+                                        color="0.3", zorder=kwargs.get("zorder", 2)))
+        return out
+
+    def place_patches(self, ax: Any, patches: Sequence[Any], t: float) -> None:
+        """Move patches (from :meth:`patches`, already added to ``ax``) to time ``t``."""
+        from matplotlib.transforms import Affine2D
+
+        o = self.offset_at(t)
+        for p in patches:
+            p.set_transform(Affine2D().translate(float(o[0]), float(o[1])) + ax.transData)
+
+    def mjcf(self, name: str, half_height: float) -> tuple[str, str]:
+        """``(asset, geom)``: a MuJoCo asset (or ``""``) and the geom ``name`` at ``t = 0``.
+
+        A static keep-out is a geom of the world body; a moving one the geom of a mocap
+        body ``{name}`` with ``_body`` spliced in (``obstacle_body_j``), which the physics
+        moves along ``origin + velocity t``.
+        """
+        asset, attrs = self.shape.mjcf(name, half_height)
+        geom = (f'<geom name="{name}" {attrs} rgba=".75 .35 .2 1" contype="0" '
+                f'conaffinity="1" condim="3"')
+        pos = mjcf_numbers(*self.origin, half_height)
+        if self.moving:
+            body = name.replace("obstacle_", "obstacle_body_", 1)
+            return asset, f'<body name="{body}" mocap="true" pos="{pos}">{geom}/></body>'
+        return asset, f'{geom} pos="{pos}"/>'
+
+    # ------------------------------------------------------------------ stage data, terms
+    def param_width(self, layout: Layout) -> int:
+        """``[o_x, o_y]`` per stage: the shape's origin at the stage's time."""
+        return 2
+
+    def params(self, reference: Reference, t: np.ndarray, layout: Layout) -> np.ndarray:
+        """The origin at each step's time."""
+        return self.offset_at(t)
+
+    def barrier(self, ctx: TermContext, st: StageData) -> ca.SX:
+        """``h = sd(p - o) - m`` (exact) or its supporting half-plane about ``x̄`` (affine)."""
+        p, _, _ = ctx.world(st)
+        o = ctx.data(st)[0:2]
+        if not ctx.layout.linearize:
+            return self.shape.sd_expr(p - o) - self.margin
+        assert st.xbar is not None
+        at = st.ref[:2] if self.normal == "reference" else ca.substitute(p, ctx.x, st.xbar)
+        n, b = self.shape.support_expr(at - o)
+        return ca.dot(n, ctx.linear(p, st) - o) - b - self.margin
+
+    def terms(self, ctx: TermContext) -> list[Any]:
+        """``obstacle_j``: :meth:`barrier` ``≥ 0`` at every stage."""
+        return [PathConstraint(f"obstacle_{ctx.keep_out_index}", self.barrier(ctx, ctx.stage),
+                               lb=0.0, ub=np.inf, soft=self.soft)]
 
 
 def clearance_now(pose: np.ndarray, t: float, keep_outs: Sequence[Any]) -> np.ndarray:

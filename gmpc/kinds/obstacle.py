@@ -34,7 +34,9 @@ import numpy as np
 
 from gmpc import metrics
 from gmpc.kinds import values
-from gmpc.kinds.registry import Declaration, Key, register
+from gmpc.kinds.keepout import KeepOut
+from gmpc.kinds.registry import Key, register
+from gmpc.kinds.shapes import Circle
 from gmpc.kinds.terms import Layout, StageData, TermContext
 from gmpc.ocp import PathConstraint, Soft
 from gmpc.references import Reference
@@ -70,7 +72,7 @@ CIRCLE_KEYS: tuple[Key, ...] = (
 
 @register
 @dataclass(frozen=True)
-class Obstacle(Declaration):
+class Obstacle(KeepOut):
     """A circular obstacle ``‖p - c(t)‖ ≥ radius + margin``, ``c(t) = centre + velocity t``.
 
     Attributes:
@@ -103,12 +105,18 @@ class Obstacle(Declaration):
     normal: str = "prediction"
     detour: float | None = None
     kind = "obstacle"
-    needs = ("geometry",)
-    is_keep_out = True
     summary = "circular keep-out ||p - c(t)|| >= radius + margin, c(t) = centre + velocity t"
     keys = CIRCLE_KEYS
-    #: The key a message about where it is names.
-    anchor_key = "centre"
+
+    @property
+    def shape(self) -> Circle:
+        """A disc of :attr:`radius`."""
+        return Circle(self.radius)
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """The centre at ``t = 0``."""
+        return self.centre
 
     def place(self) -> str:
         """Where it is, in words (messages)."""
@@ -142,7 +150,7 @@ class Obstacle(Declaration):
     def _detours(self, layout: Layout) -> bool:
         return layout.linearize and self.detour is not None
 
-    def param_width(self, layout: Layout) -> int:
+    def param_width(self, layout: Layout) -> int:  # noqa: D102 (of the base)
         """``[c_x, c_y]`` per stage, then ``[σ, b]`` with a detour (convex formulations)."""
         return 2 + (2 if self._detours(layout) else 0)
 

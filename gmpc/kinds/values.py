@@ -50,11 +50,12 @@ def number(low: float = 0.0, strict: bool = False, high: float = math.inf,
         lo_ok = v > low if strict else v >= low
         hi_ok = v < high if high_strict else v <= high
         if not (ok and math.isfinite(v) and lo_ok and hi_ok):
-            lo = f"{'>' if strict else '>='} {low:g}"
-            hi = "" if math.isinf(high) else f" and {'<' if high_strict else '<='} {high:g}"
+            lo = "" if math.isinf(low) else f" {'>' if strict else '>='} {low:g}"
+            hi = "" if math.isinf(high) else \
+                f"{' and' if lo else ''} {'<' if high_strict else '<='} {high:g}"
             what = "a finite number" if ok or not isinstance(value, str) else \
                 "a number (not a string)"
-            raise ValidationError(field, f"expected {what} {lo}{hi}, got {value!r}")
+            raise ValidationError(field, f"expected {what}{lo}{hi}, got {value!r}")
         return v
 
     return check

@@ -100,7 +100,7 @@ class KinematicPlant:
 
     @property
     def clearance(self) -> np.ndarray:
-        """Clearance ``‖p - c_j(t)‖ - r_j`` (m) to each obstacle now, ``(M,)``; < 0 = collision."""
+        """Signed distance (m) to each keep-out's shape now, ``(M,)``; < 0 = collision."""
         return clearance_now(self.pose, self.time, self.obstacles)
 
     def step(self, u: Any) -> np.ndarray:
