@@ -70,7 +70,7 @@ def test_unknown_keys_name_the_valid_ones_and_the_nearest():
     with pytest.raises(ValidationError) as exc:
         Spec(constraints=({"kind": 3},))
     assert exc.value.field == "constraints[0].kind"
-    assert "cbf, corridor, obstacle" in str(exc.value)
+    assert f"valid: {', '.join(sorted(registry.CONSTRAINTS))}" in str(exc.value)
 
 
 # ---------------------------------------------------------------------------- capabilities
@@ -92,8 +92,8 @@ def test_an_nmpc_refuses_half_plane_options_naming_what_it_takes(form, key, valu
 def test_supported_kinds_derive_from_capabilities():
     import problems
 
-    assert problems.get("gmpc").supported_kinds() == ("cbf", "corridor", "obstacle",
-                                                      "rate_cost", "rate_limit")
+    assert problems.get("gmpc").supported_kinds() == ("cbf", "corridor", "ellipse", "obstacle",
+                                                      "polygon", "rate_cost", "rate_limit")
     assert set(problems.get("nmpc_euler").capabilities) == {"geometry"}
     assert "linearized" in problems.get("gmpc").capabilities
 
