@@ -117,6 +117,8 @@ SUMMARY_CONSTRAINT = _cols(
     ("clearance_min", "m", "smallest clearance over obstacles and steps"),
     ("clearance_min_per_obstacle", "m", "smallest clearance per obstacle"),
     ("collision_steps", "-", "steps with a clearance < 0"),
+    ("stall_steps", "-", "steps stalled in front of a keep-out (robot not keeping up with "
+                         "the reference beside it)"),
     ("constraint_violation_max", "-", "largest constraint violation"),
     ("constraint_violation_count", "-", "steps violating a constraint by more than 1e-6"),
     ("slack_max", "-", "largest slack used"),

@@ -19,6 +19,7 @@ import numpy as np
 
 __all__ = [
     "GMPCError",
+    "StallWarning",
     "ValidationError",
     "UnknownNameError",
     "NotConvexError",
@@ -78,6 +79,10 @@ class BoundError(ValidationError):
 
 class SolverError(GMPCError):
     """A solver failed in a way the caller asked to be fatal (``strict``)."""
+
+
+class StallWarning(UserWarning):
+    """A closed loop stalled in front of a keep-out (the plan did not get round it)."""
 
 
 class MissingExtraError(ValidationError, ModuleNotFoundError):

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
 from gmpc import kinds as constraint_decls
 from gmpc.controllers.base import Controller
-from gmpc.errors import ValidationError, check_positive
+from gmpc.errors import StallWarning, ValidationError, check_positive
 from gmpc.horizons import PredictionRecorder, horizon_of
+from gmpc.kinds.keepout import stalled
 from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
@@ -120,7 +122,7 @@ def closed_loop(
         **(meta or {}),
     }
     t = np.arange(T) * reference.dt
-    return RunRecord(
+    record = RunRecord(
         t=t, pose=pose, pose_ref=reference.xytheta[:T].copy(),
         u=u, u_cmd=u_cmd, u_ref=reference.u_d[:T].copy(), status=status.astype(str),
         fallback=fallback.astype(str), saturated=saturated, controller_time_s=solve_t,
@@ -128,3 +130,18 @@ def closed_loop(
         slack=slack if soft else None,
         predictions=None if recorder is None else recorder.result(t, status.astype(str)),
     )
+    _warn_stalls(record)
+    return record
+
+
+def _warn_stalls(record: RunRecord) -> None:
+    """Warn when the robot stalled in front of a keep-out (``stall_steps`` in the summary)."""
+    keep_outs = constraint_decls.keep_outs_of(record.constraints)
+    if not keep_outs:
+        return
+    stalls = stalled(keep_outs, record.t, record.pose, record.pose_ref)
+    if stalls.any():
+        k = int(np.argmax(stalls))
+        warnings.warn(f"the robot stalled in front of a keep-out for {int(stalls.sum())} "
+                      f"steps (from t = {record.t[k]:.2f} s): the plan did not get round "
+                      f"it; see stall_steps in the summary", StallWarning, stacklevel=3)

@@ -16,7 +16,7 @@ from gmpc import kinds as constraint_decls
 from gmpc.fsio import dumps, verify_manifest, write_folder
 from gmpc.horizons import FILE as PREDICTIONS_FILE
 from gmpc.horizons import Predictions
-from gmpc.kinds.terms import evaluate as evaluate_constraints
+from gmpc.kinds.measure import evaluate as evaluate_constraints
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
@@ -148,7 +148,7 @@ class RunRecord:
     def constraint_report(self) -> dict[str, np.ndarray] | None:
         """The declared constraints measured on the plant's poses, or ``None`` (none declared).
 
-        See :func:`gmpc.kinds.terms.evaluate` (clearance per obstacle, violation,
+        See :func:`gmpc.kinds.measure.evaluate` (clearance per obstacle, violation,
         rate-limit activity).
         """
         decls = self.constraints
@@ -161,7 +161,8 @@ class RunRecord:
         """Constraint metrics of the run (empty when none are declared).
 
         ``clearance_min`` (m, over obstacles and steps; < 0 = collision),
-        ``clearance_min_per_obstacle``, ``collision_steps``, ``constraint_violation_max``
+        ``clearance_min_per_obstacle``, ``collision_steps``, ``stall_steps`` (steps stalled
+        in front of a keep-out, :func:`gmpc.kinds.keepout.stalled`), ``constraint_violation_max``
         and ``constraint_violation_count`` (steps over 1e-6), ``slack_max``,
         ``rate_limit_active_fraction`` and ``rate_limit_violation_max`` (units/s).
         """
@@ -174,6 +175,7 @@ class RunRecord:
             out["clearance_min"] = float(cl.min())
             out["clearance_min_per_obstacle"] = [float(v) for v in cl.min(axis=0)]
             out["collision_steps"] = int(np.sum(np.any(cl < 0, axis=1)))
+            out["stall_steps"] = int(np.sum(rep["stalled"]))
         out["constraint_violation_max"] = float(rep["violation"].max())
         out["constraint_violation_count"] = int(np.sum(rep["violation"] > 1e-6))
         out["slack_max"] = float(np.nanmax(self.slack)) if self.slack is not None and \

@@ -14,6 +14,7 @@ from gmpc.kinds.linearization import (
     position_linearization_bound,
     rollout_function,
 )
+from gmpc.kinds.measure import evaluate
 from gmpc.kinds.obstacle import (
     DETOUR_WEIGHT,
     LINE_OF_TRAVEL_BAND,
@@ -28,7 +29,6 @@ from gmpc.kinds.terms import (
     Geometry,
     Layout,
     add_terms,
-    evaluate,
     extend_model,
     keep_outs_of,
     stage_params,

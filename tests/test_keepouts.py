@@ -11,8 +11,8 @@ from gmpc.compile import ocp_of
 from gmpc.errors import ValidationError
 from gmpc.kinds import parse
 from gmpc.kinds.keepout import check_start, clearance_now
+from gmpc.kinds.measure import evaluate
 from gmpc.kinds.shapes import Circle, Ellipse, Polygon
-from gmpc.kinds.terms import evaluate
 from gmpc.lie import se2
 from gmpc.plants.kinematic import KinematicPlant
 
@@ -199,3 +199,46 @@ def test_every_formulation_takes_polygons_and_ellipses(form):
     ocp = ocp_of(Spec(formulation=form, constraints=(POLY, ELL)))
     assert {"obstacle_0", "obstacle_1"} <= set(ocp.term_names())
     assert (ocp.nonlinearity() is None) == (form == "gmpc")
+
+
+# ---------------------------------------------------------------------------- stalls
+def test_a_robot_waiting_in_front_of_a_keep_out_while_the_reference_goes_on_is_stalled():
+    from gmpc.kinds.keepout import STALL_WINDOW_S, stalled
+
+    t = np.arange(200) * 0.02
+    ref = np.column_stack([0.15 * t, np.zeros_like(t), np.zeros_like(t)])
+    wall = parse([{"kind": "polygon", "vertices": [[0.3, -0.1], [0.4, -0.1], [0.4, 0.1],
+                                                   [0.3, 0.1]]}])
+    tracking = ref.copy()
+    assert not stalled(wall, t, tracking, ref).any()  # drives through: never behind
+    waiting = ref.copy()
+    waiting[:, 0] = np.minimum(ref[:, 0], 0.29)  # stops 1 cm in front of the face
+    s = stalled(wall, t, waiting, ref)
+    behind = np.hypot(*(waiting[:, :2] - ref[:, :2]).T)
+    first = np.argmax(s)
+    assert s.sum() > 50 and behind[first] > 0.02
+    assert t[first] <= t[np.argmax(behind > 0.02)] + STALL_WINDOW_S + 1e-9
+    assert not stalled(parse([{**wall[0].to_dict(), "vertices": [[3.0, 1.0], [3.1, 1.0],
+                                                                 [3.1, 1.1]]}]),
+                       t, waiting, ref).any()  # behind, but no keep-out near: not a stall
+
+
+def test_a_remaining_stall_is_warned_about_and_counted_in_the_summary():
+    from gmpc import MPC, closed_loop
+    from gmpc.errors import StallWarning
+    from gmpc.references import circle
+
+    ref = circle(0.15, 0.2, 0.02, 300)
+    q = ref.xytheta[120]
+    ahead, left = np.array([np.cos(q[2]), np.sin(q[2])]), np.array([-np.sin(q[2]), np.cos(q[2])])
+    c = q[:2] + 0.005 * left
+    square = [(c + 0.04 * (a * ahead + b * left)).tolist()
+              for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    spec = Spec(horizon=30, constraints=({"kind": "polygon", "vertices": square,
+                                          "margin": 0.005},))
+    plant = KinematicPlant("turtlebot3", obstacles=spec.constraints)
+    with pytest.warns(StallWarning, match="stalled in front of a keep-out"):
+        rec = closed_loop(MPC(spec, ref), plant, ref, start=(0.0, 0.0, 0.0))
+    s = rec.summary()
+    assert s["stall_steps"] > 0 and s["collision_steps"] == 0
+    assert rec.to_frame()["clearance_0"].min() == pytest.approx(s["clearance_min"])

@@ -15,8 +15,9 @@ import numpy as np
 
 from gmpc import metrics
 from gmpc.kinds import values
+from gmpc.kinds.measure import Measured
 from gmpc.kinds.registry import Declaration, Key, register
-from gmpc.kinds.terms import Layout, Measured, TermContext
+from gmpc.kinds.terms import Layout, TermContext
 from gmpc.ocp import PathConstraint, Soft
 from gmpc.references import Reference
 

@@ -29,7 +29,17 @@ from gmpc.kinds.terms import Layout, StageData, TermContext, keep_outs_of
 from gmpc.ocp import PathConstraint, Soft
 from gmpc.references import Reference
 
-__all__ = ["KeepOut", "keep_outs_of", "clearance_now", "check_start"]
+__all__ = ["KeepOut", "keep_outs_of", "clearance_now", "check_start", "stalled",
+           "STALL_WINDOW_S", "STALL_PROGRESS", "STALL_ERROR", "STALL_NEAR"]
+
+#: Stall detection (:func:`stalled`): the window over which progress is compared (s),
+STALL_WINDOW_S = 0.5
+#: the fraction of the reference's progress below which the robot is not keeping up,
+STALL_PROGRESS = 0.2
+#: the position error (m) above which falling behind counts,
+STALL_ERROR = 0.02
+#: and the distance (m) to the nearest keep-out (with its margin) within which it counts.
+STALL_NEAR = 0.1
 
 
 class KeepOut(Declaration):
@@ -171,3 +181,40 @@ def check_start(decls: Sequence[Any], xy: Any, t: float = 0.0) -> None:
                     f"constraints[{i}].{d.anchor_key}", f"{d.place()} overlaps the start "
                     f"position {list(map(float, xy))} by {-c:.4g} m; move the obstacle or "
                     f"the start")
+
+
+def stalled(keep_outs: Sequence[Any], t: Any, pose: Any, pose_ref: Any) -> np.ndarray:
+    """Steps ``(T,)`` at which the robot is stalled in front of a keep-out.
+
+    A step ``k`` is stalled when, over the last :data:`STALL_WINDOW_S`, the reference
+    moved (more than 1 mm/s on average) but the robot covered less than
+    :data:`STALL_PROGRESS` of the reference's distance, its position error exceeds
+    :data:`STALL_ERROR`, and it is within :data:`STALL_NEAR` of a keep-out (with its
+    margin): the deadlock of a plan that stops in front of an obstacle on its path
+    (measured: GMPC's half-planes with normals from the prediction at N = 30 on the
+    obstacles circle, 153 of 600 steps; passing runs, 0).
+
+    Args:
+        keep_outs: The keep-outs.
+        t: Times ``(T,)`` (s).
+        pose: Measured ``(x, y, θ)`` ``(T, 3)``.
+        pose_ref: Reference ``(T, 3)``.
+    """
+    t = np.asarray(t, dtype=float)
+    pose, ref = np.asarray(pose, dtype=float), np.asarray(pose_ref, dtype=float)
+    T = len(t)
+    out = np.zeros(T, dtype=bool)
+    if not keep_outs or T < 2:
+        return out
+    dt = float(t[1] - t[0])
+    W = max(1, int(round(STALL_WINDOW_S / dt)))
+    if T <= W:
+        return out
+    moved = np.hypot(*(pose[W:, :2] - pose[:-W, :2]).T)
+    ref_moved = np.hypot(*(ref[W:, :2] - ref[:-W, :2]).T)
+    e_p = np.hypot(*(pose[W:, :2] - ref[W:, :2]).T)
+    near = np.min(np.column_stack([o.distance(pose[W:, :2], t[W:]) for o in keep_outs]),
+                  axis=1)
+    out[W:] = ((ref_moved > 1e-3 * W * dt) & (moved < STALL_PROGRESS * ref_moved)
+               & (e_p > STALL_ERROR) & (near < STALL_NEAR))
+    return out

@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 
 from gmpc.kinds import values
+from gmpc.kinds.measure import Measured
 from gmpc.kinds.registry import Declaration, Key, register
-from gmpc.kinds.terms import Measured, TermContext
+from gmpc.kinds.terms import TermContext
 from gmpc.ocp import InputRateConstraint, Soft
 
 __all__ = ["RateLimit"]

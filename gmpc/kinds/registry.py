@@ -33,7 +33,8 @@ from gmpc.ocp import Soft
 if TYPE_CHECKING:
     import numpy as np
 
-    from gmpc.kinds.terms import Layout, Measured, TermContext
+    from gmpc.kinds.measure import Measured
+    from gmpc.kinds.terms import Layout, TermContext
     from gmpc.references import Reference
 
 __all__ = ["Key", "REQUIRED", "Declaration", "register", "CONSTRAINTS", "COSTS", "CAPABILITIES",
@@ -150,7 +151,7 @@ class Declaration:
         return []
 
     def measure(self, run: Measured) -> dict[str, Any]:
-        """What it measures on a run (:func:`gmpc.kinds.terms.evaluate`).
+        """What it measures on a run (:func:`gmpc.kinds.measure.evaluate`).
 
         Any of ``violation`` ``(T,)`` (the largest excess, combined by max),
         ``rate_active`` and ``rate_violation``.
