@@ -119,7 +119,7 @@ def batch_closed_loop(spec: Spec, reference: Reference, starts: Any, steps: int 
         raise ValidationError("steps", f"{T} exceeds the reference length {reference.steps}")
     # the same compiled problem and fused step as MPC: the formulation's initial state,
     # the QP data and the solve in one function, here mapped over the batch
-    if r.constraints:
+    if r.constraints or r.costs:
         raise ValidationError("constraints", "batch_closed_loop runs specs without "
                                              "constraints; use closed_loop")
     form = problems.get(r.formulation)

@@ -47,6 +47,7 @@ from gmpc.errors import (
     unknown_name,
 )
 from gmpc.kinds.keepout import check_start
+from gmpc.kinds.rate_cost import from_constraints
 from gmpc.references import as_pose
 from gmpc.robots import get_robot
 
@@ -251,6 +252,11 @@ class Spec:
         constraints: Constraints beyond the input box (:mod:`gmpc.kinds`): declarations
             or tables with a ``kind`` of the registry (``gmpc list constraints``), each
             hard or soft; ``()`` = none.
+        costs: Cost terms beyond the tracking cost of ``Q``, ``R``, ``Qf``
+            (:mod:`gmpc.kinds`; ``gmpc list costs``): ``input_rate``, ``lateral``,
+            ``tracking``, ``input``, ``terminal`` or your own; ``()`` = none. A
+            ``rate_cost`` among the constraints (the old spelling) is moved here as an
+            ``input_rate`` with a DeprecationWarning.
         record_predictions: Keep every step's planned inputs and predicted poses in the
             run record (:mod:`gmpc.horizons`; ``predictions.npz`` in the run folder).
             Recording only: the controller's numbers are the same either way.
@@ -276,6 +282,7 @@ class Spec:
     transcription: str | None = None
     input_lag: float = 0.0
     constraints: tuple[Any, ...] = ()
+    costs: tuple[Any, ...] = ()
     record_predictions: bool = False
 
     def __post_init__(self) -> None:
@@ -315,8 +322,12 @@ class Spec:
         if self.transcription not in (None, "multiple", "condensed"):
             raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
         object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
-        object.__setattr__(self, "constraints", constraint_decls.parse(self.constraints))
+        kept, moved = from_constraints(self.constraints)  # the old rate_cost spelling
+        object.__setattr__(self, "constraints", constraint_decls.parse(kept))
         constraint_decls.check_formulation(self.constraints, form)
+        costs = self.costs if not moved else [*moved, *(self.costs or ())]
+        object.__setattr__(self, "costs", constraint_decls.parse(costs, role="cost"))
+        constraint_decls.check_formulation(self.costs, form, field="costs")
         for flag in ("scale_by_dt", "warm_start", "record_predictions"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
@@ -420,15 +431,16 @@ class Spec:
         """Plain-data dict (lists for tuples).
 
         ``None`` fields are omitted, and so are the defaults that are off (no
-        ``constraints``, ``record_predictions`` false), so specs written before those
+        ``constraints`` or ``costs``, ``record_predictions`` false), so specs written before those
         fields existed give the same dict.
         """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None or (f.name in ("constraints", "record_predictions") and not v):
+            if v is None or (f.name in ("constraints", "costs", "record_predictions")
+                             and not v):
                 continue
-            if f.name == "constraints":
+            if f.name in ("constraints", "costs"):
                 v = constraint_decls.to_dicts(v)
             elif isinstance(v, tuple):
                 v = [list(r) if isinstance(r, tuple) else r for r in v]

@@ -148,7 +148,8 @@ class Formulation(ABC):
         The default is the library's tracking problem (:meth:`gmpc.ocp.OCP.tracking`):
         state, input and terminal residual costs with the spec's weights and the input
         box, on :meth:`model`, with the spec's input lag put into the model
-        (:func:`gmpc.lag.with_input_lag`), and the terms of ``spec.constraints``
+        (:func:`gmpc.lag.with_input_lag`), and the terms of ``spec.constraints`` and
+        ``spec.costs``
         (:func:`gmpc.kinds.terms.add_terms`; their data appended to the stage
         parameters). A formulation that wants more terms overrides this and appends them
         with :meth:`gmpc.ocp.OCP.add`.
@@ -156,7 +157,8 @@ class Formulation(ABC):
         Q, R, Qf = spec.weights(unscaled=True)
         model = self.model(spec)
         assert spec.u_min is not None and spec.u_max is not None  # a resolved spec
-        layout = kind_terms.Layout(spec.constraints, model.np, model.nx, self.convex,
+        decls = self.declarations(spec)
+        layout = kind_terms.Layout(decls, model.np, model.nx, self.convex,
                                    real_time=spec.solver in kind_terms.REAL_TIME_SOLVERS)
         model = kind_terms.extend_model(model, layout)
         if spec.input_lag > 0:
@@ -164,12 +166,17 @@ class Formulation(ABC):
         ocp = OCP.tracking(model, spec.horizon, spec.dt, Q, R, Qf, spec.u_min, spec.u_max,
                            scale_by_dt=spec.scale_by_dt, name=spec.formulation,
                            convex_declared=self.convex)
-        return kind_terms.add_terms(self, ocp, layout) if spec.constraints else ocp
+        return kind_terms.add_terms(self, ocp, layout, spec) if decls else ocp
+
+    @staticmethod
+    def declarations(spec: Spec) -> tuple[Any, ...]:
+        """The spec's declarations whose terms the OCP gets: its constraints, then its costs."""
+        return tuple(spec.constraints) + tuple(spec.costs)
 
     def constraint_layout(self, spec: Spec) -> kind_terms.Layout:
-        """Where ``spec.constraints``' data sit in the stage parameters (after its own)."""
+        """Where the declarations' data sit in the stage parameters (after its own)."""
         base = self.model(spec)
-        return kind_terms.Layout(spec.constraints, base.np, base.nx, self.convex)
+        return kind_terms.Layout(self.declarations(spec), base.np, base.nx, self.convex)
 
     def stage_params(self, spec: Spec, reference: Reference) -> np.ndarray:
         """Every stage parameter of ``spec``'s OCP for every reference step, ``(K + 1, np)``.
@@ -178,7 +185,7 @@ class Formulation(ABC):
         (:func:`gmpc.kinds.terms.stage_params`; none without constraints).
         """
         own = self.reference_params(reference)
-        if not spec.constraints:
+        if not self.declarations(spec):
             return own
         return np.hstack([own, kind_terms.stage_params(self.constraint_layout(spec),
                                                        reference)])
@@ -189,7 +196,7 @@ class Formulation(ABC):
         With an :meth:`exact_model` the points come from rolling out the guess on it and
         on :meth:`model` (both with the spec's input lag).
         """
-        layout = self.constraint_layout(spec) if spec.constraints else None
+        layout = self.constraint_layout(spec) if self.declarations(spec) else None
         if layout is None or not layout.linearize:
             return None
         exact = self.exact_model(spec)

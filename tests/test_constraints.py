@@ -95,8 +95,8 @@ def test_toml_and_dict_round_trip():
     spec = Spec(constraints=ALL)
     assert Spec.from_toml(spec.to_toml()) == spec
     assert Spec.from_dict(spec.to_dict()) == spec
-    assert [d.kind for d in spec.constraints] == ["rate_limit", "rate_cost", "corridor",
-                                                  "obstacle", "cbf"]
+    assert [d.kind for d in spec.constraints] == ["rate_limit", "corridor", "obstacle", "cbf"]
+    assert [d.kind for d in spec.costs] == ["input_rate"]  # the old spelling, moved
     assert "constraints" not in Spec().to_dict()  # the default writes nothing new
 
 

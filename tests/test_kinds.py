@@ -14,7 +14,7 @@ from gmpc.cli import main
 from gmpc.compile import ocp_of
 from gmpc.errors import GMPCError, ValidationError
 from gmpc.kinds import registry, values
-from gmpc.kinds.describe import reference_table
+from gmpc.kinds.describe import capabilities_list, reference_table
 from gmpc.kinds.registry import Declaration, Key
 from gmpc.ocp import PathConstraint
 
@@ -35,7 +35,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "constraints.rst"
     ({"kind": "rate_limit", "max_rate": ["5", "30"]}, "constraints.rate_limit.max_rate",
      "2 numbers"),
     ({"kind": "rate_limit", "max_rate": True}, "constraints.rate_limit.max_rate", "2 numbers"),
-    ({"kind": "rate_cost", "weight": "1"}, "constraints.rate_cost.weight", "2 numbers"),
+    ({"kind": "rate_cost", "weight": "1"}, "costs.input_rate.weight", "2 numbers"),  # moved
     ({"kind": "corridor", "half_width": "0.1"}, "constraints.corridor.half_width",
      "not a string"),
     ({"kind": "corridor", "half_width": 0.1, "soft": {"l1": "10"}}, "constraints[0].soft.l1",
@@ -93,7 +93,9 @@ def test_supported_kinds_derive_from_capabilities():
     import problems
 
     assert problems.get("gmpc").supported_kinds() == ("cbf", "corridor", "ellipse", "obstacle",
-                                                      "polygon", "rate_cost", "rate_limit")
+                                                      "polygon", "rate_limit")
+    assert problems.get("gmpc").supported_kinds("cost") == ("input", "input_rate", "lateral",
+                                                            "terminal", "tracking")
     assert set(problems.get("nmpc_euler").capabilities) == {"geometry"}
     assert "linearized" in problems.get("gmpc").capabilities
 
@@ -162,10 +164,65 @@ def test_gmpc_list_constraints_lists_every_kind_with_its_keys(capsys):
 
 def test_the_docs_reference_table_is_the_registry_s():
     text = DOCS.read_text(encoding="utf-8")
-    assert reference_table("constraint") in text, "re-render: gmpc.kinds.describe"
+    for part in (reference_table("constraint"), reference_table("cost"), capabilities_list()):
+        assert part in text, "re-render the tables: gmpc.kinds.describe"
 
 
 def test_symbolic_terms_are_built_once_from_the_kind_classes():
     ocp = ocp_of(Spec(formulation="nmpc_lie", constraints=(OB,)))
     g = next(t for t in ocp.constraints if t.name == "obstacle_0")
     assert isinstance(g.expr, ca.SX)
+
+
+# ---------------------------------------------------------------------------- costs
+def _loop(spec, steps=150):
+    from gmpc import MPC, KinematicPlant, closed_loop
+    from gmpc.references import circle
+
+    ref = circle(0.15, 0.2, 0.02, steps)
+    return closed_loop(MPC(spec, ref), KinematicPlant("turtlebot3"), ref,
+                       start=(-0.06, -0.06, 0.0))
+
+
+def test_the_old_rate_cost_spelling_warns_and_builds_the_same_controller():
+    with pytest.warns(DeprecationWarning, match="input_rate"):
+        old = Spec(constraints=({"kind": "rate_cost", "weight": [2.0, 1.0]},))
+    new = Spec(costs=({"kind": "input_rate", "weight": [2.0, 1.0]},))
+    assert old == new and not old.constraints
+    np.testing.assert_array_equal(_loop(old, 60).u, _loop(new, 60).u)
+    assert "input_rate" in Spec.from_toml(new.to_toml()).to_toml()
+
+
+def test_a_tracking_cost_adds_to_q_exactly():
+    q, w = (20000.0, 20000.0, 2000.0), (5000.0, 1000.0, 100.0)
+    qf = tuple(100.0 * x for x in q)  # the default Qf would follow Q
+    a = _loop(Spec(Q=tuple(x + y for x, y in zip(q, w, strict=True)), Qf=qf))
+    b = _loop(Spec(Q=q, Qf=qf, costs=({"kind": "tracking", "weight": list(w)},)))
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)
+    c = _loop(Spec(Q=q, Qf=qf))
+    assert np.max(np.abs(c.u - b.u)) > 1e-4  # and it does something
+
+
+@pytest.mark.parametrize("form", ["gmpc", "nmpc_lie"])
+def test_a_lateral_cost_holds_the_robot_closer_to_the_path_sideways(form):
+    from gmpc import metrics
+
+    plain = Spec(formulation=form, Q=(200.0, 200.0, 20.0))
+    lat = Spec(formulation=form, Q=(200.0, 200.0, 20.0),
+               costs=({"kind": "lateral", "weight": 2e4},))
+    assert ocp_of(lat).is_qp == (form == "gmpc")
+    runs = [_loop(s) for s in (plain, lat)]
+    e_y = [np.sqrt(np.mean(metrics.lateral_offset(r.pose, r.pose_ref) ** 2)) for r in runs]
+    assert e_y[1] < 0.7 * e_y[0]
+
+
+def test_costs_are_checked_like_constraints():
+    with pytest.raises(ValidationError) as exc:
+        Spec(costs=({"kind": "lateral", "weight": "1"},))
+    assert exc.value.field == "costs.lateral.weight"
+    with pytest.raises(ValidationError) as exc:
+        Spec(costs=({"kind": "obstacle", "centre": [0, 0], "radius": 1},))
+    assert exc.value.field == "costs[0].kind" and "input_rate" in str(exc.value)
+    with pytest.raises(ValidationError) as exc:
+        Spec(costs=({"kind": "tracking", "weight": [1.0, -1.0, 0.0]},))
+    assert exc.value.field == "costs.tracking.weight"

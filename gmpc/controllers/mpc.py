@@ -159,7 +159,7 @@ class MPC:
             if k == 0:  # the start pose is known now
                 check_start(self.spec.constraints, pose[:2, 2])
         extra = self._lag.value if self._lag is not None else self._no_extra
-        if self.spec.constraints and self._param_update is not None:
+        if self._param_update is not None:
             params = self._linearization(k, pose, params, extra)
         self._k = k
         status = self.problem.step(pose, self._ref_inv[k], params, extra=extra,

@@ -11,7 +11,7 @@ from typing import Any
 
 from gmpc.kinds.registry import CAPABILITIES, CONSTRAINTS, COSTS, plain, supports
 
-__all__ = ["describe", "help_lines", "reference_table"]
+__all__ = ["describe", "help_lines", "reference_table", "capabilities_list"]
 
 
 def describe(role: str = "constraint") -> list[dict[str, Any]]:
@@ -71,7 +71,9 @@ def reference_table(role: str = "constraint") -> str:
             extra = f" (needs ``{', '.join(k['needs'])}``)" if k["needs"] else ""
             lines.append(f"       * ``{k['name']}`` ({k['default']}): {k['doc']}{extra}")
         lines.append("")
-    lines += ["", "Capabilities a formulation declares "
-                  "(:attr:`problems.base.Formulation.capabilities`):", ""]
-    lines += [f"* ``{c}`` — {d}" for c, d in CAPABILITIES.items()]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def capabilities_list() -> str:
+    """The docs' list of formulation capabilities (reStructuredText bullets)."""
+    return "\n".join(f"* ``{c}`` — {d}" for c, d in CAPABILITIES.items()) + "\n"

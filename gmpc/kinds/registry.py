@@ -126,7 +126,7 @@ class Declaration:
             v = getattr(self, key.name)
             if v is None and key.default is None:
                 continue
-            object.__setattr__(self, key.name, key.check(f"constraints.{self.kind}.{key.name}",
+            object.__setattr__(self, key.name, key.check(f"{self.role}s.{self.kind}.{key.name}",
                                                          v))
         self.validate()
 

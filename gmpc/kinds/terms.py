@@ -162,10 +162,12 @@ class TermContext:
         x: The formulation's state (without input-lag states).
         here: This stage's data (``None`` without parameters).
         position: Index of the declaration among ``layout.decls``.
+        spec: The (resolved) spec being built (:class:`gmpc.spec.Spec`), or ``None``.
     """
 
-    def __init__(self, formulation: Geometry, ocp: OCP, layout: Layout) -> None:
-        self.formulation, self.ocp, self.layout = formulation, ocp, layout
+    def __init__(self, formulation: Geometry, ocp: OCP, layout: Layout,
+                 spec: Any = None) -> None:
+        self.formulation, self.ocp, self.layout, self.spec = formulation, ocp, layout, spec
         self.x = ocp.model.x[:layout.nx]
         self.here = StageData(ocp.model.p, layout, False) if layout.size else None
         self._next: StageData | None = None
@@ -236,7 +238,7 @@ def stage_params(layout: Layout, reference: Reference) -> np.ndarray:
     return block
 
 
-def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
+def add_terms(formulation: Geometry, ocp: OCP, layout: Layout, spec: Any = None) -> OCP:
     """The OCP with every declaration's terms appended, then every guidance term.
 
     Args:
@@ -244,12 +246,13 @@ def add_terms(formulation: Geometry, ocp: OCP, layout: Layout) -> OCP:
         ocp: Its OCP, on a model extended by :func:`extend_model` (input-lag states may
             follow the formulation's state).
         layout: The parameter layout.
+        spec: The spec being built (the terms' hooks read it), or ``None``.
 
     Returns:
         The OCP with the new terms (names: each kind's, e.g. ``rate_limit``,
         ``corridor``, ``obstacle_j`` with ``j`` the index among the keep-outs).
     """
-    ctx = TermContext(formulation, ocp, layout)
+    ctx = TermContext(formulation, ocp, layout, spec)
     terms: list[Any] = []
     for i, d in enumerate(layout.decls):
         terms += d.terms(ctx.at(i))

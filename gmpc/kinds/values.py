@@ -18,8 +18,8 @@ import numpy as np
 from gmpc.errors import ValidationError, unknown_name
 from gmpc.ocp import Soft
 
-__all__ = ["MAX_COORDINATE", "MAX_SPEED", "number", "point", "pair", "points", "soft",
-           "choice", "Check"]
+__all__ = ["MAX_COORDINATE", "MAX_SPEED", "number", "point", "pair", "vector", "points",
+           "soft", "choice", "Check"]
 
 #: A check: ``(field, value) -> stored value``, raising :class:`ValidationError`.
 Check = Callable[[str, Any], Any]
@@ -107,6 +107,20 @@ def pair(low: float = 0.0, strict: bool = False, scalar: bool = False,
         if any(math.isnan(v) or not (v > low if strict else v >= low) for v in out):
             raise ValidationError(field, f"must be {'>' if strict else '>='} {low:g} per "
                                          f"entry, got {list(out)}")
+        return out
+
+    return check
+
+
+def vector(n: int, low: float = 0.0, what: str = "weights") -> Check:
+    """``n`` finite numbers ``>= low`` (one number stands for all ``n``)."""
+
+    def check(field: str, value: Any) -> tuple[float, ...]:
+        if _is_number(value):
+            value = [value] * n
+        out = _numbers(field, value, n, what)
+        if any(v < low for v in out):
+            raise ValidationError(field, f"must be >= {low:g} per entry, got {list(out)}")
         return out
 
     return check
