@@ -72,8 +72,7 @@ def test_python_a_formulation_or_backend_that_cannot_express_a_constraint():
     with pytest.raises(ValidationError) as exc:
         Spec(constraints=[{"kind": "wall", "centre": [0.5, 0.3]}])
     assert exc.value.field == "constraints[0].kind"
-    assert ("valid: cbf, corridor, ellipse, obstacle, polygon, rate_cost, rate_limit"
-            in str(exc.value))
+    assert "valid: cbf, corridor, ellipse, obstacle, polygon, rate_limit" in str(exc.value)
 
     class NoGeometry:  # a formulation without relative_pose: input-rate terms only
         name = "no_geometry"

@@ -79,7 +79,10 @@ def test_no_contact_with_a_moving_obstacle_on_mujoco():
 @pytest.mark.parametrize("formulation, extra", [
     ("gmpc", {}), ("nmpc_euler", {"integrator": "zoh", "Q": (200.0, 200.0, 20.0)})])
 def test_no_contact_on_mujoco_with_the_obstacle_constraint(formulation, extra):
-    spec = Spec(formulation=formulation, horizon=30, constraints=(KEEP_OUT,), **extra)
+    # the half-plane option "normal" is GMPC's; the NMPC's keep-out is exact (it refuses it)
+    keep_out = KEEP_OUT if formulation == "gmpc" else {k: v for k, v in KEEP_OUT.items()
+                                                       if k != "normal"}
+    spec = Spec(formulation=formulation, horizon=30, constraints=(keep_out,), **extra)
     plant = MujocoPlant("turtlebot3", REF, obstacles=[POST])
     rec = closed_loop(MPC(spec, REF), plant, REF, start=(0.0, 0.0, 0.0))
     s = rec.summary()

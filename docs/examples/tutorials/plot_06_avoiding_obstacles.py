@@ -43,8 +43,11 @@ obstacle = {"kind": "obstacle", "centre": centre.tolist(), "radius": 0.04, "marg
 constraints = ({"kind": "rate_limit", "max_rate": [5.0, 30.0]},
                {"kind": "corridor", "half_width": 0.15}, obstacle)
 gmpc = Spec(horizon=30, constraints=constraints)
+# The NMPC's keep-out is exact: the half-plane option ``normal`` is GMPC's (an NMPC
+# refuses it rather than ignoring it).
+exact = {k: v for k, v in obstacle.items() if k != "normal"}
 nmpc = Spec(formulation="nmpc_euler", integrator="zoh", Q=(200.0, 200.0, 20.0), horizon=30,
-            constraints=constraints)
+            constraints=(*constraints[:2], exact))
 runs = {}
 for label, spec in {"GMPC": gmpc, "NMPC (Euler, exact)": nmpc,
                     "GMPC without constraints": dataclasses.replace(gmpc, constraints=())}.items():
