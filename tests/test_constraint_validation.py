@@ -82,7 +82,7 @@ def test_python_a_formulation_or_backend_that_cannot_express_a_constraint():
     with pytest.raises(ValidationError) as exc:
         pc.check_formulation(decls, NoGeometry())  # type: ignore[arg-type]
     assert exc.value.field == "constraints[1].kind"
-    assert "cannot express 'obstacle'; it takes rate_cost, rate_limit" in str(exc.value)
+    assert "cannot express 'obstacle'; it takes rate_limit" in str(exc.value)
 
 
 def test_python_check_start_names_where_the_start_came_from():
