@@ -242,3 +242,16 @@ def test_a_remaining_stall_is_warned_about_and_counted_in_the_summary():
     s = rec.summary()
     assert s["stall_steps"] > 0 and s["collision_steps"] == 0
     assert rec.to_frame()["clearance_0"].min() == pytest.approx(s["clearance_min"])
+
+
+def test_an_ellipse_s_inside_near_its_long_axis_is_measured_to_the_near_side():
+    e = Ellipse(2.0, 1.0, 0.3)
+    c, s = np.cos(0.3), np.sin(0.3)
+    local = np.array([[0.0, 0.0], [0.5, 0.001], [1.0, 0.0], [-1.4, -0.01]])
+    q = local @ np.array([[c, s], [-s, c]])  # into the world frame
+    b = _boundary_dense(e, 400_000)
+    brute = np.min(np.hypot(q[:, None, 0] - b[None, :, 0], q[:, None, 1] - b[None, :, 1]), axis=1)
+    np.testing.assert_allclose(-e.signed_distance(q), brute, atol=1e-7)
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("sd", [x], [e.sd_expr(x)])
+    np.testing.assert_allclose([-float(f(p)) for p in q], brute, atol=1e-7)

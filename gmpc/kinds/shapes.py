@@ -314,12 +314,25 @@ class Ellipse(Shape):
         return np.column_stack([c * u[:, 0] - s * u[:, 1], s * u[:, 0] + c * u[:, 1]])
 
     def _angle(self, x: Any, y: Any, steps: int, ops: Any) -> Any:
-        """Parameter ``t ∈ [0, π/2]`` of the point nearest to ``(x, y) >= 0``.
+        """:meth:`_newton` from the scaled angle and from ``π/2``: the nearer of the two.
+
+        Inside, near the long axis, the scaled-angle start can end on the far stationary
+        point (the centre's nearest points are the ends of the short axis).
+        """
+        t0 = self._newton(x, y, ops.arctan2(self.a * y, self.b * x), steps, ops)
+        t1 = self._newton(x, y, 0.0 * x + math.pi / 2, steps, ops)
+
+        def d2(t: Any) -> Any:
+            return (self.a * ops.cos(t) - x) ** 2 + (self.b * ops.sin(t) - y) ** 2
+
+        return ops.where(d2(t1) < d2(t0), t1, t0)
+
+    def _newton(self, x: Any, y: Any, t: Any, steps: int, ops: Any) -> Any:
+        """Newton steps from ``t`` towards the point of ``[0, π/2]`` nearest to ``(x, y) >= 0``.
 
         Newton steps on the stationarity of ``‖(a cos t, b sin t) - (x, y)‖²``.
         """
         a, b = self.a, self.b
-        t = ops.arctan2(a * y, b * x)
         for _ in range(steps):
             ct, st = ops.cos(t), ops.sin(t)
             f = (a * a - b * b) * st * ct - a * x * st + b * y * ct
@@ -395,6 +408,7 @@ class Ellipse(Shape):
 
 
 class _NP:
+    where = staticmethod(np.where)
     arctan2 = staticmethod(np.arctan2)
     cos = staticmethod(np.cos)
     sin = staticmethod(np.sin)
@@ -403,6 +417,7 @@ class _NP:
 
 
 class _CA:
+    where = staticmethod(ca.if_else)
     arctan2 = staticmethod(ca.atan2)
     cos = staticmethod(ca.cos)
     sin = staticmethod(ca.sin)
