@@ -30,7 +30,7 @@ from gmpc.ocp import PathConstraint, Soft
 from gmpc.references import Reference
 
 __all__ = ["KeepOut", "keep_outs_of", "clearance_now", "check_start", "stalled",
-           "STALL_WINDOW_S", "STALL_PROGRESS", "STALL_ERROR", "STALL_NEAR"]
+           "STALL_WINDOW_S", "STALL_PROGRESS", "STALL_ERROR", "STALL_NEAR", "STALL_MIN_S"]
 
 #: Stall detection (:func:`stalled`): the window over which progress is compared (s),
 STALL_WINDOW_S = 0.5
@@ -38,8 +38,10 @@ STALL_WINDOW_S = 0.5
 STALL_PROGRESS = 0.2
 #: the position error (m) above which falling behind counts,
 STALL_ERROR = 0.02
-#: and the distance (m) to the nearest keep-out (with its margin) within which it counts.
+#: and the distance (m) to the nearest keep-out (with its margin) within which it counts;
 STALL_NEAR = 0.1
+#: a stall lasts at least this long (s): slowing down while going round is not one.
+STALL_MIN_S = 1.0
 
 
 class KeepOut(Declaration):
@@ -190,9 +192,10 @@ def stalled(keep_outs: Sequence[Any], t: Any, pose: Any, pose_ref: Any) -> np.nd
     moved (more than 1 mm/s on average) but the robot covered less than
     :data:`STALL_PROGRESS` of the reference's distance, its position error exceeds
     :data:`STALL_ERROR`, and it is within :data:`STALL_NEAR` of a keep-out (with its
-    margin): the deadlock of a plan that stops in front of an obstacle on its path
-    (measured: GMPC's half-planes with normals from the prediction at N = 30 on the
-    obstacles circle, 153 of 600 steps; passing runs, 0).
+    margin), for at least :data:`STALL_MIN_S` in a row: the deadlock of a plan that
+    stops in front of an obstacle on its path (measured: GMPC's half-planes with normals
+    from the prediction at N = 30 on the obstacles circle, 153 of 600 steps; passing
+    runs, 0).
 
     Args:
         keep_outs: The keep-outs.
@@ -217,4 +220,8 @@ def stalled(keep_outs: Sequence[Any], t: Any, pose: Any, pose_ref: Any) -> np.nd
                   axis=1)
     out[W:] = ((ref_moved > 1e-3 * W * dt) & (moved < STALL_PROGRESS * ref_moved)
                & (e_p > STALL_ERROR) & (near < STALL_NEAR))
+    edges = np.diff(np.r_[0, out.astype(int), 0])
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if (b - a) * dt < STALL_MIN_S - 1e-9:
+            out[a:b] = False
     return out
