@@ -42,7 +42,6 @@ from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 from matplotlib.ticker import FuncFormatter
 
 from analysis import style
@@ -50,9 +49,10 @@ from analysis.tables import METRIC_INFO, RunFailure, load_runs, step_table
 from gmpc.columns import DESCRIPTORS
 from gmpc.errors import ValidationError
 from gmpc.horizons import Predictions
+from gmpc.kinds import keep_outs_of as obstacles_of
+from gmpc.kinds import parse
 from gmpc.record import RunRecord
 from gmpc.robots import get_robot
-from problems.constraints import obstacles_of, parse
 
 __all__ = [
     "palette",
@@ -227,7 +227,7 @@ class InputLimits:
         rate = None
         for d in parse(spec.get("constraints") or ()):
             if d.kind == "rate_limit":
-                rate = tuple(float(v) for v in d.max_rate)  # type: ignore[union-attr]
+                rate = tuple(float(v) for v in d.max_rate)  # type: ignore[attr-defined]
         lo, hi = spec.get("u_min"), spec.get("u_max")
         if lo is None or hi is None:
             try:
@@ -621,11 +621,11 @@ def plot_ablation(ax: Axes, runs: pd.DataFrame, metric: str = "e_p_rmse", by: st
 
 
 def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
-    """Circular obstacles at time ``t`` (s): the disc (grey) and radius + margin (dashed).
+    """Keep-outs at time ``t`` (s): the shape (grey) and the shape grown by its margin (dashed).
 
     Args:
         ax: Axes to draw into.
-        obstacles: :class:`problems.constraints.Obstacle` declarations (or their tables).
+        obstacles: :class:`gmpc.kinds.Obstacle` declarations (or their tables).
         t: Time of the drawn positions (moving obstacles).
 
     Returns:
@@ -633,12 +633,13 @@ def plot_obstacles(ax: Axes, obstacles: Sequence[Any], t: float = 0.0) -> Axes:
 
     """
     for j, ob in enumerate(obstacles_of(parse(list(obstacles)))):
-        c = ob.centre_at(t)
-        ax.add_patch(Circle((c[0], c[1]), ob.radius, color="0.5", alpha=0.6, zorder=2,
-                            label="obstacle" if j == 0 else None))
-        if ob.margin > 0:
-            ax.add_patch(Circle((c[0], c[1]), ob.keep_out, fill=False, ls="--", lw=0.7,
-                                color="0.3", zorder=2))
+        patches = ob.patches(color="0.5", alpha=0.6, zorder=2,
+                             label="obstacle" if j == 0 else None)
+        for p in patches:
+            ax.add_patch(p)
+        ob.place_patches(ax, patches, t)
+        o, r = ob.offset_at(t), ob.shape.extent + ob.margin
+        ax.update_datalim([(o[0] - r, o[1] - r), (o[0] + r, o[1] + r)])
     return ax
 
 
@@ -768,9 +769,9 @@ def figure_obstacles(steps: pd.DataFrame, obstacles: Sequence[Any], title: str =
             a = ax[0, 1 + j]
             plot_paths(a, steps, starts=False, **kwargs)
             plot_obstacles(a, obs)
-            w = 4 * ob.keep_out
-            a.set_xlim(ob.centre[0] - w, ob.centre[0] + w)
-            a.set_ylim(ob.centre[1] - w, ob.centre[1] + w)
+            w = 4 * (ob.shape.extent + ob.margin)
+            a.set_xlim(ob.origin[0] - w, ob.origin[0] + w)
+            a.set_ylim(ob.origin[1] - w, ob.origin[1] + w)
             a.set_title(f"obstacle {j}")
         _figure_legend(fig, ax[0], ncol=4)
         _title(fig, title)

@@ -61,6 +61,7 @@ from gmpc.errors import (
 )
 from gmpc.fsio import OutputLock, check_replaceable, lock_path
 from gmpc.headline import register as register_headline
+from gmpc.kinds.describe import help_lines as kind_help_lines
 from gmpc.loop import closed_loop
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
@@ -541,6 +542,13 @@ def _reference_help() -> list[str]:
 def _list(args: argparse.Namespace) -> int:
     if getattr(args, "what", None) == "columns":  # the result schema, from its definitions
         print(schema_text())
+    what = getattr(args, "what", None)
+    if what in ("constraints", "costs"):
+        role = what[:-1]
+        caps = {n: problems.get(n).capabilities for n in problems.names()}
+        print(f"{what} (spec.{what} / [[{what}]] tables: kind, then its keys; "
+              f"key, default, meaning):")
+        print("\n".join(kind_help_lines(role, caps)))
         return 0
 
     print("formulations:")
@@ -698,11 +706,13 @@ def _parser() -> argparse.ArgumentParser:
     _add_run_options(r)
     r.set_defaults(func=_run)
     lst = sub.add_parser("list", help="formulations, solvers, robots, references; "
-                                      "'gmpc list columns': every output column and key")
-    lst.add_argument("what", nargs="?", choices=["columns"],
+                                      "'gmpc list columns': every output column and key; "
+                                      "'gmpc list constraints' / 'gmpc list costs': the kinds")
+    lst.add_argument("what", nargs="?", choices=["columns", "constraints", "costs"],
                      help="columns: the result schema (every column of steps.csv, "
                           "summary.json, steps/runs.parquet and summary.csv: unit, meaning, "
-                          "which runs fill it)")
+                          "which runs fill it); constraints / costs: the kinds with their keys "
+                          "(default: the overview)")
     lst.set_defaults(func=_list)
     d = sub.add_parser("demo", help="the README demo")
     d.add_argument("--record", metavar="FILE.json", help="also write the summary tables "

@@ -133,6 +133,8 @@ SUMMARY_CONSTRAINT = _cols(
     ("clearance_min_per_obstacle", "m", "smallest clearance per obstacle",
      "summary.json of runs with obstacles (a list, one per obstacle)"),
     ("collision_steps", "-", "steps with a clearance < 0", _OBSTACLES),
+    ("stall_steps", "-", "steps stalled in front of a keep-out (robot not keeping up with "
+                         "the reference beside it)", _OBSTACLES),
     ("constraint_violation_max", "-", "largest constraint violation", _CONSTRAINED),
     ("constraint_violation_count", "-", "steps violating a constraint by more than 1e-6",
      _CONSTRAINED),

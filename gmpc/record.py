@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from gmpc import columns, metrics
+from gmpc import kinds as constraint_decls
 from gmpc.errors import ValidationError
 from gmpc.fsio import (
     TornFolderError,
@@ -23,7 +24,7 @@ from gmpc.fsio import (
 )
 from gmpc.horizons import FILE as PREDICTIONS_FILE
 from gmpc.horizons import Predictions
-from problems import constraints as constraint_decls
+from gmpc.kinds.measure import evaluate as evaluate_constraints
 
 __all__ = ["RunRecord", "STEP_COLUMNS", "SUMMARY_KEYS"]
 
@@ -138,7 +139,7 @@ class RunRecord:
 
     @property
     def constraints(self) -> tuple[Any, ...]:
-        """The declared constraints of the run (:mod:`problems.constraints`).
+        """The declared constraints of the run (:mod:`gmpc.kinds`).
 
         The spec's, with its obstacles replaced by the plant's when the plant had some
         (``meta["obstacles"]``: a feedback law or an unconstrained MPC is then measured
@@ -150,25 +151,26 @@ class RunRecord:
         plant = constraint_decls.parse(self.meta.get("obstacles", ()))
         if not plant:
             return own
-        return tuple(d for d in own if d.kind not in ("obstacle", "cbf")) + plant
+        return tuple(d for d in own if not d.is_keep_out) + plant
 
     def constraint_report(self) -> dict[str, np.ndarray] | None:
         """The declared constraints measured on the plant's poses, or ``None`` (none declared).
 
-        See :func:`problems.constraints.evaluate` (clearance per obstacle, violation,
+        See :func:`gmpc.kinds.measure.evaluate` (clearance per obstacle, violation,
         rate-limit activity).
         """
         decls = self.constraints
         if not decls:
             return None
-        return constraint_decls.evaluate(decls, self.t, self.pose, self.pose_ref, self.u,
+        return evaluate_constraints(decls, self.t, self.pose, self.pose_ref, self.u,
                                          self.dt)
 
     def constraint_summary(self) -> dict[str, Any]:
         """Constraint metrics of the run (empty when none are declared).
 
         ``clearance_min`` (m, over obstacles and steps; < 0 = collision),
-        ``clearance_min_per_obstacle``, ``collision_steps``, ``constraint_violation_max``
+        ``clearance_min_per_obstacle``, ``collision_steps``, ``stall_steps`` (steps stalled
+        in front of a keep-out, :func:`gmpc.kinds.keepout.stalled`), ``constraint_violation_max``
         and ``constraint_violation_count`` (steps over 1e-6), ``slack_max``,
         ``rate_limit_active_fraction`` and ``rate_limit_violation_max`` (units/s).
         """
@@ -181,6 +183,7 @@ class RunRecord:
             out["clearance_min"] = float(cl.min())
             out["clearance_min_per_obstacle"] = [float(v) for v in cl.min(axis=0)]
             out["collision_steps"] = int(np.sum(np.any(cl < 0, axis=1)))
+            out["stall_steps"] = int(np.sum(rep["stalled"]))
         out["constraint_violation_max"] = float(rep["violation"].max())
         out["constraint_violation_count"] = int(np.sum(rep["violation"] > 1e-6))
         out["slack_max"] = float(np.nanmax(self.slack)) if self.slack is not None and \

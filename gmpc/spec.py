@@ -29,6 +29,7 @@ import numpy as np
 import tomli_w
 
 import problems
+from gmpc import kinds as constraint_decls
 from gmpc.backends.codegen_policy import CODEGEN_OPTION, split_codegen
 from gmpc.backends.registry import (
     CASADI_QP_SOLVERS,
@@ -46,9 +47,10 @@ from gmpc.errors import (
     read_text,
     unknown_name,
 )
+from gmpc.kinds.keepout import check_start
+from gmpc.kinds.rate_cost import from_constraints
 from gmpc.references import as_pose
 from gmpc.robots import get_robot
-from problems import constraints as constraint_decls
 
 __all__ = ["Spec", "PRESETS", "RUN_TABLE", "load_toml", "parse_toml", "MAX_TOML_DEPTH",
            "preset_fields", "check_solver_options"]
@@ -256,9 +258,14 @@ class Spec:
             two more states, :func:`gmpc.lag.with_input_lag`); 0 = no lag. For the
             MuJoCo robots' wheel servos :func:`dm_tasks.identify.input_lag` measures it
             (0.057 s Turtlebot 3, 0.039 s Scout mini).
-        constraints: Constraints beyond the input box (:mod:`problems.constraints`):
-            declarations or tables with a ``kind`` — ``rate_limit``, ``rate_cost``,
-            ``corridor``, ``obstacle``, ``cbf`` — each hard or soft; ``()`` = none.
+        constraints: Constraints beyond the input box (:mod:`gmpc.kinds`): declarations
+            or tables with a ``kind`` of the registry (``gmpc list constraints``), each
+            hard or soft; ``()`` = none.
+        costs: Cost terms beyond the tracking cost of ``Q``, ``R``, ``Qf``
+            (:mod:`gmpc.kinds`; ``gmpc list costs``): ``input_rate``, ``lateral``,
+            ``tracking``, ``input``, ``terminal`` or your own; ``()`` = none. A
+            ``rate_cost`` among the constraints (the old spelling) is moved here as an
+            ``input_rate`` with a DeprecationWarning.
         record_predictions: Keep every step's planned inputs and predicted poses in the
             run record (:mod:`gmpc.horizons`; ``predictions.npz`` in the run folder).
             Recording only: the controller's numbers are the same either way.
@@ -284,6 +291,7 @@ class Spec:
     transcription: str | None = None
     input_lag: float = 0.0
     constraints: tuple[Any, ...] = ()
+    costs: tuple[Any, ...] = ()
     record_predictions: bool = False
 
     def __post_init__(self) -> None:
@@ -323,8 +331,12 @@ class Spec:
         if self.transcription not in (None, "multiple", "condensed"):
             raise unknown_name("transcription", self.transcription, ["multiple", "condensed"])
         object.__setattr__(self, "input_lag", check_time_constant("input_lag", self.input_lag))
-        object.__setattr__(self, "constraints", constraint_decls.parse(self.constraints))
+        kept, moved = from_constraints(self.constraints)  # the old rate_cost spelling
+        object.__setattr__(self, "constraints", constraint_decls.parse(kept))
         constraint_decls.check_formulation(self.constraints, form)
+        costs = self.costs if not moved else [*moved, *(self.costs or ())]
+        object.__setattr__(self, "costs", constraint_decls.parse(costs, role="cost"))
+        constraint_decls.check_formulation(self.costs, form, field="costs")
         for flag in ("scale_by_dt", "warm_start", "record_predictions"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(flag, f"must be true or false, got {getattr(self, flag)!r}")
@@ -404,7 +416,7 @@ class Spec:
         """
         pose = as_pose(start, field)
         try:
-            constraint_decls.check_start(self.constraints, pose[:2, 2])
+            check_start(self.constraints, pose[:2, 2])
         except ValidationError as exc:
             if field == "start":
                 raise
@@ -442,15 +454,16 @@ class Spec:
         """Plain-data dict (lists for tuples).
 
         ``None`` fields are omitted, and so are the defaults that are off (no
-        ``constraints``, ``record_predictions`` false), so specs written before those
+        ``constraints`` or ``costs``, ``record_predictions`` false), so specs written before those
         fields existed give the same dict.
         """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None or (f.name in ("constraints", "record_predictions") and not v):
+            if v is None or (f.name in ("constraints", "costs", "record_predictions")
+                             and not v):
                 continue
-            if f.name == "constraints":
+            if f.name in ("constraints", "costs"):
                 v = constraint_decls.to_dicts(v)
             elif isinstance(v, tuple):
                 v = [list(r) if isinstance(r, tuple) else r for r in v]

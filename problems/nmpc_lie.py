@@ -25,6 +25,7 @@ class LieNMPC(GMPC):
     schemes = ("exact",)
     integrators = ("zoh",)
     convex = False
+    capabilities = frozenset({"geometry"})  # exact constraints: no half-plane options
     default_solver = "sqpmethod"
     #: SQP-RTI's one QP per step gets the exact Hessian of the Lagrangian with its
     #: negative eigenvalues clipped (CasADi's ``convexify_strategy="eigen-clip"``): PIQP,

@@ -13,13 +13,13 @@ import copy
 import pytest
 import tomli_w
 
+import problems
 from analysis import experiment as ex
 from gmpc import MPC, Spec, closed_loop
 from gmpc.cli import main
 from gmpc.errors import ValidationError
 from gmpc.plants.kinematic import KinematicPlant
 from gmpc.references import circle
-import problems
 from problems import constraints as pc
 
 START = (-0.06, -0.06, 0.0)
@@ -73,17 +73,17 @@ def test_python_a_formulation_or_backend_that_cannot_express_a_constraint():
     with pytest.raises(ValidationError) as exc:
         Spec(constraints=[{"kind": "wall", "centre": [0.5, 0.3]}])
     assert exc.value.field == "constraints[0].kind"
-    assert "valid: cbf, corridor, obstacle, rate_cost, rate_limit" in str(exc.value)
+    assert "valid: cbf, corridor, ellipse, obstacle, polygon, rate_limit" in str(exc.value)
 
     class NoGeometry:  # a formulation without relative_pose: input-rate terms only
         name = "no_geometry"
-        constraint_kinds = ("rate_limit", "rate_cost")
+        capabilities = frozenset()
 
     decls = pc.parse([{"kind": "rate_limit", "max_rate": 1.0}, obstacle])
     with pytest.raises(ValidationError) as exc:
         pc.check_formulation(decls, NoGeometry())  # type: ignore[arg-type]
     assert exc.value.field == "constraints[1].kind"
-    assert "cannot express 'obstacle'; it takes rate_limit, rate_cost" in str(exc.value)
+    assert "cannot express 'obstacle'; it takes rate_limit" in str(exc.value)
 
 
 def test_python_check_start_names_where_the_start_came_from():
