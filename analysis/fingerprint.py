@@ -24,7 +24,7 @@ stale run would give wrong tables.
 
 Example:
     >>> from analysis.fingerprint import code_fingerprint, import_closure
-    >>> "problems.constraints" in import_closure()
+    >>> "gmpc.kinds.obstacle" in import_closure()
     True
     >>> sorted(code_fingerprint())
     ['dependencies', 'sources', 'version']

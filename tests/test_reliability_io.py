@@ -282,7 +282,7 @@ def test_the_cap_applies_end_to_end(run_dir, tmp_path, monkeypatch, capsys):
 # ---------------------------------------------------------------------- fingerprint
 def test_the_closure_is_computed_and_holds_what_the_hand_list_missed():
     closure = fingerprint.import_closure()
-    for m in ("problems.constraints", "gmpc.ocp", "gmpc.spec", "gmpc.lag", "gmpc.compile",
+    for m in ("gmpc.kinds.obstacle", "gmpc.kinds.shapes", "gmpc.ocp", "gmpc.spec", "gmpc.lag", "gmpc.compile",
               "gmpc.robots", "gmpc.horizons", "analysis.schema", "analysis.runner",
               "gmpc.loop", "gmpc.backends.casadi_backend", "problems.gmpc", "dm_tasks.plant"):
         assert m in closure, m
@@ -371,7 +371,7 @@ def test_a_keep_out_change_in_constraints_makes_resume_rerun(tmp_path, monkeypat
     assert (first.executed, again.executed, again.reused) == (1, 0, 1)
     task_json = next((tmp_path / "runs").glob("*/task.json"))
     before = json.loads(task_json.read_text())["code"]
-    target = fingerprint.import_closure()["problems.constraints"]
+    target = fingerprint.import_closure()["gmpc.kinds.obstacle"]  # the keep-out kind
     real = fingerprint._read
     monkeypatch.setattr(fingerprint, "_read", lambda p: real(p) + (
         b"\nDEFAULT_MARGIN = 0.05  # a keep-out widened by 5 cm\n" if p == target else b""))
