@@ -282,8 +282,8 @@ def test_the_cap_applies_end_to_end(run_dir, tmp_path, monkeypatch, capsys):
 # ---------------------------------------------------------------------- fingerprint
 def test_the_closure_is_computed_and_holds_what_the_hand_list_missed():
     closure = fingerprint.import_closure()
-    for m in ("gmpc.kinds.obstacle", "gmpc.kinds.shapes", "gmpc.ocp", "gmpc.spec", "gmpc.lag", "gmpc.compile",
-              "gmpc.robots", "gmpc.horizons", "analysis.schema", "analysis.runner",
+    for m in ("gmpc.kinds.obstacle", "gmpc.kinds.shapes", "gmpc.ocp", "gmpc.spec", "gmpc.lag",
+              "gmpc.compile", "gmpc.robots", "gmpc.horizons", "analysis.schema", "analysis.runner",
               "gmpc.loop", "gmpc.backends.casadi_backend", "problems.gmpc", "dm_tasks.plant"):
         assert m in closure, m
     assert all(m.split(".")[0] in fingerprint.PACKAGES for m in closure)
