@@ -28,7 +28,7 @@ from analysis.paths import SPEC_FIELDS as _SPEC_FIELDS
 from analysis.paths import check_root, normalize
 from gmpc.budget import check_grid_points
 from gmpc.errors import ValidationError
-from gmpc.spec import MAX_TOML_DEPTH
+from gmpc.spec import MAX_TOML_DEPTH, parse_toml
 
 __all__ = ["SPEC_FIELDS", "axis_values", "expand_grid", "parse_values", "parse_grid",
            "parse_assignment", "number", "display_value"]
@@ -232,16 +232,20 @@ def _split_top(text: str, sep: str = ",") -> list[str]:
 
 
 def _scalar(field: str, text: str) -> Any:
-    """A TOML value (number, bool, string, array, inline table), else the bare string."""
+    """A TOML value (number, bool, string, array, inline table), else the bare string.
+
+    The nesting is measured (:func:`gmpc.spec.parse_toml`), not left to the parser's
+    recursion limit, which another library may have raised.
+    """
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except RecursionError:
+        return parse_toml(f"v = {text}")["v"]
+    except ValidationError as exc:
+        if isinstance(exc.__cause__, tomllib.TOMLDecodeError):
+            if any(c in text for c in "[]{}=\""):
+                raise ValidationError(field, f"cannot parse {text!r}") from None
+            return text
         raise ValidationError(field, f"{text[:40]!r}... nests too deep; allowed: at most "
                                      f"{MAX_TOML_DEPTH} levels of arrays and tables") from None
-    except tomllib.TOMLDecodeError:
-        if any(c in text for c in "[]{}=\""):
-            raise ValidationError(field, f"cannot parse {text!r}") from None
-        return text
 
 
 def parse_values(field: str, text: str) -> list[Any]:
