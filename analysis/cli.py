@@ -23,6 +23,8 @@ Examples::
 lists by index: ``start.pose.1`` or ``start.pose[1]``; :mod:`analysis.paths`): the
 experiment's tables (``reference.*``, ``start.*``, ``plant.*``) or a spec field of every
 MPC controller, whole or inside (``horizon``, ``Q.0``, ``constraints.2.radius``).
+Figures and animations::
+
     gmpc plot out/run_a out/run_b --out out/figs
     gmpc plot out/fig6 --group-by label --out out/fig6_figs
     gmpc animate out/run_a --out out/run_a.gif --every 5

@@ -41,7 +41,7 @@ class Corridor(Declaration):
     kind = "corridor"
     unique = True
     needs = ("geometry",)
-    summary = "corridor |e_y| <= half_width round the reference (and |e_theta| <= heading)"
+    summary = "corridor abs(e_y) <= half_width round the reference (and abs(e_theta) <= heading)"
     keys = (
         Key("half_width", values.number(), "half width of the corridor (m), >= 0"),
         Key("heading", values.number(), "bound on the heading error (rad), >= 0; none if "

@@ -31,7 +31,7 @@ class RateLimit(Declaration):
     soft: Soft | None = None
     kind = "rate_limit"
     unique = True
-    summary = "input-rate limit |u_k - u_{k-1}| <= max_rate dt (hard or soft)"
+    summary = "input-rate limit abs(u_k - u_{k-1}) <= max_rate dt (hard or soft)"
     keys = (
         Key("max_rate", values.pair(strict=True, scalar=True,
                                     what="the largest rate per input [mu, omega] "

@@ -99,7 +99,7 @@ class Capable(Protocol):
 class Declaration:
     """Base of every constraint and cost kind (subclasses are frozen dataclasses).
 
-    Class attributes:
+    Attributes:
         kind: Registry name.
         role: ``constraint`` or ``cost``.
         keys: The kind's keys, in their TOML order.
