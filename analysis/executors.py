@@ -6,10 +6,11 @@ An :class:`Executor` maps a picklable function over picklable items and yields
 raising, so that one bad run never stops a long experiment.
 
 * :class:`InProcessExecutor` (``local``) — a plain loop, for debugging and small runs;
-* :class:`ProcessExecutor` (``process``) — :class:`concurrent.futures.ProcessPoolExecutor`
-  with ``workers`` processes (``spawn`` start method: safe with threads and CasADi). An
-  interrupt terminates the workers (:meth:`Executor.terminate`); a worker whose parent
-  was killed (``kill -9``) exits within 0.5 s, so no worker or resource tracker is left;
+* :class:`ProcessExecutor` (``process``) — ``workers`` processes (``spawn`` start method:
+  safe with threads and CasADi), each fed one task at a time over its own pipe. An
+  interrupt terminates the workers (:meth:`Executor.terminate`); a worker that crashes
+  fails its own task only; a worker whose parent was killed (``kill -9``) exits within
+  0.5 s, so no worker is left;
 * :class:`DaskExecutor` (``dask``) — ``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded workers by default, or the scheduler at ``scheduler``
   (``tcp://host:8786``) for sweeps that outgrow one machine.
@@ -26,13 +27,13 @@ import os
 import uuid
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from multiprocessing.connection import Connection
 from typing import Any
 
 from gmpc.errors import ValidationError, check_positive, require_extra, unknown_name
 
 __all__ = ["Executor", "InProcessExecutor", "ProcessExecutor", "DaskExecutor", "EXECUTORS",
-           "make_executor", "default_workers"]
+           "make_executor", "default_workers", "WorkerDiedError"]
 
 #: Executor names accepted by :func:`make_executor`.
 EXECUTORS = ("local", "process", "dask")
@@ -98,10 +99,10 @@ class InProcessExecutor(Executor):
 
 
 def _watch_parent(parent: int, period_s: float = 0.5) -> None:
-    """Pool-worker initializer: exit when the parent process is gone (killed with -9).
+    """In a worker: exit when the parent process is gone (killed with -9).
 
-    A worker blocked on its task queue would otherwise outlive a killed parent (and keep
-    the resource tracker alive with it); this daemon thread checks every ``period_s``.
+    A worker busy with a long task would otherwise outlive a killed parent; this daemon
+    thread checks every ``period_s``.
     """
     import threading
     import time
@@ -115,12 +116,88 @@ def _watch_parent(parent: int, period_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="gmpc-parent-watch", daemon=True).start()
 
 
+class WorkerDiedError(RuntimeError):
+    """A pool worker process ended (a crash, a signal, ``os._exit``) during a task."""
+
+
+def _worker_main(conn: Connection, parent: int) -> None:
+    """A pool worker: run ``(i, fn, item)`` messages until ``None`` or the parent is gone.
+
+    Each reply is ``(i, True, result)`` or ``(i, False, exception)``; a result or exception
+    that does not pickle is replaced by a :class:`RuntimeError` that says so.
+    """
+    import pickle
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _watch_parent(parent)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the parent closed the pipe or is gone
+            return
+        if msg is None:
+            return
+        i, fn, item = msg
+        try:
+            reply = (i, True, fn(item))
+        except Exception as exc:  # reported as the task's result
+            reply = (i, False, exc)
+        try:
+            payload = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # an unpicklable result or exception
+            payload = pickle.dumps((i, False, RuntimeError(
+                f"the task's {'result' if reply[1] else 'exception'} could not be sent "
+                f"back from the worker: {type(exc).__name__}: {exc}")))
+        try:
+            conn.send_bytes(payload)
+        except (EOFError, OSError):
+            return
+
+
+class _Worker:
+    """One worker process and the parent's end of its pipe."""
+
+    def __init__(self, ctx: Any) -> None:
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, os.getpid()),
+                                name="gmpc-worker", daemon=True)
+        self.proc.start()
+        child.close()  # the worker's end lives in the worker only: its death gives EOF here
+        self.task: int | None = None
+
+    def stop(self, *, now: bool) -> None:
+        """End the worker: ask it to (``now=False``) or terminate it; always reap it."""
+        if self.proc.is_alive() and not now:
+            try:
+                self.conn.send(None)
+            except (OSError, ValueError):
+                pass
+            self.proc.join(timeout=10)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout=5)
+        if self.proc.is_alive():  # pragma: no cover - a worker that ignores SIGTERM
+            self.proc.kill()
+            self.proc.join(timeout=5)
+        self.conn.close()
+
+
 class ProcessExecutor(Executor):
-    """A local pool of ``workers`` processes.
+    """A local pool of ``workers`` processes, each fed one task at a time over its own pipe.
+
+    The pool has no background threads or shared queues, so nothing in the parent can
+    block on a worker that died mid-message: an interrupt (Ctrl-C, SIGTERM handled as
+    an exception) terminates and reaps the workers at once (:meth:`terminate`); a worker
+    that dies during a task (a segfault in a solver, a signal) yields
+    :class:`WorkerDiedError` for that task only and is replaced; a worker whose parent was
+    killed (``kill -9``) exits within 0.5 s. Workers ignore SIGINT: a Ctrl-C in a terminal
+    reaches the whole process group, and it is the parent that decides to stop.
 
     Args:
         workers: Processes (default: the usable cores).
-        start_method: ``spawn`` (default), ``forkserver`` or ``fork``.
+        start_method: ``spawn`` (default: safe with threads and CasADi), ``forkserver``
+            or ``fork``.
 
     """
 
@@ -132,38 +209,80 @@ class ProcessExecutor(Executor):
         if start_method not in multiprocessing.get_all_start_methods():
             raise unknown_name("start_method", start_method,
                                multiprocessing.get_all_start_methods())
-        self._pool = ProcessPoolExecutor(self.workers,
-                                         mp_context=multiprocessing.get_context(start_method),
-                                         initializer=_watch_parent, initargs=(os.getpid(),))
+        self._ctx = multiprocessing.get_context(start_method)
+        self._pool: list[_Worker] = []
+
+    def _assign(self, w: _Worker, fn: Callable[[Any], Any], items: Sequence[Any],
+                todo: list[int]) -> tuple[int, BaseException] | None:
+        """Send the next task to ``w``; a task that cannot be sent is returned as failed."""
+        i = todo.pop()
+        try:
+            w.conn.send((i, fn, items[i]))
+        except (OSError, EOFError) as exc:  # the worker is gone: replaced, the task failed
+            self._replace(w)
+            return i, WorkerDiedError(f"the worker for task {i} had exited: {exc}")
+        except Exception as exc:  # pickling the task
+            return i, exc
+        w.task = i
+        return None
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         """See :meth:`Executor.map`."""
-        futures = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
+        from multiprocessing.connection import wait as wait_ready
+
+        todo = list(range(len(items)))[::-1]  # pop() takes them in order
+        while len(self._pool) < min(self.workers, len(items)):
+            self._pool.append(_Worker(self._ctx))
+        running = 0
+        while todo or running:
+            for w in self._pool:
+                if w.task is None and todo:
+                    failed = self._assign(w, fn, items, todo)
+                    if failed is not None:
+                        yield failed
+                    else:
+                        running += 1
+            if not running:
+                continue
+            busy = {w.conn: w for w in self._pool if w.task is not None}
+            sentinels = {w.proc.sentinel: w for w in busy.values()}
+            for ready in wait_ready([*busy, *sentinels]):
+                w = busy[ready] if ready in busy else sentinels[ready]  # type: ignore[index]
+                if w.task is None:  # already handled through its other handle
+                    continue
+                i, w.task = w.task, None
+                running -= 1
                 try:
-                    yield futures[fut], fut.result()
-                except Exception as exc:  # broken pool, pickling
-                    yield futures[fut], exc
+                    j, _ok, value = w.conn.recv()
+                except (EOFError, OSError):  # died during the task
+                    w.proc.join(timeout=5)
+                    code = w.proc.exitcode
+                    self._replace(w)
+                    yield i, WorkerDiedError(
+                        f"the worker running task {i} exited (exit code {code}) before "
+                        "sending its result")
+                    continue
+                except Exception as exc:  # the reply does not unpickle here
+                    yield i, exc
+                    continue
+                yield j, value
+
+    def _replace(self, w: _Worker) -> None:
+        """Reap a dead worker and start a fresh one in its place."""
+        w.stop(now=True)
+        self._pool[self._pool.index(w)] = _Worker(self._ctx)
 
     def close(self) -> None:
-        """Shut the pool down (waits for running tasks, cancels queued ones)."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        """Ask the workers to exit and reap them (idempotent)."""
+        for w in self._pool:
+            w.stop(now=False)
+        self._pool = []
 
     def terminate(self) -> None:
-        """Stop now: cancel queued tasks, terminate the workers, reap them (idempotent)."""
-        procs = list(getattr(self._pool, "_processes", {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-        for p in procs:
-            p.join(timeout=5)
-            if p.is_alive():  # pragma: no cover - a worker that ignores SIGTERM
-                p.kill()
-                p.join(timeout=5)
+        """Stop now: terminate the workers and reap them (idempotent)."""
+        for w in self._pool:
+            w.stop(now=True)
+        self._pool = []
 
 
 class DaskExecutor(Executor):

@@ -81,6 +81,28 @@ def test_executor_map_reports_task_exceptions():
     assert ex.describe() == "process (2 workers)"
 
 
+def _die_on_two(x: int) -> object:
+    import os
+
+    if x == 2:
+        os._exit(7)  # a crash in native code looks like this to the pool
+    if x == 4:
+        return lambda: x  # a result that does not pickle
+    return x + 10
+
+
+def test_a_crashing_worker_fails_its_own_task_only():
+    with executors.make_executor("process", workers=2) as ex:
+        out = dict(ex.map(_die_on_two, list(range(7))))
+        pids = [w.proc.pid for w in ex._pool]
+    assert sorted(out) == list(range(7))
+    assert [out[i] for i in (0, 1, 3, 5, 6)] == [10, 11, 13, 15, 16]
+    assert isinstance(out[2], executors.WorkerDiedError)
+    assert "task 2 exited (exit code 7)" in str(out[2])
+    assert isinstance(out[4], RuntimeError) and "could not be sent back" in str(out[4])
+    assert len(pids) == 2  # the dead worker was replaced
+
+
 def test_execute_turns_exceptions_into_failures():
     bad = dict(MIXED, controllers=[{"label": "bad", "controller": "dfl",
                                     "options": {"kp": "x"}}])
