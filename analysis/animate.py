@@ -47,6 +47,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from analysis import style
+from analysis.figure_kinds import FORMATS
 from analysis.gif_stream import StreamingGifWriter
 from analysis.plots import check_drawable
 from analysis.tables import read_record
@@ -59,8 +60,6 @@ from gmpc.robots import get_robot
 
 __all__ = ["FORMATS", "MAX_FRAMES", "animate_run", "frame_steps", "footprint", "ffmpeg_exe"]
 
-#: Output formats by file suffix.
-FORMATS = (".gif", ".mp4")
 
 #: Frames drawn at most when ``frames`` is not given (``--frames`` draws more).
 MAX_FRAMES = 2000

@@ -38,14 +38,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from analysis.animate import FORMATS, animate_run
-from analysis.grid import parse_assignment, parse_grid, parse_values
-from analysis.plots import RUN_FIGURE_KINDS, run_figures
-from analysis.runner import run_experiment
-from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
-from analysis.store import check_experiment_out
-from analysis.sweep import sweep_experiment
-from analysis.tables import table_format
+from analysis.figure_kinds import FORMATS, RUN_FIGURE_KINDS
 from gmpc.budget import lift_limits
 from gmpc.errors import ValidationError, check_output
 
@@ -112,6 +105,8 @@ def _executor(args: argparse.Namespace) -> str:
 
 
 def _print_result(res: Any) -> None:
+    from analysis.tables import table_format
+
     print(f"{res.experiment.title}: {len(res.runs)} runs ({res.executed} executed, "
           f"{res.reused} reused, {res.failed} failed) in {res.wall_time_s:.1f} s")
     print(res.summary_md)
@@ -146,6 +141,8 @@ def _status(res: Any) -> int:
 
 def _settings(items: list[str] | None) -> dict[str, Any]:
     """``--set PATH=VALUE`` options: path -> value (a list for several values)."""
+    from analysis.grid import parse_assignment, parse_values
+
     fixed: dict[str, Any] = {}
     for item in items or []:
         name, text = parse_assignment(item, "--set")
@@ -155,6 +152,9 @@ def _settings(items: list[str] | None) -> dict[str, Any]:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from analysis.runner import run_experiment
+    from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
+    from analysis.store import check_experiment_out
 
     if args.list or not args.name:
         for name in list_experiments():
@@ -187,6 +187,10 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from analysis.grid import parse_grid
+    from analysis.runner import run_experiment
+    from analysis.store import check_experiment_out
+    from analysis.sweep import sweep_experiment
 
     _limits(args)
     out = check_output("--out", args.out)  # before any work
@@ -219,6 +223,8 @@ def _positive(kind: type) -> Any:
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from analysis.plots import run_figures
+
     out = check_output("--out", args.out)  # before any work
     kinds = RUN_FIGURE_KINDS if not args.figures else tuple(
         k.strip() for k in args.figures.split(",") if k.strip())
@@ -235,6 +241,8 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _animate(args: argparse.Namespace) -> int:
+    from analysis.animate import animate_run
+
     out = check_output("--out", args.out, kind="file")  # before any work
     if Path(args.out).suffix.lower() not in FORMATS:
         raise ValidationError("--out", f"unknown format {Path(args.out).suffix or '(none)'!r}; "

@@ -45,6 +45,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
 from analysis import style
+from analysis.figure_kinds import FIGURE_KINDS, RUN_FIGURE_KINDS
 from analysis.tables import METRIC_INFO, RunFailure, load_runs, step_table
 from gmpc.columns import DESCRIPTORS
 from gmpc.errors import ValidationError
@@ -89,11 +90,6 @@ __all__ = [
     "ZOOM_S",
 ]
 
-#: Figure kinds :func:`experiment_figures` knows.
-FIGURE_KINDS = ("paths", "errors", "inputs", "controller_time", "ablation", "obstacles",
-                "clearance")
-#: Figure kinds :func:`run_figures` draws (``predictions`` per run that recorded them).
-RUN_FIGURE_KINDS = ("paths", "errors", "inputs", "controller_time", "predictions")
 #: Length (s) of the start of the run shown enlarged beside the inputs.
 ZOOM_S = 1.0
 

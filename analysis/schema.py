@@ -116,9 +116,9 @@ import pandas as pd
 
 import problems
 from analysis import fingerprint, learning, mismatch
+from analysis.figure_kinds import FIGURE_KINDS
 from analysis.grid import SPEC_FIELDS, axis_values, expand_grid, number
 from analysis.paths import EXPERIMENT_ROOTS, check_root, normalize, set_path
-from analysis.plots import FIGURE_KINDS
 from analysis.reference_sources import (
     GENERATED,
     REFERENCE_PARAMS,

@@ -45,7 +45,12 @@ from analysis.reference_sources import file_sha256
 from analysis.result_schema import schema_text
 from analysis.schema import REFERENCE_PARAMS, build_reference
 from gmpc import references
-from gmpc.backends.registry import available_solvers
+from gmpc.backends.registry import (
+    CASADI_NLP_SOLVERS,
+    CASADI_QP_SOLVERS,
+    CVXPY_SOLVERS,
+    available_solvers,
+)
 from gmpc.bench import register as register_bench
 from gmpc.budget import check_steps, lift_limits
 from gmpc.controllers import FEEDBACK, controller_names, make_controller
@@ -657,12 +662,15 @@ def _add_run_options(r: argparse.ArgumentParser) -> None:
     r.add_argument("--u-max", metavar="MU,OMEGA", dest="u_max",
                    help=f"upper input bound (m/s, rad/s; default: the robot's, turtlebot3 "
                         f"{tb.mu_max:g},{tb.omega_max:g}; valid: >= --u-min)")
-    solvers = "; ".join(f"{k}: {', '.join(v)}" for k, v in available_solvers().items())
+    # the supported names, not a probe of what loads (that imports CVXPY and every CasADi
+    # plugin: seconds on each start); `gmpc list` probes
+    solvers = (f"casadi (QP): {', '.join(CASADI_QP_SOLVERS)}; casadi (NLP): "
+               f"{', '.join(CASADI_NLP_SOLVERS)}; cvxpy: {', '.join(CVXPY_SOLVERS)}")
     r.add_argument("--backend", help="modelling backend (default: casadi; valid: casadi, "
                                      "cvxpy)")
     r.add_argument("--solver", help=f"solver of the backend (default: daqp for a CasADi QP, "
-                                    f"ipopt for an NLP, clarabel for CVXPY; installed: "
-                                    f"{solvers})")
+                                    f"ipopt for an NLP, clarabel for CVXPY; supported: "
+                                    f"{solvers}; `gmpc list` shows those installed)")
     r.add_argument("--input-lag", type=float, dest="input_lag",
                    help="time constant (s) of an input lag put into the MPC model "
                         "(default: 0 = none; MuJoCo wheel servos: 0.057 Turtlebot 3, 0.039 "

@@ -15,18 +15,20 @@ object, errors, status); they never see a formulation or a spec
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gmpc.backends.base import CompiledProblem as CompiledProblem
 from gmpc.backends.base import SolveResult as SolveResult
-from gmpc.backends.casadi_backend import CasadiProblem
-from gmpc.backends.cvxpy_backend import CvxpyProblem
-from gmpc.backends.opti_rebuild import OptiRebuildProblem
 from gmpc.backends.registry import BACKENDS as BACKENDS
 from gmpc.backends.registry import solvers_for as solvers_for
-from gmpc.backends.rti import RTIProblem
 from gmpc.errors import unknown_name
-from gmpc.ocp import OCP
+
+if TYPE_CHECKING:
+    from gmpc.backends.casadi_backend import CasadiProblem
+    from gmpc.backends.cvxpy_backend import CvxpyProblem
+    from gmpc.backends.opti_rebuild import OptiRebuildProblem
+    from gmpc.backends.rti import RTIProblem
+    from gmpc.ocp import OCP
 
 __all__ = ["compile_ocp", "CompiledProblem", "SolveResult", "BACKENDS", "solvers_for",
            "CasadiProblem", "CvxpyProblem", "OptiRebuildProblem", "RTIProblem"]
@@ -50,6 +52,11 @@ def compile_ocp(ocp: OCP, backend: str, solver: str, options: dict[str, Any] | N
             or solver cannot express (the error names it and who can).
 
     """
+    from gmpc.backends.casadi_backend import CasadiProblem
+    from gmpc.backends.cvxpy_backend import CvxpyProblem
+    from gmpc.backends.opti_rebuild import OptiRebuildProblem
+    from gmpc.backends.rti import RTIProblem
+
     opts = dict(options or {})
     if backend == "casadi" and solver == "rti":
         return RTIProblem(ocp, solver, opts, transcription=transcription)
@@ -60,3 +67,20 @@ def compile_ocp(ocp: OCP, backend: str, solver: str, options: dict[str, Any] | N
     if backend == OptiRebuildProblem.backend:
         return OptiRebuildProblem(ocp, solver, opts)
     raise unknown_name("backend", backend, BACKENDS + (OptiRebuildProblem.backend,))
+
+
+# The backend classes load on first use (PEP 562): the registry and the spec need names
+# only, and CVXPY alone takes a second or more to import.
+_LAZY = {"CasadiProblem": "gmpc.backends.casadi_backend",
+         "CvxpyProblem": "gmpc.backends.cvxpy_backend",
+         "OptiRebuildProblem": "gmpc.backends.opti_rebuild", "RTIProblem": "gmpc.backends.rti"}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'gmpc.backends' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value

@@ -37,6 +37,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from gmpc.lie._ops import CASADI, NUMPY
+
 __all__ = ["Shape", "Circle", "Polygon", "Ellipse", "ELLIPSE_NEWTON_STEPS", "mjcf_numbers"]
 
 #: Newton steps of the nearest point on an ellipse (symbolic; numpy takes 3 times as many):
@@ -319,7 +321,7 @@ class Ellipse(Shape):
         Inside, near the long axis, the scaled-angle start can end on the far stationary
         point (the centre's nearest points are the ends of the short axis).
         """
-        t0 = self._newton(x, y, ops.arctan2(self.a * y, self.b * x), steps, ops)
+        t0 = self._newton(x, y, ops.atan2(self.a * y, self.b * x), steps, ops)
         t1 = self._newton(x, y, 0.0 * x + math.pi / 2, steps, ops)
 
         def d2(t: Any) -> Any:
@@ -341,7 +343,7 @@ class Ellipse(Shape):
         return t
 
     def _nearest_local(self, u: np.ndarray) -> np.ndarray:
-        t = self._angle(np.abs(u[:, 0]), np.abs(u[:, 1]), 3 * ELLIPSE_NEWTON_STEPS, _NP)
+        t = self._angle(np.abs(u[:, 0]), np.abs(u[:, 1]), 3 * ELLIPSE_NEWTON_STEPS, NUMPY)
         return np.column_stack([np.where(u[:, 0] < 0, -1.0, 1.0) * self.a * np.cos(t),
                                 np.where(u[:, 1] < 0, -1.0, 1.0) * self.b * np.sin(t)])
 
@@ -363,7 +365,7 @@ class Ellipse(Shape):
     def _nearest_expr(self, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         c, s = math.cos(self.angle), math.sin(self.angle)
         ux, uy = c * q[0] + s * q[1], -s * q[0] + c * q[1]
-        t = self._angle(ca.fabs(ux), ca.fabs(uy), ELLIPSE_NEWTON_STEPS, _CA)
+        t = self._angle(ca.fabs(ux), ca.fabs(uy), ELLIPSE_NEWTON_STEPS, CASADI)
         sx = ca.if_else(ux < 0, -1.0, 1.0)
         sy = ca.if_else(uy < 0, -1.0, 1.0)
         return ux, uy, sx * self.a * ca.cos(t), sy * self.b * ca.sin(t)
@@ -405,24 +407,3 @@ class Ellipse(Shape):
         h = 0.5 * self.angle
         return "", (f'type="ellipsoid" size="{mjcf_numbers(self.a, self.b, half_height)}" '
                     f'quat="{mjcf_numbers(math.cos(h), 0.0, 0.0, math.sin(h))}"')
-
-
-class _NP:
-    where = staticmethod(np.where)
-    arctan2 = staticmethod(np.arctan2)
-    cos = staticmethod(np.cos)
-    sin = staticmethod(np.sin)
-    fmin = staticmethod(np.minimum)
-    clip = staticmethod(np.clip)
-
-
-class _CA:
-    where = staticmethod(ca.if_else)
-    arctan2 = staticmethod(ca.atan2)
-    cos = staticmethod(ca.cos)
-    sin = staticmethod(ca.sin)
-    fmin = staticmethod(ca.fmin)
-
-    @staticmethod
-    def clip(x: Any, lo: float, hi: float) -> Any:
-        return ca.fmin(ca.fmax(x, lo), hi)

@@ -41,6 +41,8 @@ class _NumpyOps:
     cos = staticmethod(np.cos)
     atan2 = staticmethod(np.arctan2)
     fabs = staticmethod(np.abs)
+    fmin = staticmethod(np.minimum)
+    clip = staticmethod(np.clip)
 
     @staticmethod
     def where(cond: Any, a: Any, b: Any) -> Any:
@@ -86,6 +88,11 @@ class _CasadiOps:
     cos = staticmethod(ca.cos)
     atan2 = staticmethod(ca.atan2)
     fabs = staticmethod(ca.fabs)
+    fmin = staticmethod(ca.fmin)
+
+    @staticmethod
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
+        return ca.fmin(ca.fmax(x, lo), hi)
 
     @staticmethod
     def where(cond: Any, a: Any, b: Any) -> Any:
