@@ -38,7 +38,15 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from analysis.animate import animate_run
 from analysis.figure_kinds import FORMATS, RUN_FIGURE_KINDS
+from analysis.grid import parse_assignment, parse_grid, parse_values
+from analysis.plots import run_figures
+from analysis.runner import run_experiment
+from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
+from analysis.store import check_experiment_out
+from analysis.sweep import sweep_experiment
+from analysis.tables import table_format
 from gmpc.budget import lift_limits
 from gmpc.errors import ValidationError, check_output
 
@@ -105,7 +113,6 @@ def _executor(args: argparse.Namespace) -> str:
 
 
 def _print_result(res: Any) -> None:
-    from analysis.tables import table_format
 
     print(f"{res.experiment.title}: {len(res.runs)} runs ({res.executed} executed, "
           f"{res.reused} reused, {res.failed} failed) in {res.wall_time_s:.1f} s")
@@ -141,8 +148,6 @@ def _status(res: Any) -> int:
 
 def _settings(items: list[str] | None) -> dict[str, Any]:
     """``--set PATH=VALUE`` options: path -> value (a list for several values)."""
-    from analysis.grid import parse_assignment, parse_values
-
     fixed: dict[str, Any] = {}
     for item in items or []:
         name, text = parse_assignment(item, "--set")
@@ -152,9 +157,6 @@ def _settings(items: list[str] | None) -> dict[str, Any]:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from analysis.runner import run_experiment
-    from analysis.schema import EXPERIMENTS_DIR, list_experiments, load_experiment, study_runner
-    from analysis.store import check_experiment_out
 
     if args.list or not args.name:
         for name in list_experiments():
@@ -187,10 +189,6 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from analysis.grid import parse_grid
-    from analysis.runner import run_experiment
-    from analysis.store import check_experiment_out
-    from analysis.sweep import sweep_experiment
 
     _limits(args)
     out = check_output("--out", args.out)  # before any work
@@ -223,7 +221,6 @@ def _positive(kind: type) -> Any:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from analysis.plots import run_figures
 
     out = check_output("--out", args.out)  # before any work
     kinds = RUN_FIGURE_KINDS if not args.figures else tuple(
@@ -241,7 +238,6 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _animate(args: argparse.Namespace) -> int:
-    from analysis.animate import animate_run
 
     out = check_output("--out", args.out, kind="file")  # before any work
     if Path(args.out).suffix.lower() not in FORMATS:

@@ -230,7 +230,3 @@ def setup(app):  # noqa: D103
     return {"parallel_read_safe": True}
 
 
-# problems.constraints re-exports the kinds' classes (gmpc.kinds) under their old names, and
-# two type hints (Declaration, LinearizationUpdate) then resolve to both homes; the link
-# goes to one of them. A stopgap until the re-exports leave the API pages.
-suppress_warnings = ["ref.python"]

@@ -63,12 +63,23 @@ def test_list(capsys):
     (["--formulation", "gmpc", "--x0", "1,2"], "--x0"),
     (["--formulation", "nmpc_lie", "--backend", "cvxpy"], "convex"),
 ])
-def test_bad_input_exits_2_with_one_line(tmp_path, args, text):
-    proc = subprocess.run([sys.executable, "-m", "gmpc.cli", "run", *args, "--steps", "5",
-                           "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and text in lines[0] and "Traceback" not in proc.stderr
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, text):
+    # in process (the real process's one line and exit status: tests/test_reliability.py)
+    code, err = _main_status(["run", *args, "--steps", "5", "--out", str(tmp_path / "x")],
+                             capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "Traceback" not in err
+
+
+def _main_status(argv, capsys):
+    """``gmpc.cli.main(argv)``'s exit status (argparse's own errors exit) and its stderr."""
+    capsys.readouterr()
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
 
 
 def test_cli_run_with_an_input_lag_model(tmp_path, capsys):
@@ -107,10 +118,10 @@ def test_run_weights_scalar_or_diagonal_and_gmpc_by_default(tmp_path, capsys):
     (["--Qf", "-1"], "Qf: must be positive semidefinite"),
     (["--formulation", "fbc", "--R", "1"], "--R"),
 ])
-def test_bad_weights_exit_2_with_one_line(tmp_path, args, text):
-    proc = subprocess.run([sys.executable, "-m", "gmpc.cli", "run", *args, "--steps", "5",
-                           "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and text in lines[0] and "Traceback" not in proc.stderr
+def test_bad_weights_exit_2_with_one_line(tmp_path, capsys, args, text):
+    code, err = _main_status(["run", *args, "--steps", "5", "--out", str(tmp_path / "x")],
+                             capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0] and "Traceback" not in err
     assert not (tmp_path / "x").exists()

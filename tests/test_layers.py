@@ -80,9 +80,15 @@ def test_no_import_cycles():
 
 
 def test_no_function_local_imports_of_project_modules():
+    # One exception: a package's __init__ may load its own submodules on first use (PEP 562,
+    # gmpc.backends: CVXPY and the CasADi backends are not imported by a process that only
+    # validates a spec); such an import stays inside the package, so it cannot hide a layer
+    # crossing, and grimp still sees it.
     found = []
     for pkg in PACKAGES:
         for f in sorted((ROOT / pkg).rglob("*.py")):
+            own = ".".join(f.relative_to(ROOT).parent.parts) + "." if f.name == "__init__.py" \
+                else None
             tree = ast.parse(f.read_text())
             for node in ast.walk(tree):
                 if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -96,6 +102,8 @@ def test_no_function_local_imports_of_project_modules():
                         continue
                     for mod in mods:
                         top = mod.split(".")[0]
+                        if own is not None and mod.startswith(own):
+                            continue
                         if top in PACKAGES and top not in LAZY_OK:
                             found.append(f"{f.relative_to(ROOT)}:{sub.lineno} imports {mod}")
     assert found == []
