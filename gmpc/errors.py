@@ -20,6 +20,7 @@ import numpy as np
 __all__ = [
     "GMPCError",
     "StallWarning",
+    "CollisionWarning",
     "ValidationError",
     "UnknownNameError",
     "NotConvexError",
@@ -83,6 +84,10 @@ class SolverError(GMPCError):
 
 class StallWarning(UserWarning):
     """A closed loop stalled in front of a keep-out (the plan did not get round it)."""
+
+
+class CollisionWarning(UserWarning):
+    """A closed loop's robot entered a keep-out's shape (``collision_steps`` > 0)."""
 
 
 class MissingExtraError(ValidationError, ModuleNotFoundError):

@@ -9,9 +9,8 @@ import numpy as np
 
 from gmpc import kinds as constraint_decls
 from gmpc.controllers.base import Controller
-from gmpc.errors import StallWarning, ValidationError, check_positive
+from gmpc.errors import CollisionWarning, StallWarning, ValidationError, check_positive
 from gmpc.horizons import PredictionRecorder, horizon_of
-from gmpc.kinds.keepout import stalled
 from gmpc.lie import se2
 from gmpc.plants import Plant
 from gmpc.record import RunRecord
@@ -130,16 +129,30 @@ def closed_loop(
         slack=slack if soft else None,
         predictions=None if recorder is None else recorder.result(t, status.astype(str)),
     )
-    _warn_stalls(record)
+    _warn_keep_outs(record)
     return record
 
 
-def _warn_stalls(record: RunRecord) -> None:
-    """Warn when the robot stalled in front of a keep-out (``stall_steps`` in the summary)."""
-    keep_outs = constraint_decls.keep_outs_of(record.constraints)
-    if not keep_outs:
+def _warn_keep_outs(record: RunRecord) -> None:
+    """Warn once per run when the robot entered a keep-out or stalled in front of one.
+
+    What is counted is what the summary reports (``collision_steps``: steps whose pose is
+    inside a keep-out's shape, its margin not included; ``stall_steps``), from the same
+    measurement (:meth:`RunRecord.constraint_report`): one :class:`CollisionWarning` and
+    one :class:`StallWarning` line at most.
+    """
+    if not constraint_decls.keep_outs_of(record.constraints):
         return
-    stalls = stalled(keep_outs, record.t, record.pose, record.pose_ref)
+    rep = record.constraint_report()
+    assert rep is not None
+    hit = rep["collided"]
+    if hit.any():
+        k = int(np.argmax(hit))
+        warnings.warn(f"the robot was inside a keep-out on {int(hit.sum())} of "
+                      f"{record.steps} steps (first at t = {record.t[k]:.2f} s, deepest "
+                      f"{-float(rep['clearance'].min()):.4g} m): see collision_steps in the "
+                      f"summary", CollisionWarning, stacklevel=3)
+    stalls = rep["stalled"]
     if stalls.any():
         k = int(np.argmax(stalls))
         warnings.warn(f"the robot stalled in front of a keep-out for {int(stalls.sum())} "

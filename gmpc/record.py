@@ -182,7 +182,7 @@ class RunRecord:
         if cl.shape[1]:
             out["clearance_min"] = float(cl.min())
             out["clearance_min_per_obstacle"] = [float(v) for v in cl.min(axis=0)]
-            out["collision_steps"] = int(np.sum(np.any(cl < 0, axis=1)))
+            out["collision_steps"] = int(np.sum(rep["collided"]))
             out["stall_steps"] = int(np.sum(rep["stalled"]))
         out["constraint_violation_max"] = float(rep["violation"].max())
         out["constraint_violation_count"] = int(np.sum(rep["violation"] > 1e-6))

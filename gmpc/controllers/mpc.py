@@ -11,10 +11,11 @@ import problems
 from gmpc.backends import CompiledProblem, SolveResult
 from gmpc.compile import compile_problem
 from gmpc.controllers.base import StepInfo
+from gmpc.controllers.fallback import InputLimits
 from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.horizons import StatePoses
-from gmpc.kinds import RateLimit, keep_outs_of
+from gmpc.kinds import keep_outs_of
 from gmpc.kinds.keepout import check_start
 from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
@@ -34,12 +35,15 @@ class MPC:
     (precomputed once for the whole reference), solves the compiled problem warm-started
     from the shifted previous solution and returns the first input. On a solver failure it
     falls back to the shifted previous plan while one is left, else to the reference
-    input ``u_d,k``, and records status and fallback in :attr:`info`. With obstacles
-    among the constraints that open-loop fallback is first rolled out on the unicycle
-    from the measured pose; if it would enter a keep-out (radius + margin) within the
-    horizon the controller brakes instead (fallback ``brake``: each input driven to zero
-    at the declared rate limit, or at once without one) unless braking, rolled out the
-    same way, comes closer still (a moving obstacle). With
+    input ``u_d,k``, and records status and fallback in :attr:`info`. A fallback keeps
+    the hard input limits: its inputs are projected onto the input bounds and the rate
+    limit from the last applied input (:class:`~gmpc.controllers.fallback.InputLimits`).
+    With obstacles among the constraints that open-loop fallback (projected the same way
+    over its remaining steps) is first rolled out on the unicycle from the measured pose;
+    if it would enter a keep-out (radius + margin) within the horizon the controller
+    brakes instead (fallback ``brake``: each input driven to rest at the declared rate
+    limit, or at once without one) unless braking, rolled out the same way, comes closer
+    still (a moving obstacle). With
     ``spec.input_lag > 0`` the applied input is part of the model's state; the controller
     estimates it by running the same lag on the (saturated) commands it returns, starting
     from rest at :meth:`reset`.
@@ -103,15 +107,14 @@ class MPC:
         self._lag = (FirstOrderLag(self.spec.input_lag, self.spec.dt)
                      if self.spec.input_lag > 0 else None)
         self.problem.bind_initial_state(self._initial_state, fuse=fused)
+        # a fallback keeps the input box and the rate limit from the last applied input
+        self._limits = InputLimits.of(lo, hi, self.spec.constraints, self.spec.dt)
         ocp = getattr(self.problem, "ocp", None)
-        self._track_applied = self._lag is not None or bool(ocp is not None
-                                                            and ocp.needs_u_prev)
+        self._track_applied = (self._lag is not None or self._limits.rate_limited
+                               or bool(ocp is not None and ocp.needs_u_prev))
         # with obstacles an infeasible step's open-loop fallback is checked on the unicycle
         # and replaced by braking (Δu per step: the rate limit, or at once) if it collides
-        self._obstacles = obstacles = keep_outs_of(self.spec.constraints)
-        rates = [d.max_rate for d in self.spec.constraints if isinstance(d, RateLimit)]
-        self._brake = (None if not obstacles else
-                       np.asarray(rates[0] if rates else (np.inf, np.inf)) * self.spec.dt)
+        self._obstacles = keep_outs_of(self.spec.constraints)
         self._k = 0
         self.info = StepInfo()
         self.reset()
@@ -183,16 +186,18 @@ class MPC:
             self._warm = False
             if self._plan is not None and self._plan_age + 1 < len(self._plan):
                 self._plan_age += 1
-                u, fallback = self._plan[self._plan_age].copy(), "shifted"
+                ahead, fallback = self._plan[self._plan_age:], "shifted"
             else:
-                u, fallback = self._u_d[k].copy(), "reference"
-            if self._brake is not None:
+                ahead, fallback = self._u_d[k:k + N], "reference"
+            # within the input box and the rate limit from the last applied input (with
+            # obstacles: every step of the open-loop rollout below, else the first only)
+            ahead = self._limits.project(ahead if self._obstacles else ahead[:1],
+                                         self._u_last)
+            u = ahead[0].copy()
+            if self._obstacles:
                 # if the open-loop inputs would enter an obstacle's keep-out, stop instead
                 # (within the rate limit) unless stopping comes closer still (a moving
                 # obstacle); the braking profile is then the next guess
-                ahead = (self._plan[self._plan_age:]
-                         if fallback == "shifted" and self._plan is not None
-                         else self._u_d[k:k + N])
                 clear = self._open_loop_clearance(k, pose, ahead)
                 if clear < 0.0:
                     brake = self._brake_profile()
@@ -228,10 +233,7 @@ class MPC:
 
     def _brake_profile(self) -> np.ndarray:
         """``(N, 2)``: from the last applied input to rest, each step within the rate limit."""
-        assert self._brake is not None
-        k = np.arange(1, self.spec.horizon + 1)[:, None]
-        mag = np.maximum(np.abs(self._u_last)[None, :] - k * self._brake[None, :], 0.0)
-        return np.sign(self._u_last)[None, :] * mag
+        return self._limits.brake(self._u_last, self.spec.horizon)
 
     _state_poses: StatePoses | None = None
 

@@ -61,7 +61,8 @@ def evaluate(decls: Sequence[Declaration], t: Any, pose: Any, pose_ref: Any, u: 
         (rad), ``rate_active`` ``(T,)`` whether a rate limit is reached (within 1e-6
         relative), ``rate_violation`` ``(T,)`` its excess (units/s) and ``stalled``
         ``(T,)`` the steps stalled in front of a keep-out
-        (:func:`gmpc.kinds.keepout.stalled`).
+        (:func:`gmpc.kinds.keepout.stalled`) and ``collided`` ``(T,)`` the collision steps
+        (a pose inside a keep-out's shape: some clearance < 0).
     """
     pose = np.asarray(pose, dtype=float)
     T = pose.shape[0]
@@ -82,4 +83,5 @@ def evaluate(decls: Sequence[Declaration], t: Any, pose: Any, pose_ref: Any, u: 
             active, rviol = m["rate_active"], m["rate_violation"]
     from_keep_outs = stalled(obs, run.t, pose, run.pose_ref) if obs else np.zeros(T, dtype=bool)
     return {"clearance": cl, "violation": np.maximum(viol, 0.0), "rate_active": active,
-            "rate_violation": rviol, "stalled": from_keep_outs}
+            "rate_violation": rviol, "stalled": from_keep_outs,
+            "collided": np.any(cl < 0, axis=1)}
