@@ -49,6 +49,7 @@ from gmpc.errors import (
 )
 from gmpc.kinds.keepout import check_start
 from gmpc.kinds.rate_cost import from_constraints
+from gmpc.kinds.rate_limit import check_from_rest
 from gmpc.references import as_pose
 from gmpc.robots import get_robot
 
@@ -334,6 +335,7 @@ class Spec:
         kept, moved = from_constraints(self.constraints)  # the old rate_cost spelling
         object.__setattr__(self, "constraints", constraint_decls.parse(kept))
         constraint_decls.check_formulation(self.constraints, form)
+        check_from_rest(self.constraints, lo, hi, self.dt)  # contradicting hard limits
         costs = self.costs if not moved else [*moved, *(self.costs or ())]
         object.__setattr__(self, "costs", constraint_decls.parse(costs, role="cost"))
         constraint_decls.check_formulation(self.costs, form, field="costs")

@@ -254,7 +254,8 @@ def test_exact_hard_obstacle_holds_to_solver_tolerance():
 
 
 def test_infeasible_hard_is_reported_and_falls_back_and_soft_never_fails():
-    hard = Spec(constraints=({"kind": "corridor", "half_width": 0.0, "heading": 0.0},))
+    # a 0.1 mm, 1 mrad corridor from 5 cm off the path (a zero-width one is refused)
+    hard = Spec(constraints=({"kind": "corridor", "half_width": 1e-4, "heading": 1e-3},))
     rec = run(hard, steps=20, start=(-0.02, -0.05, 0.2))
     assert rec.failures == 20
     assert set(rec.status) <= {Status.INFEASIBLE.value, Status.ERROR.value}

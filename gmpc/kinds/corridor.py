@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 from gmpc import metrics
+from gmpc.errors import ValidationError
 from gmpc.kinds import values
 from gmpc.kinds.measure import Measured
 from gmpc.kinds.registry import Declaration, Key, register
@@ -30,8 +31,8 @@ class Corridor(Declaration):
     """A corridor around the reference path: ``|e_y| ≤ half_width`` (and ``|e_θ| ≤ heading``).
 
     Attributes:
-        half_width: Half width ``w`` (m), >= 0.
-        heading: Heading bound (rad), >= 0, or ``None`` for none.
+        half_width: Half width ``w`` (m), >= 0; > 0 when hard.
+        heading: Heading bound (rad), >= 0 (> 0 when hard), or ``None`` for none.
         soft: ``None`` (hard) or a :class:`~gmpc.ocp.Soft` penalty.
     """
 
@@ -48,6 +49,24 @@ class Corridor(Declaration):
                                         "absent", None),
         Key("soft", values.soft, "hard (false), true (exact L1 penalty) or {l1, l2}", None),
     )
+
+    def validate(self) -> None:
+        """A hard corridor of zero width (or zero heading bound) is refused.
+
+        ``|e_y| ≤ 0`` leaves the robot a line and no room: the first lateral error a
+        disturbance, a start off the path or the rounding leaves makes every later step
+        infeasible (the solver fails, the controller runs on its fallbacks). A soft one
+        is a plain penalty and is kept.
+        """
+        if self.soft is not None:
+            return
+        for name, v in (("half_width", self.half_width), ("heading", self.heading)):
+            if v is not None and v <= 0.0:
+                raise ValidationError(
+                    f"constraints.corridor.{name}",
+                    f"a hard corridor with {name} = 0 leaves no room (every step after the "
+                    f"first lateral or heading error is infeasible); give {name} > 0 or "
+                    f"make it soft (soft = true)")
 
     def param_width(self, layout: Layout) -> int:
         """``[w, θ_max]`` per stage."""

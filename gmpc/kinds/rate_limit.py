@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from gmpc.errors import ValidationError
 from gmpc.kinds import values
 from gmpc.kinds.measure import Measured
 from gmpc.kinds.registry import Declaration, Key, register
 from gmpc.kinds.terms import TermContext
 from gmpc.ocp import InputRateConstraint, Soft
 
-__all__ = ["RateLimit"]
+__all__ = ["RateLimit", "check_from_rest"]
 
 
 @register
@@ -50,3 +52,37 @@ class RateLimit(Declaration):
         lim = np.asarray(self.max_rate)
         return {"rate_active": np.any(rate >= lim * (1 - 1e-6), axis=1),
                 "rate_violation": np.max(np.maximum(rate - lim, 0.0), axis=1)}
+
+
+def check_from_rest(decls: Sequence[Any], u_min: Any, u_max: Any, dt: float) -> None:
+    """Refuse a hard rate limit that cannot reach the input box from rest in one step.
+
+    The robot starts at rest (``u_{-1} = 0``): the first input must lie in the box
+    ``[u_min, u_max]`` and within ``max_rate dt`` of zero. A box that excludes zero (a
+    minimum forward speed, say) farther than that makes the first step infeasible
+    whatever the reference: a contradiction decided here, before anything is built.
+
+    Args:
+        decls: The spec's declarations.
+        u_min: Lower input bounds ``(2,)`` (m/s, rad/s).
+        u_max: Upper input bounds ``(2,)``.
+        dt: Step (s).
+
+    Raises:
+        ValidationError: Naming ``constraints[i].max_rate``, the bounds and the rate
+            that would reach them.
+    """
+    lo, hi = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
+    need = np.abs(np.clip(np.zeros(2), lo, hi))  # the box's point nearest rest
+    for i, d in enumerate(decls):
+        if not isinstance(d, RateLimit) or d.soft is not None:
+            continue
+        reach = np.asarray(d.max_rate, dtype=float) * dt
+        if np.any(need > reach * (1 + 1e-12)):
+            raise ValidationError(
+                f"constraints[{i}].max_rate",
+                f"from rest the first input can change by max_rate*dt = {reach.tolist()} "
+                f"but the bounds u_min {lo.tolist()}, u_max {hi.tolist()} need "
+                f"{need.tolist()}: every run's first step is infeasible; raise max_rate to "
+                f"at least {np.maximum(need / dt, d.max_rate).tolist()} or let the bounds "
+                f"include 0")
