@@ -517,7 +517,9 @@ def _run(args: argparse.Namespace) -> int:
     print(f"{controller.name}{step} on {plant.robot.name}/{ref.name} ({rec.steps} steps): "
           f"e_p RMSE {s['e_p_rmse']:.3e} m, ss {s['e_p_ss']:.3e} m, "
           f"e_R RMSE {s['e_R_rmse']:.3e} rad, controller median "
-          f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']} -> {out}")
+          f"{s['controller_time_median_s'] * 1e3:.3f} ms, failures {s['failures']}"
+          + (f", collision steps {s['collision_steps']}" if "collision_steps" in s else "")
+          + f" -> {out}")
     return 0
 
 

@@ -17,6 +17,7 @@ from analysis.tables import run_table
 from gmpc import MPC, KinematicPlant, Spec, closed_loop
 from gmpc.controllers.fallback import InputLimits
 from gmpc.errors import CollisionWarning, StallWarning, ValidationError
+from gmpc.record import RunRecord
 from gmpc.references import circle, from_inputs
 from gmpc.status import Status
 
@@ -221,3 +222,25 @@ def test_a_keep_out_over_the_start_is_refused_before_a_solve():
         closed_loop(mpc, KinematicPlant("turtlebot3"), LINE, start=(0.0, 0.0, 0.0))
     assert exc.value.field == "constraints[0].centre"
     assert solved == []
+
+
+def test_gmpc_run_with_collision_steps_prints_one_warning_and_the_count(tmp_path, capsys,
+                                                                        recwarn):
+    from gmpc.cli import main
+
+    # a post coming head-on at 1 m/s: no fallback can avoid it (every solve over the budget)
+    # (interpreted step: no C compilation on a cold cache)
+    (tmp_path / "spec.toml").write_text('[solver_options]\ncodegen = false\n'
+                                        '[[constraints]]\nkind = "obstacle"\n'
+                                        'centre = [1.0, 0.0]\nradius = 0.05\n'
+                                        'velocity = [-1.0, 0.0]\n', encoding="utf-8")
+    code = main(["run", "--spec", str(tmp_path / "spec.toml"), "--horizon", "5",
+                 "--reference", "from_inputs", "--inputs", "0.2,0", "--steps", "100",
+                 "--time-budget", "1e-9", "--out", str(tmp_path / "run")])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    n = RunRecord.load(tmp_path / "run").summary()["collision_steps"]
+    assert n > 0 and f"collision steps {n} ->" in out
+    # shown once after the run (pytest records what the command shows)
+    shown = [w for w in recwarn if issubclass(w.category, CollisionWarning)]
+    assert len(shown) == 1 and f"inside a keep-out on {n} of 100 steps" in str(shown[0].message)

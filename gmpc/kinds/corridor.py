@@ -44,9 +44,10 @@ class Corridor(Declaration):
     needs = ("geometry",)
     summary = "corridor abs(e_y) <= half_width round the reference (and abs(e_theta) <= heading)"
     keys = (
-        Key("half_width", values.number(), "half width of the corridor (m), >= 0"),
-        Key("heading", values.number(), "bound on the heading error (rad), >= 0; none if "
-                                        "absent", None),
+        Key("half_width", values.number(),
+            "half width of the corridor (m), >= 0; > 0 when hard"),
+        Key("heading", values.number(),
+            "bound on the heading error (rad), >= 0 (> 0 when hard); none if absent", None),
         Key("soft", values.soft, "hard (false), true (exact L1 penalty) or {l1, l2}", None),
     )
 
