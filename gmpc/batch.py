@@ -11,8 +11,9 @@ overhead is paid once for the batch instead of once per run. The batch is shared
 What differs from :func:`gmpc.closed_loop`: a mapped CasADi function does not expose the
 per-instance solver statistics, so each solution is checked a posteriori — finite and
 within the input bounds (to 1e-9) — and a solution failing the check is recorded as
-``numerical_error`` and replaced by the reference input (the fallback of
-:class:`~gmpc.controllers.MPC` without a stored plan). Inputs and trajectories equal the
+``numerical_error`` and replaced by the reference input clipped to the input bounds (the
+fallback of :class:`~gmpc.controllers.MPC` without a stored plan; a batch has no rate
+limit). Inputs and trajectories equal the
 one-by-one closed loops (tested to 1e-6).
 """
 
@@ -263,7 +264,7 @@ def _batch_fused(P: CasadiProblem, fs: Any, form: Any, r: Spec, reference: Refer
         u = w[:, :block][:, -nu:].copy()  # u_0: the first block's inputs
         bad = ~np.all(np.isfinite(w), axis=1)
         bad |= np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=1)
-        u[bad] = ref.u_d[k]
+        u[bad] = np.clip(ref.u_d[k], lo, hi)  # the fallback keeps the spec's bounds
         failed[:, k] = bad
         # warm start: the shifted plan (as FusedStep.shift_guess)
         w0_in[:, :core - block] = w_out[:, block:core]
@@ -379,7 +380,7 @@ def _batch_rti(P: RTIProblem, form: Any, r: Spec, reference: Reference, poses: n
         u = z[:, iu:iu + nu].copy()
         bad = ~np.all(np.isfinite(z), axis=1)
         bad |= np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=1)
-        u[bad] = ref.u_d[k]
+        u[bad] = np.clip(ref.u_d[k], lo, hi)  # the fallback keeps the spec's bounds
         failed[:, k] = bad
         cold = bad
         z0_in[:] = z
