@@ -254,9 +254,11 @@ def test_exact_hard_obstacle_holds_to_solver_tolerance():
 
 
 def test_infeasible_hard_is_reported_and_falls_back_and_soft_never_fails():
-    # a 0.1 mm, 1 mrad corridor from 5 cm off the path (a zero-width one is refused)
+    # a 0.1 mm, 1 mrad corridor from 3 mm left of the path: within one step's reach (4.4
+    # mm; a start farther out, or a zero-width corridor, is refused), but the unicycle
+    # cannot move sideways without turning
     hard = Spec(constraints=({"kind": "corridor", "half_width": 1e-4, "heading": 1e-3},))
-    rec = run(hard, steps=20, start=(-0.02, -0.05, 0.2))
+    rec = run(hard, steps=20, start=(*on_path(0, 0.003), float(Q[0, 2])))
     assert rec.failures == 20
     assert set(rec.status) <= {Status.INFEASIBLE.value, Status.ERROR.value}
     assert set(rec.fallback) <= {"shifted", "reference"}

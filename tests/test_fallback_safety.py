@@ -244,3 +244,23 @@ def test_gmpc_run_with_collision_steps_prints_one_warning_and_the_count(tmp_path
     # shown once after the run (pytest records what the command shows)
     shown = [w for w in recwarn if issubclass(w.category, CollisionWarning)]
     assert len(shown) == 1 and f"inside a keep-out on {n} of 100 steps" in str(shown[0].message)
+
+
+@pytest.mark.parametrize("key, start, words", [
+    ("half_width", (0.0, 0.03, 0.0), "0.03 m beside the reference path"),
+    ("heading", (0.0, 0.0, 0.5), "0.5 rad off the reference heading"),
+], ids=["lateral", "heading"])
+def test_a_start_a_hard_corridor_cannot_take_in_is_refused_before_a_solve(key, start, words):
+    # one step moves 4.4 mm and turns 0.057 rad at most (0.22 m/s, 2.84 rad/s, 20 ms)
+    corridor = {"kind": "corridor", "half_width": 0.02, "heading": 0.4}
+    mpc = MPC(Spec(horizon=5, constraints=(corridor,)), LINE)
+    solved = failing(mpc, lambda k: False)
+    with pytest.raises(ValidationError, match="cannot enter a hard corridor") as exc:
+        closed_loop(mpc, KinematicPlant("turtlebot3"), LINE, start=start, steps=3)
+    assert exc.value.field == f"constraints[0].{key}" and words in exc.value.message
+    assert solved == []
+    # within one step's reach, or a soft corridor: it runs
+    near = (0.0, 0.024, 0.0) if key == "half_width" else (0.0, 0.0, 0.45)
+    assert closed_loop(mpc, KinematicPlant("turtlebot3"), LINE, start=near, steps=3).steps == 3
+    soft = MPC(Spec(horizon=5, constraints=({**corridor, "soft": True},)), LINE)
+    assert closed_loop(soft, KinematicPlant("turtlebot3"), LINE, start=start, steps=3).steps == 3

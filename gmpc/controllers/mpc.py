@@ -16,6 +16,7 @@ from gmpc.controllers.window import ReferenceWindows
 from gmpc.errors import SolverError, ValidationError, check_positive, check_se2
 from gmpc.horizons import StatePoses
 from gmpc.kinds import keep_outs_of
+from gmpc.kinds.corridor import check_start_in_corridor
 from gmpc.kinds.keepout import check_start
 from gmpc.lag import FirstOrderLag
 from gmpc.lie import se2
@@ -159,8 +160,12 @@ class MPC:
         N = self.spec.horizon
         params = self._params[k:k + N + 1]
         if self.spec.constraints:
-            if k == 0:  # the start pose is known now
+            if k == 0:  # the start pose is known now: refused before the first solve
                 check_start(self.spec.constraints, pose[:2, 2])
+                check_start_in_corridor(self.spec.constraints, se2.to_xytheta(pose),
+                                        self.reference.xytheta[1],
+                                        np.maximum(np.abs(self._lo), np.abs(self._hi))
+                                        * self.spec.dt)
         extra = self._lag.value if self._lag is not None else self._no_extra
         if self._param_update is not None:
             params = self._linearization(k, pose, params, extra)

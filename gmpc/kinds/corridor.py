@@ -7,6 +7,7 @@ the heading error (rad); affine for a convex formulation (expanded about the gue
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,7 +23,7 @@ from gmpc.kinds.terms import Layout, TermContext
 from gmpc.ocp import PathConstraint, Soft
 from gmpc.references import Reference
 
-__all__ = ["Corridor"]
+__all__ = ["Corridor", "check_start_in_corridor"]
 
 
 @register
@@ -98,3 +99,42 @@ class Corridor(Declaration):
             viol = np.maximum(viol, metrics.heading_error(run.pose, run.pose_ref)
                               - self.heading)
         return {"violation": viol}
+
+
+def check_start_in_corridor(decls: Sequence[Any], pose: Any, ref_next: Any,
+                            reach: Any) -> None:
+    """Refuse a start that a hard corridor cannot take in at the first constrained stage.
+
+    The corridor holds from stage 1 on (the start itself is measured, not constrained). In
+    one step the robot moves at most ``|μ|_max dt`` and turns at most ``|ω|_max dt``, so
+    its lateral offset from the reference pose of step 1 changes by at most the first and
+    its heading error by at most the second: a start farther out than that makes the
+    first step infeasible whatever the solver does.
+
+    Args:
+        decls: The spec's declarations.
+        pose: The start ``(x, y, θ)`` (m, m, rad).
+        ref_next: The reference pose of step 1 ``(x, y, θ)``.
+        reach: ``(|μ|_max dt, |ω|_max dt)`` (m, rad).
+
+    Raises:
+        ValidationError: Naming ``constraints[i].half_width`` or ``.heading``, with the
+            offset and the reach.
+    """
+    e_y = float(np.abs(metrics.lateral_offset(pose, ref_next)))
+    e_th = float(metrics.heading_error(pose, ref_next))
+    for i, d in enumerate(decls):
+        if not isinstance(d, Corridor) or d.soft is not None:
+            continue
+        checks = [("half_width", e_y, reach[0], d.half_width, "m beside the reference path",
+                   "moves")]
+        if d.heading is not None:
+            checks.append(("heading", e_th, reach[1], d.heading, "rad off the reference "
+                           "heading", "turns"))
+        for key, off, step, bound, what, verb in checks:
+            if off - step > bound + 1e-12:
+                raise ValidationError(
+                    f"constraints[{i}].{key}",
+                    f"the start is {off:.4g} {what} and one step {verb} at most {step:.4g}: "
+                    f"it cannot enter a hard corridor with {key} = {bound:g} (the first "
+                    f"step is infeasible); start within it, widen it or make it soft")
