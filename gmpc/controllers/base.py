@@ -20,7 +20,8 @@ class StepInfo:
         status: Solver status (``OPTIMAL`` for feedback laws).
         fallback: ``""`` if the solution was applied, else the fallback used
             (``"shifted"`` previous plan, ``"reference"`` input, or ``"brake"`` when
-            either would enter an obstacle's keep-out, :class:`~gmpc.controllers.MPC`).
+            either would enter an obstacle's keep-out, :class:`~gmpc.controllers.MPC`;
+            each kept within the input bounds and the rate limit).
         solver_time_s: Solver-reported time (s); NaN if unknown.
         wall_time_s: Wall time of the whole controller call (s).
         iterations: Solver iterations (-1 if unknown).

@@ -151,7 +151,14 @@ class MPC:
         return res
 
     def __call__(self, k: int, pose: np.ndarray) -> np.ndarray:
-        """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3)."""
+        """Input ``(μ, ω)`` at step ``k`` (0 <= k < reference.steps) for ``pose`` (3x3).
+
+        Raises:
+            ValidationError: ``k`` outside the reference, ``pose`` not in SE(2), or at
+                ``k = 0`` (before any solve) a start inside a keep-out or farther from a
+                hard corridor than one step can cover
+                (:func:`gmpc.kinds.corridor.check_start_in_corridor`).
+        """
         t0 = time.perf_counter()
         if not 0 <= k < self.reference.steps:
             last = self.reference.steps - 1
