@@ -144,6 +144,20 @@ from gmpc.spec import Spec
 """
 
 # -- sphinx-gallery --------------------------------------------------------------------
+# Executed pages are reused when neither the example nor the code it runs changed (the key
+# covers both; docs/_gallery_cache.py): a fresh clone of unchanged code executes nothing,
+# and a page made by other code is executed again, never shown stale.
+import importlib.util  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location(
+    "_gallery_cache", Path(__file__).with_name("_gallery_cache.py"))
+assert _spec is not None and _spec.loader is not None
+_gallery_cache = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_gallery_cache)
+
+_GALLERY = _gallery_cache.restore(Path(__file__).parent / "examples",
+                                  Path(__file__).parent / "auto_examples")
+
 sphinx_gallery_conf = {
     "examples_dirs": ["examples"],
     "gallery_dirs": ["auto_examples"],
@@ -227,6 +241,15 @@ def setup(app):  # noqa: D103
     app.add_directive("benchmark-results", BenchmarkResults)
     app.add_directive("column-schema", ColumnSchema)
     app.connect("autodoc-process-bases", _drop_object_base)
+    # after sphinx-gallery's own build-finished (500), which raises on a failed example:
+    # only a build without errors stores its pages
+    app.connect("build-finished", _store_gallery, priority=900)
     return {"parallel_read_safe": True}
+
+
+def _store_gallery(app, exception):  # noqa: ANN001
+    if exception is None:
+        docs = Path(app.confdir)
+        _gallery_cache.store(docs / "examples", docs / "auto_examples")
 
 
