@@ -92,6 +92,9 @@ STEP = _cols(
      "every run; NaN for a feedback law and a solver that reports no time"),
     ("iterations", "-", "solver iterations (-1 where unknown)",
      "every run; -1 for a feedback law and a solver that reports none"),
+    ("kkt_residual", "-", "scaled KKT residual of the step's solve; above the tolerance "
+     "(solver_options.kkt_tol, default 1e-6) an optimal solve is optimal_inaccurate",
+     "every run; NaN for a feedback law and a backend that does not compute it"),
 )
 
 #: Per-step columns added when constraints are declared (``clearance_j`` per obstacle j).

@@ -75,6 +75,7 @@ def closed_loop(
     solve_t, solver_t = np.empty(T), np.empty(T)
     iters = np.empty(T, dtype=int)
     slack = np.zeros(T)
+    kkt = np.full(T, np.nan)
     soft = False
     start_pose = plant.pose.copy()
     if predictions is None:
@@ -99,6 +100,8 @@ def closed_loop(
         if recorder is not None and callable(predict):
             recorder.record(k, predict())
         res = getattr(controller, "last_result", None)
+        if res is not None:
+            kkt[k] = res.kkt_residual
         if res is not None and res.slack:
             soft = True
             slack[k] = max((float(np.max(s)) for s in res.slack.values() if s.size),
@@ -128,6 +131,7 @@ def closed_loop(
         fallback=fallback.astype(str), saturated=saturated, controller_time_s=solve_t,
         solver_time_s=solver_t, iterations=iters, meta=record_meta,
         slack=slack if soft else None,
+        kkt_residual=None if np.isnan(kkt).all() else kkt,
         predictions=None if recorder is None else recorder.result(t, status.astype(str)),
     )
     _warn_stalls(record)

@@ -71,6 +71,9 @@ class RunRecord:
     #: Every step's plan and predicted poses (:mod:`gmpc.horizons`), or ``None`` (not
     #: recorded; ``Spec(record_predictions=True)`` records them).
     predictions: Predictions | None = None
+    #: Scaled KKT residual of every step's solve (``(T,)``, :mod:`gmpc.backends.kkt`), or
+    #: ``None`` (not computed: a feedback law, a backend without the check).
+    kkt_residual: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -228,6 +231,8 @@ class RunRecord:
             "fallback": self.fallback, "saturated": self.saturated,
             "controller_time_s": self.controller_time_s, "solver_time_s": self.solver_time_s,
             "iterations": self.iterations,
+            "kkt_residual": (np.full(self.steps, np.nan) if self.kkt_residual is None
+                             else self.kkt_residual),
         })
 
     # ------------------------------------------------------------------ persistence
@@ -309,6 +314,7 @@ class RunRecord:
             solver_time_s=df["solver_time_s"].to_numpy(float),
             iterations=df["iterations"].to_numpy(int), meta=meta,
             slack=df["slack"].to_numpy(float) if "slack" in df else None,
+            kkt_residual=_optional(df, "kkt_residual"),
             predictions=(Predictions.from_file(path / PREDICTIONS_FILE,
                                                files[PREDICTIONS_FILE])
                          if PREDICTIONS_FILE in files else None),
@@ -320,6 +326,14 @@ _FLOAT_COLUMNS = ("t", "x", "y", "theta", "x_ref", "y_ref", "theta_ref", "mu", "
                   "mu_cmd", "omega_cmd", "mu_ref", "omega_ref", "controller_time_s",
                   "solver_time_s")
 _TEXT_COLUMNS = ("status", "fallback")
+
+
+def _optional(df: pd.DataFrame, name: str) -> np.ndarray | None:
+    """A float column that runs written before it existed lack (``None``; all NaN too)."""
+    if name not in df:
+        return None
+    values = df[name].to_numpy(float)
+    return None if np.isnan(values).all() else values
 
 
 def _read_meta(where: Path, data: bytes) -> dict[str, Any]:
@@ -341,7 +355,8 @@ def _read_steps(where: Path, data: bytes) -> pd.DataFrame:
     try:
         # strings keep "" (no fallback); float columns read "" / "nan" as NaN
         df = pd.read_csv(io.BytesIO(data), keep_default_na=False, **EXACT_FLOATS,
-                         na_values={c: ["", "nan", "NaN"] for c in floats + ["slack"]},
+                         na_values={c: ["", "nan", "NaN"]
+                                    for c in floats + ["slack", "kkt_residual"]},
                          dtype={c: str for c in _TEXT_COLUMNS}).rename(
                              columns=columns.RENAMED)
     except pd.errors.EmptyDataError as exc:
@@ -355,7 +370,7 @@ def _read_steps(where: Path, data: bytes) -> pd.DataFrame:
         raise ValidationError(str(where), f"lacks the column(s) {', '.join(missing)}; not a "
                                           "gmpc run's step table (gmpc run --out, an "
                                           "experiment's runs/<id>)")
-    for c in (*floats, *(["slack"] if "slack" in df else [])):
+    for c in (*floats, *(c for c in ("slack", "kkt_residual") if c in df)):
         if not pd.api.types.is_numeric_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c]):
             raise ValidationError(str(where), f"column {c!r} is not numeric")
     if not (pd.api.types.is_bool_dtype(df["saturated"]) or (

@@ -52,6 +52,9 @@ class SolveResult:
         native_status: The solver's own status string.
         slack: Slack of every soft constraint, by term name ``(rows,)`` stacked over its
             stages (empty when the OCP has none).
+        kkt_residual: Scaled KKT residual of the solution (:mod:`gmpc.backends.kkt`); a
+            solve its solver calls optimal with a residual above the tolerance is
+            ``OPTIMAL_INACCURATE``. NaN where the backend does not compute it.
         warm: Backend data for warm-starting the next solve (duals, ...).
 
     """
@@ -65,6 +68,7 @@ class SolveResult:
     iterations: int = -1
     native_status: str = ""
     slack: dict[str, np.ndarray] = field(default_factory=dict)
+    kkt_residual: float = float("nan")
     warm: dict[str, Any] = field(default_factory=dict, repr=False)
 
 

@@ -27,6 +27,7 @@ from gmpc.backends.buffers import BufferedStep, bind
 from gmpc.backends.codegen import compiled
 from gmpc.backends.codegen_policy import COMPILED_BY_DEFAULT, split_codegen, wants_codegen
 from gmpc.backends.condensing import _slack_maker, affine_rollout, condensed_qp, rollout
+from gmpc.backends.kkt import checked, kkt_residual, nlp_residual_function, tolerance
 from gmpc.backends.registry import CASADI_NLP_SOLVERS, CASADI_QP_SOLVERS, RTI_FROM_HORIZON
 from gmpc.backends.terms import TermFunctions
 from gmpc.errors import NotConvexError, unknown_name
@@ -182,6 +183,9 @@ class CasadiProblem(CompiledProblem):
                                                   "structure; use transcription 'multiple'")
         self.transcription = transcription
         codegen, plugin_options = split_codegen(self.options)
+        #: tolerance of the scaled KKT residual checked after every solve
+        #: (``solver_options.kkt_tol``, :mod:`gmpc.backends.kkt`)
+        self.kkt_tol, plugin_options = tolerance(plugin_options)
         # the dense QP's C grows with N² (a first compile of about 6 s at N = 19, a
         # minute at N = 30): by default compiled below the horizon from which the
         # default QP is the RTI's Riccati step
@@ -298,6 +302,16 @@ class CasadiProblem(CompiledProblem):
         self._has_u_prev = ocp.needs_u_prev
         self._res = {n: np.zeros(self.S.numel_out(i)) for i, n in enumerate(self.S.name_out())}
         self._bind()
+        #: the KKT residual of a qpsol/nlpsol solution, bound to the solver's buffers (the
+        #: dense QP's wrapper outputs its own, ``kkt``); ``None`` for the dense QP
+        self._kkt_fn: ca.Function | None = None
+        self._kkt = np.full(1, np.nan)
+        if self._qp_data is None:
+            self._kkt_fn = nlp_residual_function(prob)
+            self._kkt_buf, self._kkt_eval = bind(self._kkt_fn, [
+                self._res["x"], self._in["p"], self._res["lam_x"], self._res["lam_g"],
+                self._in["lbx"], self._in["ubx"], self._in["lbg"], self._in["ubg"]],
+                [self._kkt])
         if condensed:
             self._xs = np.zeros((N + 1) * nx)
             self._rbuf, self._reval = bind(
@@ -368,6 +382,21 @@ class CasadiProblem(CompiledProblem):
     def _find_memory(self) -> int:
         """The memory slot the buffer evaluates in (where its stats live)."""
         return _find_memory(self._stats_of)
+
+    def _residual(self) -> float:
+        """The scaled KKT residual of the solution in the output buffers (:attr:`_kkt`)."""
+        if self._kkt_fn is None:
+            self._kkt[0] = self._res["kkt"][0]
+        else:
+            self._kkt_eval()
+        return float(self._kkt[0])
+
+    def kkt_residual_of(self, sol: dict[str, Any], p: Any, lbx: Any, ubx: Any) -> Any:
+        """The scaled KKT residual of a symbolic solve ``sol`` of :attr:`S` (a fused step)."""
+        if self._kkt_fn is None:
+            return sol["kkt"]
+        return self._kkt_fn(sol["x"], p, sol["lam_x"], sol["lam_g"], lbx, ubx,
+                            self._in["lbg"], self._in["ubg"])
 
     # ------------------------------------------------------------------ the control step
     def bind_initial_state(self, initial_state: Callable[[Any, Any], Any],
@@ -476,7 +505,7 @@ class CasadiProblem(CompiledProblem):
             else:
                 self._eval()
             stats = self._stats_of.stats(self._mem)
-            status = status_of(stats)
+            status = checked(status_of(stats), self._residual(), self.kkt_tol)
             if self.rti and status is Status.MAX_ITER:  # one iteration is the design
                 status = Status.OPTIMAL_INACCURATE
             elif (not status.ok and not self.qp
@@ -505,7 +534,7 @@ class CasadiProblem(CompiledProblem):
             warm = {"lam_x": lam_x, "lam_g": lam_g if self.ng else np.zeros(0)}
         return SolveResult(
             status=status, u=u, x=x, cost=float(res["f"][0]), slack=self.slacks(w),
-            wall_time_s=time.perf_counter() - t0,
+            wall_time_s=time.perf_counter() - t0, kkt_residual=float(self._kkt[0]),
             solver_time_s=_solver_time(stats),
             iterations=int(stats.get("iter_count", stats.get("n_iter", -1)) or -1),
             native_status=str(stats.get("return_status", "")), warm=warm,
@@ -533,8 +562,10 @@ def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
 
     ``(H, g, c, A, lba, uba, dyn) = qp_data(p)`` (see :mod:`gmpc.backends.condensing`):
     ``min ½ wᵀHw + gᵀw + c`` over the box and ``lba ≤ A w ≤ uba``. Returns the wrapper
-    and the ``casadi.conic`` inside it (whose stats report the solve). With ``dyn`` the
-    wrapper has one more output, ``dyn``, the dynamics' coefficients.
+    and the ``casadi.conic`` inside it (whose stats report the solve). Beyond the
+    ``qpsol`` outputs, ``kkt`` is the solution's scaled KKT residual
+    (:func:`gmpc.backends.kkt.kkt_residual`). With ``dyn`` the wrapper has one more
+    output, ``dyn``, the dynamics' coefficients.
     """
     conic = ca.conic(f"{name}_qp", plugin, {"h": qp_data.sparsity_out(0),
                                              "a": qp_data.sparsity_out(3)}, opts)
@@ -549,11 +580,19 @@ def _dense_qpsol(name: str, plugin: str, qp_data: ca.Function, nw: int,
         sol = conic(h=H, g=g, a=ca.MX(0, nw), lbx=lbx, ubx=ubx, x0=x0, lam_x0=lam_x0)
     empty = ca.MX(0, 1)
     extra = [coeffs] if dyn else []
+    w = sol["x"]
+    if A.size1():
+        Aw, jt = ca.mtimes(A, w), ca.mtimes(A.T, sol["lam_a"])
+    else:
+        Aw, jt, lba, uba = ca.MX(0, 1), ca.MX.zeros(nw), ca.MX(0, 1), ca.MX(0, 1)
+    kkt = kkt_residual([ca.mtimes(H, w), g], jt, sol["lam_x"], sol["lam_a"] if A.size1()
+                       else ca.MX(0, 1), w, Aw, lbx, ubx, lba, uba)
     F = ca.Function(name, [x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0],
-                    [sol["x"], sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel()),
-                     *extra],
+                    [w, sol["cost"] + c, empty, sol["lam_x"], empty, ca.MX.zeros(p.numel()),
+                     kkt, *extra],
                     ["x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"],
-                    ["x", "f", "g", "lam_x", "lam_g", "lam_p", *(["dyn"] if dyn else [])])
+                    ["x", "f", "g", "lam_x", "lam_g", "lam_p", "kkt",
+                     *(["dyn"] if dyn else [])])
     return F, conic
 
 
@@ -642,8 +681,8 @@ class FusedStep(BufferedStep):
                                      error_on_fail=True if checked else None)
             if not checked:
                 self.S = stats
-            sol = S(x0=w0, p=ca.vertcat(x_init, p_full), lbx=lbx, ubx=ubx,
-                    lbg=P._in["lbg"], ubg=P._in["ubg"])
+            p_all = ca.vertcat(x_init, p_full)
+            sol = S(x0=w0, p=p_all, lbx=lbx, ubx=ubx, lbg=P._in["lbg"], ubg=P._in["ubg"])
             states: Any
             if roll is not None:  # the coefficients from the QP data: no second model call
                 states = roll(x_init, sol["x"][:P.nw_core], sol["dyn"])
@@ -652,8 +691,9 @@ class FusedStep(BufferedStep):
             else:
                 states = ca.DM(0, 1)
             return ca.Function(f"{P._name}_step{tag}", ins,
-                               [sol["x"], ca.vec(states), sol["f"]],
-                               names, ["w", "states", "cost"])
+                               [sol["x"], ca.vec(states), sol["f"],
+                                P.kkt_residual_of(sol, p_all, lbx, ubx)],
+                               names, ["w", "states", "cost", "kkt"])
 
         self._make = make
         self._has_u_prev = P._has_u_prev
@@ -668,6 +708,8 @@ class FusedStep(BufferedStep):
         self.nw_core = P.nw_core
         self._states = np.zeros((N + 1) * nx)
         self._cost = np.zeros(1)
+        #: the scaled KKT residual of the last solve (:mod:`gmpc.backends.kkt`)
+        self._kkt = np.full(1, np.nan)
         if self.condensed:
             self.u = self.w[:P.nw_core].reshape(N, nu)
             self.x = self._states.reshape(N + 1, nx)
@@ -692,7 +734,7 @@ class FusedStep(BufferedStep):
             self.F = self.F_interpreted = self._make()
             args = [self.pose, self.ref_inv, self.params, self.w0] + (
                 [self.extra] if self.extra.size else []) + [self.theta, self.lbx, self.ubx]
-            outs = (self.w, self._states, self._cost)
+            outs = (self.w, self._states, self._cost, self._kkt)
             self._buf_i, self._eval_i = bind(self.F, args, outs)
         self.compiled = False
         self._buf, self._eval = self._buf_i, self._eval_i
@@ -749,7 +791,9 @@ class FusedStep(BufferedStep):
             self._eval()
             if cost[0] == cost[0] or self._buf.ret() == 0:  # NaN: read the return code
                 self.solver_time_s, self.iterations, self.native_status = math.nan, -1, ""
-                return Status.OPTIMAL if math.isfinite(cost[0]) else Status.NUMERICAL_ERROR
+                if not math.isfinite(cost[0]):
+                    return Status.NUMERICAL_ERROR
+                return checked(Status.OPTIMAL, float(self._kkt[0]), self.problem.kkt_tol)
             # the QP failed: the interpreted step again, for the solver's own statistics
         return self._solve_interpreted()
 
@@ -765,11 +809,12 @@ class FusedStep(BufferedStep):
                 evaluate()
         except RuntimeError as exc:  # a plugin that raises despite error_on_fail=False
             self.w[:] = np.nan
+            self._kkt[0] = np.nan
             self.solver_time_s, self.iterations = float("nan"), -1
             self.native_status = str(exc)[:200]
             return Status.ERROR
         stats = self.S.stats(self._mem)
-        status = status_of(stats)
+        status = checked(status_of(stats), float(self._kkt[0]), self.problem.kkt_tol)
         self.solver_time_s = _solver_time(stats)
         self.iterations = int(stats.get("iter_count", stats.get("n_iter", -1)) or -1)
         self.native_status = str(stats.get("return_status", ""))
@@ -781,7 +826,8 @@ class FusedStep(BufferedStep):
         """The last solve as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
         return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
                            self.solver_time_s, self.iterations, self.native_status,
-                           slack=self.problem.slacks(self.w))
+                           slack=self.problem.slacks(self.w),
+                           kkt_residual=float(self._kkt[0]))
 
 
 #: DAQP's exit flags (its ``return_status`` is the integer flag; CasADi's own mapping
