@@ -31,6 +31,7 @@ import tomli_w
 import problems
 from gmpc import kinds as constraint_decls
 from gmpc.backends.codegen_policy import CODEGEN_OPTION, split_codegen
+from gmpc.backends.kkt import KKT_TOL_OPTION, tolerance
 from gmpc.backends.registry import (
     CASADI_QP_SOLVERS,
     default_solver,
@@ -180,7 +181,8 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
     ``rti`` takes the keys of :data:`gmpc.backends.rti.RTI_OPTIONS`; a CasADi plugin
     (``sqp_rti`` is ``sqpmethod``) the options in CasADi's own tables (its plugin's and
     those every plugin takes), a QP plugin also ``codegen`` (a boolean: compile the fused
-    step to C, :mod:`gmpc.backends.codegen_policy`); CVXPY options go to the solver
+    step to C, :mod:`gmpc.backends.codegen_policy`), and every plugin ``kkt_tol`` (the
+    tolerance of the KKT residual check, :mod:`gmpc.backends.kkt`); CVXPY options go to the solver
     unchecked (``fast`` and the solver's keyword arguments).
 
     Raises:
@@ -199,6 +201,9 @@ def check_solver_options(backend: str, solver: str, options: dict[str, Any]) -> 
     for key in options:
         if key == CODEGEN_OPTION and family == "conic":  # the library's, not the plugin's
             split_codegen(options)  # a boolean
+            continue
+        if key == KKT_TOL_OPTION:  # the library's: the KKT residual check (a number > 0)
+            tolerance(options)
             continue
         if _casadi_option_known(family, plugin, key) is False:
             own = sorted((ca.conic_options if family == "conic" else ca.nlpsol_options)(plugin))

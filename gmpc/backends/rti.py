@@ -166,7 +166,7 @@ from gmpc.ocp import (
 )
 from gmpc.status import Status, from_casadi
 
-__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "RTI_OPTIONS", "RTI_QP_SOLVERS",
+__all__ = ["RTIProblem", "RTIStep", "linearized_ocp", "rti_native", "RTI_OPTIONS", "RTI_QP_SOLVERS",
            "RICCATI_MIN_HORIZON", "DEFAULT_ITERATIONS"]
 
 #: Options of the ``rti`` solver and their defaults.
@@ -429,6 +429,10 @@ class RTIProblem(CompiledProblem):
                 break
         assert res is not None
         res.status = _rti_status(res.status, res.native_status)
+        if res.status.ok and self.riccati is None:
+            res.native_status = rti_native(self.sqp_iterations, res.kkt_residual,
+                                           self.qp.kkt_tol, f"{self.qp.solver}: "
+                                                            f"{res.native_status}")
         res.wall_time_s = time.perf_counter() - t0
         return res
 
@@ -477,6 +481,21 @@ class RTIProblem(CompiledProblem):
     def fused_step(self) -> RTIStep | None:
         """The fused step (``None`` when unfused)."""
         return self._step
+
+
+def rti_native(qps: int, residual: float, tol: float, qp_native: str = "") -> str:
+    """What a solved RTI step is, as its native status text.
+
+    An RTI step is not a converged NLP solution: it is the solution of ``qps`` QPs of a
+    Gauss–Newton iteration from the shifted plan, so its status is always
+    ``optimal_inaccurate``; what can be checked is the last QP, whose scaled KKT
+    residual (:mod:`gmpc.backends.kkt`) is reported here and in ``kkt_residual``.
+    E.g. ``"RTI: 1 Gauss-Newton QP, QP KKT residual 3.1e-15 (within 1e-06)"``.
+    """
+    within = "within" if residual <= tol else "ABOVE"
+    text = (f"RTI: {qps} Gauss-Newton QP{'s' if qps != 1 else ''}, QP KKT residual "
+            f"{residual:.1e} ({within} {tol:g})")
+    return f"{text}; {qp_native}" if qp_native else text
 
 
 def _rti_status(qp_status: Status, native: str = "") -> Status:
@@ -604,7 +623,7 @@ class RTIStep(BufferedStep):
                     w0 = ca.vertcat(ca.vec(ca.vertcat(Xl[:, :N], U)), Xl[:, N],
                                     ca.MX.zeros(n_slack, 1))
                 sol = S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-                w, cost = sol["x"], sol["f"]
+                w, cost, kkt = sol["x"], sol["f"], qp.kkt_residual_of(sol, p, lbx, ubx)
                 if condensed:  # the dynamics' coefficients from the QP data (one evaluation)
                     assert qp._affine_rollout is not None
                     Un = ca.reshape(w[:core], nu, N)
@@ -612,20 +631,22 @@ class RTIStep(BufferedStep):
                 else:
                     full = ca.reshape(ca.vertcat(w[:core], ca.MX.zeros(nu, 1)), nx + nu, N + 1)
                     Xn, Un = full[:nx, :], full[nx:, :N]
-                return [Xn, Un, w, cost, step_norm(Xn, Un, Xl, U)]
+                return [Xn, Un, w, cost, kkt, step_norm(Xn, Un, Xl, U)]
 
             if tol > 0 and iterations > 1:
                 body = sqp_body(one)
-                X, U, w, cost, _, count = adaptive(body, one(Xs, Us, x_init, Pm, u_prev),
-                                                   iterations)
+                X, U, w, cost, kkt, _, count = adaptive(body, one(Xs, Us, x_init, Pm, u_prev),
+                                                        iterations)
             else:
                 X, U = Xs, Us
                 for _ in range(iterations):
-                    X, U, w, cost, _ = one(X, U, x_init, Pm, u_prev)
+                    X, U, w, cost, kkt, _ = one(X, U, x_init, Pm, u_prev)
                 count = iterations
             z = ca.vertcat(ca.vec(X), ca.vec(U))
-            return ca.Function(f"{P.ocp.name}_rti_{tag}", [*ins, theta], [z, w, cost, count],
-                               [*names, "theta"], ["z", "w", "cost", "iterations"])
+            # kkt: the scaled KKT residual of the last Gauss-Newton QP (gmpc.backends.kkt)
+            return ca.Function(f"{P.ocp.name}_rti_{tag}", [*ins, theta],
+                               [z, w, cost, count, kkt], [*names, "theta"],
+                               ["z", "w", "cost", "iterations", "kkt"])
 
         # the Riccati step's active sets: per SQP iteration, the final set of the previous
         # control step (inputs held at the lower / upper bound), shifted by one stage in the
@@ -704,6 +725,9 @@ class RTIStep(BufferedStep):
         self.z, self.w, self._cost = np.zeros(nz), np.zeros(nw), np.zeros(1)
         self._conv = np.ones(1)  # the Riccati step's "active set settled" flag
         self._count = np.zeros(1)  # SQP iterations of the last call
+        # the scaled KKT residual of the last call's last QP (NaN: the Riccati step, which
+        # keeps no multipliers; gmpc.backends.kkt)
+        self._kkt = np.full(1, np.nan)
         self._sweeps = np.zeros(1)  # the Riccati step's active-set sweeps of the last call
         n_sets = 2 * nu * N * max(P.iterations, P.cold_iterations) + 1
         self._sets_in, self._sets_out = np.zeros(n_sets), np.zeros(n_sets)
@@ -742,7 +766,8 @@ class RTIStep(BufferedStep):
         args = [self.pose, self.ref_inv, self.params, self.z0, self.shift, self.u_prev,
                 self.extra] + ([self._sets_in] if self.structured else []) + [self.theta]
         outs = ([self.z, self.w, self._cost] + ([self._conv] if self.structured else [])
-                + [self._count] + ([self._sets_out, self._sweeps] if self.structured else []))
+                + [self._count] + ([self._sets_out, self._sweeps] if self.structured
+                                   else [self._kkt]))
         with quiet_stdout():
             self._buf_warm, self._eval_warm = bind(F, args, outs)
             self._buf_cold, self._eval_cold = bind(Fc, args, outs)
@@ -861,6 +886,10 @@ class RTIStep(BufferedStep):
             self.native_status = str(stats.get("return_status", ""))
         if not math.isfinite(self._cost[0]):  # a NaN anywhere in the step reaches it
             return Status.NUMERICAL_ERROR
+        if not self.problem.solver_stats or self.compiled:
+            self.native_status = ""
+        self.native_status = rti_native(self.sqp_iterations, float(self._kkt[0]),
+                                        self.problem.qp.kkt_tol, self.native_status)
         return Status.OPTIMAL_INACCURATE
 
     def _fallback(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
@@ -908,6 +937,7 @@ class RTIStep(BufferedStep):
         compiled call), whose QP solver holds the statistics.
         """
         self.z[:] = np.nan
+        self._kkt[0] = np.nan
         self.solver_time_s, self.qp_iterations = float("nan"), -1
         status = Status.ERROR
         self.native_status = message[:200]
@@ -941,7 +971,8 @@ class RTIStep(BufferedStep):
         """The last step as a :class:`~gmpc.backends.base.SolveResult` (copies)."""
         return SolveResult(status, self.u.copy(), self.x.copy(), self.cost, wall_time_s,
                            self.solver_time_s, self.qp_iterations, self.native_status,
-                           slack={} if self.structured else self.problem.qp.slacks(self.w))
+                           slack={} if self.structured else self.problem.qp.slacks(self.w),
+                           kkt_residual=float(self._kkt[0]))
 
 
 def _failing_solver(qp: CasadiProblem, name: str) -> tuple[ca.Function, ca.Function]:
