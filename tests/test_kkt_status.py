@@ -159,3 +159,33 @@ def test_an_rti_step_says_it_is_gauss_newton_qps_with_the_last_qps_residual(fuse
     assert "(within 1e-06)" in native
     assert rti_native(1, 3e-3, 1e-6) == "RTI: 1 Gauss-Newton QP, QP KKT residual 3.0e-03 " \
                                         "(ABOVE 1e-06)"
+
+
+def test_the_documented_local_minima_have_both_kkt_residuals_at_rounding_level():
+    """docs/theory/statuses.rst: IPOPT and SQP find different minima, both optimal."""
+    from pathlib import Path
+
+    import problems
+    from gmpc.backends.base import SolveResult
+    from gmpc.compile import compile_problem
+    from gmpc.references import circle
+
+    ref = circle(0.15, 0.2, 0.02, 400)
+    form = problems.get("nmpc_euler")
+    page = (Path(__file__).parents[1] / "docs" / "theory" / "statuses.rst").read_text()
+    rows = {}
+    for solver in ("ipopt", "sqpmethod"):
+        spec = Spec(formulation="nmpc_euler", solver=solver).resolved()
+        pose = ref.poses[0] @ se2.from_xytheta(np.array([0.0, -0.2, 3.1]))
+        params = form.reference_params(ref)[:spec.horizon + 1]
+        x0 = form.initial_state(pose, ref.poses[0])
+        guess = SolveResult(Status.NOT_SOLVED, ref.u_d[:spec.horizon].copy(),
+                            form.initial_guess(x0, params), 0.0, 0.0)
+        rows[solver] = res = compile_problem(spec).solve(x0, params, guess)
+        assert res.status is Status.OPTIMAL and res.kkt_residual < 1e-8
+        mu, om = res.u[0]
+        for text in (f"{mu:+.3f} m/s", f"{om:+.3f} rad/s", f"{res.cost:.3f}"):
+            assert text.lstrip("+") in page or text in page, (solver, text)
+    ip, sq = rows["ipopt"], rows["sqpmethod"]
+    assert ip.u[0, 0] < 0 < sq.u[0, 0]  # reverse vs forward: two minimizers
+    assert sq.cost < ip.cost
