@@ -155,10 +155,9 @@ def test_an_rti_step_says_it_is_gauss_newton_qps_with_the_last_qps_residual(fuse
     assert set(rec.status) == {"optimal_inaccurate"}  # an iterate, not a converged NLP
     assert rec.kkt_residual is not None and np.all(rec.kkt_residual < 1e-9)
     native = ctrl.problem.step_stats[0]
-    assert native.startswith("RTI: 2 Gauss-Newton QPs, QP KKT residual ")
-    assert "(within 1e-06)" in native
-    assert rti_native(1, 3e-3, 1e-6) == "RTI: 1 Gauss-Newton QP, QP KKT residual 3.0e-03 " \
-                                        "(ABOVE 1e-06)"
+    assert native.startswith("RTI: 2 Gauss-Newton QPs, last QP's KKT residual within 1e-06")
+    assert rti_native(1, 3e-3, 1e-6) == "RTI: 1 Gauss-Newton QP, last QP's KKT residual " \
+                                        "ABOVE 1e-06"
 
 
 def test_the_documented_local_minima_have_both_kkt_residuals_at_rounding_level():

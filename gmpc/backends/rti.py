@@ -489,13 +489,21 @@ def rti_native(qps: int, residual: float, tol: float, qp_native: str = "") -> st
     An RTI step is not a converged NLP solution: it is the solution of ``qps`` QPs of a
     Gauss–Newton iteration from the shifted plan, so its status is always
     ``optimal_inaccurate``; what can be checked is the last QP, whose scaled KKT
-    residual (:mod:`gmpc.backends.kkt`) is reported here and in ``kkt_residual``.
-    E.g. ``"RTI: 1 Gauss-Newton QP, QP KKT residual 3.1e-15 (within 1e-06)"``.
+    residual (:mod:`gmpc.backends.kkt`) is compared with the tolerance here and recorded
+    in ``kkt_residual``. E.g. ``"RTI: 1 Gauss-Newton QP, last QP's KKT residual within
+    1e-06"``. The texts are formatted once (this is read every control step).
     """
-    within = "within" if residual <= tol else "ABOVE"
-    text = (f"RTI: {qps} Gauss-Newton QP{'s' if qps != 1 else ''}, QP KKT residual "
-            f"{residual:.1e} ({within} {tol:g})")
-    return f"{text}; {qp_native}" if qp_native else text
+    key = (qps, residual <= tol, tol, qp_native)
+    text = _RTI_TEXT.get(key)
+    if text is None:
+        within = "within" if residual <= tol else "ABOVE"
+        text = (f"RTI: {qps} Gauss-Newton QP{'s' if qps != 1 else ''}, last QP's KKT "
+                f"residual {within} {tol:g}")
+        text = _RTI_TEXT[key] = f"{text}; {qp_native}" if qp_native else text
+    return text
+
+
+_RTI_TEXT: dict[tuple[int, bool, float, str], str] = {}
 
 
 def _rti_status(qp_status: Status, native: str = "") -> Status:
@@ -845,6 +853,7 @@ class RTIStep(BufferedStep):
     def solve(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
               u_prev: np.ndarray | None = None) -> Status:
         """Run the step from the current guess; returns the shared status."""
+        self._describe = False
         self.pose[:] = pose.ravel()
         self.ref_inv[:] = ref_pose_inv.ravel()
         self.params[:] = params.ravel()
@@ -887,10 +896,28 @@ class RTIStep(BufferedStep):
         if not math.isfinite(self._cost[0]):  # a NaN anywhere in the step reaches it
             return Status.NUMERICAL_ERROR
         if not self.problem.solver_stats or self.compiled:
-            self.native_status = ""
-        self.native_status = rti_native(self.sqp_iterations, float(self._kkt[0]),
-                                        self.problem.qp.kkt_tol, self.native_status)
+            self._native = ""
+        self._describe = True  # native_status says what the step is (formatted when read)
         return Status.OPTIMAL_INACCURATE
+
+    _native = ""
+    _describe = False
+
+    @property
+    def native_status(self) -> str:
+        """The last step's native status.
+
+        For a solved step, what an RTI step is (:func:`rti_native`: its Gauss–Newton QPs
+        and the last QP's KKT residual).
+        """
+        if self._describe:
+            return rti_native(self.sqp_iterations, float(self._kkt[0]),
+                              self.problem.qp.kkt_tol, self._native)
+        return self._native
+
+    @native_status.setter
+    def native_status(self, value: str) -> None:
+        self._native, self._describe = value, False
 
     def _fallback(self, pose: np.ndarray, ref_pose_inv: np.ndarray, params: np.ndarray,
                   u_prev: np.ndarray | None) -> Status:
