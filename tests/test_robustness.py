@@ -116,7 +116,8 @@ def _stress(count: int) -> None:
         rec = closed_loop(ctrl, KinematicPlant("turtlebot3", twist_noise_std=0.01, seed=i), ref,
                           start=start)
         frame = rec.to_frame()
-        numeric = frame.select_dtypes("number").drop(columns=["solver_time_s"])
+        # NaN by design where unknown: the solver time, the KKT residual (not computed by cvxpy)
+        numeric = frame.select_dtypes("number").drop(columns=["solver_time_s", "kkt_residual"])
         assert np.all(np.isfinite(numeric.to_numpy())), (i, name, solver)
         assert set(rec.status) <= valid
         assert np.all(np.abs(rec.u) <= np.array([0.22, 2.84]) + 1e-12)
