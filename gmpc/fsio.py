@@ -376,6 +376,11 @@ def _read_bytes(path: Path) -> bytes | None:
         return None
 
 
+#: Looks, a few milliseconds apart, that must all find no manifest and no writer at work
+#: before :func:`read_verified` calls a folder torn.
+ABSENT_LOOKS = 3
+
+
 def _writer_at_work(folder: Path) -> bool:
     """Whether a write of ``folder`` is under way (or was killed).
 
@@ -416,13 +421,20 @@ def read_verified(folder: str | Path, names: Sequence[str] | None = None, *,
     """
     folder = Path(folder)
     last: bytes | None = None
+    absent = 0  # consecutive looks that found neither a manifest nor a writer at work
     for attempt in range(max(1, attempts)):
         if attempt:
             time.sleep(min(0.02, 0.001 * attempt))
         raw = _read_bytes(folder / manifest)
         if raw is None:
             if _writer_at_work(folder) or _read_bytes(folder / manifest) is not None:
+                absent = 0
                 continue  # a publish removed the manifest and is moving files in
+            # one look can fall between two publishes (the first's stage gone, the next's
+            # manifest already removed): torn only when it stays so
+            absent += 1
+            if absent < ABSENT_LOOKS and attempt + 1 < max(1, attempts):
+                continue
             raise TornFolderError(f"{what} {str(folder)!r} has no {manifest}: it is "
                                   "incomplete (interrupted write) or not written by gmpc; "
                                   "write it again")
