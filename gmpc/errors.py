@@ -104,6 +104,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "dask": ("dask", "distributed"),
     "parquet": ("pyarrow",),
     "video": ("imageio_ffmpeg",),
+    "planning": ("ompl",),
 }
 
 
@@ -111,7 +112,8 @@ def require_extra(extra: str, feature: str) -> None:
     """Check that the modules of an extra are installed (found, not imported).
 
     Args:
-        extra: A key of :data:`EXTRAS` (``"mujoco"``, ``"dask"``, ``"parquet"``).
+        extra: A key of :data:`EXTRAS` (``"mujoco"``, ``"dask"``, ``"parquet"``,
+            ``"video"``, ``"planning"``).
         feature: What needs it, for the message (e.g. ``"executor 'dask'"``).
 
     Raises:

@@ -290,8 +290,10 @@ def reference_frame(reference: Reference, columns: str = "poses") -> pd.DataFram
 
     Args:
         reference: Any reference.
-        columns: ``poses`` (``t, x, y, theta``, ``K + 1`` rows) or ``inputs``
-            (``t, mu, omega``, ``K`` rows; the start pose is not in it).
+        columns: ``poses`` (``t, x, y, theta``, ``K + 1`` rows), ``inputs``
+            (``t, mu, omega``, ``K`` rows; the start pose is not in it) or ``both``
+            (``t, x, y, theta, mu, omega``, ``K`` rows: each step's pose and input; read
+            back, the inputs integrated from the first pose define the reference).
 
     """
     if columns == "poses":
@@ -301,7 +303,12 @@ def reference_frame(reference: Reference, columns: str = "poses") -> pd.DataFram
     if columns == "inputs":
         return pd.DataFrame({"t": reference.t[:-1], "mu": reference.u_d[:, 0],
                              "omega": reference.u_d[:, 1]})
-    raise unknown_name("columns", columns, ("poses", "inputs"))
+    if columns == "both":
+        xyt = reference.xytheta[:-1]
+        return pd.DataFrame({"t": reference.t[:-1], "x": xyt[:, 0], "y": xyt[:, 1],
+                             "theta": xyt[:, 2], "mu": reference.u_d[:, 0],
+                             "omega": reference.u_d[:, 1]})
+    raise unknown_name("columns", columns, ("poses", "inputs", "both"))
 
 
 def write_reference(reference: Reference, path: str | Path, columns: str = "poses") -> Path:
