@@ -63,6 +63,7 @@ from gmpc.fsio import OutputLock, check_replaceable, lock_path
 from gmpc.headline import register as register_headline
 from gmpc.kinds.describe import help_lines as kind_help_lines
 from gmpc.loop import closed_loop
+from gmpc.plan_command import register as register_plan
 from gmpc.plants import KinematicPlant, Plant
 from gmpc.reference_files import read_reference
 from gmpc.robots import ROBOTS, Robot, get_robot
@@ -722,12 +723,13 @@ def _parser() -> argparse.ArgumentParser:
 
     register_bench(sub)
     register_headline(sub)
+    register_plan(sub)
     register_analysis(sub)  # experiment / sweep subcommands live beside what they drive
     return p
 
 
 #: Options whose value may start with "-" ("--x0 -0.06,-0.06,0", "--u-min -0.2,-2").
-_SIGNED = ("--x0", "--ref-start", "--goal", "--u-min", "--u-max", "--inputs", "--mu",
+_SIGNED = ("--x0", "--ref-start", "--goal", "--start", "--bounds", "--u-min", "--u-max", "--inputs", "--mu",
            "--omega", "--Q", "--R", "--Qf")
 
 

@@ -198,9 +198,9 @@ class Field:
         """Raise if a position is outside the bounds or not free (``start``, ``goal``)."""
         x, y = float(xy[0]), float(xy[1])
         if not self.inside_bounds(x, y):
-            raise ValidationError(field, f"({x:.6g}, {y:.6g}) is outside the bounds "
-                                         f"{list(self.bounds)} (XMIN,XMAX,YMIN,YMAX); widen "
-                                         "--bounds")
+            raise ValidationError("bounds", f"{list(self.bounds)} (XMIN,XMAX,YMIN,YMAX) "
+                                            f"exclude the {field} ({x:.6g}, {y:.6g}); widen "
+                                            "them")
         for i, k in enumerate(self.keep_outs):
             d = float(k.distance(np.array([[x, y]]), [0.0])[0]) - self.robot_radius
             if d < 0:
