@@ -729,8 +729,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 #: Options whose value may start with "-" ("--x0 -0.06,-0.06,0", "--u-min -0.2,-2").
-_SIGNED = ("--x0", "--ref-start", "--goal", "--start", "--bounds", "--u-min", "--u-max", "--inputs", "--mu",
-           "--omega", "--Q", "--R", "--Qf")
+_SIGNED = ("--x0", "--ref-start", "--goal", "--u-min", "--u-max", "--inputs", "--mu",
+           "--omega", "--Q", "--R", "--Qf", "--start", "--bounds")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

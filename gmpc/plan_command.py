@@ -1,8 +1,8 @@
-"""``gmpc plan``: start → goal through an obstacles file, written as a reference file.
+r"""``gmpc plan``: start → goal through an obstacles file, written as a reference file.
 
 ::
 
-    gmpc plan --start 0,0,0 --goal 2.8,0,0 --obstacles field.toml --robot turtlebot3 \\
+    gmpc plan --start 0,0,0 --goal 2.8,0,0 --obstacles field.toml --robot turtlebot3 \
         --out plan.csv [--seed N] [--time-limit S] [--bounds XMIN,XMAX,YMIN,YMAX]
 
 The obstacles file holds ``[[obstacles]]`` tables in the forms of the keep-out constraints

@@ -14,7 +14,8 @@ from gmpc.errors import MissingExtraError, ValidationError
 from gmpc.reference_files import read_reference
 from gmpc.robots import TURTLEBOT3, get_robot
 
-ompl = pytest.importorskip("ompl", reason="needs the 'planning' extra: pip install 'gmpc[planning]'")
+ompl = pytest.importorskip("ompl", reason="needs the 'planning' extra: "
+                                          "pip install 'gmpc[planning]'")
 
 from gmpc.planning import Field, NoPathError, footprint_radius, plan, write_plan  # noqa: E402
 from gmpc.planning.sampling import plan_path  # noqa: E402
