@@ -10,7 +10,9 @@ A *resolved reference table* (what a :class:`~analysis.schema.RunTask` carries) 
   ``start`` (an inputs file's start pose, optional);
 * ``object`` — a :class:`~gmpc.references.Reference` built in Python (or returned by a
   callable of the control period): ``object`` (a :class:`ReferenceSource`), ``name`` and
-  ``sha256`` (of its poses, inputs and period).
+  ``sha256`` (of its poses, inputs and period);
+* ``plan`` — planned through keep-outs (:mod:`analysis.plan_reference`): its keys,
+  ``robot`` and ``sha256`` (of the planned reference; planning again must give it).
 
 The content hash is part of the table, hence of the run's identity
 (:attr:`~analysis.schema.RunTask.hash`): a run made from other content is never reused.
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.plan_reference import planned
 from gmpc import references
 from gmpc.errors import ValidationError
 from gmpc.reference_files import read_reference
@@ -175,6 +178,14 @@ def build_reference(ref: Mapping[str, Any]) -> Reference:
         return truncate(out, steps)
     if kind == "object":
         return truncate(ref["object"].at(dt), steps)
+    if kind == "plan":
+        out = planned(ref, ref["robot"], dt).reference
+        if ref.get("sha256") and reference_sha256(out) != ref["sha256"]:
+            raise ValidationError("reference", f"planning again gave another reference "
+                                  f"(sha256 {reference_sha256(out)}, the experiment was "
+                                  f"loaded with {ref['sha256']}): the planner's time_limit "
+                                  "cut it before its iterations; raise time_limit")
+        return truncate(out, steps)
     p = {**REFERENCE_PARAMS[kind], **{k: v for k, v in ref.items()
                                      if k not in ("kind", "dt", "steps")}}
     if kind == "circle":

@@ -22,6 +22,7 @@ from typing import Any
 import pandas as pd
 
 from analysis.executors import EXECUTORS, Executor, make_executor
+from analysis.plan_reference import plan_outputs, planned
 from analysis.plots import experiment_figures, input_limits
 from analysis.report import report_markdown
 from analysis.schema import (
@@ -305,6 +306,12 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
         ("paths", "errors", "inputs", "controller_time") + (("ablation",) if exp.sweep
                                                               else ()))
     staged: dict[str, list[Path]] = {}
+    plan_files: dict[str, Any] = {}
+    if exp.reference["kind"] == "plan":  # the plan's table, figure and animation
+        plan_files, plan_md, draw_plan = plan_outputs(
+            planned(exp.reference, exp.robot, tasks[0].reference["dt"]), steps, runs,
+            runs_dir, exp.title)
+        summary_md = f"{summary_md}\n\n## The plan and its tracking\n\n{plan_md}"
 
     def write_figures(path: Path) -> None:
 
@@ -314,6 +321,8 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
             ablation_metrics=rep.ablation_metrics, ablation_hue=rep.ablation_hue,
             log_errors=rep.log_errors, obstacles=tasks[0].plant.get("obstacles", ()),
             limits=input_limits(items)))
+        if plan_files:
+            staged["plan"] = draw_plan(path)
 
     def write_report(path: Path) -> None:
         info = {"plant": tasks[0].plant["kind"], "executor": ex_desc, "quick": quick,
@@ -332,6 +341,8 @@ def _run_locked(exp: Experiment, tasks: list[RunTask], out: Path, t0: float, *,
                                   "plant": tasks[0].plant, "quick": quick,
                                   "runs": len(tasks)}),
     }
+    if plan_files:
+        files.update(plan_files)
     if figures:
         files["figures"] = write_figures
     files["report.md"] = write_report

@@ -15,7 +15,7 @@ Schema (every key optional unless marked; an unknown key is a
                                       # a spec's dt overrides
 
     [reference]                       # required
-    kind = "circle"                   # circle | butterfly | pose_regulation | file
+    kind = "circle"                   # circle | butterfly | pose_regulation | file | plan
     duration = 20.0                   # s (or steps = 1000); butterfly: one period
     mu = 0.15                         # circle: m/s; omega (rad/s); start = [x, y, θ]
     # butterfly: scale (m), period (s), start, official_feedforward (bool: the official
@@ -24,6 +24,8 @@ Schema (every key optional unless marked; an unknown key is a
     # t, x, y, theta (poses) or t, mu, omega (inputs), read as `gmpc run --reference
     # file:PATH` reads it; start = [x, y, θ] for an inputs file; duration / steps
     # default to the whole file, whose t spacing is the period
+    # plan: start, goal, obstacles (keep-out tables), bounds, seed, iterations, ... planned
+    # through the keep-outs with OMPL (extra 'planning'; analysis.plan_reference)
 
     [plant]
     kind = "kinematic"                # kinematic | mujoco (CLI --plant overrides)
@@ -118,6 +120,7 @@ import problems
 from analysis import fingerprint, learning, mismatch
 from analysis.grid import SPEC_FIELDS, axis_values, expand_grid, number
 from analysis.paths import EXPERIMENT_ROOTS, check_root, normalize, set_path
+from analysis.plan_reference import PLAN_KEYS, parse_plan, planned
 from analysis.plots import FIGURE_KINDS
 from analysis.reference_sources import (
     GENERATED,
@@ -160,8 +163,9 @@ EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
 
 TOP_KEYS = ("name", "title", "paper", "description", "robot", "dt", "reference", "plant",
             "start", "seeds", "controllers", "sweep", "report", "quick")
-#: Reference kinds of an experiment: the generators, a file, a Python object.
-REFERENCE_KINDS = (*GENERATED, "file", "object")
+#: Reference kinds of an experiment: the generators, a file, a Python object, a plan
+#: (:mod:`analysis.plan_reference`).
+REFERENCE_KINDS = (*GENERATED, "file", "object", "plan")
 #: Keys of a ``file`` / ``object`` reference table (besides ``kind``).
 FILE_KEYS = ("path", "duration", "steps", "start")
 OBJECT_KEYS = ("object", "duration", "steps")
@@ -609,7 +613,7 @@ class Experiment:
         kind = ref["kind"]
         if kind not in REFERENCE_KINDS:
             raise unknown_name("reference.kind", kind, REFERENCE_KINDS)
-        own = {"file": FILE_KEYS, "object": OBJECT_KEYS}.get(kind) or (
+        own = {"file": FILE_KEYS, "object": OBJECT_KEYS, "plan": PLAN_KEYS}.get(kind) or (
             "duration", "steps", *REFERENCE_PARAMS[kind])
         _check_keys("reference", ref, ["kind", *own])
         if "duration" in ref and "steps" in ref:
@@ -645,6 +649,8 @@ class Experiment:
                     read_reference(path, start=ref["start"])
                 except ValidationError as exc:
                     raise ValidationError("reference.start", str(exc)) from exc
+        if kind == "plan":
+            parse_plan(ref, self.robot)
         if kind == "object" and "object" not in ref:
             raise ValidationError("reference.object", "required: a Reference or a callable "
                                                       "of dt returning one")
@@ -1129,6 +1135,10 @@ class Experiment:
                                             f"({file_dt!r} s); leave dt unset to take the "
                                             "file's")
             what = f"the file {src['path']!r}"
+        elif kind == "plan":
+            r = planned(src, self.robot, dt).reference
+            available, what = r.steps, "the plan"
+            ref.update(robot=self.robot, sha256=reference_sha256(r))
         else:
             r = src["object"].at(dt)
             available, what = r.steps, f"the reference {src['object'].name!r}"

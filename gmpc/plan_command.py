@@ -71,7 +71,7 @@ def run_plan(args: argparse.Namespace) -> int:
     probe = Field.from_tables(tables, (0.0, 1.0, 0.0, 1.0), radius)
     bounds = (_floats(args.bounds, 4, "bounds") if args.bounds
               else default_bounds([start, goal], probe.keep_outs))
-    field = Field(probe.keep_outs, bounds, radius)
+    field = Field(probe.keep_outs, tuple(bounds), radius)  # type: ignore[arg-type]
     out = Path(args.out)
     if out.suffix.lower() not in (".csv", ".parquet", ".pq"):
         raise ValidationError("out", f"{str(out)!r}: allowed suffixes .csv, .parquet, .pq")
