@@ -222,3 +222,87 @@ def test_without_ompl_one_error_names_the_planning_extra(monkeypatch, tmp_path, 
                       str(tmp_path / "p.csv")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "gmpc[planning]" in err
+
+
+# ------------------------------------------------------------------ the experiment
+def _plan_experiment(**reference) -> dict:
+    return {
+        "name": "tiny_plan", "robot": "turtlebot3",
+        "reference": {"kind": "plan", "start": [0.0, 0.0, 0.0], "goal": [1.9, 0.0, 0.0],
+                      "bounds": list(BOUNDS), "seed": 3, "iterations": 200,
+                      "obstacles": FIELD, **reference},
+        "start": {"pose": [-0.03, 0.02, 0.1]},
+        # not compiled to C: a fresh cache would spend seconds on the compiler
+        "controllers": [{"label": "GMPC", "controller": "gmpc", "horizon": 10,
+                         "constraints": FIELD, "solver_options": {"codegen": False}}],
+    }
+
+
+def test_plan_reference_experiment_tabulates_the_plan_and_its_tracking(tmp_path):
+    from analysis.experiment import Experiment, run_experiment
+    from analysis.plan_reference import PLAN_TABLE_COLUMNS
+
+    exp = Experiment.from_dict(_plan_experiment())
+    task = exp.tasks()[0]
+    assert task.reference["kind"] == "plan" and len(task.reference["sha256"]) == 64
+    res = run_experiment(exp, tmp_path / "out", progress=False, figures=False)
+    table = pd.read_csv(tmp_path / "out" / "plan.csv")
+    assert tuple(table.columns) == PLAN_TABLE_COLUMNS and list(table["label"]) == ["GMPC"]
+    row = table.iloc[0]
+    assert row.planning_time_s > 0 and 1.9 < row.path_length_m < 2.9
+    assert row.clearance_min_m > 0 and row.goal_error_m < 0.02
+    assert row.e_p_rmse == pytest.approx(float(res.runs["e_p_rmse"].iloc[0]))
+    assert "## The plan and its tracking" in (tmp_path / "out" / "summary.md").read_text()
+    # the plan as a reference file: what `gmpc run --reference file:PATH` reads
+    back = read_reference(tmp_path / "out" / "plan_reference.csv")
+    assert back.steps == task.reference["steps"]
+
+
+def test_plan_reference_errors_name_the_key():
+    from analysis.experiment import Experiment
+
+    with pytest.raises(ValidationError, match=r"^reference\.start: .*inside obstacles\[0\]"):
+        Experiment.from_dict(_plan_experiment(start=[0.6, 0.12, 0.0]))
+    no_goal = _plan_experiment()
+    del no_goal["reference"]["goal"]
+    with pytest.raises(ValidationError, match=r"^reference\.goal: required"):
+        Experiment.from_dict(no_goal)
+    with pytest.raises(ValidationError, match=r"^reference\.iterations: expected an integer"):
+        Experiment.from_dict(_plan_experiment(iterations=0))
+    with pytest.raises(ValidationError, match=r"^reference\.seeds: unknown key.*'seed'"):
+        Experiment.from_dict(_plan_experiment(seeds=2))
+    with pytest.raises(ValidationError, match=r"^reference\.obstacles\[1\]\.vertices"):
+        Experiment.from_dict(_plan_experiment(obstacles=[FIELD[0], {"kind": "polygon"}]))
+
+
+def test_bundled_plan_and_track_field_and_controllers():
+    import tomllib
+    from pathlib import Path
+
+    data = tomllib.loads((Path(__file__).parents[1] / "experiments" /
+                          "plan_and_track.toml").read_text())
+    field = data["reference"]["obstacles"]
+    kinds = [o["kind"] for o in field]
+    assert kinds.count("obstacle") >= 2 and kinds.count("polygon") >= 2 and "ellipse" in kinds
+    assert data["plant"]["kinematic"]["obstacles"] == field
+    controllers = {c["controller"]: c for c in data["controllers"]}
+    assert set(controllers) == {"gmpc", "nmpc_euler", "nmpc_lie"}
+    for c in controllers.values():  # the keep-outs also as constraints
+        assert [d for d in c["constraints"] if d["kind"] != "rate_limit"] == field
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["kinematic",
+                                   pytest.param("mujoco", marks=pytest.mark.extra("mujoco"))])
+def test_plan_and_track_experiment_every_controller_reaches_the_goal(tmp_path, plant):
+    from analysis.experiment import run_experiment
+
+    run_experiment("plan_and_track", tmp_path / plant, plant=plant, quick=True,
+                   progress=False)
+    table = pd.read_csv(tmp_path / plant / "plan.csv")
+    assert sorted(table["label"]) == ["GMPC", "NMPC Euler", "NMPC Lie"]
+    assert table[["planning_time_s", "path_length_m", "e_p_rmse", "clearance_min_m",
+                  "goal_error_m"]].notna().all().all()
+    assert (table["clearance_min_m"] > 0).all() and (table["goal_error_m"] < 0.02).all()
+    figs = tmp_path / plant / "figures"
+    assert (figs / "plan.png").stat().st_size > 0 and (figs / "plan.gif").stat().st_size > 0
