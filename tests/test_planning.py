@@ -306,3 +306,18 @@ def test_plan_and_track_experiment_every_controller_reaches_the_goal(tmp_path, p
     assert (table["clearance_min_m"] > 0).all() and (table["goal_error_m"] < 0.02).all()
     figs = tmp_path / plant / "figures"
     assert (figs / "plan.png").stat().st_size > 0 and (figs / "plan.gif").stat().st_size > 0
+
+
+@pytest.mark.parametrize("rate", [None, (1.0, 8.0)])
+def test_a_piece_between_two_cusps_is_driven_from_rest_to_rest(rate):
+    # forwards 10 cm, back 0.2 mm (Reeds-Shepp paths have such pieces), forwards 10 cm
+    x = np.r_[np.linspace(0.0, 0.1, 101), 0.1 - np.array([0.0001, 0.0002]),
+              np.linspace(0.0998, 0.1998, 101)[1:]]
+    xyt = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    ref = time_parameterize(xyt, TURTLEBOT3, max_rate=rate)
+    assert ref.xytheta[-1, 0] == pytest.approx(0.1998, abs=1e-6)
+    assert np.max(np.abs(ref.u_d[:, 0])) <= 0.22
+    if rate is not None:  # slow enough at the cusps to drive the reverse piece backwards
+        assert np.min(ref.u_d[:, 0]) < 0
+        du = np.abs(np.diff(np.r_[0.0, ref.u_d[:, 0], 0.0])) / ref.dt
+        assert np.max(du) <= rate[0] * (1 + 1e-6)

@@ -8,7 +8,9 @@ largest one with
 
 * ``v ≤ f μ_max`` forwards, ``v ≤ -f μ_min`` in reverse, and ``v |κ| ≤ f ω_max`` (or
   ``-f ω_min`` for a right turn), with the headroom fraction ``f`` (:data:`HEADROOM`);
-* ``v = 0`` at the start, the goal and every cusp (a change of direction);
+* ``v = 0`` at the start, the goal and every cusp (a change of direction; a piece between
+  two cusps is driven from rest to rest at the acceleration limit, or at half the speed
+  bound on average without one);
 * with rate limits ``(a_μ, a_ω)`` (m/s², rad/s²): ``d(v²)/ds ≤ 2 a`` forwards and
   backwards along the path, ``a = f min(a_μ, a_ω / |κ|)`` (so ``ω = v κ`` changes no
   faster than ``a_ω`` on an arc), and where a rate is still exceeded between two samples
@@ -183,10 +185,13 @@ def time_parameterize(xytheta: Any, robot: Robot, dt: float | None = None,
     for _ in range(_MAX_ROUNDS):
         v = _profile(ds, cap, accel)
         mean = v[:-1] + v[1:]
-        if np.any(mean <= 0):
-            raise ValidationError("path", "a piece of the path has zero speed at both ends "
-                                          "(two cusps in a row); plan again with another seed")
-        t_nodes = np.r_[0.0, np.cumsum(2.0 * ds / mean)]
+        rest = mean <= 0  # a piece between two cusps (Reeds-Shepp: sub-millimetre ones occur)
+        dt_piece = 2.0 * ds / np.where(rest, 1.0, mean)
+        # from rest to rest: at the acceleration limit (half way up, half way down), or at
+        # half the speed bound on average without one
+        dt_piece[rest] = (2.0 * np.sqrt(ds[rest] / accel[rest]) if accel is not None
+                          else 2.0 * ds[rest] / v_dir[rest])
+        t_nodes = np.r_[0.0, np.cumsum(dt_piece)]
         K = max(1, int(math.ceil(t_nodes[-1] / dt - 1e-9)))
         sk = np.interp(np.arange(K + 1) * dt, t_nodes, s)
         sk[-1] = s[-1]
