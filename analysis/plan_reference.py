@@ -36,8 +36,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from analysis.animate import animate_run
+from analysis.plots import figure_paths, figure_title, save_figure
 from gmpc.errors import ValidationError, check_finite, unknown_name
-from gmpc.planning import Field, Plan, footprint_radius, plan
+from gmpc.planning import Field, Plan, footprint_radius, plan, write_plan
 from gmpc.planning.field import default_bounds
 from gmpc.planning.sampling import PLANNERS
 from gmpc.robots import get_robot
@@ -189,10 +191,6 @@ def plan_outputs(p: Plan, steps: pd.DataFrame, runs: pd.DataFrame, runs_dir: Any
     ``plan.gif`` (the first successful run; :func:`analysis.animate.animate_run`), and
     returns their paths.
     """
-    from analysis.animate import animate_run
-    from analysis.plots import figure_paths, figure_title, save_figure
-    from gmpc.planning import write_plan
-
     table = plan_table(p, steps, runs)
     md = plan_markdown(table)
     files: dict[str, Any] = {
