@@ -321,3 +321,19 @@ def test_a_piece_between_two_cusps_is_driven_from_rest_to_rest(rate):
         assert np.min(ref.u_d[:, 0]) < 0
         du = np.abs(np.diff(np.r_[0.0, ref.u_d[:, 0], 0.0])) / ref.dt
         assert np.max(du) <= rate[0] * (1 + 1e-6)
+
+
+def test_the_free_grid_is_never_optimistic():
+    f = _field()
+    buffer = 0.005
+    g = f.grid(buffer)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform([BOUNDS[0], BOUNDS[2]], [BOUNDS[1], BOUNDS[3]], size=(20000, 2))
+    i = ((xy[:, 0] - g.x0) / g.h + 0.5).astype(int)
+    j = ((xy[:, 1] - g.y0) / g.h + 0.5).astype(int)
+    free = g.free[i, j]
+    exact = f.clearance(xy)
+    assert np.all(exact[free] >= buffer)  # free by the grid: free by the exact distance
+    # and not much more pessimistic than exact: at most h*sqrt(2) lost
+    assert np.all(free[exact >= buffer + g.h * np.sqrt(2.0)])
+    assert 0.3 < free.mean() < 0.95

@@ -154,25 +154,6 @@ class Field:
         b = self.bounds
         return b[0] <= x <= b[1] and b[2] <= y <= b[3]
 
-    def is_free(self, x: float, y: float, buffer: float = 0.0) -> bool:
-        """Whether ``(x, y)`` is inside the bounds and clears every keep-out by ``buffer`` (m).
-
-        Keep-outs whose disc (extent + margin) is farther than ``robot_radius + buffer``
-        are skipped without their exact distance (the planner asks this per state).
-        """
-        if not self.inside_bounds(x, y):
-            return False
-        need = self.robot_radius + buffer
-        p = None
-        for k, (cx, cy, r) in zip(self.keep_outs, self._discs, strict=True):  # type: ignore[attr-defined]
-            if math.hypot(x - cx, y - cy) - r >= need:
-                continue
-            if p is None:
-                p = np.array([[x, y]])
-            if float(k.distance(p, [0.0])[0]) < need:
-                return False
-        return True
-
     def grid(self, buffer: float = 0.0, h: float = GRID_STEP) -> FreeGrid:
         """The :class:`FreeGrid` of the bounds at spacing ``h`` (m), clearing by ``buffer`` (m).
 
