@@ -16,19 +16,27 @@ A plan reference table::
     turning_radius = 0.17             # m; default: full speed uses half the turn rate
     max_rate = [1.0, 6.0]             # m/s², rad/s²; default none
 
-is planned once per process and period (:func:`planned`, cached by the table's content;
-the planner is deterministic given its seed and iteration budget, so a worker process
-that plans again gets the same reference, which :func:`check_same` verifies against the
-content hash the run's task carries). :func:`plan_table` is the experiment's table of
-the plan and its tracking: planning time, path length, tracking RMSE, clearance (from the
-tracked poses) and goal error, one row per run.
+is planned once (:func:`planned`): cached per process and on disk, under
+``$GMPC_CACHE/plans`` (default ``~/.cache/gmpc``), by a hash of the table, the robot, the
+period, OMPL's version and the planner's source code. The disk cache holds the planner's
+path (the slow part; written atomically, a file that does not read back whole is planned
+again) and the time it took; the path is timed and checked again on every load. The
+planner is deterministic given its seed and iteration budget, so a worker process with
+another cache gets the same reference; the run's task carries its content hash, which
+:func:`analysis.reference_sources.build_reference` checks. :func:`plan_table` is the
+experiment's table of the plan and its tracking: planning time, path length, tracking
+RMSE, clearance (from the tracked poses) and goal error, one row per run.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
+import inspect
+import io
 import json
 import threading
+import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -38,10 +46,13 @@ import pandas as pd
 
 from analysis.animate import animate_run
 from analysis.plots import figure_paths, figure_title, save_figure
+from gmpc.backends.codegen import cache_root
 from gmpc.errors import ValidationError, check_finite, unknown_name
-from gmpc.planning import Field, Plan, footprint_radius, plan, write_plan
+from gmpc.fsio import write_file
+from gmpc.planning import Field, Plan, footprint_radius, plan, sampling, write_plan
+from gmpc.planning import field as field_module
 from gmpc.planning.field import default_bounds
-from gmpc.planning.sampling import PLANNERS
+from gmpc.planning.sampling import PLANNERS, PlannedPath
 from gmpc.robots import get_robot
 
 __all__ = ["PLAN_KEYS", "PLAN_DEFAULTS", "parse_plan", "planned", "plan_table",
@@ -122,8 +133,46 @@ def parse_plan(ref: dict[str, Any], robot: str) -> dict[str, Any]:
 
 def _key(ref: Mapping[str, Any], robot: str, dt: float) -> str:
     own = {k: ref.get(k, PLAN_DEFAULTS[k]) for k in PLAN_DEFAULTS}
-    text = json.dumps({"plan": own, "robot": robot, "dt": float(dt)}, sort_keys=True)
+    try:
+        ompl = importlib.metadata.version("ompl")
+    except importlib.metadata.PackageNotFoundError:
+        ompl = "none"
+    code = hashlib.sha256((inspect.getsource(sampling) + inspect.getsource(field_module))
+                          .encode()).hexdigest()
+    text = json.dumps({"plan": own, "robot": robot, "dt": float(dt), "ompl": ompl,
+                       "code": code}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+_META = ("length", "raw_length", "planning_time", "iterations", "planner",
+         "turning_radius", "seed")
+
+
+def _read_cached(path: Path) -> PlannedPath | None:
+    """The planner's path cached in ``path``, or ``None`` (missing, partial or foreign)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            xyt = np.array(z["xytheta"], dtype=float)
+        if xyt.ndim != 2 or xyt.shape[1] != 3 or len(xyt) < 2 or set(meta) != set(_META):
+            return None
+        return PlannedPath(xyt, float(meta["length"]), float(meta["raw_length"]),
+                           float(meta["planning_time"]), int(meta["iterations"]),
+                           str(meta["planner"]), float(meta["turning_radius"]),
+                           int(meta["seed"]))
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
+        return None
+
+
+def _write_cached(path: Path, p: PlannedPath) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, xytheta=p.xytheta,
+             meta=np.array(json.dumps({k: getattr(p, k) for k in _META})))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_file(path, buf.getvalue())
+    except OSError:  # a read-only cache: plan again next time
+        pass
 
 
 def planned(ref: Mapping[str, Any], robot: str, dt: float) -> Plan:
@@ -135,11 +184,16 @@ def planned(ref: Mapping[str, Any], robot: str, dt: float) -> Plan:
     with _LOCK:
         if key not in _PLANS:
             p = {k: ref.get(k, v) for k, v in PLAN_DEFAULTS.items()}
-            _PLANS[key] = plan(_field(ref, robot), p["start"], p["goal"], get_robot(robot),
-                               seed=p["seed"], time_limit=float(p["time_limit"]),
-                               iterations=p["iterations"], planner=p["planner"],
-                               turning_radius=p["turning_radius"], dt=dt,
-                               max_rate=p["max_rate"])
+            file = cache_root() / "plans" / f"{key}.npz"
+            cached = _read_cached(file)
+            out = plan(_field(ref, robot), p["start"], p["goal"], get_robot(robot),
+                       seed=p["seed"], time_limit=float(p["time_limit"]),
+                       iterations=p["iterations"], planner=p["planner"],
+                       turning_radius=p["turning_radius"], dt=dt, max_rate=p["max_rate"],
+                       path=cached)
+            if cached is None:
+                _write_cached(file, out.path)
+            _PLANS[key] = out
         return _PLANS[key]
 
 

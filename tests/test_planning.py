@@ -337,3 +337,26 @@ def test_the_free_grid_is_never_optimistic():
     # and not much more pessimistic than exact: at most h*sqrt(2) lost
     assert np.all(free[exact >= buffer + g.h * np.sqrt(2.0)])
     assert 0.3 < free.mean() < 0.95
+
+
+def test_a_plan_reference_is_cached_on_disk_by_its_content(tmp_path, monkeypatch):
+    from analysis import plan_reference as pr
+
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(pr, "_PLANS", {})
+    ref = pr.parse_plan(_plan_experiment()["reference"], "turtlebot3")
+    first = pr.planned(ref, "turtlebot3", 0.02)
+    files = list((tmp_path / "cache" / "plans").glob("*.npz"))
+    assert len(files) == 1
+    monkeypatch.setattr(pr, "_PLANS", {})
+    plan_module = importlib.import_module("gmpc.planning.plan")  # the module, not plan()
+    with monkeypatch.context() as m:  # the planner is not called
+        m.setattr(plan_module, "plan_path", lambda *a, **k: pytest.fail("planned again"))
+        again = pr.planned(ref, "turtlebot3", 0.02)
+    np.testing.assert_array_equal(again.reference.u_d, first.reference.u_d)
+    assert again.path.planning_time == first.path.planning_time  # the recorded time
+    files[0].write_bytes(files[0].read_bytes()[:100])  # a partial file: planned again
+    monkeypatch.setattr(pr, "_PLANS", {})
+    third = pr.planned(ref, "turtlebot3", 0.02)
+    np.testing.assert_array_equal(third.reference.u_d, first.reference.u_d)
+    assert pr._read_cached(files[0]) is not None  # rewritten whole

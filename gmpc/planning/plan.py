@@ -113,7 +113,7 @@ def plan(field: Field, start: Sequence[float], goal: Sequence[float], robot: Rob
          seed: int = 0, time_limit: float = 5.0, iterations: int = 2000,
          planner: str = "rrtstar", turning_radius: float | None = None,
          dt: float | None = None, max_rate: Sequence[float] | None = None,
-         headroom: float = HEADROOM) -> Plan:
+         headroom: float = HEADROOM, path: PlannedPath | None = None) -> Plan:
     """Plan from ``start`` to ``goal`` and time the path within ``robot``'s limits.
 
     Args:
@@ -130,6 +130,8 @@ def plan(field: Field, start: Sequence[float], goal: Sequence[float], robot: Rob
         dt: Sample period (s); default the robot's.
         max_rate: Rate limits ``(a_μ, a_ω)`` (m/s², rad/s²) or ``None``.
         headroom: Fraction of each bound used.
+        path: The planner's path for these arguments, made before (a cache): the planner
+            is skipped, the path timed and checked as a new one.
 
     Raises:
         MissingExtraError: The ``planning`` extra (OMPL) is not installed.
@@ -143,7 +145,10 @@ def plan(field: Field, start: Sequence[float], goal: Sequence[float], robot: Rob
     for name, q in (("start", s0), ("goal", g0)):
         if q.shape != (3,) or not np.all(np.isfinite(q)):
             raise ValidationError(name, f"expected X,Y,THETA (m, m, rad), got {q.tolist()}")
-    path = plan_path(field, s0, g0, float(rho), seed, time_limit, iterations, planner)
+    if path is None:
+        path = plan_path(field, s0, g0, float(rho), seed, time_limit, iterations, planner)
+    elif not np.allclose(path.xytheta[[0, -1]], [s0, g0], rtol=0, atol=1e-9):
+        raise ValidationError("path", "the given path does not run from the start to the goal")
     rate = None if max_rate is None else (float(max_rate[0]), float(max_rate[1]))
     params = {"start": s0.tolist(), "goal": g0.tolist(), "seed": seed, "planner": planner,
               "turning_radius": float(rho), "robot": robot.name}
