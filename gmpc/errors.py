@@ -109,6 +109,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "dask": ("dask", "distributed"),
     "parquet": ("pyarrow",),
     "video": ("imageio_ffmpeg",),
+    "planning": ("ompl",),
 }
 
 
@@ -116,7 +117,8 @@ def require_extra(extra: str, feature: str) -> None:
     """Check that the modules of an extra are installed (found, not imported).
 
     Args:
-        extra: A key of :data:`EXTRAS` (``"mujoco"``, ``"dask"``, ``"parquet"``).
+        extra: A key of :data:`EXTRAS` (``"mujoco"``, ``"dask"``, ``"parquet"``,
+            ``"video"``, ``"planning"``).
         feature: What needs it, for the message (e.g. ``"executor 'dask'"``).
 
     Raises:
