@@ -22,8 +22,10 @@ LOCK_EXTRAS := --extra all --extra dev --extra docs
 # workers with a threaded OpenBLAS each on 2 cores spent most of their time contending:
 # a 2000x21 SVD took 0.3 s instead of 2 ms). Only the thread count is set here: the BLAS
 # kernel (OPENBLAS_CORETYPE, OPENBLAS_L2_SIZE) is the machine's own.
+# The generated C is compiled at -O0 in the tests (gmpc.backends.codegen.OPT_ENV): the same
+# numbers, compiled 4x faster (a fresh machine compiles ~130 libraries); `gmpc bench` keeps -O2.
 PYTEST := -m pytest -q -m "not slow" -n auto --durations=25
-TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
+TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 GMPC_CODEGEN_OPT=-O0
 
 .PHONY: demo test test-slow test-core test-min test-py lint bench headline docs lock sysdeps clean
 

@@ -7,8 +7,10 @@ import stat
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from gmpc.backends import codegen
+from gmpc.errors import ValidationError
 
 
 def _function() -> ca.Function:
@@ -54,3 +56,21 @@ def test_a_compiler_without_march_native_gets_the_portable_flags(tmp_path, monke
     assert "-march=native" not in calls[2]
     assert all(fl in calls[2].split() for fl in codegen.PORTABLE_CFLAGS)
     assert os.path.exists(tmp_path / "cache" / "codegen")
+
+
+def test_the_optimization_level_is_the_environments_and_keeps_every_number(tmp_path,
+                                                                           monkeypatch):
+    monkeypatch.setenv("GMPC_CACHE", str(tmp_path / "cache"))
+    f = _function()
+    x = np.array([1.0, 2.0, -0.5])
+    for level in ("-O0", "-O2"):
+        monkeypatch.setenv(codegen.OPT_ENV, level)
+        assert level in codegen._flags(codegen.CFLAGS)
+        assert [fl for fl in codegen._flags(codegen.CFLAGS) if fl.startswith("-O")] == [level]
+        (g,) = codegen.compiled([f]) or [None]
+        assert g is not None
+        np.testing.assert_array_equal(np.asarray(g(x)), np.asarray(f(x)))
+    assert len(list((tmp_path / "cache" / "codegen").glob("*.so"))) == 2  # one per level
+    monkeypatch.setenv(codegen.OPT_ENV, "-Ofast")
+    with pytest.raises(ValidationError, match=r"^GMPC_CODEGEN_OPT: must be one of -O0, -O1"):
+        codegen._flags(codegen.CFLAGS)

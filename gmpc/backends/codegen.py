@@ -35,6 +35,7 @@ from pathlib import Path
 import casadi as ca
 
 from gmpc.backends import codecache
+from gmpc.errors import ValidationError
 
 __all__ = ["compiled", "cache_dir", "cache_root", "CFLAGS", "FALLBACK_CFLAGS", "PORTABLE_CFLAGS",
            "MAX_SOURCE_BYTES"]
@@ -61,7 +62,29 @@ PORTABLE_CFLAGS = FALLBACK_CFLAGS[-1]
 #: that size the compiled call does not pay.
 MAX_SOURCE_BYTES = 1_000_000
 
+#: The environment variable that sets the optimization level of the generated code, and
+#: the levels it accepts. ``-O0`` compiles about 4x faster (0.3 s instead of 1.15 s for
+#: the N = 10 GMPC step) and runs slower; the numbers are the same at every level (no
+#: ``-ffast-math``, ``-ffp-contract=off``: IEEE operations in the order written). The
+#: test suite sets ``-O0`` (``make test``), the benchmarks keep the default ``-O2``.
+OPT_ENV = "GMPC_CODEGEN_OPT"
+OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3")
+
 _NOTICED: set[str] = set()
+
+
+def _flags(flags: Sequence[str]) -> list[str]:
+    """``flags`` with the optimization level of :data:`OPT_ENV` when it is set.
+
+    Raises:
+        ValidationError: The variable holds another value than :data:`OPT_LEVELS`.
+    """
+    level = os.environ.get(OPT_ENV, "").strip()
+    if not level:
+        return list(flags)
+    if level not in OPT_LEVELS:
+        raise ValidationError(OPT_ENV, f"must be one of {', '.join(OPT_LEVELS)}, got {level!r}")
+    return [level if f.startswith("-O") else f for f in flags]
 #: Wall time (s) of the last compilation in this process (a cached library costs none).
 last_compile_s = 0.0
 
@@ -114,13 +137,13 @@ def _build(cc: str, include: str, libs: list[str], base: str, source: str, name:
     with tempfile.TemporaryDirectory() as tmp:
         Path(tmp, f"{base}.c").write_text(source)
         args = [f"{base}.c", "-o", "lib.so", *libs]
-        proc = subprocess.run([cc, *CFLAGS, include, *args], capture_output=True, text=True,
+        proc = subprocess.run([cc, *_flags(CFLAGS), include, *args], capture_output=True, text=True,
                               check=False, cwd=tmp)
         for flags in FALLBACK_CFLAGS:  # a compiler without the x86 or native flags
             if proc.returncode == 0:
                 break
-            proc = subprocess.run([cc, *flags, include, *args], capture_output=True, text=True,
-                                  check=False, cwd=tmp)
+            proc = subprocess.run([cc, *_flags(flags), include, *args], capture_output=True,
+                                  text=True, check=False, cwd=tmp)
         if proc.returncode != 0:
             first = (proc.stderr.strip().splitlines() or ["?"])[0][:100]
             _notice(f"compiling {name!r} failed ({first})")
@@ -178,7 +201,7 @@ def compiled(functions: Sequence[ca.Function], instance: int = 0) -> list[ca.Fun
         return None
     cdir = _casadi_dir()
     include = f"-I{cdir / 'include'}"
-    cmd = [cc, *CFLAGS, include]
+    cmd = [cc, *_flags(CFLAGS), include]
     libs: list[str] = []
     if "daqp/api.h" in source:  # the QP solver the generated code calls
         libs += [f"-L{cdir}", "-ldaqp", f"-Wl,-rpath,{cdir}"]
