@@ -34,6 +34,7 @@ def test_compiled_function_equals_the_interpreted_one_and_is_cached(tmp_path, mo
 
 def test_a_compiler_without_march_native_gets_the_portable_flags(tmp_path, monkeypatch):
     """A compiler that refuses -march=native still compiles the function (portable flags)."""
+    monkeypatch.delenv(codegen.OPT_ENV, raising=False)  # the default flags (make test: -O0)
     real = codegen.shutil.which("cc")
     assert real is not None
     log = tmp_path / "calls.txt"
