@@ -62,6 +62,10 @@ def test_list(capsys):
     (["--formulation", "gmpc", "--x0", "nan,0,0"], "--x0: contains NaN"),
     (["--formulation", "gmpc", "--x0", "1,2"], "--x0"),
     (["--formulation", "nmpc_lie", "--backend", "cvxpy"], "convex"),
+    (["--Q", "1,x,1"], "--Q: expected a number or comma-separated diagonal entries"),
+    (["--R", "1,2,3"], "R: expected a scalar (a multiple of I), 2 diagonal entries"),
+    (["--Qf", "-1"], "Qf: must be positive semidefinite"),
+    (["--formulation", "fbc", "--R", "1"], "--R"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, text):
     # in process (the real process's one line and exit status: tests/test_reliability.py)
@@ -70,6 +74,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, text):
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and text in lines[0] and "Traceback" not in err
+    assert not (tmp_path / "x").exists()  # refused before any work
 
 
 def _main_status(argv, capsys):
@@ -112,16 +117,3 @@ def test_run_weights_scalar_or_diagonal_and_gmpc_by_default(tmp_path, capsys):
     assert "default: gmpc" in help_text and "gmpc: 0.3,0.3" in help_text
 
 
-@pytest.mark.parametrize("args, text", [
-    (["--Q", "1,x,1"], "--Q: expected a number or comma-separated diagonal entries"),
-    (["--R", "1,2,3"], "R: expected a scalar (a multiple of I), 2 diagonal entries"),
-    (["--Qf", "-1"], "Qf: must be positive semidefinite"),
-    (["--formulation", "fbc", "--R", "1"], "--R"),
-])
-def test_bad_weights_exit_2_with_one_line(tmp_path, capsys, args, text):
-    code, err = _main_status(["run", *args, "--steps", "5", "--out", str(tmp_path / "x")],
-                             capsys)
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and text in lines[0] and "Traceback" not in err
-    assert not (tmp_path / "x").exists()

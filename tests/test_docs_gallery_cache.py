@@ -30,6 +30,16 @@ def _build(gallery: Path, name: str, text: str) -> None:
     (gallery / "images" / "thumb" / f"sphx_glr_{name}_thumb.png").write_bytes(b"thumb")
 
 
+def _one_built_example(tmp_path: Path) -> tuple[Path, Path]:
+    """An examples folder with ``plot_a.py`` and its built page: ``(examples, gallery)``."""
+    ex = tmp_path / "examples"
+    ex.mkdir()
+    (ex / "plot_a.py").write_text("print(1)\n")
+    gal = tmp_path / "auto_examples"
+    _build(gal, "plot_a", "page a")
+    return ex, gal
+
+
 def test_a_fresh_clone_restores_pages_of_the_same_code_and_reruns_changed_ones(cache, tmp_path):
     ex = tmp_path / "examples" / "tutorials"
     ex.mkdir(parents=True)
@@ -60,11 +70,7 @@ def test_a_fresh_clone_restores_pages_of_the_same_code_and_reruns_changed_ones(c
 
 
 def test_a_changed_library_reruns_every_page(cache, tmp_path, monkeypatch):
-    ex = tmp_path / "examples"
-    ex.mkdir()
-    (ex / "plot_a.py").write_text("print(1)\n")
-    gal = tmp_path / "auto_examples"
-    _build(gal, "plot_a", "page a")
+    ex, gal = _one_built_example(tmp_path)
     cache.store(ex, gal)
     assert cache.restore(ex, gal) == {"restored": 0, "current": 1, "stale": 0}
     real = cache._code_digest
@@ -74,11 +80,7 @@ def test_a_changed_library_reruns_every_page(cache, tmp_path, monkeypatch):
 
 
 def test_an_entry_without_its_completion_mark_is_never_read(cache, tmp_path):
-    ex = tmp_path / "examples"
-    ex.mkdir()
-    (ex / "plot_a.py").write_text("print(1)\n")
-    gal = tmp_path / "auto_examples"
-    _build(gal, "plot_a", "page a")
+    ex, gal = _one_built_example(tmp_path)
     cache.store(ex, gal)
     (entry,) = [p for p in (tmp_path / "store").iterdir()]
     (entry / "COMPLETE").unlink()  # as if the store had been killed mid-copy
@@ -87,9 +89,5 @@ def test_an_entry_without_its_completion_mark_is_never_read(cache, tmp_path):
 
 def test_off_disables_the_store(cache, tmp_path, monkeypatch):
     monkeypatch.setenv("GMPC_DOCS_GALLERY", "off")
-    ex = tmp_path / "examples"
-    ex.mkdir()
-    (ex / "plot_a.py").write_text("print(1)\n")
-    gal = tmp_path / "auto_examples"
-    _build(gal, "plot_a", "page a")
+    ex, gal = _one_built_example(tmp_path)
     assert cache.cache_root() is None and cache.store(ex, gal) == 0
