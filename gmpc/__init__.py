@@ -17,7 +17,6 @@ Subpackages: :mod:`gmpc.lie` (SO(2), SE(2)), :mod:`gmpc.robots`, :mod:`gmpc.refe
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -38,23 +37,44 @@ __all__ = ["lie", "MPC", "Spec", "Status", "RunRecord", "KinematicPlant", "close
 # The top-level names load on first use (PEP 562), so that importing one base module
 # (``gmpc.errors``, ``gmpc.lie``) or starting the CLI does not import CVXPY, CasADi's
 # backends and the controllers: a process that only validates its input or a pool
-# worker that has not yet received a task starts in a fraction of the time.
-_LAZY = {"lie": ("gmpc.lie", None), "MPC": ("gmpc.controllers", "MPC"),
-         "make_controller": ("gmpc.controllers", "make_controller"),
-         "closed_loop": ("gmpc.loop", "closed_loop"),
-         "KinematicPlant": ("gmpc.plants", "KinematicPlant"),
-         "RunRecord": ("gmpc.record", "RunRecord"), "Spec": ("gmpc.spec", "Spec"),
-         "Status": ("gmpc.status", "Status")}
+# worker that has not yet received a task starts in a fraction of the time. The imports
+# are written out (not importlib), so the layer contract and grimp see every one.
+_LAZY = ("lie", "MPC", "make_controller", "closed_loop", "KinematicPlant", "RunRecord",
+         "Spec", "Status")
 
 
 def __getattr__(name: str) -> Any:
-    try:
-        module, attr = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'gmpc' has no attribute {name!r}") from None
-    value = importlib.import_module(module)
-    if attr is not None:
-        value = getattr(value, attr)
+    value: Any
+    if name == "lie":
+        from gmpc import lie
+
+        value = lie
+    elif name in ("MPC", "make_controller"):
+        from gmpc import controllers
+
+        value = getattr(controllers, name)
+    elif name == "closed_loop":
+        from gmpc import loop
+
+        value = loop.closed_loop
+    elif name == "KinematicPlant":
+        from gmpc import plants
+
+        value = plants.KinematicPlant
+    elif name == "RunRecord":
+        from gmpc import record
+
+        value = record.RunRecord
+    elif name == "Spec":
+        from gmpc import spec
+
+        value = spec.Spec
+    elif name == "Status":
+        from gmpc import status
+
+        value = status.Status
+    else:
+        raise AttributeError(f"module 'gmpc' has no attribute {name!r}")
     globals()[name] = value
     return value
 

@@ -96,6 +96,8 @@ def test_no_function_local_imports_of_project_modules():
                 for sub in ast.walk(node):
                     if isinstance(sub, ast.ImportFrom) and sub.level == 0 and sub.module:
                         mods = [sub.module]
+                        if own is not None and sub.module + "." == own:  # from pkg import sub
+                            mods = [own + a.name for a in sub.names]
                     elif isinstance(sub, ast.Import):
                         mods = [a.name for a in sub.names]
                     else:
