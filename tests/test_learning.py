@@ -169,25 +169,24 @@ def test_tracking_with_learned_wheels_beats_nominal(tmp_path) -> None:
     assert (rows["failed_steps"] == 0).all()
 
 
-def test_config_errors_and_registration(tmp_path) -> None:
-    assert study_runner("lie_learning") is study.main
-    bad = tmp_path / "bad.toml"
+@pytest.mark.parametrize(("old", "new", "error", "match"), [
+    ("noise_hold = 25", "noise_holds = 25", UnknownNameError, "noise_hold"),
+    ('method = "least_squares"', 'method = "ls"', UnknownNameError, "q_learning"),
+    ('controller = "nmpc_euler"', 'controller = "nmpc_eulr"', UnknownNameError, "nmpc_euler"),
+    ("true_track = 0.184", "true_track = -0.184", ValidationError, "track"),
+    ("guess_track = [0.15, 0.30]", "guess_track = [0.3, 0.15]", ValidationError, "guess_track"),
+])
+def test_config_errors(tmp_path, old, new, error, match) -> None:
     text = study._DEFAULT.read_text()
-    bad.write_text(text.replace("noise_hold = 25", "noise_holds = 25"))
-    with pytest.raises(UnknownNameError, match="noise_hold"):
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(old, new))
+    with pytest.raises(error, match=match):
         study.load_config(bad)
-    bad.write_text(text.replace('method = "least_squares"', 'method = "ls"'))
-    with pytest.raises(UnknownNameError, match="q_learning"):
-        study.load_config(bad)
-    bad.write_text(text.replace('controller = "nmpc_euler"', 'controller = "nmpc_eulr"'))
-    with pytest.raises(UnknownNameError, match="nmpc_euler"):
-        study.load_config(bad)
-    bad.write_text(text.replace("true_track = 0.184", "true_track = -0.184"))
-    with pytest.raises(ValidationError, match="track"):
-        study.load_config(bad)
-    bad.write_text(text.replace("guess_track = [0.15, 0.30]", "guess_track = [0.3, 0.15]"))
-    with pytest.raises(ValidationError, match="guess_track"):
-        study.load_config(bad)
+
+
+def test_the_study_is_registered() -> None:
+    assert study_runner("lie_learning") is study.main
 
 
 @pytest.mark.extra("mujoco")

@@ -395,17 +395,15 @@ def _record(run_dir, label, steps):
     return dataclasses.replace(rec, **cut, meta={**rec.meta, "label": label, "n": n})
 
 
-def test_load_racing_saves_never_returns_a_mix(tmp_path, run_dir):
-    a, b = _record(run_dir, "A", 7), _record(run_dir, "B", 13)
-    folder = tmp_path / "r"
-    a.save(folder)
+def _race(write, is_mixed, writes: int = 120):
+    """``write(i)`` up to ``writes`` times in a thread while ``is_mixed()`` reads; counts."""
     stop = threading.Event()
-    saves = {"n": 0}
+    done = {"n": 0}
 
     def writer():
-        while not stop.is_set() and saves["n"] < 120:
-            (b if saves["n"] % 2 else a).save(folder)
-            saves["n"] += 1
+        while not stop.is_set() and done["n"] < writes:
+            write(done["n"])
+            done["n"] += 1
 
     th = threading.Thread(target=writer)
     th.start()
@@ -413,14 +411,25 @@ def test_load_racing_saves_never_returns_a_mix(tmp_path, run_dir):
     t_end = time.monotonic() + 60
     try:
         while th.is_alive() and time.monotonic() < t_end:
-            rec = RunRecord.load(folder)
+            mixed += bool(is_mixed())
             reads += 1
-            if rec.steps != rec.meta["n"]:
-                mixed += 1
     finally:
         stop.set()
         th.join()
-    assert reads >= 20 and saves["n"] >= 20
+    return reads, done["n"], mixed
+
+
+def test_load_racing_saves_never_returns_a_mix(tmp_path, run_dir):
+    a, b = _record(run_dir, "A", 7), _record(run_dir, "B", 13)
+    folder = tmp_path / "r"
+    a.save(folder)
+
+    def is_mixed():
+        rec = RunRecord.load(folder)
+        return rec.steps != rec.meta["n"]
+
+    reads, saves, mixed = _race(lambda i: (b if i % 2 else a).save(folder), is_mixed)
+    assert reads >= 20 and saves >= 20
     assert mixed == 0
 
 
@@ -435,29 +444,15 @@ def _tables(gen, n):
 def test_load_tables_racing_republishes_never_returns_a_mix(tmp_path):
     pytest.importorskip("pyarrow")
     fsio.publish_files(tmp_path, _tables(0, 2))
-    stop = threading.Event()
-    pubs = {"n": 0}
 
-    def writer():
-        while not stop.is_set() and pubs["n"] < 120:
-            fsio.publish_files(tmp_path, _tables(pubs["n"] % 2, 2 + pubs["n"] % 2))
-            pubs["n"] += 1
+    def is_mixed():
+        t = load_tables(tmp_path)
+        gens = {int(t["summary"]["gen"].iloc[0]), *t["runs"]["gen"], *t["steps"]["gen"]}
+        return len(gens) != 1 or len(t["runs"]) != 2 + gens.pop()
 
-    th = threading.Thread(target=writer)
-    th.start()
-    reads = mixed = 0
-    t_end = time.monotonic() + 60
-    try:
-        while th.is_alive() and time.monotonic() < t_end:
-            t = load_tables(tmp_path)
-            reads += 1
-            gens = {int(t["summary"]["gen"].iloc[0]), *t["runs"]["gen"], *t["steps"]["gen"]}
-            if len(gens) != 1 or len(t["runs"]) != 2 + gens.pop():
-                mixed += 1
-    finally:
-        stop.set()
-        th.join()
-    assert reads >= 20 and pubs["n"] >= 20
+    reads, pubs, mixed = _race(
+        lambda i: fsio.publish_files(tmp_path, _tables(i % 2, 2 + i % 2)), is_mixed)
+    assert reads >= 20 and pubs >= 20
     assert mixed == 0
 
 
